@@ -1,1 +1,17 @@
+//! # pipeline
+//!
+//! Distortion correction of Polhemus FASTRAK recordings with a rigid calibration object,
+//! after the method of the reference thesis (see `METHOD.md` in the shared docs and
+//! `ARCHITECTURE.md` in the repository).
+//!
+//! The data's path: raw logs → [`ingest`] (records, diagnostics and frames, in Parquet) →
+//! filter → partition → fit → apply → summarize. Stage cores take and return in-memory
+//! types; Parquet and text IO live in [`io`].
 
+pub mod columns;
+pub mod config;
+pub mod diagnostics;
+pub mod formats;
+pub mod geometry;
+pub mod object;
+pub mod records;

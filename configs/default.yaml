@@ -1,0 +1,56 @@
+# The default study: the simulated sample sessions in sample_sessions/.
+# `pipeline run` without a study file runs this one (it is compiled into the binary);
+# its paths are relative to this folder.
+#
+# The sample sessions are SIMULATED (pipeline simulate, see sample_sessions/README.md):
+# a physically motivated distortion field, not a real FASTRAK recording.
+version: 1
+name: default
+description: >
+  Simulated calibration sweep (thesis protocol, 48 sub-volumes x 15 s) and three
+  validation sweeps of a 200 mm tetrahedral object near metal and a treadmill slab.
+output: ../out
+
+tracker:
+  format: fastrak_ascii
+  stations: [1, 2, 3, 4]
+  output_list: [2, 4, 1]      # factory default: position, Euler angles, CR LF
+  units: in                   # factory default
+  rate_hz: 120
+
+# Regular tetrahedron, 200 mm edges, origin at its centroid; each sensor mounted in a
+# different orientation so that the pair vectors and rotations are far from parallel.
+object:
+  name: tetrahedron-200
+  stations:
+    - station: 1
+      position_mm: [70.710678, 70.710678, 70.710678]
+      euler_deg: [0, 0, 0]
+    - station: 2
+      position_mm: [70.710678, -70.710678, -70.710678]
+      euler_deg: [90, 0, 0]
+    - station: 3
+      position_mm: [-70.710678, 70.710678, -70.710678]
+      euler_deg: [0, 0, 90]
+    - station: 4
+      position_mm: [-70.710678, -70.710678, 70.710678]
+      euler_deg: [-120, 35, 45]
+
+sessions:
+  - id: cal
+    role: calibration
+    file: ../sample_sessions/cal.log.zst
+  - glob: ../sample_sessions/val_[ab].log.zst
+    role: validation
+  # The same tracker with another output list and unit (the boardLab list, centimetres).
+  - id: val_cm
+    role: validation
+    file: ../sample_sessions/val_cm.log.zst
+    tracker:
+      output_list: [0, 2, 0, 0, 11, 1]
+      units: cm
+
+stages:
+  ingest:
+    resplit_fused_lines: true
+    max_defective_fraction: 0.5

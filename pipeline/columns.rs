@@ -1,0 +1,144 @@
+//! Column contracts: every table the pipeline writes is described by a [`TableSpec`]
+//! (name, type, nullability, unit, meaning of each column), and its data travels as a
+//! [`Table`] of typed columns.
+//!
+//! The specs are the single source of truth: the Parquet writer takes field types and
+//! `unit` metadata from them, the reader checks files against them, and
+//! `pipeline schemas` writes them to `schemas/*.columns.json` (a test keeps the committed
+//! copies from drifting). Units are also part of the column names (`x_mm`, `time_s`).
+
+use serde::Serialize;
+
+/// Physical type of a column. Floats are f64 throughout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColumnType {
+    U64,
+    U32,
+    U8,
+    I64,
+    F64,
+    Bool,
+    Utf8,
+}
+
+/// One column of a table contract.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ColumnSpec {
+    pub name: String,
+    #[serde(rename = "type")]
+    pub ty: ColumnType,
+    pub nullable: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unit: Option<&'static str>,
+    pub description: String,
+}
+
+impl ColumnSpec {
+    pub fn new(
+        name: impl Into<String>,
+        ty: ColumnType,
+        unit: Option<&'static str>,
+        description: impl Into<String>,
+    ) -> Self {
+        ColumnSpec {
+            name: name.into(),
+            ty,
+            nullable: false,
+            unit,
+            description: description.into(),
+        }
+    }
+    /// The same column, allowed to hold nulls.
+    pub fn nullable(mut self) -> Self {
+        self.nullable = true;
+        self
+    }
+}
+
+/// A table contract.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TableSpec {
+    /// Table name, also the Parquet file's stem (`records` → `records.parquet`).
+    pub name: &'static str,
+    /// Version of the contract; bumped when a column changes meaning or type.
+    pub version: u32,
+    pub description: &'static str,
+    pub columns: Vec<ColumnSpec>,
+    /// For tables with per-station column groups: how the group's names are formed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub per_station_pattern: Option<&'static str>,
+}
+
+impl TableSpec {
+    /// Index of a column by name.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c.name == name)
+    }
+}
+
+/// Values of one column.
+///
+/// `F64` columns marked nullable in their spec encode null as NaN in memory (the stages
+/// never produce NaN for a present value: non-finite input is rejected at ingest).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ColumnData {
+    U64(Vec<u64>),
+    U32(Vec<u32>),
+    U8(Vec<u8>),
+    /// Nullable u8 (a station number that may be unknown, say).
+    OptU8(Vec<Option<u8>>),
+    /// Nullable u64.
+    OptU64(Vec<Option<u64>>),
+    I64(Vec<i64>),
+    F64(Vec<f64>),
+    Bool(Vec<bool>),
+    Str(Vec<String>),
+    /// Single ASCII characters stored as one-character strings (tracker status letters).
+    Char(Vec<u8>),
+    /// The same string in every row (the session id), without materialising it per row.
+    ConstStr(String, usize),
+}
+
+impl ColumnData {
+    pub fn len(&self) -> usize {
+        match self {
+            ColumnData::U64(v) => v.len(),
+            ColumnData::U32(v) => v.len(),
+            ColumnData::U8(v) => v.len(),
+            ColumnData::OptU8(v) => v.len(),
+            ColumnData::OptU64(v) => v.len(),
+            ColumnData::I64(v) => v.len(),
+            ColumnData::F64(v) => v.len(),
+            ColumnData::Bool(v) => v.len(),
+            ColumnData::Str(v) => v.len(),
+            ColumnData::Char(v) => v.len(),
+            ColumnData::ConstStr(_, n) => *n,
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Rows of a table: one [`ColumnData`] per column of its spec, in order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    pub columns: Vec<ColumnData>,
+}
+
+impl Table {
+    pub fn rows(&self) -> usize {
+        self.columns.first().map_or(0, ColumnData::len)
+    }
+}
+
+/// Shorthand used by the spec builders.
+pub(crate) fn col(
+    name: impl Into<String>,
+    ty: ColumnType,
+    unit: Option<&'static str>,
+    description: impl Into<String>,
+) -> ColumnSpec {
+    ColumnSpec::new(name, ty, unit, description)
+}

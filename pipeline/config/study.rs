@@ -1,0 +1,738 @@
+//! The validated study: what the stages take. Built from [`RawStudy`] by [`validate`],
+//! which performs every check the schema cannot express and reports all of them at once,
+//! each with its YAML path (the caller attaches lines and columns).
+//!
+//! Decisions written down here:
+//! * Stations must be listed in ascending order: that is the order FASTRAK samples them,
+//!   and the slot times depend on it.
+//! * Every station of the object must be active; an active station that is not on the
+//!   object is allowed (a warning: it is ingested, never paired).
+//! * A missing raw file or a glob that matches nothing is a *file problem*: `pipeline
+//!   check` reports it as an error, `pipeline run` fails that session only.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use super::problem::{Problem, YamlPath};
+use super::raw::*;
+use crate::formats::output_list::{Encoding, Layout};
+use crate::formats::table::{GroupSettings, TableOrientation, TableSettings, TimeUnit};
+use crate::geometry::{quat_from_fastrak_euler_deg, quat_wxyz};
+use crate::object::{Object, StationPose};
+
+impl RawLengthUnit {
+    /// Millimetres per unit.
+    pub fn mm(self) -> f64 {
+        match self {
+            RawLengthUnit::Inch => 25.4,
+            RawLengthUnit::Centimetre => 10.0,
+            RawLengthUnit::Millimetre => 1.0,
+            RawLengthUnit::Metre => 1000.0,
+        }
+    }
+    /// Millimetres per unit as an exact ratio.
+    pub fn scale(self) -> crate::formats::fields::Scale {
+        use crate::formats::fields::Scale;
+        match self {
+            RawLengthUnit::Inch => Scale { num: 254, den: 10 },
+            RawLengthUnit::Centimetre => Scale { num: 10, den: 1 },
+            RawLengthUnit::Millimetre => Scale::ONE,
+            RawLengthUnit::Metre => Scale { num: 1000, den: 1 },
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            RawLengthUnit::Inch => "in",
+            RawLengthUnit::Centimetre => "cm",
+            RawLengthUnit::Millimetre => "mm",
+            RawLengthUnit::Metre => "m",
+        }
+    }
+}
+
+impl RawRole {
+    pub fn name(self) -> &'static str {
+        match self {
+            RawRole::Calibration => "calibration",
+            RawRole::Validation => "validation",
+            RawRole::Measurement => "measurement",
+        }
+    }
+}
+
+impl RawFormat {
+    pub fn name(self) -> &'static str {
+        match self {
+            RawFormat::FastrakAscii => "fastrak_ascii",
+            RawFormat::FastrakBinary => "fastrak_binary",
+            RawFormat::Table => "table",
+        }
+    }
+}
+
+/// A session's tracker settings, overrides applied, validated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tracker {
+    pub format: RawFormat,
+    pub stations: Vec<u8>,
+    /// Output list of each active station.
+    pub lists: BTreeMap<u8, Vec<u16>>,
+    /// Each active station's layout, for FASTRAK formats.
+    pub layouts: BTreeMap<u8, Layout>,
+    pub units: Option<RawLengthUnit>,
+    pub rate_hz: f64,
+    pub table: Option<TableSettings>,
+    /// The same settings as written (overrides merged), for hashing and metadata.
+    pub raw: RawTracker,
+}
+
+/// A validated session.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Session {
+    pub id: String,
+    pub role: RawRole,
+    /// Resolved path of the raw file.
+    pub path: PathBuf,
+    /// The path as it appears relative to the study file (provenance: the same on every
+    /// machine and checkout).
+    pub file: String,
+    pub tracker: Tracker,
+    /// Index of the `sessions` entry it comes from.
+    pub entry: usize,
+}
+
+/// Validated ingest parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ingest {
+    pub resplit_fused_lines: bool,
+    pub max_defective_fraction: f64,
+}
+
+/// The validated stages.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stages {
+    pub ingest: Ingest,
+}
+
+/// A validated study.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Study {
+    pub name: String,
+    pub description: Option<String>,
+    /// How the study file is named in messages.
+    pub file: String,
+    /// Folder paths are relative to.
+    pub base_dir: PathBuf,
+    pub output_dir: PathBuf,
+    pub object: Object,
+    /// Sessions sorted by id.
+    pub sessions: Vec<Session>,
+    pub stages: Stages,
+    pub raw: RawStudy,
+    /// blake3 of the canonical JSON of the raw study.
+    pub hash: String,
+}
+
+/// What validation found besides errors.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Findings {
+    pub errors: Vec<Problem>,
+    pub warnings: Vec<Problem>,
+    /// Missing files and empty globs: errors for `check`, per-session failures for `run`.
+    pub file_problems: Vec<Problem>,
+}
+
+fn merged_tracker(base: &RawTracker, o: Option<&RawTrackerOverride>) -> RawTracker {
+    let mut t = base.clone();
+    if let Some(o) = o {
+        if let Some(v) = o.format {
+            t.format = v;
+        }
+        if let Some(v) = &o.output_list {
+            t.output_list = v.clone();
+        }
+        if let Some(v) = &o.station_output_lists {
+            t.station_output_lists = v.clone();
+        }
+        if let Some(v) = o.units {
+            t.units = Some(v);
+        }
+        if let Some(v) = o.rate_hz {
+            t.rate_hz = v;
+        }
+        if let Some(v) = &o.table {
+            t.table = Some(v.clone());
+        }
+    }
+    t
+}
+
+/// Validates the tracker settings; `at` is where each field is written
+/// (the study's `tracker` or a session's override).
+fn validate_tracker(
+    t: &RawTracker,
+    at: &dyn Fn(&str) -> YamlPath,
+    require_units: bool,
+    f: &mut Findings,
+) -> Option<Tracker> {
+    let errors_before = f.errors.len();
+    if t.stations.is_empty() {
+        f.errors.push(
+            Problem::error(at("stations"), "no active station")
+                .expected("a list such as [1, 2, 3, 4]"),
+        );
+    }
+    for (i, &s) in t.stations.iter().enumerate() {
+        if !(1..=4).contains(&s) {
+            f.errors.push(
+                Problem::error(at("stations").index(i), "not a FASTRAK station")
+                    .found(s.to_string())
+                    .expected("1, 2, 3 or 4"),
+            );
+        }
+    }
+    if t.stations.windows(2).any(|w| w[0] >= w[1]) {
+        f.errors.push(
+            Problem::error(at("stations"), "stations must be listed once each, in ascending order (the order FASTRAK samples them)")
+                .found(format!("{:?}", t.stations)),
+        );
+    }
+    if !(t.rate_hz.is_finite() && t.rate_hz > 0.0) {
+        f.errors.push(
+            Problem::error(at("rate_hz"), "the slot rate must be positive")
+                .found(t.rate_hz.to_string()),
+        );
+    }
+    let fastrak = matches!(t.format, RawFormat::FastrakAscii | RawFormat::FastrakBinary);
+    if fastrak && t.units.is_none() && require_units {
+        f.errors.push(
+            Problem::error(at("units"), "units are required for FASTRAK logs")
+                .expected("`in` (the tracker's default) or `cm` (after the `u` command)")
+                .hint("a FASTRAK log does not record which unit was active"),
+        );
+    }
+    let encoding = if t.format == RawFormat::FastrakBinary {
+        Encoding::Binary
+    } else {
+        Encoding::Ascii
+    };
+    let mut lists: BTreeMap<u8, Vec<u16>> = t
+        .stations
+        .iter()
+        .map(|&s| (s, t.output_list.clone()))
+        .collect();
+    let mut seen = BTreeSet::new();
+    for (i, sl) in t.station_output_lists.iter().enumerate() {
+        if !t.stations.contains(&sl.station) {
+            f.errors.push(
+                Problem::error(
+                    at("station_output_lists").index(i).key("station"),
+                    "station is not active",
+                )
+                .found(sl.station.to_string())
+                .expected(format!("one of tracker.stations {:?}", t.stations)),
+            );
+        }
+        if !seen.insert(sl.station) {
+            f.errors.push(Problem::error(
+                at("station_output_lists").index(i).key("station"),
+                format!("station {} has two output lists", sl.station),
+            ));
+        }
+        lists.insert(sl.station, sl.output_list.clone());
+    }
+    let mut layouts = BTreeMap::new();
+    if fastrak {
+        let check = |list: &Vec<u16>, path: YamlPath, f: &mut Findings| match Layout::new(
+            list, encoding,
+        ) {
+            Ok(l) => {
+                if l.position.is_none() {
+                    f.warnings.push(Problem::warning(
+                        path.clone(),
+                        "the output list has no position item (2 or 52)",
+                    ));
+                }
+                if !l.has_orientation() {
+                    f.warnings.push(Problem::warning(path, "the output list has no orientation item (4, 5–7, 11 or their extended forms)"));
+                }
+                Some(l)
+            }
+            Err(e) => {
+                f.errors
+                    .push(Problem::error(path, e.to_string()).found(format!("{list:?}")));
+                None
+            }
+        };
+        let default_layout = check(&t.output_list, at("output_list"), f);
+        for (i, sl) in t.station_output_lists.iter().enumerate() {
+            if let Some(l) = check(
+                &sl.output_list,
+                at("station_output_lists").index(i).key("output_list"),
+                f,
+            ) {
+                layouts.insert(sl.station, l);
+            }
+        }
+        if let Some(l) = default_layout {
+            for &s in &t.stations {
+                layouts.entry(s).or_insert_with(|| l.clone());
+            }
+        }
+    }
+    let table = match (t.format, &t.table) {
+        (RawFormat::Table, None) => {
+            f.errors.push(
+                Problem::error(at("table"), "format `table` needs a column mapping")
+                    .expected("tracker.table"),
+            );
+            None
+        }
+        (RawFormat::Table, Some(m)) => validate_table(m, t, &|k: &str| at("table").key(k), f),
+        (_, Some(_)) => {
+            f.warnings.push(Problem::warning(
+                at("table"),
+                "a column mapping is ignored for FASTRAK formats",
+            ));
+            None
+        }
+        _ => None,
+    };
+    (f.errors.len() == errors_before).then(|| Tracker {
+        format: t.format,
+        stations: t.stations.clone(),
+        lists,
+        layouts,
+        units: t.units,
+        rate_hz: t.rate_hz,
+        table,
+        raw: t.clone(),
+    })
+}
+
+fn validate_table(
+    m: &RawTableMapping,
+    t: &RawTracker,
+    at: &dyn Fn(&str) -> YamlPath,
+    f: &mut Findings,
+) -> Option<TableSettings> {
+    let before = f.errors.len();
+    if m.header_line == 0 {
+        f.errors.push(Problem::error(
+            at("header_line"),
+            "lines are numbered from 1",
+        ));
+    }
+    if m.groups.is_empty() {
+        f.errors.push(
+            Problem::error(at("groups"), "no column group")
+                .expected("at least one group of position columns"),
+        );
+    }
+    let many = m.groups.len() > 1;
+    if many && m.station_column.is_some() {
+        f.errors.push(Problem::error(
+            at("station_column"),
+            "a station column and several groups exclude each other (side-by-side groups each name their station)",
+        ));
+    }
+    let mut groups = Vec::new();
+    let mut stations_seen = BTreeSet::new();
+    for (i, g) in m.groups.iter().enumerate() {
+        let gp = at("groups").index(i);
+        match (g.station, &m.station_column) {
+            (None, None) => f.errors.push(
+                Problem::error(gp.key("station"), "the group needs a station")
+                    .hint("or set tracker.table.station_column"),
+            ),
+            (Some(_), Some(_)) => f.errors.push(Problem::error(
+                gp.key("station"),
+                "give either the group's station or tracker.table.station_column, not both",
+            )),
+            _ => {}
+        }
+        if let Some(s) = g.station {
+            if !t.stations.contains(&s) {
+                f.errors.push(
+                    Problem::error(gp.key("station"), "station is not active")
+                        .found(s.to_string())
+                        .expected(format!("one of tracker.stations {:?}", t.stations)),
+                );
+            }
+            if !stations_seen.insert(s) {
+                f.errors.push(Problem::error(
+                    gp.key("station"),
+                    format!("station {s} has two column groups"),
+                ));
+            }
+        }
+        let orientation = match (&g.quaternion_wxyz, &g.euler_deg) {
+            (Some(q), None) => TableOrientation::QuaternionWxyz(q.clone()),
+            (None, Some(e)) => TableOrientation::EulerDeg(e.clone()),
+            (None, None) => {
+                f.warnings.push(Problem::warning(
+                    gp.clone(),
+                    "no orientation columns: records will have no orientation",
+                ));
+                TableOrientation::None
+            }
+            (Some(_), Some(_)) => {
+                f.errors.push(Problem::error(
+                    gp.key("euler_deg"),
+                    "give quaternion_wxyz or euler_deg, not both",
+                ));
+                TableOrientation::None
+            }
+        };
+        groups.push(GroupSettings {
+            station: g.station,
+            position: g.position.clone(),
+            mm_per_unit: g.position_unit.mm(),
+            orientation,
+        });
+    }
+    let delimiter = match m.delimiter {
+        RawDelimiter::Auto => None,
+        RawDelimiter::Comma => Some(b','),
+        RawDelimiter::Tab => Some(b'\t'),
+        RawDelimiter::Semicolon => Some(b';'),
+        RawDelimiter::Whitespace => Some(b' '),
+    };
+    (f.errors.len() == before).then(|| TableSettings {
+        delimiter,
+        header_line: m.header_line,
+        comment_prefix: m.comment_prefix.clone(),
+        time: m.time.as_ref().map(|tc| {
+            let unit = match tc.unit {
+                RawTimeUnit::S => TimeUnit::S,
+                RawTimeUnit::Ms => TimeUnit::Ms,
+                RawTimeUnit::Us => TimeUnit::Us,
+                RawTimeUnit::Ns => TimeUnit::Ns,
+            };
+            (tc.column.clone(), unit)
+        }),
+        sample_column: m.sample_column.clone(),
+        station_column: m.station_column.clone(),
+        groups,
+        stations: t.stations.clone(),
+        rate_hz: t.rate_hz,
+    })
+}
+
+fn validate_object(o: &RawObject, stations: &[u8], f: &mut Findings) -> Option<Object> {
+    let at = YamlPath::root().key("object").key("stations");
+    let before = f.errors.len();
+    if o.stations.len() < 2 {
+        f.errors.push(
+            Problem::error(
+                at.clone(),
+                "the calibration object needs at least 2 stations",
+            )
+            .found(format!("{} station(s)", o.stations.len())),
+        );
+    }
+    let mut out = Vec::new();
+    let mut seen = BTreeSet::new();
+    for (i, s) in o.stations.iter().enumerate() {
+        let p = at.index(i);
+        if !seen.insert(s.station) {
+            f.errors.push(Problem::error(
+                p.key("station"),
+                format!("station {} is on the object twice", s.station),
+            ));
+        }
+        if !stations.is_empty() && !stations.contains(&s.station) {
+            f.errors.push(
+                Problem::error(p.key("station"), "the object's station is not active")
+                    .found(s.station.to_string())
+                    .expected(format!("one of tracker.stations {stations:?}")),
+            );
+        }
+        let r = match (s.quaternion_wxyz, s.euler_deg) {
+            (Some(q), None) => {
+                let n = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+                if (n - 1.0).abs() > 1e-3 {
+                    f.errors.push(
+                        Problem::error(p.key("quaternion_wxyz"), "not a unit quaternion")
+                            .found(format!("{q:?} (norm {n:.4})"))
+                            .expected("a quaternion [w, x, y, z] of norm 1"),
+                    );
+                    None
+                } else {
+                    quat_wxyz(q[0], q[1], q[2], q[3])
+                }
+            }
+            (None, Some(e)) => Some(quat_from_fastrak_euler_deg(e[0], e[1], e[2])),
+            (None, None) => {
+                f.errors.push(
+                    Problem::error(
+                        p.clone(),
+                        "the station's orientation on the object is missing",
+                    )
+                    .expected(
+                        "quaternion_wxyz: [w, x, y, z] or euler_deg: [azimuth, elevation, roll]",
+                    ),
+                );
+                None
+            }
+            (Some(_), Some(_)) => {
+                f.errors.push(Problem::error(
+                    p.key("euler_deg"),
+                    "give quaternion_wxyz or euler_deg, not both",
+                ));
+                None
+            }
+        };
+        let t = crate::geometry::Vec3::from(s.position_mm);
+        if let Some(r) = r {
+            out.push(StationPose {
+                station: s.station,
+                t,
+                r,
+            });
+        }
+    }
+    out.sort_by_key(|s| s.station);
+    for w in 0..out.len() {
+        for v in w + 1..out.len() {
+            if (out[w].t - out[v].t).norm() < 1.0 {
+                f.errors.push(Problem::error(
+                    at.clone(),
+                    format!(
+                        "stations {} and {} are less than 1 mm apart on the object",
+                        out[w].station, out[v].station
+                    ),
+                ));
+            }
+        }
+    }
+    for s in stations {
+        if !seen.contains(s) {
+            f.warnings.push(Problem::warning(
+                YamlPath::root().key("tracker").key("stations"),
+                format!("station {s} is active but not on the calibration object: it is ingested but never paired"),
+            ));
+        }
+    }
+    (f.errors.len() == before).then(|| Object {
+        name: o.name.clone(),
+        stations: out,
+    })
+}
+
+/// A session id must be usable as a folder name everywhere.
+pub fn valid_id(id: &str) -> bool {
+    !id.is_empty()
+        && !id.starts_with('.')
+        && id.len() <= 128
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}
+
+/// The file name without its extensions (`val_01.log.zst` → `val_01`).
+pub fn stem(path: &Path) -> String {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    name.split('.').next().unwrap_or("").to_string()
+}
+
+fn relative_display(path: &Path, base: &Path) -> String {
+    path.strip_prefix(base)
+        .unwrap_or(path)
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
+/// Validates a raw study. `base_dir` is the folder the study's paths are relative to.
+pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, Findings) {
+    let mut f = Findings::default();
+    if raw.version != 1 {
+        f.errors.push(
+            Problem::error(YamlPath::root().key("version"), "unsupported study version")
+                .found(raw.version.to_string())
+                .expected("1"),
+        );
+    }
+    let at_tracker = |k: &str| YamlPath::root().key("tracker").key(k);
+    // The study's own units are needed only by sessions that do not set theirs.
+    let base_needs_units = raw
+        .sessions
+        .iter()
+        .any(|s| s.tracker.as_ref().is_none_or(|o| o.units.is_none()));
+    let base_tracker = validate_tracker(&raw.tracker, &at_tracker, base_needs_units, &mut f);
+    let object = validate_object(&raw.object, &raw.tracker.stations, &mut f);
+    let ing = &raw.stages.ingest;
+    if !(0.0..=1.0).contains(&ing.max_defective_fraction) {
+        f.errors.push(
+            Problem::error(
+                YamlPath::root()
+                    .key("stages")
+                    .key("ingest")
+                    .key("max_defective_fraction"),
+                "not a fraction",
+            )
+            .found(ing.max_defective_fraction.to_string())
+            .expected("a number from 0 to 1"),
+        );
+    }
+    if raw.sessions.is_empty() {
+        f.errors.push(Problem::error(
+            YamlPath::root().key("sessions"),
+            "the study has no session",
+        ));
+    }
+    let mut sessions: Vec<Session> = Vec::new();
+    let mut ids: BTreeMap<String, YamlPath> = BTreeMap::new();
+    for (i, s) in raw.sessions.iter().enumerate() {
+        let sp = YamlPath::root().key("sessions").index(i);
+        let tracker = match &s.tracker {
+            None => base_tracker.clone(),
+            Some(o) => {
+                if o.rate_hz.is_some()
+                    || o.format.is_some()
+                    || o.units.is_some()
+                    || o.output_list.is_some()
+                    || o.station_output_lists.is_some()
+                    || o.table.is_some()
+                {
+                    let merged = merged_tracker(&raw.tracker, Some(o));
+                    let sp2 = sp.clone();
+                    let at = move |k: &str| {
+                        // a field the override sets is reported there, others at tracker
+                        let set = match k {
+                            "format" => o.format.is_some(),
+                            "output_list" => o.output_list.is_some(),
+                            "station_output_lists" => o.station_output_lists.is_some(),
+                            "units" => o.units.is_some(),
+                            "rate_hz" => o.rate_hz.is_some(),
+                            "table" => o.table.is_some(),
+                            _ => false,
+                        };
+                        if set {
+                            sp2.key("tracker").key(k)
+                        } else {
+                            YamlPath::root().key("tracker").key(k)
+                        }
+                    };
+                    validate_tracker(&merged, &at, true, &mut f)
+                } else {
+                    base_tracker.clone()
+                }
+            }
+        };
+        let mut files: Vec<(String, PathBuf, YamlPath)> = Vec::new();
+        match (&s.file, &s.glob) {
+            (Some(_), Some(_)) => f.errors.push(Problem::error(
+                sp.key("glob"),
+                "give `file` or `glob`, not both",
+            )),
+            (None, None) => f.errors.push(
+                Problem::error(sp.clone(), "the session names no raw file")
+                    .expected("`file: path` or `glob: pattern`"),
+            ),
+            (Some(file), None) => match &s.id {
+                None => f.errors.push(Problem::error(
+                    sp.key("id"),
+                    "a session given by `file` needs an `id`",
+                )),
+                Some(id) => {
+                    let path = base_dir.join(file);
+                    if !path.is_file() {
+                        f.file_problems.push(
+                            Problem::error(sp.key("file"), "raw file not found")
+                                .found(path.to_string_lossy().to_string()),
+                        );
+                    }
+                    files.push((id.clone(), path, sp.key("id")));
+                }
+            },
+            (None, Some(pattern)) => {
+                let full = base_dir.join(pattern);
+                match glob::glob(&full.to_string_lossy()) {
+                    Err(e) => f.errors.push(
+                        Problem::error(sp.key("glob"), format!("not a valid glob: {e}"))
+                            .found(pattern.clone()),
+                    ),
+                    Ok(paths) => {
+                        let mut matched: Vec<PathBuf> = paths
+                            .filter_map(Result::ok)
+                            .filter(|p| p.is_file())
+                            .collect();
+                        matched.sort();
+                        if matched.is_empty() {
+                            f.file_problems.push(
+                                Problem::error(sp.key("glob"), "the glob matches no file")
+                                    .found(pattern.clone()),
+                            );
+                        }
+                        for p in matched {
+                            let id = format!("{}{}", s.id.clone().unwrap_or_default(), stem(&p));
+                            files.push((id, p, sp.key("glob")));
+                        }
+                    }
+                }
+            }
+        }
+        for (id, path, idp) in files {
+            if !valid_id(&id) {
+                f.errors.push(
+                    Problem::error(idp.clone(), "not a valid session id")
+                        .found(id.clone())
+                        .expected("letters, digits, '-', '_' and '.', not starting with '.'"),
+                );
+                continue;
+            }
+            if let Some(first) = ids.get(&id) {
+                f.errors.push(Problem::error(
+                    idp.clone(),
+                    format!("session id {id:?} is used twice (first at {first})"),
+                ));
+                continue;
+            }
+            ids.insert(id.clone(), idp);
+            if let Some(t) = &tracker {
+                sessions.push(Session {
+                    id,
+                    role: s.role,
+                    file: relative_display(&path, base_dir),
+                    path,
+                    tracker: t.clone(),
+                    entry: i,
+                });
+            }
+        }
+    }
+    sessions.sort_by(|a, b| a.id.cmp(&b.id));
+    // A problem of the study's tracker is found again for every session inheriting it.
+    for list in [&mut f.errors, &mut f.warnings] {
+        let mut seen = BTreeSet::new();
+        list.retain(|p| seen.insert((p.path.clone(), p.message.clone())));
+    }
+    if !f.errors.is_empty() {
+        return (None, f);
+    }
+    let hash = blake3::hash(serde_json::to_string(raw).expect("serialisable").as_bytes())
+        .to_hex()
+        .to_string();
+    let study = Study {
+        name: raw.name.clone(),
+        description: raw.description.clone(),
+        file: file.to_string(),
+        base_dir: base_dir.to_path_buf(),
+        output_dir: base_dir.join(&raw.output),
+        object: object.expect("no errors"),
+        sessions,
+        stages: Stages {
+            ingest: Ingest {
+                resplit_fused_lines: ing.resplit_fused_lines,
+                max_defective_fraction: ing.max_defective_fraction,
+            },
+        },
+        raw: raw.clone(),
+        hash,
+    };
+    (Some(study), f)
+}

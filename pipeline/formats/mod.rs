@@ -1,0 +1,11 @@
+//! Raw input formats: FASTRAK ASCII and binary records, tabular exports, and the source
+//! layer that decompresses and hashes files (FORMATS.md sections 1–2).
+
+pub mod fastrak;
+pub mod fastrak_ascii;
+pub mod fastrak_binary;
+pub mod fields;
+pub mod lines;
+pub mod output_list;
+pub mod source;
+pub mod table;
