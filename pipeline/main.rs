@@ -1,1 +1,418 @@
-fn main() {}
+//! The `pipeline` command. A thin shell: it parses arguments, calls the library, prints
+//! reports and owns the exit codes (documented in the README):
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | the command could not run (unwritable output folder, unreadable input, …) |
+//! | 2 | bad usage (unknown option, missing argument) — clap's own code |
+//! | 3 | the study file is invalid (`check` found problems) |
+//! | 4 | the run finished but some sessions failed |
+//! | 130 | interrupted (Ctrl-C) |
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use pipeline::config::{self, Loaded, StudyError};
+use pipeline::run::{self, Observer, TaskOutput, TaskReport};
+
+const EXIT_FAILURE: u8 = 1;
+const EXIT_INVALID_STUDY: u8 = 3;
+const EXIT_SESSIONS_FAILED: u8 = 4;
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// Distortion correction of Polhemus FASTRAK recordings with a rigid calibration object.
+#[derive(Parser)]
+#[command(name = "pipeline", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a study (without STUDY: the embedded default study on sample_sessions/).
+    Run {
+        /// The study file.
+        study: Option<PathBuf>,
+        /// Worker threads (default: the number of cores).
+        #[arg(long, short)]
+        jobs: Option<usize>,
+        /// Output folder, instead of the study's `output`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Progress display.
+        #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
+        progress: ProgressMode,
+    },
+    /// Validate a study without reading any data; report every problem.
+    Check {
+        /// The study file (without it: the embedded default study).
+        study: Option<PathBuf>,
+    },
+    /// Write simulated sessions (a synthetic distortion field; see `simulate --help`).
+    Simulate(Box<pipeline::simulate::cli::SimulateArgs>),
+    /// Describe a raw log or one of the pipeline's Parquet files.
+    Inspect(pipeline::inspect::InspectArgs),
+    /// Write the JSON Schemas of the study file and of the tables into a folder.
+    Schemas {
+        /// Target folder.
+        #[arg(default_value = "schemas")]
+        dir: PathBuf,
+        /// Only compare with the files there; exit 1 if they differ.
+        #[arg(long)]
+        check: bool,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ProgressMode {
+    /// Bars on a terminal, lines otherwise.
+    Auto,
+    Bars,
+    Lines,
+    None,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            study,
+            jobs,
+            out,
+            progress,
+        } => cmd_run(study.as_deref(), jobs, out, progress),
+        Command::Check { study } => cmd_check(study.as_deref()),
+        Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
+        Command::Inspect(args) => {
+            report(pipeline::inspect::run(&args).map(|text| print!("{text}")))
+        }
+        Command::Schemas { dir, check } => cmd_schemas(&dir, check),
+    }
+}
+
+/// Prints an error and its chain of causes.
+fn print_error(e: &dyn std::error::Error) {
+    eprintln!("error: {e}");
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        eprintln!("  caused by: {c}");
+        cause = c.source();
+    }
+}
+
+fn report<E: std::error::Error>(r: Result<(), E>) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            print_error(&e);
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+fn load(study: Option<&Path>) -> Result<Loaded, StudyError> {
+    match study {
+        Some(p) => config::load(p),
+        None => config::load_default(),
+    }
+}
+
+fn print_study_error(e: &StudyError) -> ExitCode {
+    match e {
+        StudyError::Read { .. } => {
+            print_error(e);
+            ExitCode::from(EXIT_FAILURE)
+        }
+        StudyError::Invalid { problems, .. } => {
+            eprintln!("{}", e.render());
+            eprintln!("\n{} problem(s): the study is invalid.", problems.len());
+            ExitCode::from(EXIT_INVALID_STUDY)
+        }
+    }
+}
+
+fn cmd_check(study: Option<&Path>) -> ExitCode {
+    let loaded = match load(study) {
+        Ok(l) => l,
+        Err(e) => return print_study_error(&e),
+    };
+    let s = &loaded.study;
+    for w in &loaded.warnings {
+        eprintln!("{}", w.render(&s.file));
+    }
+    for p in &loaded.file_problems {
+        eprintln!("{}", p.render(&s.file));
+    }
+    println!(
+        "study {:?} ({}): {} session(s)",
+        s.name,
+        s.file,
+        s.sessions.len()
+    );
+    for sess in &s.sessions {
+        let t = &sess.tracker;
+        let lists: Vec<String> = {
+            let mut distinct: Vec<&Vec<u16>> = t.lists.values().collect();
+            distinct.dedup();
+            distinct.iter().map(|l| format!("{l:?}")).collect()
+        };
+        println!(
+            "  {:<16} {:<12} {:<40} {} list {} {}",
+            sess.id,
+            sess.role.name(),
+            sess.file,
+            t.format.name(),
+            lists.join("/"),
+            t.units.map_or("", |u| u.name())
+        );
+    }
+    println!("output: {}", s.output_dir.display());
+    if loaded.file_problems.is_empty() {
+        println!("ok");
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("\n{} file problem(s).", loaded.file_problems.len());
+        ExitCode::from(EXIT_INVALID_STUDY)
+    }
+}
+
+fn cmd_schemas(dir: &Path, check: bool) -> ExitCode {
+    let files = pipeline::schemas::all();
+    let mut differ = Vec::new();
+    for (name, text) in &files {
+        let path = dir.join(name);
+        if check {
+            if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+                differ.push(path);
+            }
+        } else if let Err(e) = pipeline::io::atomic::write_atomic(&path, text.as_bytes()) {
+            eprintln!("error: {}: {e}", path.display());
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    }
+    if check && !differ.is_empty() {
+        for p in &differ {
+            eprintln!(
+                "out of date: {} (run `pipeline schemas {}`)",
+                p.display(),
+                dir.display()
+            );
+        }
+        return ExitCode::from(EXIT_FAILURE);
+    }
+    if !check {
+        println!("wrote {} schema(s) to {}", files.len(), dir.display());
+    }
+    ExitCode::SUCCESS
+}
+
+/// Progress as one line per finished task.
+struct Lines;
+
+impl Observer for Lines {
+    fn finished(&self, _study: &pipeline::config::Study, r: &TaskReport) {
+        eprintln!("{}", task_line(r));
+    }
+}
+
+/// Progress as indicatif bars, one per running task.
+struct Bars {
+    multi: indicatif::MultiProgress,
+    overall: indicatif::ProgressBar,
+    bars: std::sync::Mutex<
+        std::collections::HashMap<(pipeline::run::Stage, usize), indicatif::ProgressBar>,
+    >,
+}
+
+impl Bars {
+    fn new(total: u64) -> Bars {
+        let multi = indicatif::MultiProgress::new();
+        let overall = multi.add(indicatif::ProgressBar::new(total));
+        overall.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix:>8} [{bar:30}] {pos}/{len} tasks {elapsed}",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        overall.set_prefix("run");
+        Bars {
+            multi,
+            overall,
+            bars: Default::default(),
+        }
+    }
+}
+
+impl Observer for Bars {
+    fn started(&self, study: &pipeline::config::Study, task: &run::Task) {
+        let s = &study.sessions[task.session];
+        let len = std::fs::metadata(&s.path).map(|m| m.len()).unwrap_or(0);
+        let bar = self
+            .multi
+            .insert_before(&self.overall, indicatif::ProgressBar::new(len));
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix:>8} {msg:<16} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec}",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(task.stage.name());
+        bar.set_message(s.id.clone());
+        self.bars
+            .lock()
+            .expect("lock")
+            .insert((task.stage, task.session), bar);
+    }
+    fn progress(&self, task: &run::Task, done: u64) {
+        if let Some(b) = self
+            .bars
+            .lock()
+            .expect("lock")
+            .get(&(task.stage, task.session))
+        {
+            b.set_position(done);
+        }
+    }
+    fn finished(&self, _study: &pipeline::config::Study, r: &TaskReport) {
+        if let Some(b) = self
+            .bars
+            .lock()
+            .expect("lock")
+            .remove(&(r.task.stage, r.task.session))
+        {
+            b.finish_and_clear();
+        }
+        self.multi.suspend(|| eprintln!("{}", task_line(r)));
+        self.overall.inc(1);
+    }
+}
+
+fn thousands(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn task_line(r: &TaskReport) -> String {
+    let head = format!("{:>8} {:<16}", r.task.stage.name(), r.session_id);
+    match &r.result {
+        Ok(TaskOutput::Ingest(o)) => format!(
+            "{head} ok      {:>9} records {:>8} frames {:>5} defective lines  {:.2} s",
+            thousands(o.records),
+            thousands(o.frames.frames),
+            o.defective,
+            r.duration.as_secs_f64()
+        ),
+        Err(e) if e.is_interruption() => format!("{head} interrupted"),
+        Err(e) => format!("{head} FAILED  {e}"),
+    }
+}
+
+fn cmd_run(
+    study: Option<&Path>,
+    jobs: Option<usize>,
+    out: Option<PathBuf>,
+    progress: ProgressMode,
+) -> ExitCode {
+    let loaded = match load(study) {
+        Ok(l) => l,
+        Err(e) => return print_study_error(&e),
+    };
+    let s = &loaded.study;
+    for w in loaded.warnings.iter().chain(&loaded.file_problems) {
+        eprintln!("{}", w.render(&s.file));
+    }
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let out_dir = out.unwrap_or_else(|| s.output_dir.clone());
+    if let Err(e) = std::fs::create_dir_all(&out_dir) {
+        eprintln!(
+            "error: cannot create the output folder {}: {e}",
+            out_dir.display()
+        );
+        return ExitCode::from(EXIT_FAILURE);
+    }
+    let cancel = Arc::new(AtomicBool::new(false));
+    if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGINT, cancel.clone()) {
+        eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");
+    }
+    let plan = run::plan(s);
+    let total = plan.tasks().count() as u64;
+    let bars = match progress {
+        ProgressMode::Bars => true,
+        ProgressMode::Auto => std::io::stderr().is_terminal(),
+        _ => false,
+    };
+    eprintln!(
+        "study {:?} ({}): {} session(s), {} task(s), {jobs} thread(s)",
+        s.name,
+        s.file,
+        s.sessions.len(),
+        total
+    );
+    let report = if bars {
+        let obs = Bars::new(total);
+        let r = run::execute(s, &plan, &out_dir, jobs, &cancel, &obs);
+        obs.overall.finish_and_clear();
+        r
+    } else if progress == ProgressMode::None {
+        run::execute(s, &plan, &out_dir, jobs, &cancel, &run::Silent)
+    } else {
+        run::execute(s, &plan, &out_dir, jobs, &cancel, &Lines)
+    };
+    let ok = report.tasks.iter().filter(|t| t.result.is_ok()).count();
+    let failed: Vec<&TaskReport> = report.failed().collect();
+    println!(
+        "\n{} task(s) ok, {} failed{} in {:.2} s; outputs in {}",
+        ok,
+        failed.len(),
+        if report.interrupted {
+            ", run interrupted"
+        } else {
+            ""
+        },
+        report.elapsed.as_secs_f64(),
+        report.out_dir.join("sessions").display()
+    );
+    for f in &failed {
+        if let Err(e) = &f.result {
+            println!("  FAILED {} {}: {e}", f.task.stage.name(), f.session_id);
+        }
+    }
+    if report.interrupted {
+        let done: Vec<&str> = report
+            .tasks
+            .iter()
+            .filter(|t| t.result.is_ok())
+            .map(|t| t.session_id.as_str())
+            .collect();
+        println!(
+            "interrupted: finished before the interruption: {}",
+            if done.is_empty() {
+                "nothing".into()
+            } else {
+                done.join(", ")
+            }
+        );
+        return ExitCode::from(EXIT_INTERRUPTED);
+    }
+    if failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_SESSIONS_FAILED)
+    }
+}

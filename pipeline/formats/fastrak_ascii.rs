@@ -63,6 +63,11 @@ impl AsciiReader {
         }
     }
 
+    /// The settings the reader was made with.
+    pub fn settings(&self) -> &FastrakSettings {
+        &self.settings
+    }
+
     /// Consumes the next chunk of the stream.
     pub fn feed(&mut self, chunk: &[u8], out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) {
         let mut lines = std::mem::take(&mut self.lines);

@@ -44,10 +44,16 @@ impl Decimal {
     #[inline]
     pub fn to_f64(self, scale: Scale) -> f64 {
         let m = (self.mantissa * scale.num) as f64;
+        let pow = |e: i32| {
+            POW10
+                .get(e as usize)
+                .copied()
+                .unwrap_or_else(|| 10f64.powi(e))
+        };
         let v = if self.exp >= 0 {
-            m * POW10[self.exp as usize] / scale.den as f64
+            m * pow(self.exp) / scale.den as f64
         } else {
-            m / (POW10[(-self.exp) as usize] * scale.den as f64)
+            m / (pow(-self.exp) * scale.den as f64)
         };
         if self.neg { -v } else { v }
     }
@@ -127,9 +133,6 @@ pub fn parse_extended_decimal(f: &[u8]) -> Option<Decimal> {
         .iter()
         .fold(0i32, |a, &c| a * 10 + i32::from(c - b'0'));
     d.exp += if neg_exp { -exp } else { exp };
-    if d.exp.unsigned_abs() as usize >= POW10.len() {
-        return None;
-    }
     Some(d)
 }
 

@@ -100,6 +100,15 @@ impl Source {
         })
     }
 
+    /// Bytes read from disk so far (compressed bytes for a compressed file).
+    pub fn position(&self) -> u64 {
+        match &self.decoder {
+            Decoder::Plain(h) => h.bytes,
+            Decoder::Gzip(d) => d.get_ref().bytes,
+            Decoder::Zstd(d) => d.get_ref().get_ref().bytes,
+        }
+    }
+
     /// Finishes reading: hashes whatever the decompressor left unread, returns the digest.
     pub fn finish(self) -> io::Result<SourceDigest> {
         let mut hashing = match self.decoder {
@@ -126,11 +135,13 @@ impl Read for Source {
     }
 }
 
-/// Reads `source` to the end in chunks of `chunk` bytes, handing each to `f`.
-pub fn for_each_chunk<E: From<io::Error>>(
+/// Reads `source` to the end in chunks of `chunk` bytes, handing each to `f` with the
+/// number of bytes read from disk so far; read errors become `E` through `on_io`.
+pub fn for_each_chunk<E>(
     source: &mut Source,
     chunk: usize,
-    mut f: impl FnMut(&[u8]) -> Result<(), E>,
+    on_io: impl Fn(io::Error) -> E,
+    mut f: impl FnMut(&[u8], u64) -> Result<(), E>,
 ) -> Result<(), E> {
     let mut buf = vec![0u8; chunk];
     loop {
@@ -140,13 +151,13 @@ pub fn for_each_chunk<E: From<io::Error>>(
                 Ok(0) => break,
                 Ok(n) => filled += n,
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(e.into()),
+                Err(e) => return Err(on_io(e)),
             }
         }
         if filled == 0 {
             return Ok(());
         }
-        f(&buf[..filled])?;
+        f(&buf[..filled], source.position())?;
         if filled < buf.len() {
             return Ok(());
         }
@@ -169,10 +180,15 @@ mod tests {
     fn read(path: &Path) -> (Vec<u8>, SourceDigest) {
         let mut s = Source::open(path).unwrap();
         let mut out = Vec::new();
-        for_each_chunk::<io::Error>(&mut s, 3, |c| {
-            out.extend_from_slice(c);
-            Ok(())
-        })
+        for_each_chunk(
+            &mut s,
+            3,
+            |e| e,
+            |c, _| {
+                out.extend_from_slice(c);
+                Ok(())
+            },
+        )
         .unwrap();
         (out, s.finish().unwrap())
     }

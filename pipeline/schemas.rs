@@ -1,0 +1,39 @@
+//! The JSON Schemas committed in `schemas/`: the study file's (generated from the raw
+//! config types by schemars) and every table's column contract (from the [`TableSpec`]s).
+//! `pipeline schemas` writes them; a test fails when the committed copies drift.
+//!
+//! [`TableSpec`]: crate::columns::TableSpec
+
+use serde::Serialize;
+
+fn pretty<T: Serialize>(v: &T) -> String {
+    let mut s = serde_json::to_string_pretty(v).expect("serialisable");
+    s.push('\n');
+    s
+}
+
+/// `(file name, content)` of every schema.
+pub fn all() -> Vec<(String, String)> {
+    vec![
+        (
+            "study.schema.json".into(),
+            pretty(&crate::config::raw::study_schema()),
+        ),
+        (
+            "records.columns.json".into(),
+            pretty(&crate::records::spec()),
+        ),
+        (
+            "diagnostics.columns.json".into(),
+            pretty(&crate::diagnostics::spec()),
+        ),
+        (
+            "frames.columns.json".into(),
+            pretty(&crate::frames::spec(&[1, 2, 3, 4])),
+        ),
+        (
+            "truth.columns.json".into(),
+            pretty(&crate::simulate::truth_spec()),
+        ),
+    ]
+}

@@ -1,0 +1,244 @@
+//! The `pipeline simulate` command's arguments and driver.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+
+use super::{Defects, Noise, Output, Protocol, SLAB_Z_MM, Scene, SessionSpec, SimRecord};
+use crate::config::raw::{RawFormat, RawLengthUnit};
+use crate::metrics::pair_errors;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ProtocolArg {
+    /// The thesis protocol: 48 sub-volumes × 15 s with wrist rotations.
+    Calibration,
+    /// A free sweep through the volume.
+    Validation,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    FastrakAscii,
+    FastrakBinary,
+    Table,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnitArg {
+    In,
+    Cm,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CompressArg {
+    None,
+    Gz,
+    Zst,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FieldArg {
+    /// Metal objects and a treadmill slab (the default scene).
+    Physical,
+    /// No distortion at all.
+    None,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OnOff {
+    Realistic,
+    None,
+}
+
+/// Writes a simulated session: its raw log and its ground truth (ID.truth.parquet).
+/// Everything it writes is SIMULATED: a synthetic field, not a tracker's recording.
+#[derive(Clone, Debug, Args)]
+pub struct SimulateArgs {
+    /// Output folder.
+    #[arg(long, required_unless_present = "print_object")]
+    pub out: Option<PathBuf>,
+    /// Session id (the log is named ID.log, ID.log.zst, …).
+    #[arg(long, default_value = "sim")]
+    pub id: String,
+    /// What the operator does.
+    #[arg(long, value_enum, default_value_t = ProtocolArg::Calibration)]
+    pub protocol: ProtocolArg,
+    /// Duration of a validation sweep, s.
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    /// Calibration: seconds in each of the 48 sub-volumes.
+    #[arg(long, default_value_t = 15.0)]
+    pub dwell: f64,
+    /// Calibration: seconds between sub-volumes.
+    #[arg(long, default_value_t = 1.5)]
+    pub transition: f64,
+    /// Random seed (motion, noise and defects derive from it).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Raw format.
+    #[arg(long, value_enum, default_value_t = FormatArg::FastrakAscii)]
+    pub format: FormatArg,
+    /// FASTRAK output list, e.g. 2,4,1.
+    #[arg(long, value_delimiter = ',', default_value = "2,4,1")]
+    pub output_list: Vec<u16>,
+    /// Position unit of the log.
+    #[arg(long, value_enum, default_value_t = UnitArg::In)]
+    pub units: UnitArg,
+    /// Compression of the log.
+    #[arg(long, value_enum, default_value_t = CompressArg::None)]
+    pub compress: CompressArg,
+    /// Distortion field.
+    #[arg(long, value_enum, default_value_t = FieldArg::Physical)]
+    pub field: FieldArg,
+    /// Tracker noise and spikes (0.8 mm, 0.15° RMS).
+    #[arg(long, value_enum, default_value_t = OnOff::Realistic)]
+    pub noise: OnOff,
+    /// Stream defects (dropped records, lost bytes, fused lines, truncated end).
+    #[arg(long, value_enum, default_value_t = OnOff::Realistic)]
+    pub defects: OnOff,
+    /// Edge of the tetrahedral object, mm.
+    #[arg(long, default_value_t = 200.0)]
+    pub edge_mm: f64,
+    /// RMS coil gain/orthogonality error of each receiver (0: ideal receivers).
+    #[arg(long, default_value_t = 0.0)]
+    pub receiver_error: f64,
+    /// Print the pair error statistics of the session (inside 75 cm and 30 cm above the
+    /// slab, and everywhere).
+    #[arg(long)]
+    pub report: bool,
+    /// Print the study's `object:` block for this object and exit.
+    #[arg(long)]
+    pub print_object: bool,
+}
+
+/// Why a simulation failed.
+#[derive(Debug, thiserror::Error)]
+#[error("simulate: {0}")]
+pub struct SimulateError(pub String);
+
+impl SimulateArgs {
+    pub fn scene(&self) -> Scene {
+        let mut s = Scene::default_scene();
+        s.object = super::tetrahedron(self.edge_mm);
+        if self.field == FieldArg::None {
+            s.field = super::field::Field::none();
+        }
+        if self.noise == OnOff::None {
+            s.noise = Noise::none();
+        }
+        s.receiver_error = self.receiver_error;
+        s
+    }
+
+    pub fn spec(&self) -> SessionSpec {
+        SessionSpec {
+            id: self.id.clone(),
+            seed: self.seed,
+            protocol: match self.protocol {
+                ProtocolArg::Calibration => Protocol::Calibration {
+                    dwell_s: self.dwell,
+                    transition_s: self.transition,
+                },
+                ProtocolArg::Validation => Protocol::Validation {
+                    seconds: self.seconds,
+                },
+            },
+            output: Output {
+                format: match self.format {
+                    FormatArg::FastrakAscii => RawFormat::FastrakAscii,
+                    FormatArg::FastrakBinary => RawFormat::FastrakBinary,
+                    FormatArg::Table => RawFormat::Table,
+                },
+                output_list: self.output_list.clone(),
+                units: match self.units {
+                    UnitArg::In => RawLengthUnit::Inch,
+                    UnitArg::Cm => RawLengthUnit::Centimetre,
+                },
+                compression: match self.compress {
+                    CompressArg::None => None,
+                    CompressArg::Gz => Some("gz"),
+                    CompressArg::Zst => Some("zst"),
+                },
+            },
+            defects: if self.defects == OnOff::None {
+                Defects::none()
+            } else {
+                Defects::realistic()
+            },
+            rate_hz: 120.0,
+        }
+    }
+}
+
+/// Mean and SD of pair errors over frames, for `--report`.
+pub fn error_report(scene: &Scene, records: &[SimRecord], ideal: bool) -> String {
+    let pairs = scene.object.pairs();
+    let n = scene.object.stations.len();
+    let mut inside = [Vec::new(), Vec::new()];
+    let mut all = [Vec::new(), Vec::new()];
+    for frame in records.chunks_exact(n) {
+        let pose = |k: usize| {
+            if ideal {
+                (frame[k].p_ideal, frame[k].q_ideal)
+            } else {
+                (frame[k].p_meas, frame[k].q_meas)
+            }
+        };
+        let ok = frame
+            .iter()
+            .all(|r| r.p_true.norm() <= 750.0 && r.p_true.z <= SLAB_Z_MM - 300.0);
+        for pr in &pairs {
+            let (pi, qi) = pose(pr.i);
+            let (pj, qj) = pose(pr.j);
+            let e = pair_errors(pr, &pi, &qi, &pj, &qj);
+            all[0].push(e.distance_mm);
+            all[1].push(e.rotation_deg);
+            if ok {
+                inside[0].push(e.distance_mm);
+                inside[1].push(e.rotation_deg);
+            }
+        }
+    }
+    let ms = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let sd =
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt();
+        format!("{m:.2} ± {sd:.2}")
+    };
+    format!(
+        "{} pair errors ({}):\n  inside 75 cm and 30 cm above the slab ({} pairs): distance {} mm, rotation {} °\n  everywhere ({} pairs):                         distance {} mm, rotation {} °\n",
+        if ideal { "distortion-only" } else { "measured" },
+        if ideal {
+            "before noise"
+        } else {
+            "with noise and spikes"
+        },
+        inside[0].len(),
+        ms(&inside[0]),
+        ms(&inside[1]),
+        all[0].len(),
+        ms(&all[0]),
+        ms(&all[1]),
+    )
+}
+
+/// Runs the command.
+pub fn run(args: &SimulateArgs) -> Result<(), SimulateError> {
+    if args.print_object {
+        print!("{}", super::tetrahedron_yaml(args.edge_mm));
+        return Ok(());
+    }
+    let dir = args.out.clone().expect("clap requires --out");
+    let scene = args.scene();
+    let spec = args.spec();
+    let paths = super::write_session(&scene, &spec, &dir).map_err(SimulateError)?;
+    for p in &paths {
+        println!("wrote {}", p.display());
+    }
+    if args.report {
+        let records = super::simulate_records(&scene, &spec);
+        print!("{}", error_report(&scene, &records, true));
+        print!("{}", error_report(&scene, &records, false));
+    }
+    Ok(())
+}
