@@ -90,10 +90,7 @@ impl Reason {
     pub fn is_defect(self) -> bool {
         !matches!(
             self,
-            Reason::ReplyRecord
-                | Reason::FusedResplit
-                | Reason::IncompleteCycle
-                | Reason::TimeOrder
+            Reason::ReplyRecord | Reason::FusedResplit | Reason::IncompleteCycle | Reason::TimeOrder
         )
     }
 }
@@ -171,25 +168,14 @@ pub fn spec() -> TableSpec {
         description: "One row per rejected line or record, skipped reply, re-split fused line or incomplete cycle.",
         columns: vec![
             col("session", T::Utf8, None, "Session id from the study."),
-            col(
-                "line",
-                T::U64,
-                None,
-                "1-based line of the source (0 for binary logs).",
-            ),
+            col("line", T::U64, None, "1-based line of the source (0 for binary logs)."),
             col(
                 "byte_offset",
                 T::U64,
                 Some("byte"),
                 "Offset in the decompressed source.",
             ),
-            col(
-                "station",
-                T::U8,
-                None,
-                "Station from the header, when readable.",
-            )
-            .nullable(),
+            col("station", T::U8, None, "Station from the header, when readable.").nullable(),
             col(
                 "reason",
                 T::Utf8,
@@ -202,12 +188,7 @@ pub fn spec() -> TableSpec {
                 None,
                 "True when data was lost (not a skipped reply, a re-split or a cycle note).",
             ),
-            col(
-                "detail",
-                T::Utf8,
-                None,
-                "What was expected and what was found.",
-            ),
+            col("detail", T::Utf8, None, "What was expected and what was found."),
             col(
                 "excerpt",
                 T::Utf8,

@@ -87,19 +87,9 @@ impl FrameBuf {
 pub fn spec(stations: &[u8]) -> TableSpec {
     let mut columns = vec![
         col("session", T::Utf8, None, "Session id from the study."),
-        col(
-            "frame",
-            T::U64,
-            None,
-            "Index of the frame in the session, from 0.",
-        ),
+        col("frame", T::U64, None, "Index of the frame in the session, from 0."),
         col("cycle", T::U64, None, "Tracker cycle of the frame."),
-        col(
-            "time_s",
-            T::F64,
-            Some("s"),
-            "Mean of the stations' record times.",
-        ),
+        col("time_s", T::F64, Some("s"), "Mean of the stations' record times."),
     ];
     for s in stations {
         let p = format!("s{s}_");
@@ -217,13 +207,7 @@ impl FrameAssembler {
     }
 
     /// Consumes a batch of records numbered from `first_record`.
-    pub fn push(
-        &mut self,
-        recs: &RecordBuf,
-        first_record: u64,
-        out: &mut FrameBuf,
-        diags: &mut Vec<Diagnostic>,
-    ) {
+    pub fn push(&mut self, recs: &RecordBuf, first_record: u64, out: &mut FrameBuf, diags: &mut Vec<Diagnostic>) {
         for i in 0..recs.len() {
             let r = recs.get(i);
             if self.open.first().is_some_and(|(_, o)| o.cycle != r.cycle) {
@@ -262,11 +246,7 @@ impl FrameAssembler {
         let first = group[0].1;
         if !missing.is_empty() || !repeated.is_empty() {
             let present: Vec<String> = group.iter().map(|(_, r)| r.station.to_string()).collect();
-            let mut detail = format!(
-                "cycle {}: records of stations {}",
-                first.cycle,
-                present.join(",")
-            );
+            let mut detail = format!("cycle {}: records of stations {}", first.cycle, present.join(","));
             if !missing.is_empty() {
                 self.counts.missing_station += 1;
                 let m: Vec<String> = missing.iter().map(u8::to_string).collect();
@@ -330,17 +310,7 @@ mod tests {
 
     #[test]
     fn complete_and_incomplete_cycles_across_batches() {
-        let seq = [
-            (1, 0),
-            (2, 0),
-            (1, 1),
-            (1, 2),
-            (2, 2),
-            (2, 3),
-            (2, 3),
-            (1, 4),
-            (2, 4),
-        ];
+        let seq = [(1, 0), (2, 0), (1, 1), (1, 2), (2, 2), (2, 3), (2, 3), (1, 4), (2, 4)];
         let mut a = FrameAssembler::new(&[1, 2]);
         let mut out = FrameBuf::new(&[1, 2]);
         let mut d = Vec::new();

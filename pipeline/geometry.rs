@@ -53,11 +53,7 @@ pub fn quat_from_fastrak_euler_deg(azimuth: f64, elevation: f64, roll: f64) -> Q
 /// elevation in [−90°, 90°].
 pub fn fastrak_euler_deg(q: &Quat) -> [f64; 3] {
     let (roll, elevation, azimuth) = q.euler_angles();
-    [
-        azimuth.to_degrees(),
-        elevation.to_degrees(),
-        roll.to_degrees(),
-    ]
+    [azimuth.to_degrees(), elevation.to_degrees(), roll.to_degrees()]
 }
 
 /// A rotation from the receiver's axes expressed in the transmitter frame (FASTRAK items
@@ -128,8 +124,7 @@ mod tests {
             (123.4, -56.7, 89.0),
             (-170.0, 80.0, 10.0),
         ] {
-            let expected =
-                rz(f64::to_radians(az)) * ry(f64::to_radians(el)) * rx(f64::to_radians(ro));
+            let expected = rz(f64::to_radians(az)) * ry(f64::to_radians(el)) * rx(f64::to_radians(ro));
             let q = quat_from_fastrak_euler_deg(az, el, ro);
             let got = q.to_rotation_matrix().into_inner();
             assert!((got - expected).norm() < 1e-12, "{az} {el} {ro}");
@@ -153,8 +148,7 @@ mod tests {
     fn axes_are_matrix_columns() {
         let q = quat_from_fastrak_euler_deg(20.0, -35.0, 75.0);
         let r = q.to_rotation_matrix().into_inner();
-        let got =
-            quat_from_axes(r.column(0).into(), r.column(1).into(), r.column(2).into()).unwrap();
+        let got = quat_from_axes(r.column(0).into(), r.column(1).into(), r.column(2).into()).unwrap();
         assert!(angle_deg(&(got.inverse() * q)) < 1e-9);
         // Rounded to 4 decimals like the ASCII items, still within 0.02°.
         let round = |v: Vec3| v.map(|c| (c * 1e4).round() / 1e4);

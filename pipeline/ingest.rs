@@ -62,10 +62,7 @@ pub struct IngestOutcome {
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
     #[error("{path}: cannot read the raw file: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Read { path: PathBuf, source: std::io::Error },
     #[error("{path}: the file is empty")]
     Empty { path: PathBuf },
     #[error("{path}: no record could be read ({detail})")]
@@ -80,14 +77,8 @@ pub enum IngestError {
         max: f64,
         detail: String,
     },
-    #[error(
-        "{path}: station {station} has no record in the log (records per station: {seen}); check tracker.stations"
-    )]
-    StationAbsent {
-        path: PathBuf,
-        station: u8,
-        seen: String,
-    },
+    #[error("{path}: station {station} has no record in the log (records per station: {seen}); check tracker.stations")]
+    StationAbsent { path: PathBuf, station: u8, seen: String },
     #[error("{path}: {source}")]
     Table { path: PathBuf, source: TableError },
     #[error("writing outputs: {0}")]
@@ -131,10 +122,7 @@ fn fastrak_settings(session: &Session, study: &Study) -> FastrakSettings {
     FastrakSettings {
         stations: t.stations.clone(),
         layouts: t.layouts.clone(),
-        scale: t
-            .units
-            .expect("validated: FASTRAK formats have units")
-            .scale(),
+        scale: t.units.expect("validated: FASTRAK formats have units").scale(),
         rate_hz: t.rate_hz,
         resplit_fused: study.stages.ingest.resplit_fused_lines,
     }
@@ -161,18 +149,10 @@ pub fn run(
     };
     let mut source = Source::open(&path).map_err(read_err)?;
     let mut reader = match session.tracker.format {
-        RawFormat::FastrakAscii => {
-            Reader::Ascii(Box::new(AsciiReader::new(fastrak_settings(session, study))))
-        }
-        RawFormat::FastrakBinary => Reader::Binary(Box::new(BinaryReader::new(fastrak_settings(
-            session, study,
-        )))),
+        RawFormat::FastrakAscii => Reader::Ascii(Box::new(AsciiReader::new(fastrak_settings(session, study)))),
+        RawFormat::FastrakBinary => Reader::Binary(Box::new(BinaryReader::new(fastrak_settings(session, study)))),
         RawFormat::Table => Reader::Table(Box::new(TableReader::new(
-            session
-                .tracker
-                .table
-                .clone()
-                .expect("validated: tables have a mapping"),
+            session.tracker.table.clone().expect("validated: tables have a mapping"),
         ))),
     };
     let stations = session.tracker.stations.clone();
@@ -238,13 +218,10 @@ pub fn run(
         match &mut reader {
             Reader::Ascii(r) => r.feed(chunk, &mut buf, &mut diags),
             Reader::Binary(r) => r.feed(chunk, &mut buf, &mut diags),
-            Reader::Table(r) => {
-                r.feed(chunk, &mut buf, &mut diags)
-                    .map_err(|e| IngestError::Table {
-                        path: path.clone(),
-                        source: e,
-                    })?
-            }
+            Reader::Table(r) => r.feed(chunk, &mut buf, &mut diags).map_err(|e| IngestError::Table {
+                path: path.clone(),
+                source: e,
+            })?,
         }
         if written + (buf.len() as u64) == 0 && reader.lines() >= EARLY_ABORT_LINES {
             return Err(no_records(&path, &reader, &diags));
@@ -266,12 +243,10 @@ pub fn run(
     match &mut reader {
         Reader::Ascii(r) => r.finish(&mut buf, &mut diags),
         Reader::Binary(r) => r.finish(&mut buf, &mut diags),
-        Reader::Table(r) => r
-            .finish(&mut buf, &mut diags)
-            .map_err(|e| IngestError::Table {
-                path: path.clone(),
-                source: e,
-            })?,
+        Reader::Table(r) => r.finish(&mut buf, &mut diags).map_err(|e| IngestError::Table {
+            path: path.clone(),
+            source: e,
+        })?,
     }
     flush(
         &mut buf,
@@ -293,10 +268,7 @@ pub fn run(
         return Err(no_records(&path, &reader, &diags));
     }
     if let Some((&station, _)) = per_station.iter().find(|(_, n)| **n == 0) {
-        let seen: Vec<String> = per_station
-            .iter()
-            .map(|(s, n)| format!("{s}: {n}"))
-            .collect();
+        let seen: Vec<String> = per_station.iter().map(|(s, n)| format!("{s}: {n}")).collect();
         return Err(IngestError::StationAbsent {
             path,
             station,
@@ -337,17 +309,13 @@ pub fn run(
             Some(TimeOrigin::Float(f)) => format!("{f} (first row, in the time column's unit)"),
             None => "nominal tracker slot time from the first record".to_string(),
         },
-        _ => "nominal tracker slot time from the first record (FASTRAK logs carry no clock)"
-            .to_string(),
+        _ => "nominal tracker slot time from the first record (FASTRAK logs carry no clock)".to_string(),
     };
     let frame_counts = serde_json::to_string(&assembler.counts).expect("serialisable");
     let end_kv = [
         ("pipeline.source.bytes", digest.bytes.to_string()),
         ("pipeline.source.blake3", digest.blake3.clone()),
-        (
-            "pipeline.source.compression",
-            digest.compression.name().to_string(),
-        ),
+        ("pipeline.source.compression", digest.compression.name().to_string()),
         ("pipeline.parse_counts", parse_counts.to_string()),
         ("pipeline.frame_counts", frame_counts),
         ("pipeline.time_origin", time_origin),

@@ -145,11 +145,7 @@ fn raw(args: &InspectArgs) -> Result<String, InspectError> {
             }
         }
     }
-    let encoding = if binary {
-        Encoding::Binary
-    } else {
-        Encoding::Ascii
-    };
+    let encoding = if binary { Encoding::Binary } else { Encoding::Ascii };
     let list: Vec<u16> = match &args.output_list {
         Some(l) => l.clone(),
         None if binary => {
@@ -196,10 +192,7 @@ fn raw(args: &InspectArgs) -> Result<String, InspectError> {
         .clone()
         .unwrap_or_else(|| seen_stations.iter().copied().collect());
     if stations.is_empty() {
-        return Err(err(
-            path,
-            "no record header 0[1-4] found: is this a FASTRAK log?",
-        ));
+        return Err(err(path, "no record header 0[1-4] found: is this a FASTRAK log?"));
     }
     let unit = match args.units {
         Some(InspectUnit::Cm) => RawLengthUnit::Centimetre,
@@ -208,11 +201,7 @@ fn raw(args: &InspectArgs) -> Result<String, InspectError> {
     let _ = writeln!(
         out,
         "format: {}, stations {stations:?}, units {} {}",
-        if binary {
-            "FASTRAK binary"
-        } else {
-            "FASTRAK ASCII"
-        },
+        if binary { "FASTRAK binary" } else { "FASTRAK ASCII" },
         unit.name(),
         if args.units.is_none() {
             "(assumed: FASTRAK's default; give --units)"
@@ -272,9 +261,7 @@ fn describe_records(out: &mut String, recs: &RecordBuf, stations: &[u8], rate_hz
                 .iter()
                 .map(|&i| v[i])
                 .filter(|x| !x.is_nan())
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                    (a.min(x), b.max(x))
-                });
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
             if lo.is_finite() {
                 format!("[{lo:.1}, {hi:.1}]")
             } else {
@@ -324,9 +311,7 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
         t.metadata
             .get("pipeline.table")
             .map_or("(not a pipeline table)", String::as_str),
-        t.metadata
-            .get("pipeline.table_version")
-            .map_or("?", String::as_str),
+        t.metadata.get("pipeline.table_version").map_or("?", String::as_str),
         t.table.rows(),
         t.names.len()
     );
@@ -344,18 +329,13 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
     }
     let _ = writeln!(out, "columns:");
     for (i, name) in t.names.iter().enumerate() {
-        let unit = t.units[i]
-            .as_deref()
-            .map(|u| format!(" [{u}]"))
-            .unwrap_or_default();
+        let unit = t.units[i].as_deref().map(|u| format!(" [{u}]")).unwrap_or_default();
         let summary = match &t.table.columns[i] {
             ColumnData::F64(v) => {
                 let vals: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
                 let (lo, hi) = vals
                     .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                        (a.min(x), b.max(x))
-                    });
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
                 format!(
                     "f64 {}{}",
                     if vals.is_empty() {
@@ -384,8 +364,7 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
                 format!("u8, {} null", v.iter().filter(|x| x.is_none()).count())
             }
             ColumnData::Str(v) => {
-                let distinct: std::collections::BTreeSet<&str> =
-                    v.iter().map(String::as_str).collect();
+                let distinct: std::collections::BTreeSet<&str> = v.iter().map(String::as_str).collect();
                 if distinct.len() <= 6 {
                     format!("utf8 {:?}", distinct)
                 } else {
@@ -398,22 +377,11 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
         let _ = writeln!(out, "  {name}{unit}: {summary}");
     }
     if t.metadata.get("pipeline.table").map(String::as_str) == Some("records") {
-        if let (Some(ColumnData::U8(st)), Some(ColumnData::F64(time))) =
-            (t.column("station"), t.column("time_s"))
-        {
+        if let (Some(ColumnData::U8(st)), Some(ColumnData::F64(time))) = (t.column("station"), t.column("time_s")) {
             let stations: std::collections::BTreeSet<u8> = st.iter().copied().collect();
             for s in stations {
-                let times: Vec<f64> = st
-                    .iter()
-                    .zip(time)
-                    .filter(|(x, _)| **x == s)
-                    .map(|(_, t)| *t)
-                    .collect();
-                let mut dts: Vec<f64> = times
-                    .windows(2)
-                    .map(|w| w[1] - w[0])
-                    .filter(|d| *d > 0.0)
-                    .collect();
+                let times: Vec<f64> = st.iter().zip(time).filter(|(x, _)| **x == s).map(|(_, t)| *t).collect();
+                let mut dts: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
                 dts.sort_by(f64::total_cmp);
                 let rate = dts.get(dts.len() / 2).map_or(0.0, |d| 1.0 / d);
                 let _ = writeln!(

@@ -90,9 +90,7 @@ fn main() -> ExitCode {
         } => cmd_run(study.as_deref(), jobs, out, progress),
         Command::Check { study } => cmd_check(study.as_deref()),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
-        Command::Inspect(args) => {
-            report(pipeline::inspect::run(&args).map(|text| print!("{text}")))
-        }
+        Command::Inspect(args) => report(pipeline::inspect::run(&args).map(|text| print!("{text}"))),
         Command::Schemas { dir, check } => cmd_schemas(&dir, check),
     }
 }
@@ -150,12 +148,7 @@ fn cmd_check(study: Option<&Path>) -> ExitCode {
     for p in &loaded.file_problems {
         eprintln!("{}", p.render(&s.file));
     }
-    println!(
-        "study {:?} ({}): {} session(s)",
-        s.name,
-        s.file,
-        s.sessions.len()
-    );
+    println!("study {:?} ({}): {} session(s)", s.name, s.file, s.sessions.len());
     for sess in &s.sessions {
         let t = &sess.tracker;
         let lists: Vec<String> = {
@@ -226,9 +219,7 @@ impl Observer for Lines {
 struct Bars {
     multi: indicatif::MultiProgress,
     overall: indicatif::ProgressBar,
-    bars: std::sync::Mutex<
-        std::collections::HashMap<(pipeline::run::Stage, usize), indicatif::ProgressBar>,
-    >,
+    bars: std::sync::Mutex<std::collections::HashMap<(pipeline::run::Stage, usize), indicatif::ProgressBar>>,
 }
 
 impl Bars {
@@ -236,11 +227,9 @@ impl Bars {
         let multi = indicatif::MultiProgress::new();
         let overall = multi.add(indicatif::ProgressBar::new(total));
         overall.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{prefix:>8} [{bar:30}] {pos}/{len} tasks {elapsed}",
-            )
-            .expect("template")
-            .progress_chars("=> "),
+            indicatif::ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} tasks {elapsed}")
+                .expect("template")
+                .progress_chars("=> "),
         );
         overall.set_prefix("run");
         Bars {
@@ -267,28 +256,15 @@ impl Observer for Bars {
         );
         bar.set_prefix(task.stage.name());
         bar.set_message(s.id.clone());
-        self.bars
-            .lock()
-            .expect("lock")
-            .insert((task.stage, task.session), bar);
+        self.bars.lock().expect("lock").insert((task.stage, task.session), bar);
     }
     fn progress(&self, task: &run::Task, done: u64) {
-        if let Some(b) = self
-            .bars
-            .lock()
-            .expect("lock")
-            .get(&(task.stage, task.session))
-        {
+        if let Some(b) = self.bars.lock().expect("lock").get(&(task.stage, task.session)) {
             b.set_position(done);
         }
     }
     fn finished(&self, _study: &pipeline::config::Study, r: &TaskReport) {
-        if let Some(b) = self
-            .bars
-            .lock()
-            .expect("lock")
-            .remove(&(r.task.stage, r.task.session))
-        {
+        if let Some(b) = self.bars.lock().expect("lock").remove(&(r.task.stage, r.task.session)) {
             b.finish_and_clear();
         }
         self.multi.suspend(|| eprintln!("{}", task_line(r)));
@@ -323,12 +299,7 @@ fn task_line(r: &TaskReport) -> String {
     }
 }
 
-fn cmd_run(
-    study: Option<&Path>,
-    jobs: Option<usize>,
-    out: Option<PathBuf>,
-    progress: ProgressMode,
-) -> ExitCode {
+fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, progress: ProgressMode) -> ExitCode {
     let loaded = match load(study) {
         Ok(l) => l,
         Err(e) => return print_study_error(&e),
@@ -340,10 +311,7 @@ fn cmd_run(
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let out_dir = out.unwrap_or_else(|| s.output_dir.clone());
     if let Err(e) = std::fs::create_dir_all(&out_dir) {
-        eprintln!(
-            "error: cannot create the output folder {}: {e}",
-            out_dir.display()
-        );
+        eprintln!("error: cannot create the output folder {}: {e}", out_dir.display());
         return ExitCode::from(EXIT_FAILURE);
     }
     let cancel = Arc::new(AtomicBool::new(false));
@@ -380,11 +348,7 @@ fn cmd_run(
         "\n{} task(s) ok, {} failed{} in {:.2} s; outputs in {}",
         ok,
         failed.len(),
-        if report.interrupted {
-            ", run interrupted"
-        } else {
-            ""
-        },
+        if report.interrupted { ", run interrupted" } else { "" },
         report.elapsed.as_secs_f64(),
         report.out_dir.join("sessions").display()
     );

@@ -109,10 +109,7 @@ mod tests {
         assert!(mean.abs() < 0.1 && (var - 1.0).abs() < 0.1, "{mean} {var}");
         let u: Vec<f64> = (0..1000).map(|_| a.uniform()).collect();
         assert!(u.iter().all(|&x| (0.0..1.0).contains(&x)));
-        assert_ne!(
-            Rng::derived(1, "a").next_u64(),
-            Rng::derived(1, "b").next_u64()
-        );
+        assert_ne!(Rng::derived(1, "a").next_u64(), Rng::derived(1, "b").next_u64());
     }
 
     #[test]

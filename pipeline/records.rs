@@ -201,34 +201,10 @@ pub fn spec() -> TableSpec {
                 Some("s"),
                 "Nominal slot time (FASTRAK) or host time (tables), from the first record.",
             ),
-            col(
-                "x_mm",
-                T::F64,
-                Some("mm"),
-                "Position x in the transmitter frame.",
-            )
-            .nullable(),
-            col(
-                "y_mm",
-                T::F64,
-                Some("mm"),
-                "Position y in the transmitter frame.",
-            )
-            .nullable(),
-            col(
-                "z_mm",
-                T::F64,
-                Some("mm"),
-                "Position z in the transmitter frame.",
-            )
-            .nullable(),
-            col(
-                "qw",
-                T::F64,
-                Some("1"),
-                "Orientation quaternion, scalar part (w >= 0).",
-            )
-            .nullable(),
+            col("x_mm", T::F64, Some("mm"), "Position x in the transmitter frame.").nullable(),
+            col("y_mm", T::F64, Some("mm"), "Position y in the transmitter frame.").nullable(),
+            col("z_mm", T::F64, Some("mm"), "Position z in the transmitter frame.").nullable(),
+            col("qw", T::F64, Some("1"), "Orientation quaternion, scalar part (w >= 0).").nullable(),
             col("qx", T::F64, Some("1"), "Orientation quaternion, x.").nullable(),
             col("qy", T::F64, Some("1"), "Orientation quaternion, y.").nullable(),
             col("qz", T::F64, Some("1"), "Orientation quaternion, z.").nullable(),

@@ -63,9 +63,7 @@ pub fn plan(study: &Study) -> Plan {
             session,
         })
         .collect();
-    Plan {
-        levels: vec![ingest],
-    }
+    Plan { levels: vec![ingest] }
 }
 
 /// What a finished task produced.
@@ -163,13 +161,7 @@ pub fn execute(
     }
 }
 
-fn run_task(
-    study: &Study,
-    task: &Task,
-    out: &Path,
-    cancel: &AtomicBool,
-    observer: &dyn Observer,
-) -> TaskReport {
+fn run_task(study: &Study, task: &Task, out: &Path, cancel: &AtomicBool, observer: &dyn Observer) -> TaskReport {
     let session = &study.sessions[task.session];
     let t0 = Instant::now();
     let result = if cancel.load(Ordering::Relaxed) {

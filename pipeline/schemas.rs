@@ -15,25 +15,13 @@ fn pretty<T: Serialize>(v: &T) -> String {
 /// `(file name, content)` of every schema.
 pub fn all() -> Vec<(String, String)> {
     vec![
-        (
-            "study.schema.json".into(),
-            pretty(&crate::config::raw::study_schema()),
-        ),
-        (
-            "records.columns.json".into(),
-            pretty(&crate::records::spec()),
-        ),
-        (
-            "diagnostics.columns.json".into(),
-            pretty(&crate::diagnostics::spec()),
-        ),
+        ("study.schema.json".into(), pretty(&crate::config::raw::study_schema())),
+        ("records.columns.json".into(), pretty(&crate::records::spec())),
+        ("diagnostics.columns.json".into(), pretty(&crate::diagnostics::spec())),
         (
             "frames.columns.json".into(),
             pretty(&crate::frames::spec(&[1, 2, 3, 4])),
         ),
-        (
-            "truth.columns.json".into(),
-            pretty(&crate::simulate::truth_spec()),
-        ),
+        ("truth.columns.json".into(), pretty(&crate::simulate::truth_spec())),
     ]
 }

@@ -39,15 +39,9 @@ pub struct Loaded {
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
     #[error("cannot read the study file {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Read { path: PathBuf, source: std::io::Error },
     #[error("{file}: the study has {} problem(s)", problems.len())]
-    Invalid {
-        file: String,
-        problems: Vec<Problem>,
-    },
+    Invalid { file: String, problems: Vec<Problem> },
 }
 
 impl StudyError {
@@ -55,11 +49,9 @@ impl StudyError {
     pub fn render(&self) -> String {
         match self {
             StudyError::Read { .. } => self.to_string(),
-            StudyError::Invalid { file, problems } => problems
-                .iter()
-                .map(|p| p.render(file))
-                .collect::<Vec<_>>()
-                .join("\n"),
+            StudyError::Invalid { file, problems } => {
+                problems.iter().map(|p| p.render(file)).collect::<Vec<_>>().join("\n")
+            }
         }
     }
 }
@@ -92,8 +84,7 @@ pub fn load_str(text: &str, file: &str, base_dir: &Path) -> Result<Loaded, Study
     };
     let tree = yaml::parse(text).map_err(|e| {
         invalid(vec![
-            Problem::error(YamlPath::root(), format!("YAML syntax: {}", e.message))
-                .at(e.line, e.col),
+            Problem::error(YamlPath::root(), format!("YAML syntax: {}", e.message)).at(e.line, e.col),
         ])
     })?;
     let schema = raw::study_schema();

@@ -200,14 +200,8 @@ mod tests {
     fn distances_and_suggestions() {
         assert_eq!(edit_distance("kitten", "sitting"), 3);
         assert_eq!(edit_distance("", "abc"), 3);
-        assert_eq!(
-            closest("degre", ["degree", "method", "ridge"]),
-            Some("degree")
-        );
-        assert_eq!(
-            closest("calib", ["calibration", "validation"]),
-            Some("calibration")
-        );
+        assert_eq!(closest("degre", ["degree", "method", "ridge"]), Some("degree"));
+        assert_eq!(closest("calib", ["calibration", "validation"]), Some("calibration"));
         assert_eq!(closest("ca", ["calibration", "validation"]), None);
         assert_eq!(
             closest("Calibraton", ["calibration", "validation"]),
@@ -218,11 +212,7 @@ mod tests {
 
     #[test]
     fn paths_print_and_parse() {
-        let p = YamlPath::root()
-            .key("sessions")
-            .index(2)
-            .key("tracker")
-            .key("units");
+        let p = YamlPath::root().key("sessions").index(2).key("tracker").key("units");
         assert_eq!(p.to_string(), "sessions[2].tracker.units");
         assert_eq!(YamlPath::parse("sessions[2].tracker.units"), p);
         assert_eq!(YamlPath::parse("a[1][2]").0.len(), 3);

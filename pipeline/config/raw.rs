@@ -251,9 +251,7 @@ pub struct RawStationPose {
 }
 
 /// What a session is for.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize, Serialize, JsonSchema,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RawRole {
     /// A sweep of the calibration object: the fit learns the distortion from it.

@@ -84,12 +84,7 @@ fn summary(s: &Value) -> Option<String> {
 
 fn parse_int(text: &str) -> Option<i64> {
     let t = text.strip_prefix('+').unwrap_or(text);
-    if t.is_empty()
-        || !t
-            .trim_start_matches('-')
-            .chars()
-            .all(|c| c.is_ascii_digit())
-    {
+    if t.is_empty() || !t.trim_start_matches('-').chars().all(|c| c.is_ascii_digit()) {
         return None;
     }
     t.parse().ok()
@@ -150,11 +145,7 @@ impl<'a> Checker<'a> {
         if s == &Value::Bool(true) {
             return Some(to_json_untyped(node));
         }
-        if let Some(alts) = s
-            .get("oneOf")
-            .or_else(|| s.get("anyOf"))
-            .and_then(Value::as_array)
-        {
+        if let Some(alts) = s.get("oneOf").or_else(|| s.get("anyOf")).and_then(Value::as_array) {
             return self.alternatives(node, s, alts, path);
         }
         if let Some(allowed) = s.get("enum").and_then(Value::as_array) {
@@ -181,8 +172,7 @@ impl<'a> Checker<'a> {
             .filter(|t| **t != "null")
             .map(|t| type_phrase(t, s))
             .collect();
-        let mut p =
-            at(node, path, format!("expected {}", expected.join(" or "))).found(describe(node));
+        let mut p = at(node, path, format!("expected {}", expected.join(" or "))).found(describe(node));
         p.hint = summary(s);
         self.push(p);
         None
@@ -190,22 +180,12 @@ impl<'a> Checker<'a> {
 
     /// `Some(result)` if the node has the shape of `t` (the result may still be `None` if
     /// something inside is wrong); `None` if it does not have that shape at all.
-    fn typed(
-        &mut self,
-        node: &Node,
-        t: &str,
-        s: &'a Value,
-        path: &YamlPath,
-    ) -> Option<Option<Value>> {
+    fn typed(&mut self, node: &Node, t: &str, s: &'a Value, path: &YamlPath) -> Option<Option<Value>> {
         match (t, &node.kind) {
             ("object", Kind::Map(entries)) => Some(self.object(node, entries, s, path)),
             ("array", Kind::Seq(items)) => Some(self.array(node, items, s, path)),
-            ("string", Kind::Scalar { text, .. }) if !node.is_null() => {
-                Some(Some(Value::String(text.clone())))
-            }
-            ("boolean", Kind::Scalar { text, plain: true }) => {
-                parse_bool(text).map(|b| Some(Value::Bool(b)))
-            }
+            ("string", Kind::Scalar { text, .. }) if !node.is_null() => Some(Some(Value::String(text.clone()))),
+            ("boolean", Kind::Scalar { text, plain: true }) => parse_bool(text).map(|b| Some(Value::Bool(b))),
             ("integer", Kind::Scalar { text, plain: true }) => {
                 let i = parse_int(text)?;
                 Some(self.range(node, i as f64, s, path).then(|| Value::from(i)))
@@ -222,12 +202,8 @@ impl<'a> Checker<'a> {
     fn range(&mut self, node: &Node, v: f64, s: &Value, path: &YamlPath) -> bool {
         let get = |k: &str| s.get(k).and_then(Value::as_f64);
         let bad = match () {
-            _ if get("minimum").is_some_and(|m| v < m) => {
-                Some(format!("at least {}", get("minimum").unwrap()))
-            }
-            _ if get("maximum").is_some_and(|m| v > m) => {
-                Some(format!("at most {}", get("maximum").unwrap()))
-            }
+            _ if get("minimum").is_some_and(|m| v < m) => Some(format!("at least {}", get("minimum").unwrap())),
+            _ if get("maximum").is_some_and(|m| v > m) => Some(format!("at most {}", get("maximum").unwrap())),
             _ if get("exclusiveMinimum").is_some_and(|m| v <= m) => {
                 Some(format!("more than {}", get("exclusiveMinimum").unwrap()))
             }
@@ -238,24 +214,14 @@ impl<'a> Checker<'a> {
         };
         match bad {
             Some(e) => {
-                self.push(
-                    at(node, path, "value out of range")
-                        .found(describe(node))
-                        .expected(e),
-                );
+                self.push(at(node, path, "value out of range").found(describe(node)).expected(e));
                 false
             }
             None => true,
         }
     }
 
-    fn object(
-        &mut self,
-        node: &Node,
-        entries: &[(Node, Node)],
-        s: &'a Value,
-        path: &YamlPath,
-    ) -> Option<Value> {
+    fn object(&mut self, node: &Node, entries: &[(Node, Node)], s: &'a Value, path: &YamlPath) -> Option<Value> {
         let props = s.get("properties").and_then(Value::as_object);
         let additional = s.get("additionalProperties");
         let mut out = Map::new();
@@ -318,13 +284,7 @@ impl<'a> Checker<'a> {
         ok.then_some(Value::Object(out))
     }
 
-    fn array(
-        &mut self,
-        node: &Node,
-        items: &[Node],
-        s: &'a Value,
-        path: &YamlPath,
-    ) -> Option<Value> {
+    fn array(&mut self, node: &Node, items: &[Node], s: &'a Value, path: &YamlPath) -> Option<Value> {
         let min = s.get("minItems").and_then(Value::as_u64);
         let max = s.get("maxItems").and_then(Value::as_u64);
         let n = items.len() as u64;
@@ -355,13 +315,7 @@ impl<'a> Checker<'a> {
         ok.then_some(Value::Array(out))
     }
 
-    fn enumeration(
-        &mut self,
-        node: &Node,
-        allowed: &[Value],
-        path: &YamlPath,
-        s: &Value,
-    ) -> Option<Value> {
+    fn enumeration(&mut self, node: &Node, allowed: &[Value], path: &YamlPath, s: &Value) -> Option<Value> {
         let names: Vec<String> = allowed
             .iter()
             .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string))
@@ -375,8 +329,7 @@ impl<'a> Checker<'a> {
             Kind::Scalar { text, .. } => text.clone(),
             _ => String::new(),
         };
-        let hint = closest(&text, names.iter().map(String::as_str))
-            .map(|h| format!("did you mean {h:?}?"));
+        let hint = closest(&text, names.iter().map(String::as_str)).map(|h| format!("did you mean {h:?}?"));
         let mut p = at(node, path, "unknown value")
             .found(describe(node))
             .expected(format!("one of: {}", names.join(", ")));
@@ -385,22 +338,13 @@ impl<'a> Checker<'a> {
         None
     }
 
-    fn alternatives(
-        &mut self,
-        node: &Node,
-        s: &'a Value,
-        alts: &'a [Value],
-        path: &YamlPath,
-    ) -> Option<Value> {
+    fn alternatives(&mut self, node: &Node, s: &'a Value, alts: &'a [Value], path: &YamlPath) -> Option<Value> {
         let resolved: Vec<&'a Value> = alts.iter().map(|a| self.resolve(a)).collect();
         let is_null_schema = |a: &Value| a.get("type").and_then(Value::as_str) == Some("null");
         if node.is_null() && resolved.iter().any(|a| is_null_schema(a)) {
             return Some(Value::Null);
         }
-        let non_null: Vec<&'a Value> = resolved
-            .into_iter()
-            .filter(|a| !is_null_schema(a))
-            .collect();
+        let non_null: Vec<&'a Value> = resolved.into_iter().filter(|a| !is_null_schema(a)).collect();
         if non_null.len() == 1 {
             return self.check(node, non_null[0], path);
         }
@@ -408,12 +352,9 @@ impl<'a> Checker<'a> {
         let consts: Vec<Value> = non_null
             .iter()
             .filter_map(|a| {
-                a.get("const").cloned().or_else(|| {
-                    a.get("enum")
-                        .and_then(Value::as_array)
-                        .cloned()
-                        .map(Value::Array)
-                })
+                a.get("const")
+                    .cloned()
+                    .or_else(|| a.get("enum").and_then(Value::as_array).cloned().map(Value::Array))
             })
             .flat_map(|v| match v {
                 Value::Array(vs) => vs,
@@ -438,8 +379,7 @@ impl<'a> Checker<'a> {
                     return self.check(node, alt, path);
                 }
                 let names: Vec<&str> = tagged.iter().map(|(t, _)| *t).collect();
-                let hint =
-                    closest(text, names.iter().copied()).map(|h| format!("did you mean {h:?}?"));
+                let hint = closest(text, names.iter().copied()).map(|h| format!("did you mean {h:?}?"));
                 let mut p = at(k, &path.key(text), format!("unknown kind {text:?}"))
                     .expected(format!("one of: {}", names.join(", ")));
                 p.hint = hint;
@@ -478,9 +418,7 @@ impl<'a> Checker<'a> {
         match best {
             Some((_, ps)) if !ps.is_empty() => self.problems.extend(ps),
             _ => {
-                self.push(
-                    at(node, path, "value does not match any allowed form").found(describe(node)),
-                );
+                self.push(at(node, path, "value does not match any allowed form").found(describe(node)));
             }
         }
         None
@@ -569,9 +507,8 @@ mod tests {
 
     #[test]
     fn every_problem_is_reported_with_its_place() {
-        let (v, p) = run(
-            "degre: 4\ndegree: nine\nflag: yes\nrole: calib\nxyz: [1, 2]\nrobust: {hubr: 1}\nrobust: none\n",
-        );
+        let (v, p) =
+            run("degre: 4\ndegree: nine\nflag: yes\nrole: calib\nxyz: [1, 2]\nrobust: {hubr: 1}\nrobust: none\n");
         assert!(v.is_none());
         let msgs: Vec<String> = p
             .iter()
@@ -590,19 +527,12 @@ mod tests {
             msgs.contains(&"3:7 flag expected true or false".to_string()),
             "{msgs:#?}"
         );
-        assert!(
-            msgs.contains(&"4:7 role unknown value".to_string()),
-            "{msgs:#?}"
-        );
+        assert!(msgs.contains(&"4:7 role unknown value".to_string()), "{msgs:#?}");
         let role = p.iter().find(|p| p.path.to_string() == "role").unwrap();
         assert_eq!(role.hint.as_deref(), Some("did you mean \"calibration\"?"));
+        assert!(msgs.contains(&"5:6 xyz wrong number of items".to_string()), "{msgs:#?}");
         assert!(
-            msgs.contains(&"5:6 xyz wrong number of items".to_string()),
-            "{msgs:#?}"
-        );
-        assert!(
-            msgs.iter()
-                .any(|m| m.starts_with("6:10 robust.hubr unknown kind")),
+            msgs.iter().any(|m| m.starts_with("6:10 robust.hubr unknown kind")),
             "{msgs:#?}"
         );
         assert!(
@@ -620,16 +550,10 @@ mod tests {
     #[test]
     fn ranges_and_nulls() {
         let (_, p) = run("name: a\ndegree: 0\nscale: ~\nrobust: {huber: 0}\n");
-        let msgs: Vec<String> = p
-            .iter()
-            .map(|p| format!("{} {:?}", p.path, p.expected))
-            .collect();
+        let msgs: Vec<String> = p.iter().map(|p| format!("{} {:?}", p.path, p.expected)).collect();
         assert_eq!(
             msgs,
-            vec![
-                "degree Some(\"at least 1\")",
-                "robust.huber Some(\"more than 0\")"
-            ]
+            vec!["degree Some(\"at least 1\")", "robust.huber Some(\"more than 0\")"]
         );
     }
 }

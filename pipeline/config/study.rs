@@ -177,10 +177,8 @@ fn validate_tracker(
 ) -> Option<Tracker> {
     let errors_before = f.errors.len();
     if t.stations.is_empty() {
-        f.errors.push(
-            Problem::error(at("stations"), "no active station")
-                .expected("a list such as [1, 2, 3, 4]"),
-        );
+        f.errors
+            .push(Problem::error(at("stations"), "no active station").expected("a list such as [1, 2, 3, 4]"));
     }
     for (i, &s) in t.stations.iter().enumerate() {
         if !(1..=4).contains(&s) {
@@ -193,15 +191,16 @@ fn validate_tracker(
     }
     if t.stations.windows(2).any(|w| w[0] >= w[1]) {
         f.errors.push(
-            Problem::error(at("stations"), "stations must be listed once each, in ascending order (the order FASTRAK samples them)")
-                .found(format!("{:?}", t.stations)),
+            Problem::error(
+                at("stations"),
+                "stations must be listed once each, in ascending order (the order FASTRAK samples them)",
+            )
+            .found(format!("{:?}", t.stations)),
         );
     }
     if !(t.rate_hz.is_finite() && t.rate_hz > 0.0) {
-        f.errors.push(
-            Problem::error(at("rate_hz"), "the slot rate must be positive")
-                .found(t.rate_hz.to_string()),
-        );
+        f.errors
+            .push(Problem::error(at("rate_hz"), "the slot rate must be positive").found(t.rate_hz.to_string()));
     }
     let fastrak = matches!(t.format, RawFormat::FastrakAscii | RawFormat::FastrakBinary);
     if fastrak && t.units.is_none() && require_units {
@@ -216,11 +215,7 @@ fn validate_tracker(
     } else {
         Encoding::Ascii
     };
-    let mut lists: BTreeMap<u8, Vec<u16>> = t
-        .stations
-        .iter()
-        .map(|&s| (s, t.output_list.clone()))
-        .collect();
+    let mut lists: BTreeMap<u8, Vec<u16>> = t.stations.iter().map(|&s| (s, t.output_list.clone())).collect();
     let mut seen = BTreeSet::new();
     for (i, sl) in t.station_output_lists.iter().enumerate() {
         if !t.stations.contains(&sl.station) {
@@ -243,9 +238,7 @@ fn validate_tracker(
     }
     let mut layouts = BTreeMap::new();
     if fastrak {
-        let check = |list: &Vec<u16>, path: YamlPath, f: &mut Findings| match Layout::new(
-            list, encoding,
-        ) {
+        let check = |list: &Vec<u16>, path: YamlPath, f: &mut Findings| match Layout::new(list, encoding) {
             Ok(l) => {
                 if l.position.is_none() {
                     f.warnings.push(Problem::warning(
@@ -254,7 +247,10 @@ fn validate_tracker(
                     ));
                 }
                 if !l.has_orientation() {
-                    f.warnings.push(Problem::warning(path, "the output list has no orientation item (4, 5–7, 11 or their extended forms)"));
+                    f.warnings.push(Problem::warning(
+                        path,
+                        "the output list has no orientation item (4, 5–7, 11 or their extended forms)",
+                    ));
                 }
                 Some(l)
             }
@@ -282,10 +278,8 @@ fn validate_tracker(
     }
     let table = match (t.format, &t.table) {
         (RawFormat::Table, None) => {
-            f.errors.push(
-                Problem::error(at("table"), "format `table` needs a column mapping")
-                    .expected("tracker.table"),
-            );
+            f.errors
+                .push(Problem::error(at("table"), "format `table` needs a column mapping").expected("tracker.table"));
             None
         }
         (RawFormat::Table, Some(m)) => validate_table(m, t, &|k: &str| at("table").key(k), f),
@@ -318,16 +312,12 @@ fn validate_table(
 ) -> Option<TableSettings> {
     let before = f.errors.len();
     if m.header_line == 0 {
-        f.errors.push(Problem::error(
-            at("header_line"),
-            "lines are numbered from 1",
-        ));
+        f.errors
+            .push(Problem::error(at("header_line"), "lines are numbered from 1"));
     }
     if m.groups.is_empty() {
-        f.errors.push(
-            Problem::error(at("groups"), "no column group")
-                .expected("at least one group of position columns"),
-        );
+        f.errors
+            .push(Problem::error(at("groups"), "no column group").expected("at least one group of position columns"));
     }
     let many = m.groups.len() > 1;
     if many && m.station_column.is_some() {
@@ -424,11 +414,8 @@ fn validate_object(o: &RawObject, stations: &[u8], f: &mut Findings) -> Option<O
     let before = f.errors.len();
     if o.stations.len() < 2 {
         f.errors.push(
-            Problem::error(
-                at.clone(),
-                "the calibration object needs at least 2 stations",
-            )
-            .found(format!("{} station(s)", o.stations.len())),
+            Problem::error(at.clone(), "the calibration object needs at least 2 stations")
+                .found(format!("{} station(s)", o.stations.len())),
         );
     }
     let mut out = Vec::new();
@@ -465,13 +452,8 @@ fn validate_object(o: &RawObject, stations: &[u8], f: &mut Findings) -> Option<O
             (None, Some(e)) => Some(quat_from_fastrak_euler_deg(e[0], e[1], e[2])),
             (None, None) => {
                 f.errors.push(
-                    Problem::error(
-                        p.clone(),
-                        "the station's orientation on the object is missing",
-                    )
-                    .expected(
-                        "quaternion_wxyz: [w, x, y, z] or euler_deg: [azimuth, elevation, roll]",
-                    ),
+                    Problem::error(p.clone(), "the station's orientation on the object is missing")
+                        .expected("quaternion_wxyz: [w, x, y, z] or euler_deg: [azimuth, elevation, roll]"),
                 );
                 None
             }
@@ -520,6 +502,28 @@ fn validate_object(o: &RawObject, stations: &[u8], f: &mut Findings) -> Option<O
     })
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths() {
+        assert_eq!(clean_path(Path::new("configs/../out")), PathBuf::from("out"));
+        assert_eq!(clean_path(Path::new("../a/./b/../c")), PathBuf::from("../a/c"));
+        assert_eq!(clean_path(Path::new("a/..")), PathBuf::from("."));
+        assert_eq!(
+            pathdiff(Path::new("sample_sessions/cal.log"), Path::new("configs")),
+            PathBuf::from("../sample_sessions/cal.log")
+        );
+        assert_eq!(
+            pathdiff(Path::new("configs/x.log"), Path::new("configs")),
+            PathBuf::from("x.log")
+        );
+        assert_eq!(stem(Path::new("d/val_01.log.zst")), "val_01");
+        assert!(valid_id("cal-01.a") && !valid_id(".hidden") && !valid_id("a b") && !valid_id(""));
+    }
+}
+
 /// A session id must be usable as a folder name everywhere.
 pub fn valid_id(id: &str) -> bool {
     !id.is_empty()
@@ -539,11 +543,49 @@ pub fn stem(path: &Path) -> String {
     name.split('.').next().unwrap_or("").to_string()
 }
 
+/// `a/b/../c` → `a/c`, lexically (no file system access), keeping leading `..`s.
+pub fn clean_path(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out: Vec<Component> = Vec::new();
+    for c in path.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir if matches!(out.last(), Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    if out.is_empty() {
+        PathBuf::from(".")
+    } else {
+        out.iter().collect()
+    }
+}
+
 fn relative_display(path: &Path, base: &Path) -> String {
-    path.strip_prefix(base)
-        .unwrap_or(path)
-        .to_string_lossy()
-        .replace('\\', "/")
+    pathdiff(path, &clean_path(base)).to_string_lossy().replace('\\', "/")
+}
+
+/// `path` relative to `base` when both are relative or both absolute (`../x` allowed).
+fn pathdiff(path: &Path, base: &Path) -> PathBuf {
+    use std::path::Component;
+    let (p, b): (Vec<Component>, Vec<Component>) = (path.components().collect(), base.components().collect());
+    if p.first().map(|c| matches!(c, Component::RootDir)) != b.first().map(|c| matches!(c, Component::RootDir)) {
+        return path.to_path_buf();
+    }
+    let common = p.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    if b[common..].iter().any(|c| matches!(c, Component::ParentDir)) {
+        return path.to_path_buf();
+    }
+    let mut out = PathBuf::new();
+    for _ in common..b.len() {
+        out.push("..");
+    }
+    for c in &p[common..] {
+        out.push(c);
+    }
+    out
 }
 
 /// Validates a raw study. `base_dir` is the folder the study's paths are relative to.
@@ -625,21 +667,18 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         };
         let mut files: Vec<(String, PathBuf, YamlPath)> = Vec::new();
         match (&s.file, &s.glob) {
-            (Some(_), Some(_)) => f.errors.push(Problem::error(
-                sp.key("glob"),
-                "give `file` or `glob`, not both",
-            )),
+            (Some(_), Some(_)) => f
+                .errors
+                .push(Problem::error(sp.key("glob"), "give `file` or `glob`, not both")),
             (None, None) => f.errors.push(
-                Problem::error(sp.clone(), "the session names no raw file")
-                    .expected("`file: path` or `glob: pattern`"),
+                Problem::error(sp.clone(), "the session names no raw file").expected("`file: path` or `glob: pattern`"),
             ),
             (Some(file), None) => match &s.id {
-                None => f.errors.push(Problem::error(
-                    sp.key("id"),
-                    "a session given by `file` needs an `id`",
-                )),
+                None => f
+                    .errors
+                    .push(Problem::error(sp.key("id"), "a session given by `file` needs an `id`")),
                 Some(id) => {
-                    let path = base_dir.join(file);
+                    let path = clean_path(&base_dir.join(file));
                     if !path.is_file() {
                         f.file_problems.push(
                             Problem::error(sp.key("file"), "raw file not found")
@@ -652,20 +691,19 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
             (None, Some(pattern)) => {
                 let full = base_dir.join(pattern);
                 match glob::glob(&full.to_string_lossy()) {
-                    Err(e) => f.errors.push(
-                        Problem::error(sp.key("glob"), format!("not a valid glob: {e}"))
-                            .found(pattern.clone()),
-                    ),
+                    Err(e) => f
+                        .errors
+                        .push(Problem::error(sp.key("glob"), format!("not a valid glob: {e}")).found(pattern.clone())),
                     Ok(paths) => {
                         let mut matched: Vec<PathBuf> = paths
                             .filter_map(Result::ok)
                             .filter(|p| p.is_file())
+                            .map(|p| clean_path(&p))
                             .collect();
                         matched.sort();
                         if matched.is_empty() {
                             f.file_problems.push(
-                                Problem::error(sp.key("glob"), "the glob matches no file")
-                                    .found(pattern.clone()),
+                                Problem::error(sp.key("glob"), "the glob matches no file").found(pattern.clone()),
                             );
                         }
                         for p in matched {
@@ -722,7 +760,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         description: raw.description.clone(),
         file: file.to_string(),
         base_dir: base_dir.to_path_buf(),
-        output_dir: base_dir.join(&raw.output),
+        output_dir: clean_path(&base_dir.join(&raw.output)),
         object: object.expect("no errors"),
         sessions,
         stages: Stages {

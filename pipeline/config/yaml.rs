@@ -39,17 +39,16 @@ impl Node {
         use super::problem::Seg;
         let mut n = self;
         for seg in &path.0 {
-            n =
-                match (seg, &n.kind) {
-                    (Seg::Key(k), Kind::Map(entries)) => &entries
+            n = match (seg, &n.kind) {
+                (Seg::Key(k), Kind::Map(entries)) => {
+                    &entries
                         .iter()
-                        .find(
-                            |(key, _)| matches!(&key.kind, Kind::Scalar { text, .. } if text == k),
-                        )?
-                        .1,
-                    (Seg::Index(i), Kind::Seq(items)) => items.get(*i)?,
-                    _ => return None,
-                };
+                        .find(|(key, _)| matches!(&key.kind, Kind::Scalar { text, .. } if text == k))?
+                        .1
+                }
+                (Seg::Index(i), Kind::Seq(items)) => items.get(*i)?,
+                _ => return None,
+            };
         }
         Some(n)
     }
@@ -149,11 +148,7 @@ pub fn parse(text: &str) -> Result<Node, SyntaxError> {
                 n
             }
             Event::Alias(id) => match anchors.get(&id) {
-                Some(n) => Node {
-                    line,
-                    col,
-                    ..n.clone()
-                },
+                Some(n) => Node { line, col, ..n.clone() },
                 None => {
                     return Err(SyntaxError {
                         line,

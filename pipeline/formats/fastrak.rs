@@ -82,10 +82,7 @@ impl CycleClock {
 /// Whether three bytes are a valid pose-record header `0[1-4][ A-Za-z]`.
 #[inline]
 pub fn valid_header(b: &[u8]) -> bool {
-    b.len() >= 3
-        && b[0] == b'0'
-        && (b'1'..=b'4').contains(&b[1])
-        && (b[2] == b' ' || b[2].is_ascii_alphabetic())
+    b.len() >= 3 && b[0] == b'0' && (b'1'..=b'4').contains(&b[1]) && (b[2] == b' ' || b[2].is_ascii_alphabetic())
 }
 
 /// How a record's numbers are stored.
@@ -104,12 +101,12 @@ impl NumberReader for AsciiNumbers {
     #[inline]
     fn scaled(&self, record: &[u8], field: Field, i: usize, scale: Scale) -> Option<f64> {
         let d = match field.precision {
-            Precision::Fixed => super::fields::parse_fixed_decimal(
-                record.get(field.offset + 7 * i..field.offset + 7 * i + 7)?,
-            ),
-            Precision::Extended => super::fields::parse_extended_decimal(
-                record.get(field.offset + 13 * i..field.offset + 13 * i + 13)?,
-            ),
+            Precision::Fixed => {
+                super::fields::parse_fixed_decimal(record.get(field.offset + 7 * i..field.offset + 7 * i + 7)?)
+            }
+            Precision::Extended => {
+                super::fields::parse_extended_decimal(record.get(field.offset + 13 * i..field.offset + 13 * i + 13)?)
+            }
         };
         d.map(|d| d.to_f64(scale))
     }
@@ -126,8 +123,7 @@ impl NumberReader for BinaryNumbers {
         }
         let v = super::fields::read_f32_le(record, at);
         // an f32 times an integer below 2^29 is exact in f64: one rounding, in the division
-        v.is_finite()
-            .then(|| v * scale.num as f64 / scale.den as f64)
+        v.is_finite().then(|| v * scale.num as f64 / scale.den as f64)
     }
 }
 
@@ -163,10 +159,7 @@ pub fn decode_body<N: NumberReader>(
     };
     let p = match layout.position {
         Some(f) => {
-            let get = |i| {
-                num.scaled(rec, f, i, scale)
-                    .ok_or(BodyError::Field(f.offset))
-            };
+            let get = |i| num.scaled(rec, f, i, scale).ok_or(BodyError::Field(f.offset));
             [get(0)?, get(1)?, get(2)?]
         }
         None => [f64::NAN; 3],
@@ -180,9 +173,7 @@ pub fn decode_body<N: NumberReader>(
             }
             let norm = v.iter().map(|c| c * c).sum::<f64>().sqrt();
             if !(0.9..=1.1).contains(&norm) {
-                return Err(BodyError::Value(format!(
-                    "quaternion norm {norm:.4}, expected 1"
-                )));
+                return Err(BodyError::Value(format!("quaternion norm {norm:.4}, expected 1")));
             }
             wxyz(&quat_wxyz(v[0], v[1], v[2], v[3]).expect("norm checked"))
         }
@@ -213,9 +204,7 @@ pub fn decode_body<N: NumberReader>(
             match quat_from_axes(x, y, z) {
                 Some(q) => wxyz(&q),
                 None => {
-                    return Err(BodyError::Value(
-                        "direction cosines do not form a rotation".into(),
-                    ));
+                    return Err(BodyError::Value("direction cosines do not form a rotation".into()));
                 }
             }
         }
@@ -237,10 +226,7 @@ mod tests {
     #[test]
     fn clock_cycles_and_slot_times() {
         let mut c = CycleClock::new(&[1, 2, 3, 4], 120.0);
-        let seq: Vec<_> = [1, 2, 3, 4, 1, 2, 4, 1]
-            .iter()
-            .map(|&s| c.tick(s).unwrap())
-            .collect();
+        let seq: Vec<_> = [1, 2, 3, 4, 1, 2, 4, 1].iter().map(|&s| c.tick(s).unwrap()).collect();
         let cycles: Vec<u64> = seq.iter().map(|s| s.0).collect();
         assert_eq!(cycles, vec![0, 0, 0, 0, 1, 1, 1, 2]);
         // station 4 of cycle 1 is slot 7

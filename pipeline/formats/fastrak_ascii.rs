@@ -13,9 +13,7 @@
 //! * a last line without line ending is accepted if it is a complete record, otherwise
 //!   reported as truncated.
 
-use super::fastrak::{
-    AsciiNumbers, BodyError, CycleClock, FastrakSettings, decode_body, valid_header,
-};
+use super::fastrak::{AsciiNumbers, BodyError, CycleClock, FastrakSettings, decode_body, valid_header};
 use super::lines::LineSplitter;
 use super::output_list::{Layout, lists_with_line_len};
 use crate::diagnostics::{Diagnostic, Reason, excerpt};
@@ -71,9 +69,7 @@ impl AsciiReader {
     /// Consumes the next chunk of the stream.
     pub fn feed(&mut self, chunk: &[u8], out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) {
         let mut lines = std::mem::take(&mut self.lines);
-        lines.feed(chunk, |l| {
-            self.line(l.bytes, l.offset, l.terminated, out, diags)
-        });
+        lines.feed(chunk, |l| self.line(l.bytes, l.offset, l.terminated, out, diags));
         self.lines = lines;
     }
 
@@ -83,14 +79,7 @@ impl AsciiReader {
         lines.finish(|l| self.line(l.bytes, l.offset, l.terminated, out, diags));
     }
 
-    fn line(
-        &mut self,
-        raw: &[u8],
-        offset: u64,
-        terminated: bool,
-        out: &mut RecordBuf,
-        diags: &mut Vec<Diagnostic>,
-    ) {
+    fn line(&mut self, raw: &[u8], offset: u64, terminated: bool, out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) {
         let line = raw.strip_suffix(b"\r").unwrap_or(raw);
         self.stats.lines += 1;
         let no = self.stats.lines;
@@ -107,25 +96,17 @@ impl AsciiReader {
             return;
         }
         if line[0] == b'2' {
-            diags.push(diag(
-                Reason::ReplyRecord,
-                None,
-                "reply record (type 2), skipped".into(),
-            ));
+            diags.push(diag(Reason::ReplyRecord, None, "reply record (type 2), skipped".into()));
             return;
         }
         if !valid_header(line) {
             let (reason, detail) = if has_binary(line) {
                 (
                     Reason::BinaryData,
-                    "bytes outside printable ASCII: is this a binary log (format: fastrak_binary)?"
-                        .to_string(),
+                    "bytes outside printable ASCII: is this a binary log (format: fastrak_binary)?".to_string(),
                 )
             } else {
-                (
-                    Reason::BadHeader,
-                    "expected a header 0[1-4][ A-Za-z]".to_string(),
-                )
+                (Reason::BadHeader, "expected a header 0[1-4][ A-Za-z]".to_string())
             };
             diags.push(diag(reason, None, detail));
             return;
@@ -231,12 +212,7 @@ impl AsciiReader {
 
     /// Tries to split `line[from..]` into complete valid records; pushes
     /// `(offset, position, quaternion)` of each. Does not touch the clock.
-    fn split(
-        &self,
-        line: &[u8],
-        from: usize,
-        parts: &mut Vec<(usize, [f64; 3], [f64; 4])>,
-    ) -> bool {
+    fn split(&self, line: &[u8], from: usize, parts: &mut Vec<(usize, [f64; 3], [f64; 4])>) -> bool {
         let rest = &line[from..];
         if rest.len() < 3 || !valid_header(rest) {
             return false;
@@ -248,8 +224,7 @@ impl AsciiReader {
         if rest.len() < len {
             return false;
         }
-        let Ok((p, q)) = decode_body(&rest[..len], layout, self.settings.scale, &AsciiNumbers)
-        else {
+        let Ok((p, q)) = decode_body(&rest[..len], layout, self.settings.scale, &AsciiNumbers) else {
             return false;
         };
         let mark = parts.len();
@@ -266,10 +241,7 @@ fn body_error(line: &[u8], e: BodyError) -> (Reason, String) {
     match e {
         BodyError::Field(at) => {
             if has_binary(line) {
-                (
-                    Reason::BinaryData,
-                    "bytes outside printable ASCII in the record".into(),
-                )
+                (Reason::BinaryData, "bytes outside printable ASCII in the record".into())
             } else {
                 let end = (at + 13).min(line.len());
                 (
@@ -286,8 +258,7 @@ fn body_error(line: &[u8], e: BodyError) -> (Reason, String) {
 }
 
 fn has_binary(line: &[u8]) -> bool {
-    line.iter()
-        .any(|&b| !(0x20..=0x7e).contains(&b) && b != b'\t')
+    line.iter().any(|&b| !(0x20..=0x7e).contains(&b) && b != b'\t')
 }
 
 fn inner_header(line: &[u8]) -> Option<usize> {
@@ -302,17 +273,9 @@ pub fn length_hint(stats: &LineStats, settings: &FastrakSettings) -> String {
         .iter()
         .map(|(s, l)| format!("station {s}: {} bytes for list [{}]", l.line_len(), l))
         .collect();
-    let mut seen: Vec<(usize, u64)> = stats
-        .rejected_lengths
-        .iter()
-        .map(|(&l, &n)| (l, n))
-        .collect();
+    let mut seen: Vec<(usize, u64)> = stats.rejected_lengths.iter().map(|(&l, &n)| (l, n)).collect();
     seen.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-    let seen_txt: Vec<String> = seen
-        .iter()
-        .take(3)
-        .map(|(l, n)| format!("{l} bytes ×{n}"))
-        .collect();
+    let seen_txt: Vec<String> = seen.iter().take(3).map(|(l, n)| format!("{l} bytes ×{n}")).collect();
     let mut hint = format!(
         "no line has the length the output list implies ({}); lengths seen: {}. Check tracker.output_list (and tracker.units)",
         expected.join("; "),
@@ -345,10 +308,7 @@ mod tests {
         let scale = if mm == 25.4 {
             Scale { num: 254, den: 10 }
         } else {
-            Scale {
-                num: mm as u64,
-                den: 1,
-            }
+            Scale { num: mm as u64, den: 1 }
         };
         FastrakSettings {
             stations: stations.to_vec(),
@@ -359,11 +319,7 @@ mod tests {
         }
     }
 
-    fn read_all(
-        settings: FastrakSettings,
-        bytes: &[u8],
-        chunk: usize,
-    ) -> (RecordBuf, Vec<Diagnostic>, LineStats) {
+    fn read_all(settings: FastrakSettings, bytes: &[u8], chunk: usize) -> (RecordBuf, Vec<Diagnostic>, LineStats) {
         let mut r = AsciiReader::new(settings);
         let mut out = RecordBuf::default();
         let mut d = Vec::new();
@@ -424,10 +380,7 @@ mod tests {
         let (out, d, _) = reference;
         assert_eq!(out.len(), 5);
         let reasons: Vec<_> = d.iter().map(|d| (d.line, d.reason)).collect();
-        assert_eq!(
-            reasons,
-            vec![(6, Reason::WrongLength), (7, Reason::TruncatedLastLine)]
-        );
+        assert_eq!(reasons, vec![(6, Reason::WrongLength), (7, Reason::TruncatedLastLine)]);
         assert_eq!(d[1].byte_offset, 5 * 57 + 18);
     }
 
@@ -447,7 +400,8 @@ mod tests {
         assert_eq!(d.len(), 1);
         assert_eq!(d[0].reason, Reason::FusedResplit);
         // first half truncated (the FORMATS.md example): whole line rejected
-        let real = b"01   -12.64  -6.01  23.13   0.0629 0.7167-0.01   -12.64  -6.02  23.13   0.0653 0.7168-0.0596 0.6916\r\n";
+        let real =
+            b"01   -12.64  -6.01  23.13   0.0629 0.7167-0.01   -12.64  -6.02  23.13   0.0653 0.7168-0.0596 0.6916\r\n";
         let (out, d, _) = read_all(settings(&[1], &[0, 2, 0, 0, 11, 1], 10.0), real, 4096);
         assert_eq!(out.len(), 0);
         assert_eq!(d[0].reason, Reason::FusedRecords);
@@ -486,10 +440,7 @@ mod tests {
                 Reason::BadValue
             ]
         );
-        assert_eq!(
-            d.iter().map(|d| d.line).collect::<Vec<_>>(),
-            vec![1, 2, 3, 4, 5, 6, 7]
-        );
+        assert_eq!(d.iter().map(|d| d.line).collect::<Vec<_>>(), vec![1, 2, 3, 4, 5, 6, 7]);
     }
 
     #[test]

@@ -70,10 +70,7 @@ impl BinaryReader {
                 byte_offset: at,
                 station: valid_header(&rest).then(|| rest[1] - b'0'),
                 reason: Reason::TruncatedLastLine,
-                detail: format!(
-                    "{} bytes at the end of the log do not make a whole record",
-                    rest.len()
-                ),
+                detail: format!("{} bytes at the end of the log do not make a whole record", rest.len()),
                 excerpt: excerpt(&rest, 64),
             });
         }
@@ -192,10 +189,7 @@ impl BinaryReader {
                 byte_offset: from,
                 station: None,
                 reason: Reason::Resync,
-                detail: format!(
-                    "skipped {} bytes that do not start a valid record",
-                    to - from
-                ),
+                detail: format!("skipped {} bytes that do not start a valid record", to - from),
                 excerpt: excerpt(&skipped, 64),
             });
         }
@@ -263,9 +257,7 @@ mod tests {
     fn rec(station: u8, x: f64) -> Vec<u8> {
         let layout = Layout::new(&[2, 11, 0], Encoding::Binary).unwrap();
         // a quaternion whose float bytes contain '0' (0x30) and CR (0x0d) is fine too
-        encode_record(&layout, station, b' ', [x, 2.0, -3.0], &|_| {
-            vec![1.0, 0.0, 0.0, 0.0]
-        })
+        encode_record(&layout, station, b' ', [x, 2.0, -3.0], &|_| vec![1.0, 0.0, 0.0, 0.0])
     }
 
     fn read_all(s: FastrakSettings, bytes: &[u8], chunk: usize) -> (RecordBuf, Vec<Diagnostic>) {
@@ -303,11 +295,7 @@ mod tests {
         let reasons: Vec<_> = d.iter().map(|d| d.reason).collect();
         assert_eq!(
             reasons,
-            vec![
-                Reason::Resync,
-                Reason::ReplyRecord,
-                Reason::TruncatedLastLine
-            ]
+            vec![Reason::Resync, Reason::ReplyRecord, Reason::TruncatedLastLine]
         );
         assert_eq!(d[0].byte_offset, 64);
     }

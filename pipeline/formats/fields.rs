@@ -10,8 +10,8 @@
 //! exact to the last bit and independent of the platform.
 
 const POW10: [f64; 23] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+    1e21, 1e22,
 ];
 
 /// An exact decimal: `(-1)^neg · mantissa · 10^exp`.
@@ -44,12 +44,7 @@ impl Decimal {
     #[inline]
     pub fn to_f64(self, scale: Scale) -> f64 {
         let m = (self.mantissa * scale.num) as f64;
-        let pow = |e: i32| {
-            POW10
-                .get(e as usize)
-                .copied()
-                .unwrap_or_else(|| 10f64.powi(e))
-        };
+        let pow = |e: i32| POW10.get(e as usize).copied().unwrap_or_else(|| 10f64.powi(e));
         let v = if self.exp >= 0 {
             m * pow(self.exp) / scale.den as f64
         } else {
@@ -129,9 +124,7 @@ pub fn parse_extended_decimal(f: &[u8]) -> Option<Decimal> {
     if digits.is_empty() || digits.len() > 2 || !digits.iter().all(u8::is_ascii_digit) {
         return None;
     }
-    let exp = digits
-        .iter()
-        .fold(0i32, |a, &c| a * 10 + i32::from(c - b'0'));
+    let exp = digits.iter().fold(0i32, |a, &c| a * 10 + i32::from(c - b'0'));
     d.exp += if neg_exp { -exp } else { exp };
     Some(d)
 }
@@ -145,12 +138,7 @@ pub fn parse_extended(f: &[u8]) -> Option<f64> {
 /// Reads a little-endian float32 at `offset`.
 #[inline]
 pub fn read_f32_le(bytes: &[u8], offset: usize) -> f64 {
-    let b = [
-        bytes[offset],
-        bytes[offset + 1],
-        bytes[offset + 2],
-        bytes[offset + 3],
-    ];
+    let b = [bytes[offset], bytes[offset + 1], bytes[offset + 2], bytes[offset + 3]];
     f64::from(f32::from_le_bytes(b))
 }
 
@@ -179,11 +167,7 @@ mod tests {
         // The same value the standard library's correctly rounded parser gives.
         for s in ["-24.74", "0.7601", "123.45", "-179.99", "0.0001", "99.99"] {
             let padded = format!("{s:>7}");
-            assert_eq!(
-                parse_fixed(padded.as_bytes()),
-                Some(s.parse::<f64>().unwrap()),
-                "{s}"
-            );
+            assert_eq!(parse_fixed(padded.as_bytes()), Some(s.parse::<f64>().unwrap()), "{s}");
         }
     }
 
@@ -203,14 +187,8 @@ mod tests {
         let inch = Scale { num: 254, den: 10 };
         let cm = Scale { num: 10, den: 1 };
         assert_eq!(parse_fixed_decimal(b" -24.74").unwrap().to_f64(cm), -247.4);
-        assert_eq!(
-            parse_fixed_decimal(b"  10.01").unwrap().to_f64(inch),
-            254.254
-        );
-        assert_eq!(
-            parse_extended_decimal(b"-2.47400E+01 ").unwrap().to_f64(cm),
-            -247.4
-        );
+        assert_eq!(parse_fixed_decimal(b"  10.01").unwrap().to_f64(inch), 254.254);
+        assert_eq!(parse_extended_decimal(b"-2.47400E+01 ").unwrap().to_f64(cm), -247.4);
     }
 
     #[test]

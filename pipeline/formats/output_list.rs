@@ -181,11 +181,7 @@ pub enum ListError {
 }
 
 fn known_items() -> String {
-    KNOWN_ITEMS
-        .iter()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(", ")
+    KNOWN_ITEMS.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(", ")
 }
 
 /// Encoding of the records in a log.
@@ -272,10 +268,7 @@ impl Layout {
                 OrientationSource::Axes(a) => a.iter().flatten().copied().collect(),
             })
             .collect();
-        let other_numeric = fields
-            .into_iter()
-            .filter(|(_, f)| !used.contains(f))
-            .collect();
+        let other_numeric = fields.into_iter().filter(|(_, f)| !used.contains(f)).collect();
         Ok(Layout {
             codes: codes.to_vec(),
             len: offset,
@@ -289,11 +282,7 @@ impl Layout {
 
     /// Length of an ASCII line once its line ending is removed.
     pub fn line_len(&self) -> usize {
-        if self.ends_with_crlf {
-            self.len - 2
-        } else {
-            self.len
-        }
+        if self.ends_with_crlf { self.len - 2 } else { self.len }
     }
 
     /// Whether the list carries an orientation.
@@ -332,11 +321,7 @@ pub fn lists_with_line_len(line_len: usize) -> Vec<String> {
         .map(|l| {
             format!(
                 "[{}]",
-                l.codes
-                    .iter()
-                    .map(|c| c.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                l.codes.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(", ")
             )
         })
         .collect()
@@ -395,9 +380,7 @@ mod tests {
         let l = Layout::new(&[2, 52, 4, 61, 16, 1], Encoding::Ascii).unwrap();
         assert_eq!(l.len, 3 + 21 + 39 + 21 + 52 + 1 + 2);
         assert_eq!(l.position.unwrap().precision, Precision::Extended);
-        assert!(
-            matches!(l.orientation, OrientationSource::Quaternion(f) if f.precision == Precision::Extended)
-        );
+        assert!(matches!(l.orientation, OrientationSource::Quaternion(f) if f.precision == Precision::Extended));
         // item 2, item 4 and the stylus are validated but not stored
         assert_eq!(l.other_numeric.len(), 3);
         let axes = Layout::new(&[2, 5, 7, 1], Encoding::Ascii).unwrap();
@@ -409,31 +392,16 @@ mod tests {
 
     #[test]
     fn bad_lists_are_refused() {
-        assert_eq!(
-            Layout::new(&[2, 9, 1], Encoding::Ascii),
-            Err(ListError::UnknownItem(9))
-        );
-        assert_eq!(
-            Layout::new(&[2, 1, 4], Encoding::Ascii),
-            Err(ListError::CrLfNotLast(2))
-        );
-        assert_eq!(
-            Layout::new(&[2, 4], Encoding::Ascii),
-            Err(ListError::NoCrLf)
-        );
-        assert_eq!(
-            Layout::new(&[2, 2, 1], Encoding::Ascii),
-            Err(ListError::Repeated(2))
-        );
+        assert_eq!(Layout::new(&[2, 9, 1], Encoding::Ascii), Err(ListError::UnknownItem(9)));
+        assert_eq!(Layout::new(&[2, 1, 4], Encoding::Ascii), Err(ListError::CrLfNotLast(2)));
+        assert_eq!(Layout::new(&[2, 4], Encoding::Ascii), Err(ListError::NoCrLf));
+        assert_eq!(Layout::new(&[2, 2, 1], Encoding::Ascii), Err(ListError::Repeated(2)));
         assert!(Layout::new(&[2, 4], Encoding::Binary).is_ok());
     }
 
     #[test]
     fn suggestions_by_length() {
-        assert_eq!(
-            lists_with_line_len(55),
-            vec!["[0, 2, 0, 0, 11, 1]".to_string()]
-        );
+        assert_eq!(lists_with_line_len(55), vec!["[0, 2, 0, 0, 11, 1]".to_string()]);
         assert!(lists_with_line_len(45).contains(&"[2, 4, 1]".to_string()));
     }
 }

@@ -94,10 +94,7 @@ impl Source {
         } else {
             (Decoder::Plain(hashing), Compression::None)
         };
-        Ok(Source {
-            decoder,
-            compression,
-        })
+        Ok(Source { decoder, compression })
     }
 
     /// Bytes read from disk so far (compressed bytes for a compressed file).
@@ -200,10 +197,7 @@ mod tests {
         let plain = dir.path().join("a.log");
         std::fs::write(&plain, &data).unwrap();
         let gz = dir.path().join("a.log.gz");
-        let mut e = flate2::write::GzEncoder::new(
-            File::create(&gz).unwrap(),
-            flate2::Compression::default(),
-        );
+        let mut e = flate2::write::GzEncoder::new(File::create(&gz).unwrap(), flate2::Compression::default());
         e.write_all(&data).unwrap();
         e.finish().unwrap();
         let zst = dir.path().join("whatever.name");

@@ -85,11 +85,7 @@ pub struct TableSettings {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum TableError {
     #[error("line {line}: column {column:?} named in the mapping is not in the header{hint}")]
-    MissingColumn {
-        line: u64,
-        column: String,
-        hint: String,
-    },
+    MissingColumn { line: u64, column: String, hint: String },
     #[error("the file ends before the header line {0}")]
     NoHeader(u64),
 }
@@ -151,12 +147,7 @@ impl TableReader {
         }
     }
 
-    pub fn feed(
-        &mut self,
-        chunk: &[u8],
-        out: &mut RecordBuf,
-        diags: &mut Vec<Diagnostic>,
-    ) -> Result<(), TableError> {
+    pub fn feed(&mut self, chunk: &[u8], out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) -> Result<(), TableError> {
         let mut lines = std::mem::take(&mut self.lines);
         lines.feed(chunk, |l| self.line(l.bytes, l.offset, out, diags));
         self.lines = lines;
@@ -166,11 +157,7 @@ impl TableReader {
         }
     }
 
-    pub fn finish(
-        &mut self,
-        out: &mut RecordBuf,
-        diags: &mut Vec<Diagnostic>,
-    ) -> Result<(), TableError> {
+    pub fn finish(&mut self, out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) -> Result<(), TableError> {
         let mut lines = std::mem::take(&mut self.lines);
         lines.finish(|l| self.line(l.bytes, l.offset, out, diags));
         if let Some(e) = self.error.take() {
@@ -213,14 +200,7 @@ impl TableReader {
         self.resolved = Some(r);
     }
 
-    fn row(
-        &mut self,
-        r: &Resolved,
-        line: &[u8],
-        offset: u64,
-        out: &mut RecordBuf,
-        diags: &mut Vec<Diagnostic>,
-    ) {
+    fn row(&mut self, r: &Resolved, line: &[u8], offset: u64, out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) {
         let text = String::from_utf8_lossy(line);
         let cells = split_cells(&text, r.delim);
         let no = self.line_no;
@@ -234,11 +214,7 @@ impl TableReader {
         };
         if cells.len() < r.width {
             diags.push(bad(
-                format!(
-                    "{} cells, the mapping needs at least {}",
-                    cells.len(),
-                    r.width
-                ),
+                format!("{} cells, the mapping needs at least {}", cells.len(), r.width),
                 None,
             ));
             return;
@@ -269,8 +245,7 @@ impl TableReader {
         // time must increase from one sample to the next (rows of one sample share it)
         let new_sample = self.cycle != cycle_before || self.rows == 1;
         if let (Some(t), Some(last)) = (time_s, self.last_time)
-            && (t < last
-                || (t == last && new_sample && (r.sample.is_some() || r.station.is_none())))
+            && (t < last || (t == last && new_sample && (r.sample.is_some() || r.station.is_none())))
         {
             diags.push(Diagnostic {
                 reason: Reason::TimeOrder,
@@ -287,10 +262,7 @@ impl TableReader {
                 (None, Some(c)) => match cells[c].trim().parse::<u8>() {
                     Ok(s) => s,
                     Err(_) => {
-                        diags.push(bad(
-                            format!("station {:?} is not a station number", cells[c]),
-                            None,
-                        ));
+                        diags.push(bad(format!("station {:?} is not a station number", cells[c]), None));
                         continue;
                     }
                 },
@@ -309,13 +281,7 @@ impl TableReader {
                 });
                 continue;
             }
-            let num = |i: usize| {
-                cells[i]
-                    .trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-            };
+            let num = |i: usize| cells[i].trim().parse::<f64>().ok().filter(|v| v.is_finite());
             let p = match (num(pos[0]), num(pos[1]), num(pos[2])) {
                 (Some(x), Some(y), Some(z)) => [x * mm, y * mm, z * mm],
                 _ => {
@@ -328,27 +294,22 @@ impl TableReader {
             };
             let q = match orient {
                 ResolvedOrientation::None => [f64::NAN; 4],
-                ResolvedOrientation::Quat(c) => {
-                    match (num(c[0]), num(c[1]), num(c[2]), num(c[3])) {
-                        (Some(w), Some(x), Some(y), Some(z)) => match quat_wxyz(w, x, y, z) {
-                            Some(q) => wxyz(&q),
-                            None => {
-                                diags.push(bad(
-                                    format!("station {station}: zero quaternion"),
-                                    Some(station),
-                                ));
-                                continue;
-                            }
-                        },
-                        _ => {
-                            diags.push(bad(
-                                format!("station {station}: quaternion missing or not finite"),
-                                Some(station),
-                            ));
+                ResolvedOrientation::Quat(c) => match (num(c[0]), num(c[1]), num(c[2]), num(c[3])) {
+                    (Some(w), Some(x), Some(y), Some(z)) => match quat_wxyz(w, x, y, z) {
+                        Some(q) => wxyz(&q),
+                        None => {
+                            diags.push(bad(format!("station {station}: zero quaternion"), Some(station)));
                             continue;
                         }
+                    },
+                    _ => {
+                        diags.push(bad(
+                            format!("station {station}: quaternion missing or not finite"),
+                            Some(station),
+                        ));
+                        continue;
                     }
-                }
+                },
                 ResolvedOrientation::Euler(c) => match (num(c[0]), num(c[1]), num(c[2])) {
                     (Some(a), Some(e), Some(r)) => wxyz(&quat_from_fastrak_euler_deg(a, e, r)),
                     _ => {
@@ -398,64 +359,36 @@ impl TableReader {
     }
 
     fn resolve(&self, header: &str) -> Result<Resolved, TableError> {
-        let delim = self
-            .settings
-            .delimiter
-            .unwrap_or_else(|| detect_delimiter(header));
-        let names: Vec<&str> = split_cells(header, delim)
-            .into_iter()
-            .map(str::trim)
-            .collect();
+        let delim = self.settings.delimiter.unwrap_or_else(|| detect_delimiter(header));
+        let names: Vec<&str> = split_cells(header, delim).into_iter().map(str::trim).collect();
         let index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
         let line = self.line_no;
         let find = |c: &str| -> Result<usize, TableError> {
-            index
-                .get(c)
-                .copied()
-                .ok_or_else(|| TableError::MissingColumn {
-                    line,
-                    column: c.to_string(),
-                    hint: match crate::config::problem::closest(c, names.iter().copied()) {
-                        Some(s) => format!(" (did you mean {s:?}?)"),
-                        None => format!(" (columns: {})", names.join(", ")),
-                    },
-                })
+            index.get(c).copied().ok_or_else(|| TableError::MissingColumn {
+                line,
+                column: c.to_string(),
+                hint: match crate::config::problem::closest(c, names.iter().copied()) {
+                    Some(s) => format!(" (did you mean {s:?}?)"),
+                    None => format!(" (columns: {})", names.join(", ")),
+                },
+            })
         };
         let time = match &self.settings.time {
             Some((c, u)) => Some((find(c)?, *u)),
             None => None,
         };
-        let sample = self
-            .settings
-            .sample_column
-            .as_deref()
-            .map(find)
-            .transpose()?;
-        let station = self
-            .settings
-            .station_column
-            .as_deref()
-            .map(find)
-            .transpose()?;
+        let sample = self.settings.sample_column.as_deref().map(find).transpose()?;
+        let station = self.settings.station_column.as_deref().map(find).transpose()?;
         let mut groups = Vec::new();
         let mut width = 0;
         for g in &self.settings.groups {
-            let pos = [
-                find(&g.position[0])?,
-                find(&g.position[1])?,
-                find(&g.position[2])?,
-            ];
+            let pos = [find(&g.position[0])?, find(&g.position[1])?, find(&g.position[2])?];
             let orient = match &g.orientation {
                 TableOrientation::None => ResolvedOrientation::None,
-                TableOrientation::QuaternionWxyz(c) => ResolvedOrientation::Quat([
-                    find(&c[0])?,
-                    find(&c[1])?,
-                    find(&c[2])?,
-                    find(&c[3])?,
-                ]),
-                TableOrientation::EulerDeg(c) => {
-                    ResolvedOrientation::Euler([find(&c[0])?, find(&c[1])?, find(&c[2])?])
+                TableOrientation::QuaternionWxyz(c) => {
+                    ResolvedOrientation::Quat([find(&c[0])?, find(&c[1])?, find(&c[2])?, find(&c[3])?])
                 }
+                TableOrientation::EulerDeg(c) => ResolvedOrientation::Euler([find(&c[0])?, find(&c[1])?, find(&c[2])?]),
             };
             let mut cols: Vec<usize> = pos.to_vec();
             match &orient {
@@ -494,9 +427,7 @@ fn split_cells(line: &str, delim: u8) -> Vec<&str> {
     if delim == b' ' {
         line.split_whitespace().collect()
     } else {
-        line.split(delim as char)
-            .map(|c| c.trim_matches('"'))
-            .collect()
+        line.split(delim as char).map(|c| c.trim_matches('"')).collect()
     }
 }
 
@@ -547,10 +478,7 @@ mod tests {
         assert_eq!(out.cycle, vec![0, 1]);
         assert!((out.x[0] - 6.69707345963 * 25.4).abs() < 1e-9);
         // quaternion read as x, y, z, w from the file, stored w first
-        assert!(
-            (out.qx[0] - 0.0257039672842).abs() < 1e-6
-                && (out.qw[0] - 0.00712542897246).abs() < 1e-6
-        );
+        assert!((out.qx[0] - 0.0257039672842).abs() < 1e-6 && (out.qw[0] - 0.00712542897246).abs() < 1e-6);
         assert_eq!(r.origin, Some(TimeOrigin::Integer(1423458518023700351)));
     }
 
@@ -564,8 +492,7 @@ mod tests {
             .unwrap_err();
         let msg = e.to_string();
         assert!(
-            msg.contains("line 1")
-                && msg.contains("did you mean \"field.transforms0.transform.translation.x\""),
+            msg.contains("line 1") && msg.contains("did you mean \"field.transforms0.transform.translation.x\""),
             "{msg}"
         );
     }

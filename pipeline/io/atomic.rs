@@ -29,11 +29,7 @@ impl AtomicFile {
         let name = target
             .file_name()
             .ok_or_else(|| io::Error::other("target has no file name"))?;
-        let tmp = dir.join(format!(
-            ".{}{TMP_MARK}{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
+        let tmp = dir.join(format!(".{}{TMP_MARK}{}", name.to_string_lossy(), std::process::id()));
         let file = File::create(&tmp)?;
         Ok(AtomicFile {
             target: target.to_path_buf(),

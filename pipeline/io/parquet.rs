@@ -15,8 +15,8 @@ use std::sync::Arc;
 
 use arrow_array::builder::StringBuilder;
 use arrow_array::{
-    Array, ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt8Array,
-    UInt32Array, UInt64Array,
+    Array, ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt8Array, UInt32Array,
+    UInt64Array,
 };
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
@@ -38,10 +38,7 @@ const ROW_GROUP_ROWS: usize = 1 << 18;
 #[derive(Debug, thiserror::Error)]
 pub enum ParquetError {
     #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: {source}")]
     Parquet {
         path: PathBuf,
@@ -96,12 +93,7 @@ pub fn units_map(spec: &TableSpec) -> String {
 }
 
 fn array(c: &ColumnSpec, d: &ColumnData) -> Result<ArrayRef, String> {
-    let bad = || {
-        format!(
-            "column {} is {:?} in the spec but got other data",
-            c.name, c.ty
-        )
-    };
+    let bad = || format!("column {} is {:?} in the spec but got other data", c.name, c.ty);
     Ok(match (c.ty, d) {
         (ColumnType::U64, ColumnData::U64(v)) => Arc::new(UInt64Array::from(v.clone())),
         (ColumnType::U64, ColumnData::OptU64(v)) => Arc::new(UInt64Array::from(v.clone())),
@@ -111,11 +103,7 @@ fn array(c: &ColumnSpec, d: &ColumnData) -> Result<ArrayRef, String> {
         (ColumnType::I64, ColumnData::I64(v)) => Arc::new(Int64Array::from(v.clone())),
         (ColumnType::F64, ColumnData::F64(v)) => {
             if c.nullable {
-                Arc::new(
-                    v.iter()
-                        .map(|x| (!x.is_nan()).then_some(*x))
-                        .collect::<Float64Array>(),
-                )
+                Arc::new(v.iter().map(|x| (!x.is_nan()).then_some(*x)).collect::<Float64Array>())
             } else {
                 Arc::new(Float64Array::from(v.clone()))
             }
@@ -142,9 +130,7 @@ fn array(c: &ColumnSpec, d: &ColumnData) -> Result<ArrayRef, String> {
 
 fn properties(spec: &TableSpec, kv: Vec<KeyValue>) -> WriterProperties {
     let mut b = WriterProperties::builder()
-        .set_compression(Compression::ZSTD(
-            ZstdLevel::try_new(ZSTD_LEVEL).expect("valid level"),
-        ))
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL).expect("valid level")))
         .set_dictionary_enabled(false)
         .set_statistics_enabled(EnabledStatistics::Chunk)
         .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
@@ -152,9 +138,7 @@ fn properties(spec: &TableSpec, kv: Vec<KeyValue>) -> WriterProperties {
     for c in &spec.columns {
         let path = ColumnPath::from(c.name.as_str());
         b = match c.ty {
-            ColumnType::Utf8 | ColumnType::U8 | ColumnType::Bool => {
-                b.set_column_dictionary_enabled(path, true)
-            }
+            ColumnType::Utf8 | ColumnType::U8 | ColumnType::Bool => b.set_column_dictionary_enabled(path, true),
             ColumnType::U64 | ColumnType::U32 | ColumnType::I64 => {
                 b.set_column_encoding(path, Encoding::DELTA_BINARY_PACKED)
             }
@@ -176,18 +160,11 @@ pub struct TableWriter {
 impl TableWriter {
     /// Starts `path` for a table of `spec`, with key-value metadata `kv` (the table name,
     /// contract version and units are added).
-    pub fn create(
-        path: &Path,
-        spec: &TableSpec,
-        kv: &[(String, String)],
-    ) -> Result<TableWriter, ParquetError> {
+    pub fn create(path: &Path, spec: &TableSpec, kv: &[(String, String)]) -> Result<TableWriter, ParquetError> {
         let schema = Arc::new(arrow_schema(spec));
         let mut all = vec![
             KeyValue::new("pipeline.table".to_string(), spec.name.to_string()),
-            KeyValue::new(
-                "pipeline.table_version".to_string(),
-                spec.version.to_string(),
-            ),
+            KeyValue::new("pipeline.table_version".to_string(), spec.version.to_string()),
             KeyValue::new("pipeline.units".to_string(), units_map(spec)),
         ];
         all.extend(kv.iter().map(|(k, v)| KeyValue::new(k.clone(), v.clone())));
@@ -195,11 +172,12 @@ impl TableWriter {
             path: path.to_path_buf(),
             source,
         })?;
-        let writer = ArrowWriter::try_new(file, schema.clone(), Some(properties(spec, all)))
-            .map_err(|source| ParquetError::Parquet {
+        let writer = ArrowWriter::try_new(file, schema.clone(), Some(properties(spec, all))).map_err(|source| {
+            ParquetError::Parquet {
                 path: path.to_path_buf(),
                 source,
-            })?;
+            }
+        })?;
         Ok(TableWriter {
             writer,
             schema,
@@ -236,18 +214,14 @@ impl TableWriter {
                 path: self.path.clone(),
                 message,
             })?;
-        let batch = RecordBatch::try_new(self.schema.clone(), arrays).map_err(|source| {
-            ParquetError::Arrow {
-                path: self.path.clone(),
-                source,
-            }
+        let batch = RecordBatch::try_new(self.schema.clone(), arrays).map_err(|source| ParquetError::Arrow {
+            path: self.path.clone(),
+            source,
         })?;
-        self.writer
-            .write(&batch)
-            .map_err(|source| ParquetError::Parquet {
-                path: self.path.clone(),
-                source,
-            })?;
+        self.writer.write(&batch).map_err(|source| ParquetError::Parquet {
+            path: self.path.clone(),
+            source,
+        })?;
         self.rows += t.rows() as u64;
         Ok(())
     }
@@ -261,13 +235,10 @@ impl TableWriter {
     /// Writes the footer and renames the file into place. Returns the rows written.
     pub fn finish(self) -> Result<u64, ParquetError> {
         let path = self.path;
-        let file = self
-            .writer
-            .into_inner()
-            .map_err(|source| ParquetError::Parquet {
-                path: path.clone(),
-                source,
-            })?;
+        let file = self.writer.into_inner().map_err(|source| ParquetError::Parquet {
+            path: path.clone(),
+            source,
+        })?;
         file.commit().map_err(|source| ParquetError::Io {
             path: path.clone(),
             source,
@@ -277,12 +248,7 @@ impl TableWriter {
 }
 
 /// Writes a whole table at once.
-pub fn write_table(
-    path: &Path,
-    spec: &TableSpec,
-    t: &Table,
-    kv: &[(String, String)],
-) -> Result<u64, ParquetError> {
+pub fn write_table(path: &Path, spec: &TableSpec, t: &Table, kv: &[(String, String)]) -> Result<u64, ParquetError> {
     let mut w = TableWriter::create(path, spec, kv)?;
     w.write(t)?;
     w.finish()
@@ -309,18 +275,15 @@ impl ReadTable {
 }
 
 /// Reads the key-value metadata and schema of a Parquet file without its data.
-pub fn read_metadata(
-    path: &Path,
-) -> Result<(BTreeMap<String, String>, Arc<Schema>, u64), ParquetError> {
+pub fn read_metadata(path: &Path) -> Result<(BTreeMap<String, String>, Arc<Schema>, u64), ParquetError> {
     let file = File::open(path).map_err(|source| ParquetError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let b =
-        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|source| ParquetError::Parquet {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|source| ParquetError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let md = kv_of(b.metadata().file_metadata().key_value_metadata());
     let rows = b.metadata().file_metadata().num_rows() as u64;
     Ok((md, b.schema().clone(), rows))
@@ -400,28 +363,12 @@ fn append(col: &mut ColumnData, arr: &dyn Array) -> Result<(), String> {
         ColumnData::U8(v) => v.extend(arr.as_primitive::<UInt8Type>().values().iter()),
         ColumnData::OptU8(v) => v.extend(arr.as_primitive::<UInt8Type>().iter()),
         ColumnData::I64(v) => v.extend(arr.as_primitive::<Int64Type>().values().iter()),
-        ColumnData::F64(v) => v.extend(
-            arr.as_primitive::<Float64Type>()
-                .iter()
-                .map(|x| x.unwrap_or(f64::NAN)),
-        ),
+        ColumnData::F64(v) => v.extend(arr.as_primitive::<Float64Type>().iter().map(|x| x.unwrap_or(f64::NAN))),
         ColumnData::Bool(v) => v.extend(arr.as_boolean().iter().map(|x| x.unwrap_or(false))),
         ColumnData::Str(v) => match arr.data_type() {
-            DataType::Utf8 => v.extend(
-                arr.as_string::<i32>()
-                    .iter()
-                    .map(|s| s.unwrap_or("").to_string()),
-            ),
-            DataType::LargeUtf8 => v.extend(
-                arr.as_string::<i64>()
-                    .iter()
-                    .map(|s| s.unwrap_or("").to_string()),
-            ),
-            DataType::Utf8View => v.extend(
-                arr.as_string_view()
-                    .iter()
-                    .map(|s| s.unwrap_or("").to_string()),
-            ),
+            DataType::Utf8 => v.extend(arr.as_string::<i32>().iter().map(|s| s.unwrap_or("").to_string())),
+            DataType::LargeUtf8 => v.extend(arr.as_string::<i64>().iter().map(|s| s.unwrap_or("").to_string())),
+            DataType::Utf8View => v.extend(arr.as_string_view().iter().map(|s| s.unwrap_or("").to_string())),
             other => return Err(format!("unsupported column type {other}")),
         },
         ColumnData::Char(_) | ColumnData::ConstStr(..) => {
@@ -470,17 +417,13 @@ mod tests {
     fn round_trip_with_metadata_and_nulls() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("t.parquet");
-        let mut w =
-            TableWriter::create(&p, &spec(), &[("pipeline.session".into(), "cal".into())]).unwrap();
+        let mut w = TableWriter::create(&p, &spec(), &[("pipeline.session".into(), "cal".into())]).unwrap();
         w.write(&table()).unwrap();
         w.metadata("pipeline.counts", "{\"n\":3}".into());
         assert_eq!(w.finish().unwrap(), 3);
         let r = read_table(&p).unwrap();
         assert_eq!(r.names, vec!["session", "i", "x_mm", "st", "ok", "station"]);
-        assert_eq!(
-            r.column("session"),
-            Some(&ColumnData::Str(vec!["cal".into(); 3]))
-        );
+        assert_eq!(r.column("session"), Some(&ColumnData::Str(vec!["cal".into(); 3])));
         match r.column("x_mm").unwrap() {
             ColumnData::F64(v) => assert!(v[0] == 1.5 && v[1].is_nan() && v[2] == -2.25),
             other => panic!("{other:?}"),

@@ -99,6 +99,10 @@ pub struct SimulateArgs {
     /// Edge of the tetrahedral object, mm.
     #[arg(long, default_value_t = 200.0)]
     pub edge_mm: f64,
+    /// A JSON file describing the distortion field (metals, slab, hemisphere) instead of
+    /// the default scene's; `--field none` still wins.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
     /// RMS coil gain/orthogonality error of each receiver (0: ideal receivers).
     #[arg(long, default_value_t = 0.0)]
     pub receiver_error: f64,
@@ -117,9 +121,13 @@ pub struct SimulateArgs {
 pub struct SimulateError(pub String);
 
 impl SimulateArgs {
-    pub fn scene(&self) -> Scene {
+    pub fn scene(&self) -> Result<Scene, SimulateError> {
         let mut s = Scene::default_scene();
         s.object = super::tetrahedron(self.edge_mm);
+        if let Some(path) = &self.scene {
+            let text = std::fs::read_to_string(path).map_err(|e| SimulateError(format!("{}: {e}", path.display())))?;
+            s.field = serde_json::from_str(&text).map_err(|e| SimulateError(format!("{}: {e}", path.display())))?;
+        }
         if self.field == FieldArg::None {
             s.field = super::field::Field::none();
         }
@@ -127,7 +135,7 @@ impl SimulateArgs {
             s.noise = Noise::none();
         }
         s.receiver_error = self.receiver_error;
-        s
+        Ok(s)
     }
 
     pub fn spec(&self) -> SessionSpec {
@@ -139,9 +147,7 @@ impl SimulateArgs {
                     dwell_s: self.dwell,
                     transition_s: self.transition,
                 },
-                ProtocolArg::Validation => Protocol::Validation {
-                    seconds: self.seconds,
-                },
+                ProtocolArg::Validation => Protocol::Validation { seconds: self.seconds },
             },
             output: Output {
                 format: match self.format {
@@ -170,27 +176,45 @@ impl SimulateArgs {
     }
 }
 
-/// Mean and SD of pair errors over frames, for `--report`.
-pub fn error_report(scene: &Scene, records: &[SimRecord], ideal: bool) -> String {
+/// What `--report` measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReportKind {
+    /// True poses against the object's geometry: the stations' 8.3 ms sampling skew alone.
+    Skew,
+    /// Distorted poses (before noise) against the true poses at the same instants: the
+    /// distortion alone.
+    Distortion,
+    /// What the tracker reports (skew, distortion, noise, spikes) against the geometry.
+    Measured,
+}
+
+/// Pair error statistics over a session's frames, for `--report`.
+pub fn error_report(scene: &Scene, records: &[SimRecord], kind: ReportKind) -> String {
     let pairs = scene.object.pairs();
     let n = scene.object.stations.len();
     let mut inside = [Vec::new(), Vec::new()];
     let mut all = [Vec::new(), Vec::new()];
     for frame in records.chunks_exact(n) {
-        let pose = |k: usize| {
-            if ideal {
-                (frame[k].p_ideal, frame[k].q_ideal)
-            } else {
-                (frame[k].p_meas, frame[k].q_meas)
-            }
-        };
         let ok = frame
             .iter()
             .all(|r| r.p_true.norm() <= 750.0 && r.p_true.z <= SLAB_Z_MM - 300.0);
         for pr in &pairs {
-            let (pi, qi) = pose(pr.i);
-            let (pj, qj) = pose(pr.j);
-            let e = pair_errors(pr, &pi, &qi, &pj, &qj);
+            let (a, b) = (&frame[pr.i], &frame[pr.j]);
+            let e = match kind {
+                ReportKind::Skew => pair_errors(pr, &a.p_true, &a.q_true, &b.p_true, &b.q_true),
+                ReportKind::Measured => pair_errors(pr, &a.p_meas, &a.q_meas, &b.p_meas, &b.q_meas),
+                ReportKind::Distortion => {
+                    let d = b.p_true - a.p_true;
+                    let truth = crate::object::Pair {
+                        i: pr.i,
+                        j: pr.j,
+                        t_ij: a.q_true.inverse() * d,
+                        r_ij: a.q_true.inverse() * b.q_true,
+                        l_ij: d.norm(),
+                    };
+                    pair_errors(&truth, &a.p_ideal, &a.q_ideal, &b.p_ideal, &b.q_ideal)
+                }
+            };
             all[0].push(e.distance_mm);
             all[1].push(e.rotation_deg);
             if ok {
@@ -201,18 +225,20 @@ pub fn error_report(scene: &Scene, records: &[SimRecord], ideal: bool) -> String
     }
     let ms = |v: &[f64]| {
         let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
-        let sd =
-            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt();
-        format!("{m:.2} ± {sd:.2}")
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt();
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let p95 = s.get(s.len() * 95 / 100).copied().unwrap_or(0.0);
+        let max = s.last().copied().unwrap_or(0.0);
+        format!("{m:.2} ± {sd:.2} (P95 {p95:.2}, max {max:.1})")
+    };
+    let title = match kind {
+        ReportKind::Skew => "station time skew alone (true poses)",
+        ReportKind::Distortion => "distortion alone (before noise, same instants)",
+        ReportKind::Measured => "as measured (skew, distortion, noise, spikes)",
     };
     format!(
-        "{} pair errors ({}):\n  inside 75 cm and 30 cm above the slab ({} pairs): distance {} mm, rotation {} °\n  everywhere ({} pairs):                         distance {} mm, rotation {} °\n",
-        if ideal { "distortion-only" } else { "measured" },
-        if ideal {
-            "before noise"
-        } else {
-            "with noise and spikes"
-        },
+        "pair errors, {title}:\n  inside 75 cm and 30 cm above the slab ({} pairs): distance {} mm, rotation {} °\n  everywhere ({} pairs): distance {} mm, rotation {} °\n",
         inside[0].len(),
         ms(&inside[0]),
         ms(&inside[1]),
@@ -229,7 +255,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), SimulateError> {
         return Ok(());
     }
     let dir = args.out.clone().expect("clap requires --out");
-    let scene = args.scene();
+    let scene = args.scene()?;
     let spec = args.spec();
     let paths = super::write_session(&scene, &spec, &dir).map_err(SimulateError)?;
     for p in &paths {
@@ -237,8 +263,9 @@ pub fn run(args: &SimulateArgs) -> Result<(), SimulateError> {
     }
     if args.report {
         let records = super::simulate_records(&scene, &spec);
-        print!("{}", error_report(&scene, &records, true));
-        print!("{}", error_report(&scene, &records, false));
+        for kind in [ReportKind::Skew, ReportKind::Distortion, ReportKind::Measured] {
+            print!("{}", error_report(&scene, &records, kind));
+        }
     }
     Ok(())
 }

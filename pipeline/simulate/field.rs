@@ -21,6 +21,11 @@
 //!   `κ ≤ 1`. Near the slab the image is as close as the transmitter and the errors
 //!   explode, as on a real treadmill.
 //!
+//! * **A uniform background coupling** `C` (distant structural steel, cable pick-up): a
+//!   perturbation constant over the volume, in units of the transmitter's own field at
+//!   1 m. Its relative size grows as `r³`, so the position error it causes grows with the
+//!   fourth power of the transmitter distance (thesis equation 1.4).
+//!
 //! The simulated "firmware" then does what the tracker does: it fits the free-space model
 //! to the distorted coupling. Since `SᵀS = GᵀG` does not depend on the receiver's
 //! orientation, the position comes first (Gauss–Newton on `GᵀG`, started from its
@@ -36,7 +41,8 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 use crate::geometry::{Quat, Vec3, canonical, nearest_rotation};
 
 /// A metal object, modelled as an induced dipole.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Metal {
     pub name: String,
     /// Centre in the transmitter frame, mm.
@@ -48,7 +54,8 @@ pub struct Metal {
 }
 
 /// A conducting plane `z = z_mm` (below the transmitter, Z down).
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Slab {
     pub z_mm: f64,
     /// Reflection coefficient κ of the image (1 = perfect conductor).
@@ -62,10 +69,15 @@ pub struct Receiver {
 }
 
 /// The distortion sources of a scene.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Field {
     pub metals: Vec<Metal>,
     pub slab: Option<Slab>,
+    /// Uniform background coupling, in units of the transmitter's field at 1 m (rows:
+    /// field components, columns: transmitter coils).
+    #[serde(default)]
+    pub background: [[f64; 3]; 3],
     /// The tracker's hemisphere (unit vector): positions are solved on its side.
     pub hemisphere: [f64; 3],
 }
@@ -85,6 +97,7 @@ impl Field {
         Field {
             metals: Vec::new(),
             slab: None,
+            background: [[0.0; 3]; 3],
             hemisphere: [0.0, 1.0, 0.0],
         }
     }
@@ -101,6 +114,10 @@ impl Field {
             let mirror = Matrix3::from_diagonal(&Vec3::new(1.0, 1.0, -1.0));
             g += s.reflection * dipole(&(p - image)) * mirror;
         }
+        let b = &self.background;
+        if b.iter().flatten().any(|v| *v != 0.0) {
+            g += Matrix3::from_fn(|i, j| b[i][j]) / 1e9;
+        }
         g
     }
 
@@ -112,12 +129,11 @@ impl Field {
             s = (Matrix3::identity() + rx.n) * s;
         }
         let p_hat = solve_position(&(s.transpose() * s), &Vec3::from(self.hemisphere));
-        let r_hat =
-            nearest_rotation(&(dipole(&p_hat) * s.transpose())).unwrap_or_else(Rotation3::identity);
-        (
-            p_hat,
-            canonical(UnitQuaternion::from_rotation_matrix(&r_hat)),
-        )
+        // polar(c·A) = polar(A): normalise, since the entries (~1/r⁶ in mm) are far below
+        // the absolute tolerances of the iterative decompositions
+        let a = dipole(&p_hat) * s.transpose();
+        let r_hat = nearest_rotation(&(a / a.norm())).unwrap_or_else(Rotation3::identity);
+        (p_hat, canonical(UnitQuaternion::from_rotation_matrix(&r_hat)))
     }
 }
 
@@ -145,7 +161,8 @@ fn residual(m: &Matrix3<f64>, p: &Vec3, scale: f64) -> [f64; 6] {
 /// side of `hemisphere`.
 pub fn solve_position(m: &Matrix3<f64>, hemisphere: &Vec3) -> Vec3 {
     // start: eigenvector of the largest eigenvalue gives the direction, the trace the range
-    let eig = m.symmetric_eigen();
+    // (decomposed after normalisation: the entries are ~1/r⁶ in mm)
+    let eig = (m / m.norm()).symmetric_eigen();
     let k = eig.eigenvalues.imax();
     let mut u: Vec3 = eig.eigenvectors.column(k).into();
     if u.dot(hemisphere) < 0.0 {
@@ -206,6 +223,24 @@ mod tests {
     }
 
     #[test]
+    fn free_space_is_inverted_exactly_everywhere() {
+        let f = Field::none();
+        let mut rng = crate::random::Rng::new(5);
+        let mut worst = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            let u = Vec3::from(rng.unit_vector());
+            let p = Vec3::new(u.x, u.y.abs() + 0.05, u.z) * rng.range(100.0, 1500.0);
+            let q = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * rng.range(0.0, 3.1));
+            let (ph, qh) = f.measure(&p, &q, None);
+            worst = (
+                worst.0.max((ph - p).norm()),
+                worst.1.max(angle_deg(&(qh.inverse() * q))),
+            );
+        }
+        assert!(worst.0 < 1e-6 && worst.1 < 1e-6, "{worst:?}");
+    }
+
+    #[test]
     fn hemisphere_picks_the_side() {
         let f = Field {
             hemisphere: [0.0, -1.0, 0.0],
@@ -232,6 +267,7 @@ mod tests {
                     response: 1.0,
                 }],
                 slab: None,
+                background: [[0.0; 3]; 3],
                 hemisphere: [0.0, 1.0, 0.0],
             };
             let p = Vec3::new(0.0, 300.0, 100.0) * scale;
@@ -241,6 +277,20 @@ mod tests {
         assert!((e1 / e2 - 4.0).abs() < 0.02, "{e1} {e2}");
         let e3 = err(1.0, 10.0 * 2f64.cbrt());
         assert!((e3 / e1 - 2.0).abs() < 0.01, "{e1} {e3}");
+    }
+
+    #[test]
+    fn background_error_grows_with_the_fourth_power_of_distance() {
+        let f = Field {
+            background: [[0.004, 0.0, 0.0], [0.0, 0.004, 0.0], [0.0, 0.0, 0.004]],
+            ..Field::none()
+        };
+        let err = |r: f64| {
+            let p = Vec3::new(0.3, 0.8, -0.2).normalize() * r;
+            (f.measure(&p, &Quat::identity(), None).0 - p).norm()
+        };
+        let ratio = err(600.0) / err(300.0);
+        assert!((ratio / 16.0 - 1.0).abs() < 0.02, "{ratio}");
     }
 
     #[test]
@@ -257,6 +307,7 @@ mod tests {
                 z_mm: 600.0,
                 reflection: 0.3,
             }),
+            background: [[0.0; 3]; 3],
             hemisphere: [0.0, 1.0, 0.0],
         };
         let p = Vec3::new(50.0, 450.0, 200.0);

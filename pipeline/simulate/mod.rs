@@ -114,39 +114,40 @@ pub struct Scene {
     pub receiver_seed: u64,
 }
 
-/// The default scene's distortion: metal around the volume and a treadmill slab below it.
+/// The default scene's distortion: metal a metre or more from the volume, a treadmill slab
+/// 65 cm below the transmitter, and the uniform background of the building. Its strengths
+/// were chosen (with `simulate --report`) so that the 200 mm tetrahedron, inside 75 cm
+/// and 30 cm above the slab, shows pair errors of 6.3 ± 6.2 mm and 1.56 ± 1.35° as
+/// measured during the default calibration sweep (thesis table 4.1: 5.7 ± 3.1 mm and
+/// 1.54 ± 0.82°, after its 10 mm / 10° outlier filter, hence its narrower spread).
 pub fn default_field() -> Field {
+    let b = 0.55;
     Field {
         metals: vec![
             Metal {
                 name: "steel cabinet".into(),
-                centre_mm: [-250.0, 950.0, 150.0],
-                size_mm: 260.0,
-                response: 0.7,
+                centre_mm: [-800.0, 1500.0, -300.0],
+                size_mm: 500.0,
+                response: 0.6,
             },
             Metal {
                 name: "treadmill motor".into(),
-                centre_mm: [550.0, 350.0, 820.0],
-                size_mm: 180.0,
-                response: 1.0,
+                centre_mm: [700.0, 700.0, 950.0],
+                size_mm: 300.0,
+                response: 0.6,
             },
             Metal {
-                name: "aluminium lamp arm".into(),
-                centre_mm: [150.0, 450.0, -700.0],
-                size_mm: 120.0,
-                response: -0.6,
-            },
-            Metal {
-                name: "reinforced wall".into(),
-                centre_mm: [0.0, 2200.0, 0.0],
-                size_mm: 900.0,
-                response: 0.35,
+                name: "aluminium desk".into(),
+                centre_mm: [-1400.0, 400.0, 300.0],
+                size_mm: 400.0,
+                response: -0.3,
             },
         ],
         slab: Some(Slab {
-            z_mm: 650.0,
-            reflection: 0.25,
+            z_mm: SLAB_Z_MM,
+            reflection: 0.35,
         }),
+        background: [[b, 0.3 * b, 0.0], [0.3 * b, -0.5 * b, 0.2 * b], [0.0, 0.2 * b, 0.8 * b]],
         hemisphere: [0.0, 1.0, 0.0],
     }
 }
@@ -310,10 +311,9 @@ impl Fate {
 pub fn trajectory(scene: &Scene, spec: &SessionSpec) -> Trajectory {
     let mut rng = Rng::derived(spec.seed, "motion");
     match spec.protocol {
-        Protocol::Calibration {
-            dwell_s,
-            transition_s,
-        } => motion::calibration(&mut rng, &scene.volume, dwell_s, transition_s),
+        Protocol::Calibration { dwell_s, transition_s } => {
+            motion::calibration(&mut rng, &scene.volume, dwell_s, transition_s)
+        }
         Protocol::Validation { seconds } => motion::validation(&mut rng, &scene.volume, seconds),
     }
 }
@@ -335,8 +335,7 @@ pub fn simulate_records(scene: &Scene, spec: &SessionSpec) -> Vec<SimRecord> {
             let p_true = pose.c + pose.q * st.t;
             let q_true = pose.q * st.r;
             let (p_ideal, q_ideal) = scene.field.measure(&p_true, &q_true, receivers[k].as_ref());
-            let mut p_meas =
-                p_ideal + Vec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma_p;
+            let mut p_meas = p_ideal + Vec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma_p;
             let rot_noise = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma_r;
             let mut q_meas = UnitQuaternion::from_scaled_axis(rot_noise) * q_ideal;
             let spike = rng.uniform() < scene.noise.spike_rate;
@@ -344,9 +343,8 @@ pub fn simulate_records(scene: &Scene, spec: &SessionSpec) -> Vec<SimRecord> {
                 let (a, b) = scene.noise.spike_mm;
                 p_meas += Vec3::from(rng.unit_vector()) * rng.range(a, b);
                 let (a, b) = scene.noise.spike_deg;
-                q_meas = UnitQuaternion::from_scaled_axis(
-                    Vec3::from(rng.unit_vector()) * rng.range(a, b).to_radians(),
-                ) * q_meas;
+                q_meas = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * rng.range(a, b).to_radians())
+                    * q_meas;
             }
             out.push(SimRecord {
                 cycle: c,
@@ -366,10 +364,7 @@ pub fn simulate_records(scene: &Scene, spec: &SessionSpec) -> Vec<SimRecord> {
 }
 
 /// Writes the records as a raw log; returns the bytes (uncompressed) and each record's fate.
-pub fn write_log(
-    records: &[SimRecord],
-    spec: &SessionSpec,
-) -> Result<(Vec<u8>, Vec<Fate>), String> {
+pub fn write_log(records: &[SimRecord], spec: &SessionSpec) -> Result<(Vec<u8>, Vec<Fate>), String> {
     let mut rng = Rng::derived(spec.seed, "defects");
     let mm = spec.output.units.mm();
     let d = &spec.defects;
@@ -380,9 +375,9 @@ pub fn write_log(
         log.extend_from_slice(write::TABLE_HEADER.as_bytes());
     }
     let ascii_layout = match spec.output.format {
-        RawFormat::FastrakAscii => Some(
-            Layout::new(&spec.output.output_list, Encoding::Ascii).map_err(|e| e.to_string())?,
-        ),
+        RawFormat::FastrakAscii => {
+            Some(Layout::new(&spec.output.output_list, Encoding::Ascii).map_err(|e| e.to_string())?)
+        }
         RawFormat::FastrakBinary => {
             Layout::new(&spec.output.output_list, Encoding::Binary).map_err(|e| e.to_string())?;
             None
@@ -407,12 +402,8 @@ pub fn write_log(
         match spec.output.format {
             RawFormat::FastrakAscii => {
                 let layout = ascii_layout.as_ref().expect("ascii");
-                let mut line = write::ascii_record(layout, &raw).ok_or_else(|| {
-                    format!(
-                        "record {i}: a value does not fit its ASCII field ({:?} mm)",
-                        r.p_meas
-                    )
-                })?;
+                let mut line = write::ascii_record(layout, &raw)
+                    .ok_or_else(|| format!("record {i}: a value does not fit its ASCII field ({:?} mm)", r.p_meas))?;
                 if rng.uniform() < d.lost_bytes_rate {
                     let body = line.len() - 2;
                     let start = 3 + rng.below((body - 4) as u64) as usize;
@@ -425,9 +416,7 @@ pub fn write_log(
                 }
                 log.extend_from_slice(&line);
             }
-            RawFormat::FastrakBinary => {
-                log.extend(write::binary_record(&spec.output.output_list, &raw))
-            }
+            RawFormat::FastrakBinary => log.extend(write::binary_record(&spec.output.output_list, &raw)),
             RawFormat::Table => log.extend(write::table_row(&raw, r.cycle, r.time_s)),
         }
     }
@@ -465,20 +454,10 @@ pub fn truth_spec() -> TableSpec {
             ("qy", Some("1"), "quaternion y"),
             ("qz", Some("1"), "quaternion z"),
         ] {
-            columns.push(col(
-                format!("{prefix}{c}"),
-                T::F64,
-                u,
-                format!("{d}, {what}."),
-            ));
+            columns.push(col(format!("{prefix}{c}"), T::F64, u, format!("{d}, {what}.")));
         }
     }
-    columns.push(col(
-        "spike",
-        T::Bool,
-        None,
-        "The record carries a simulated spike.",
-    ));
+    columns.push(col("spike", T::Bool, None, "The record carries a simulated spike."));
     columns.push(col(
         "fate",
         T::Utf8,
@@ -507,17 +486,10 @@ pub fn truth_table(id: &str, records: &[SimRecord], fates: &[Fate]) -> Table {
         let p = move |r: &SimRecord| if ideal { r.p_ideal } else { r.p_true };
         let q = move |r: &SimRecord| if ideal { r.q_ideal } else { r.q_true };
         columns.extend([f(&|r| p(r).x), f(&|r| p(r).y), f(&|r| p(r).z)]);
-        columns.extend([
-            f(&|r| q(r).w),
-            f(&|r| q(r).i),
-            f(&|r| q(r).j),
-            f(&|r| q(r).k),
-        ]);
+        columns.extend([f(&|r| q(r).w), f(&|r| q(r).i), f(&|r| q(r).j), f(&|r| q(r).k)]);
     }
     columns.push(ColumnData::Bool(records.iter().map(|r| r.spike).collect()));
-    columns.push(ColumnData::Str(
-        fates.iter().map(|f| f.name().to_string()).collect(),
-    ));
+    columns.push(ColumnData::Str(fates.iter().map(|f| f.name().to_string()).collect()));
     Table { columns }
 }
 
@@ -544,24 +516,17 @@ pub fn compress(log: &[u8], compression: Option<&str>) -> std::io::Result<Vec<u8
             e.finish()
         }
         Some("zst") => zstd::encode_all(log, 19),
-        Some(other) => Err(std::io::Error::other(format!(
-            "unknown compression {other}"
-        ))),
+        Some(other) => Err(std::io::Error::other(format!("unknown compression {other}"))),
     }
 }
 
 /// Simulates a session and writes `DIR/<log>` and `DIR/ID.truth.parquet`.
-pub fn write_session(
-    scene: &Scene,
-    spec: &SessionSpec,
-    dir: &Path,
-) -> Result<Vec<PathBuf>, String> {
+pub fn write_session(scene: &Scene, spec: &SessionSpec, dir: &Path) -> Result<Vec<PathBuf>, String> {
     let records = simulate_records(scene, spec);
     let (log, fates) = write_log(&records, spec)?;
     let bytes = compress(&log, spec.output.compression).map_err(|e| e.to_string())?;
     let log_path = dir.join(log_name(spec));
-    crate::io::atomic::write_atomic(&log_path, &bytes)
-        .map_err(|e| format!("{}: {e}", log_path.display()))?;
+    crate::io::atomic::write_atomic(&log_path, &bytes).map_err(|e| format!("{}: {e}", log_path.display()))?;
     let truth_path = dir.join(format!("{}.truth.parquet", spec.id));
     let kv = vec![
         (

@@ -84,12 +84,7 @@ fn rotation_of(terms: &[(Vec3, Wave)], t: f64) -> Quat {
 impl Segment {
     fn at(&self, t: f64, duration: f64) -> ObjectPose {
         match self {
-            Segment::Sweep {
-                centre,
-                base,
-                pos,
-                rot,
-            } => {
+            Segment::Sweep { centre, base, pos, rot } => {
                 let mut c = *centre;
                 for (a, waves) in pos.iter().enumerate() {
                     c[a] += waves.iter().map(|w| w.at(t)).sum::<f64>();
@@ -117,10 +112,7 @@ impl Trajectory {
 
     /// The object's pose at time `t` (clamped to the trajectory).
     pub fn pose(&self, t: f64) -> ObjectPose {
-        let i = self
-            .segments
-            .partition_point(|(s, _, _)| *s <= t)
-            .saturating_sub(1);
+        let i = self.segments.partition_point(|(s, _, _)| *s <= t).saturating_sub(1);
         let (start, dur, seg) = &self.segments[i];
         let mut p = seg.at((t - start).clamp(0.0, *dur), *dur);
         if !self.wobble.is_empty() {
@@ -143,11 +135,7 @@ impl Trajectory {
 /// Spherical coordinates about the +Y axis: polar angle from +Y, azimuth in the X–Z plane.
 fn from_spherical(r: f64, cos_theta: f64, phi: f64) -> Vec3 {
     let sin_theta = (1.0 - cos_theta * cos_theta).max(0.0).sqrt();
-    Vec3::new(
-        r * sin_theta * phi.cos(),
-        r * cos_theta,
-        r * sin_theta * phi.sin(),
-    )
+    Vec3::new(r * sin_theta * phi.cos(), r * cos_theta, r * sin_theta * phi.sin())
 }
 
 fn random_rotation(rng: &mut Rng, max_deg: f64) -> Quat {
@@ -253,11 +241,7 @@ pub fn validation(rng: &mut Rng, v: &Volume, seconds: f64) -> Trajectory {
     };
     let random_point = |rng: &mut Rng| loop {
         let r = rng.range(v.r_min, v.r_max).max(rng.range(v.r_min, v.r_max));
-        let c = from_spherical(
-            r,
-            rng.range(0.05, 1.0),
-            rng.range(0.0, std::f64::consts::TAU),
-        );
+        let c = from_spherical(r, rng.range(0.05, 1.0), rng.range(0.0, std::f64::consts::TAU));
         if c.z <= v.z_max - 60.0 && c.norm() >= v.r_min + 60.0 && c.norm() <= v.r_max - 40.0 {
             return c;
         }
@@ -273,13 +257,7 @@ pub fn validation(rng: &mut Rng, v: &Volume, seconds: f64) -> Trajectory {
         };
         let distance = (next.c - pose.c).norm();
         let duration = (distance / 180.0).clamp(1.8, 3.5);
-        traj.push(
-            duration,
-            Segment::Move {
-                from: pose,
-                to: next,
-            },
-        );
+        traj.push(duration, Segment::Move { from: pose, to: next });
         pose = next;
     }
     traj
@@ -329,10 +307,7 @@ mod tests {
             let rot_mean = rot_speeds.iter().sum::<f64>() / rot_speeds.len() as f64;
             assert!(max < 1000.0, "no jumps: {max} mm/s");
             assert!((50.0..300.0).contains(&mean), "mean speed {mean} mm/s");
-            assert!(
-                (8.0..60.0).contains(&rot_mean),
-                "mean rotation speed {rot_mean} °/s"
-            );
+            assert!((8.0..60.0).contains(&rot_mean), "mean rotation speed {rot_mean} °/s");
         }
     }
 }

@@ -134,15 +134,9 @@ mod tests {
             let e = extended(v);
             assert_eq!(e.len(), 13, "{e:?}");
             let back = parse_extended(e.as_bytes()).unwrap();
-            assert!(
-                (back - v).abs() <= 1e-5 * v.abs().max(1e-300),
-                "{v} {e:?} {back}"
-            );
+            assert!((back - v).abs() <= 1e-5 * v.abs().max(1e-300), "{v} {e:?} {back}");
         }
-        assert_eq!(
-            parse_fixed(fixed(-24.74, 2).unwrap().as_bytes()),
-            Some(-24.74)
-        );
+        assert_eq!(parse_fixed(fixed(-24.74, 2).unwrap().as_bytes()), Some(-24.74));
         assert_eq!(parse_extended(extended(1e-30).as_bytes()), Some(0.0));
     }
 }

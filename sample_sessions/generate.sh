@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Regenerates the sample sessions. They are SIMULATED (pipeline simulate: a synthetic,
+# physically motivated distortion field), not recordings of a real FASTRAK.
+# The ground truth (*.truth.parquet) is written too but not committed (see README.md).
+# Usage: sample_sessions/generate.sh [path/to/pipeline]
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+bin=${1:-"cargo run --release --quiet --"}
+sim() { $bin simulate --out "$here" --compress zst "$@"; }
+sim --id cal   --protocol calibration --seed 1 --output-list 2,4,1 --units in
+sim --id val_a --protocol validation  --seed 2 --seconds 60 --output-list 2,4,1 --units in
+sim --id val_b --protocol validation  --seed 3 --seconds 60 --output-list 2,4,1 --units in
+sim --id val_cm --protocol validation --seed 4 --seconds 60 --output-list 0,2,0,0,11,1 --units cm
