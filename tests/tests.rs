@@ -1,1 +1,9 @@
+//! Integration tests: the real `pipeline` binary run on temporary folders.
 
+mod check;
+mod configs;
+mod ingest;
+mod interop;
+mod real_data;
+mod simulate;
+mod util;

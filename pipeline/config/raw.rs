@@ -25,8 +25,10 @@ pub struct RawStudy {
     pub output: String,
     /// How the tracker was set up. Sessions can override parts of it.
     pub tracker: RawTracker,
-    /// The rigid calibration object: each station's pose in the object frame.
-    pub object: RawObject,
+    /// The rigid calibration object: each station's pose in the object frame. Required
+    /// when the study has calibration or validation sessions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object: Option<RawObject>,
     /// The sessions: raw files named one by one or by glob.
     pub sessions: Vec<RawSession>,
     /// Parameters of the stages.
@@ -117,6 +119,9 @@ pub struct RawStationList {
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RawTrackerOverride {
+    /// Active stations of this session, if they differ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stations: Option<Vec<u8>>,
     /// Format of this session's file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub format: Option<RawFormat>,

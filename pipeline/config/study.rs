@@ -124,7 +124,8 @@ pub struct Study {
     /// Folder paths are relative to.
     pub base_dir: PathBuf,
     pub output_dir: PathBuf,
-    pub object: Object,
+    /// The calibration object (absent in studies of measurement sessions only).
+    pub object: Option<Object>,
     /// Sessions sorted by id.
     pub sessions: Vec<Session>,
     pub stages: Stages,
@@ -145,6 +146,9 @@ pub struct Findings {
 fn merged_tracker(base: &RawTracker, o: Option<&RawTrackerOverride>) -> RawTracker {
     let mut t = base.clone();
     if let Some(o) = o {
+        if let Some(v) = &o.stations {
+            t.stations = v.clone();
+        }
         if let Some(v) = o.format {
             t.format = v;
         }
@@ -605,7 +609,21 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         .iter()
         .any(|s| s.tracker.as_ref().is_none_or(|o| o.units.is_none()));
     let base_tracker = validate_tracker(&raw.tracker, &at_tracker, base_needs_units, &mut f);
-    let object = validate_object(&raw.object, &raw.tracker.stations, &mut f);
+    let needs_object = raw.sessions.iter().any(|s| s.role != RawRole::Measurement);
+    let object = match &raw.object {
+        Some(o) => validate_object(o, &raw.tracker.stations, &mut f),
+        None if needs_object => {
+            f.errors.push(
+                Problem::error(
+                    YamlPath::root().key("object"),
+                    "calibration and validation sessions need the calibration object",
+                )
+                .expected("object: {stations: [{station, position_mm, euler_deg or quaternion_wxyz}, …]}"),
+            );
+            None
+        }
+        None => None,
+    };
     let ing = &raw.stages.ingest;
     if !(0.0..=1.0).contains(&ing.max_defective_fraction) {
         f.errors.push(
@@ -633,7 +651,8 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         let tracker = match &s.tracker {
             None => base_tracker.clone(),
             Some(o) => {
-                if o.rate_hz.is_some()
+                if o.stations.is_some()
+                    || o.rate_hz.is_some()
                     || o.format.is_some()
                     || o.units.is_some()
                     || o.output_list.is_some()
@@ -645,6 +664,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
                     let at = move |k: &str| {
                         // a field the override sets is reported there, others at tracker
                         let set = match k {
+                            "stations" => o.stations.is_some(),
                             "format" => o.format.is_some(),
                             "output_list" => o.output_list.is_some(),
                             "station_output_lists" => o.station_output_lists.is_some(),
@@ -731,6 +751,25 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
                 continue;
             }
             ids.insert(id.clone(), idp);
+            if let (Some(t), Some(o)) = (&tracker, &object)
+                && s.role != RawRole::Measurement
+            {
+                let missing: Vec<u8> = o
+                    .station_numbers()
+                    .into_iter()
+                    .filter(|st| !t.stations.contains(st))
+                    .collect();
+                if !missing.is_empty() {
+                    f.errors.push(
+                        Problem::error(
+                            sp.key("tracker").key("stations"),
+                            format!("session {id:?} lacks object station(s) {missing:?}"),
+                        )
+                        .expected("every station of the calibration object, for calibration and validation sessions"),
+                    );
+                    continue;
+                }
+            }
             if let Some(t) = &tracker {
                 sessions.push(Session {
                     id,
@@ -761,7 +800,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         file: file.to_string(),
         base_dir: base_dir.to_path_buf(),
         output_dir: clean_path(&base_dir.join(&raw.output)),
-        object: object.expect("no errors"),
+        object,
         sessions,
         stages: Stages {
             ingest: Ingest {

@@ -186,7 +186,7 @@ impl AsciiReader {
             (
                 Reason::TruncatedLastLine,
                 format!(
-                    "last line has {} bytes and no line ending; a record of station {station} has {expected}",
+                    "last line has {} bytes and no line ending; a record of station {station} has {expected} bytes before its CR LF",
                     line.len()
                 ),
             )
@@ -194,7 +194,7 @@ impl AsciiReader {
             (
                 Reason::FusedRecords,
                 format!(
-                    "{} bytes: records fused after a lost line ending, but the halves do not both validate (a record of station {station} has {expected} bytes)",
+                    "{} bytes: records fused after a lost line ending, but the halves do not both validate (a record of station {station} has {expected} bytes before its CR LF)",
                     line.len()
                 ),
             )
@@ -202,7 +202,7 @@ impl AsciiReader {
             (
                 Reason::WrongLength,
                 format!(
-                    "{} bytes, expected {expected} for station {station} (output list {layout})",
+                    "{} bytes, expected {expected} (before the CR LF) for station {station}, output list [{layout}]",
                     line.len()
                 ),
             )

@@ -1,0 +1,134 @@
+//! The simulator: deterministic, reproduces the committed sample sessions, and its default
+//! scene has the magnitudes the issue asks for.
+
+use pipeline::config::raw::{RawFormat, RawLengthUnit};
+use pipeline::simulate::cli::{ReportKind, error_report};
+use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
+
+use crate::util::{pipeline, repo, tree};
+
+#[test]
+fn same_seed_same_bytes() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for d in [&a, &b] {
+        let r = pipeline(
+            d.path(),
+            &[
+                "simulate",
+                "--out",
+                ".",
+                "--id",
+                "v",
+                "--protocol",
+                "validation",
+                "--seconds",
+                "4",
+                "--seed",
+                "9",
+                "--compress",
+                "gz",
+            ],
+        );
+        assert_eq!(r.code, 0, "{}", r.all());
+    }
+    assert_eq!(tree(a.path()), tree(b.path()));
+}
+
+/// The parameters of sample_sessions/generate.sh.
+fn sample_specs() -> Vec<SessionSpec> {
+    let spec = |id: &str, seed, protocol, list: &[u16], units| SessionSpec {
+        id: id.into(),
+        seed,
+        protocol,
+        output: Output {
+            format: RawFormat::FastrakAscii,
+            output_list: list.to_vec(),
+            units,
+            compression: Some("zst"),
+        },
+        defects: Defects::realistic(),
+        rate_hz: 120.0,
+    };
+    vec![
+        spec(
+            "cal",
+            1,
+            Protocol::Calibration {
+                dwell_s: 15.0,
+                transition_s: 1.5,
+            },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        spec(
+            "val_a",
+            2,
+            Protocol::Validation { seconds: 60.0 },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        spec(
+            "val_b",
+            3,
+            Protocol::Validation { seconds: 60.0 },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        spec(
+            "val_cm",
+            4,
+            Protocol::Validation { seconds: 60.0 },
+            &[0, 2, 0, 0, 11, 1],
+            RawLengthUnit::Centimetre,
+        ),
+    ]
+}
+
+#[test]
+fn committed_sample_sessions_are_what_the_simulator_writes() {
+    let script = std::fs::read_to_string(repo().join("sample_sessions/generate.sh")).unwrap();
+    let scene = Scene::default_scene();
+    for spec in sample_specs() {
+        assert!(
+            script.contains(&format!("--id {} ", spec.id)),
+            "generate.sh and this test disagree on {}",
+            spec.id
+        );
+        let records = simulate::simulate_records(&scene, &spec);
+        let (log, _) = simulate::write_log(&records, &spec).unwrap();
+        let committed = std::fs::read(repo().join("sample_sessions").join(simulate::log_name(&spec))).unwrap();
+        // compare decompressed: zstd's bytes may differ between library versions
+        let committed = zstd::decode_all(&committed[..]).unwrap();
+        assert!(
+            committed == log,
+            "sample_sessions/{} is not what the simulator writes: run sample_sessions/generate.sh",
+            simulate::log_name(&spec)
+        );
+    }
+}
+
+fn mean(line: &str, what: &str) -> f64 {
+    let i = line.find(what).unwrap() + what.len();
+    line[i..]
+        .trim_start()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn default_scene_has_the_thesis_magnitudes() {
+    let scene = Scene::default_scene();
+    let spec = &sample_specs()[0];
+    let records = simulate::simulate_records(&scene, spec);
+    let report = error_report(&scene, &records, ReportKind::Measured);
+    let inside = report.lines().find(|l| l.contains("inside")).unwrap();
+    let (d, r) = (mean(inside, "distance"), mean(inside, "rotation"));
+    assert!((5.0..=8.0).contains(&d), "{report}");
+    assert!((1.2..=1.9).contains(&r), "{report}");
+    // near the slab errors explode
+    let everywhere = report.lines().find(|l| l.contains("everywhere")).unwrap();
+    assert!(mean(everywhere, "distance") > 1.5 * d, "{report}");
+}

@@ -1,0 +1,183 @@
+//! The test harness: run the real `pipeline` binary in temporary folders, build small
+//! simulated sessions and studies, compare output trees, and reach Python readers.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use pipeline::config::raw::{RawFormat, RawLengthUnit};
+use pipeline::simulate::{self, Defects, Output as SimOutput, Protocol, Scene, SessionSpec};
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `../shared/real_data` when it exists (tests that need it say so and return otherwise).
+pub fn real_data() -> Option<PathBuf> {
+    let p = repo().join("../shared/real_data");
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("NOTE: ../shared/real_data is absent: the real-capture checks of this test did not run");
+        None
+    }
+}
+
+/// A finished run of the binary.
+pub struct Run {
+    pub code: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Run {
+    pub fn all(&self) -> String {
+        format!("{}\n{}", self.stdout, self.stderr)
+    }
+}
+
+impl From<Output> for Run {
+    fn from(o: Output) -> Run {
+        Run {
+            code: o.status.code().unwrap_or(-1),
+            stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+        }
+    }
+}
+
+/// Runs `pipeline ARGS` in `cwd`.
+pub fn pipeline(cwd: &Path, args: &[&str]) -> Run {
+    Command::new(env!("CARGO_BIN_EXE_pipeline"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run pipeline")
+        .into()
+}
+
+/// A short simulated session written to `dir`; returns the log's path.
+pub fn sim_session(
+    dir: &Path,
+    id: &str,
+    protocol: Protocol,
+    seed: u64,
+    format: RawFormat,
+    list: &[u16],
+    units: RawLengthUnit,
+    defects: Defects,
+) -> PathBuf {
+    let spec = SessionSpec {
+        id: id.into(),
+        seed,
+        protocol,
+        output: SimOutput {
+            format,
+            output_list: list.to_vec(),
+            units,
+            compression: None,
+        },
+        defects,
+        rate_hz: 120.0,
+    };
+    let paths = simulate::write_session(&Scene::default_scene(), &spec, dir).expect("simulate");
+    paths[0].clone()
+}
+
+/// A 5 s validation sweep in the factory list, inches.
+pub fn short_session(dir: &Path, id: &str, seed: u64) -> PathBuf {
+    sim_session(
+        dir,
+        id,
+        Protocol::Validation { seconds: 5.0 },
+        seed,
+        RawFormat::FastrakAscii,
+        &[2, 4, 1],
+        RawLengthUnit::Inch,
+        Defects::realistic(),
+    )
+}
+
+/// A study file in `dir` with the default tetrahedron and `sessions` (YAML list items,
+/// already indented by two spaces) and the factory tracker settings.
+pub fn study(dir: &Path, name: &str, sessions: &str) -> PathBuf {
+    let text = format!(
+        "version: 1\nname: {name}\noutput: out\ntracker:\n  format: fastrak_ascii\n  stations: [1, 2, 3, 4]\n  output_list: [2, 4, 1]\n  units: in\n{}sessions:\n{sessions}",
+        simulate::tetrahedron_yaml(200.0)
+    );
+    let p = dir.join(format!("{name}.yaml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Every file under `dir`, by relative path, with its bytes.
+pub fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    fn walk(base: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                out.insert(
+                    p.strip_prefix(base).unwrap().to_string_lossy().into_owned(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    if dir.is_dir() {
+        walk(dir, dir, &mut out);
+    }
+    out
+}
+
+/// No temporary file anywhere under `dir`.
+pub fn assert_no_temporaries(dir: &Path) {
+    let left: Vec<String> = tree(dir).into_keys().filter(|k| k.contains(".tmp-")).collect();
+    assert!(left.is_empty(), "temporaries left behind: {left:?}");
+}
+
+/// A `python3` command that can import pyarrow and polars: installed once into
+/// `target/pydeps` with pip when the interpreter lacks them.
+pub fn python() -> Command {
+    static DEPS: OnceLock<Option<PathBuf>> = OnceLock::new();
+    let deps = DEPS.get_or_init(|| {
+        let probe = Command::new("python3")
+            .args(["-c", "import pyarrow, polars, numpy"])
+            .output();
+        if probe.is_ok_and(|o| o.status.success()) {
+            return None;
+        }
+        let target = repo().join("target/pydeps");
+        let probe = Command::new("python3")
+            .args(["-c", "import pyarrow, polars, numpy"])
+            .env("PYTHONPATH", &target)
+            .output();
+        if probe.is_ok_and(|o| o.status.success()) {
+            return Some(target);
+        }
+        let st = Command::new("python3")
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--target",
+            ])
+            .arg(&target)
+            .args(["pyarrow", "polars", "numpy"])
+            .status()
+            .expect("python3 -m pip");
+        assert!(st.success(), "could not install pyarrow, polars and numpy with pip");
+        Some(target)
+    });
+    let mut c = Command::new("python3");
+    if let Some(d) = deps {
+        c.env("PYTHONPATH", d);
+    }
+    c
+}
