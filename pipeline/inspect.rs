@@ -376,8 +376,10 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
         };
         let _ = writeln!(out, "  {name}{unit}: {summary}");
     }
-    if t.metadata.get("pipeline.table").map(String::as_str) == Some("records") {
-        if let (Some(ColumnData::U8(st)), Some(ColumnData::F64(time))) = (t.column("station"), t.column("time_s")) {
+    if t.metadata.get("pipeline.table").map(String::as_str) == Some("records")
+        && let (Some(ColumnData::U8(st)), Some(ColumnData::F64(time))) = (t.column("station"), t.column("time_s"))
+    {
+        {
             let stations: std::collections::BTreeSet<u8> = st.iter().copied().collect();
             for s in stations {
                 let times: Vec<f64> = st.iter().zip(time).filter(|(x, _)| **x == s).map(|(_, t)| *t).collect();

@@ -12,7 +12,7 @@ use pipeline::geometry::{angle_deg, quat_wxyz};
 use pipeline::io::parquet::read_table;
 use pipeline::simulate::{Defects, Protocol};
 
-use crate::util::{assert_no_temporaries, pipeline, repo, short_session, sim_session, study, tree};
+use crate::util::{assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree};
 
 fn f64s(t: &pipeline::io::parquet::ReadTable, c: &str) -> Vec<f64> {
     match t.column(c) {
@@ -102,9 +102,7 @@ fn bad_inputs_fail_alone_with_clear_errors_and_leave_nothing_behind() {
         "binary",
         Protocol::Validation { seconds: 2.0 },
         2,
-        RawFormat::FastrakBinary,
-        &[2, 11, 0],
-        RawLengthUnit::Inch,
+        log_format(RawFormat::FastrakBinary, &[2, 11, 0], RawLengthUnit::Inch),
         Defects::none(),
     );
     // station 4 never appears: keep stations 1-3 of a real session
@@ -208,8 +206,22 @@ fn two_ways(
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let proto = Protocol::Validation { seconds: 6.0 };
-    let a = sim_session(d, "a", proto.clone(), 11, list_a.1, list_a.0, units, Defects::none());
-    let b = sim_session(d, "b", proto, 11, list_b.1, list_b.0, units, Defects::none());
+    let a = sim_session(
+        d,
+        "a",
+        proto.clone(),
+        11,
+        log_format(list_a.1, list_a.0, units),
+        Defects::none(),
+    );
+    let b = sim_session(
+        d,
+        "b",
+        proto,
+        11,
+        log_format(list_b.1, list_b.0, units),
+        Defects::none(),
+    );
     let fmt = |f: RawFormat| f.name();
     let lst = |l: &[u16]| l.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(", ");
     let u = units.name();
@@ -285,9 +297,7 @@ fn records_agree_with_the_ground_truth() {
         "s",
         Protocol::Validation { seconds: 30.0 },
         5,
-        RawFormat::FastrakAscii,
-        &[2, 4, 1],
-        RawLengthUnit::Inch,
+        log_format(RawFormat::FastrakAscii, &[2, 4, 1], RawLengthUnit::Inch),
         Defects {
             drop_rate: 0.003,
             lost_bytes_rate: 0.003,

@@ -109,13 +109,7 @@ fn committed_sample_sessions_are_what_the_simulator_writes() {
 
 fn mean(line: &str, what: &str) -> f64 {
     let i = line.find(what).unwrap() + what.len();
-    line[i..]
-        .trim_start()
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap()
+    line[i..].split_whitespace().next().unwrap().parse().unwrap()
 }
 
 #[test]

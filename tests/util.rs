@@ -58,27 +58,30 @@ pub fn pipeline(cwd: &Path, args: &[&str]) -> Run {
         .into()
 }
 
-/// A short simulated session written to `dir`; returns the log's path.
+/// How a simulated log is written (uncompressed).
+pub fn log_format(format: RawFormat, list: &[u16], units: RawLengthUnit) -> SimOutput {
+    SimOutput {
+        format,
+        output_list: list.to_vec(),
+        units,
+        compression: None,
+    }
+}
+
+/// A simulated session written to `dir`; returns the log's path.
 pub fn sim_session(
     dir: &Path,
     id: &str,
     protocol: Protocol,
     seed: u64,
-    format: RawFormat,
-    list: &[u16],
-    units: RawLengthUnit,
+    output: SimOutput,
     defects: Defects,
 ) -> PathBuf {
     let spec = SessionSpec {
         id: id.into(),
         seed,
         protocol,
-        output: SimOutput {
-            format,
-            output_list: list.to_vec(),
-            units,
-            compression: None,
-        },
+        output,
         defects,
         rate_hz: 120.0,
     };
@@ -88,14 +91,13 @@ pub fn sim_session(
 
 /// A 5 s validation sweep in the factory list, inches.
 pub fn short_session(dir: &Path, id: &str, seed: u64) -> PathBuf {
+    let output = log_format(RawFormat::FastrakAscii, &[2, 4, 1], RawLengthUnit::Inch);
     sim_session(
         dir,
         id,
         Protocol::Validation { seconds: 5.0 },
         seed,
-        RawFormat::FastrakAscii,
-        &[2, 4, 1],
-        RawLengthUnit::Inch,
+        output,
         Defects::realistic(),
     )
 }

@@ -506,28 +506,6 @@ fn validate_object(o: &RawObject, stations: &[u8], f: &mut Findings) -> Option<O
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn paths() {
-        assert_eq!(clean_path(Path::new("configs/../out")), PathBuf::from("out"));
-        assert_eq!(clean_path(Path::new("../a/./b/../c")), PathBuf::from("../a/c"));
-        assert_eq!(clean_path(Path::new("a/..")), PathBuf::from("."));
-        assert_eq!(
-            pathdiff(Path::new("sample_sessions/cal.log"), Path::new("configs")),
-            PathBuf::from("../sample_sessions/cal.log")
-        );
-        assert_eq!(
-            pathdiff(Path::new("configs/x.log"), Path::new("configs")),
-            PathBuf::from("x.log")
-        );
-        assert_eq!(stem(Path::new("d/val_01.log.zst")), "val_01");
-        assert!(valid_id("cal-01.a") && !valid_id(".hidden") && !valid_id("a b") && !valid_id(""));
-    }
-}
-
 /// A session id must be usable as a folder name everywhere.
 pub fn valid_id(id: &str) -> bool {
     !id.is_empty()
@@ -812,4 +790,26 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         hash,
     };
     (Some(study), f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths() {
+        assert_eq!(clean_path(Path::new("configs/../out")), PathBuf::from("out"));
+        assert_eq!(clean_path(Path::new("../a/./b/../c")), PathBuf::from("../a/c"));
+        assert_eq!(clean_path(Path::new("a/..")), PathBuf::from("."));
+        assert_eq!(
+            pathdiff(Path::new("sample_sessions/cal.log"), Path::new("configs")),
+            PathBuf::from("../sample_sessions/cal.log")
+        );
+        assert_eq!(
+            pathdiff(Path::new("configs/x.log"), Path::new("configs")),
+            PathBuf::from("x.log")
+        );
+        assert_eq!(stem(Path::new("d/val_01.log.zst")), "val_01");
+        assert!(valid_id("cal-01.a") && !valid_id(".hidden") && !valid_id("a b") && !valid_id(""));
+    }
 }

@@ -41,7 +41,7 @@ impl<R: Read> Read for HashingReader<R> {
 }
 
 enum Decoder {
-    Plain(HashingReader<File>),
+    Plain(Box<HashingReader<File>>),
     Gzip(Box<flate2::read::MultiGzDecoder<HashingReader<File>>>),
     Zstd(Box<zstd::stream::read::Decoder<'static, BufReader<HashingReader<File>>>>),
 }
@@ -92,7 +92,7 @@ impl Source {
                 Compression::Zstd,
             )
         } else {
-            (Decoder::Plain(hashing), Compression::None)
+            (Decoder::Plain(Box::new(hashing)), Compression::None)
         };
         Ok(Source { decoder, compression })
     }
@@ -109,7 +109,7 @@ impl Source {
     /// Finishes reading: hashes whatever the decompressor left unread, returns the digest.
     pub fn finish(self) -> io::Result<SourceDigest> {
         let mut hashing = match self.decoder {
-            Decoder::Plain(h) => h,
+            Decoder::Plain(h) => *h,
             Decoder::Gzip(d) => d.into_inner(),
             Decoder::Zstd(d) => d.finish().into_inner(),
         };

@@ -274,8 +274,16 @@ impl ReadTable {
     }
 }
 
+/// What a Parquet file's footer says.
+#[derive(Clone, Debug)]
+pub struct FileMetadata {
+    pub kv: BTreeMap<String, String>,
+    pub schema: Arc<Schema>,
+    pub rows: u64,
+}
+
 /// Reads the key-value metadata and schema of a Parquet file without its data.
-pub fn read_metadata(path: &Path) -> Result<(BTreeMap<String, String>, Arc<Schema>, u64), ParquetError> {
+pub fn read_metadata(path: &Path) -> Result<FileMetadata, ParquetError> {
     let file = File::open(path).map_err(|source| ParquetError::Io {
         path: path.to_path_buf(),
         source,
@@ -286,7 +294,11 @@ pub fn read_metadata(path: &Path) -> Result<(BTreeMap<String, String>, Arc<Schem
     })?;
     let md = kv_of(b.metadata().file_metadata().key_value_metadata());
     let rows = b.metadata().file_metadata().num_rows() as u64;
-    Ok((md, b.schema().clone(), rows))
+    Ok(FileMetadata {
+        kv: md,
+        schema: b.schema().clone(),
+        rows,
+    })
 }
 
 fn kv_of(kv: Option<&Vec<KeyValue>>) -> BTreeMap<String, String> {

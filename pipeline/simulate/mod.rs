@@ -420,13 +420,14 @@ pub fn write_log(records: &[SimRecord], spec: &SessionSpec) -> Result<(Vec<u8>, 
             RawFormat::Table => log.extend(write::table_row(&raw, r.cycle, r.time_s)),
         }
     }
-    if d.truncate_last && spec.output.format == RawFormat::FastrakAscii {
-        if let Some(i) = fates.iter().rposition(|f| *f == Fate::Written) {
-            // the last written record is the end of the log: cut it in the middle
-            let len = ascii_layout.as_ref().expect("ascii").len;
-            log.truncate(log.len() - len / 2);
-            fates[i] = Fate::Truncated;
-        }
+    if d.truncate_last
+        && spec.output.format == RawFormat::FastrakAscii
+        && let Some(i) = fates.iter().rposition(|f| *f == Fate::Written)
+    {
+        // the last written record is the end of the log: cut it in the middle
+        let len = ascii_layout.as_ref().expect("ascii").len;
+        log.truncate(log.len() - len / 2);
+        fates[i] = Fate::Truncated;
     }
     Ok((log, fates))
 }

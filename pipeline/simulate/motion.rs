@@ -116,7 +116,7 @@ impl Trajectory {
         let (start, dur, seg) = &self.segments[i];
         let mut p = seg.at((t - start).clamp(0.0, *dur), *dur);
         if !self.wobble.is_empty() {
-            p.q = p.q * rotation_of(&self.wobble, t);
+            p.q *= rotation_of(&self.wobble, t);
         }
         p
     }

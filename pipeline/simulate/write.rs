@@ -69,7 +69,7 @@ pub fn ascii_record(layout: &Layout, r: &RawValues) -> Option<Vec<u8>> {
             0 => s.push(' '),
             1 => s.push_str("\r\n"),
             16 => s.push('0'),
-            2 | 3 | 4 => {
+            2..=4 => {
                 for v in item_values(code, r) {
                     s.push_str(&fixed(v, 2)?);
                 }
