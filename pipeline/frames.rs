@@ -53,30 +53,30 @@ impl FrameBuf {
     pub fn is_empty(&self) -> bool {
         self.frame.is_empty()
     }
-    pub fn clear(&mut self) {
-        *self = FrameBuf::new(&self.stations);
-    }
 
-    /// The rows as a [`Table`] matching [`spec`] for the same stations.
-    pub fn to_table(&self, session: &str) -> Table {
+    /// Moves the rows out as a [`Table`] matching [`spec`] for the same stations; the
+    /// buffer is left empty.
+    pub fn take_table(&mut self, session: &str) -> Table {
+        let n = self.len();
+        let t = std::mem::replace(self, FrameBuf::new(&self.stations));
         let mut columns = vec![
-            ColumnData::ConstStr(session.to_string(), self.len()),
-            ColumnData::U64(self.frame.clone()),
-            ColumnData::U64(self.cycle.clone()),
-            ColumnData::F64(self.time_s.clone()),
+            ColumnData::ConstStr(session.to_string(), n),
+            ColumnData::U64(t.frame),
+            ColumnData::U64(t.cycle),
+            ColumnData::F64(t.time_s),
         ];
-        for s in &self.per_station {
+        for s in t.per_station {
             columns.extend([
-                ColumnData::U64(s.record.clone()),
-                ColumnData::F64(s.time_s.clone()),
-                ColumnData::Char(s.status.clone()),
-                ColumnData::F64(s.x.clone()),
-                ColumnData::F64(s.y.clone()),
-                ColumnData::F64(s.z.clone()),
-                ColumnData::F64(s.qw.clone()),
-                ColumnData::F64(s.qx.clone()),
-                ColumnData::F64(s.qy.clone()),
-                ColumnData::F64(s.qz.clone()),
+                ColumnData::U64(s.record),
+                ColumnData::F64(s.time_s),
+                ColumnData::Char(s.status),
+                ColumnData::F64(s.x),
+                ColumnData::F64(s.y),
+                ColumnData::F64(s.z),
+                ColumnData::F64(s.qw),
+                ColumnData::F64(s.qx),
+                ColumnData::F64(s.qy),
+                ColumnData::F64(s.qz),
             ]);
         }
         Table { columns }

@@ -201,11 +201,10 @@ pub fn run(
             *per_station.entry(s).or_insert(0) += 1;
         }
         assembler.push(buf, *written, frames_buf, diags);
-        rec_w.write(&buf.to_table(&session.id, *written))?;
-        frame_w.write(&frames_buf.to_table(&session.id))?;
-        *written += buf.len() as u64;
-        buf.clear();
-        frames_buf.clear();
+        let n = buf.len() as u64;
+        rec_w.write(buf.take_table(&session.id, *written))?;
+        frame_w.write(frames_buf.take_table(&session.id))?;
+        *written += n;
         Ok(())
     };
 
@@ -258,7 +257,7 @@ pub fn run(
         &mut frame_w,
     )?;
     assembler.finish(&mut frames_buf, &mut diags);
-    frame_w.write(&frames_buf.to_table(&session.id))?;
+    frame_w.write(frames_buf.take_table(&session.id))?;
     let digest = source.finish().map_err(read_err)?;
 
     if bytes_read == 0 {
@@ -328,7 +327,7 @@ pub fn run(
     for (k, v) in &end_kv {
         diag_w.metadata(k, v.clone());
     }
-    diag_w.write(&diagnostics::to_table(&session.id, &diags))?;
+    diag_w.write(diagnostics::to_table(&session.id, &diags))?;
     rec_w.finish()?;
     frame_w.finish()?;
     diag_w.finish()?;

@@ -299,6 +299,14 @@ fn task_line(r: &TaskReport) -> String {
     }
 }
 
+/// Peak resident memory of this process (Linux: VmHWM in /proc/self/status).
+fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
 fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, progress: ProgressMode) -> ExitCode {
     let loaded = match load(study) {
         Ok(l) => l,
@@ -352,6 +360,9 @@ fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, prog
         report.elapsed.as_secs_f64(),
         report.out_dir.join("sessions").display()
     );
+    if let Some(mib) = peak_memory_mib() {
+        println!("peak memory: {mib:.1} MiB");
+    }
     for f in &failed {
         if let Err(e) = &f.result {
             println!("  FAILED {} {}: {e}", f.task.stage.name(), f.session_id);

@@ -105,26 +105,28 @@ impl RecordBuf {
         }
     }
 
-    /// The rows as a [`Table`] matching [`spec`], numbering records from `first_record`.
-    pub fn to_table(&self, session: &str, first_record: u64) -> Table {
+    /// Moves the rows out as a [`Table`] matching [`spec`], numbering records from
+    /// `first_record`; the buffer is left empty.
+    pub fn take_table(&mut self, session: &str, first_record: u64) -> Table {
         let n = self.len();
+        let t = std::mem::take(self);
         Table {
             columns: vec![
                 ColumnData::ConstStr(session.to_string(), n),
                 ColumnData::U64((first_record..first_record + n as u64).collect()),
-                ColumnData::U64(self.line.clone()),
-                ColumnData::U64(self.byte_offset.clone()),
-                ColumnData::U8(self.station.clone()),
-                ColumnData::Char(self.status.clone()),
-                ColumnData::U64(self.cycle.clone()),
-                ColumnData::F64(self.time_s.clone()),
-                ColumnData::F64(self.x.clone()),
-                ColumnData::F64(self.y.clone()),
-                ColumnData::F64(self.z.clone()),
-                ColumnData::F64(self.qw.clone()),
-                ColumnData::F64(self.qx.clone()),
-                ColumnData::F64(self.qy.clone()),
-                ColumnData::F64(self.qz.clone()),
+                ColumnData::U64(t.line),
+                ColumnData::U64(t.byte_offset),
+                ColumnData::U8(t.station),
+                ColumnData::Char(t.status),
+                ColumnData::U64(t.cycle),
+                ColumnData::F64(t.time_s),
+                ColumnData::F64(t.x),
+                ColumnData::F64(t.y),
+                ColumnData::F64(t.z),
+                ColumnData::F64(t.qw),
+                ColumnData::F64(t.qx),
+                ColumnData::F64(t.qy),
+                ColumnData::F64(t.qz),
             ],
         }
     }

@@ -92,35 +92,36 @@ pub fn units_map(spec: &TableSpec) -> String {
     serde_json::to_string(&m).expect("serialisable")
 }
 
-fn array(c: &ColumnSpec, d: &ColumnData) -> Result<ArrayRef, String> {
+/// The Arrow array of a column; vectors move into Arrow buffers without a copy.
+fn array(c: &ColumnSpec, d: ColumnData) -> Result<ArrayRef, String> {
     let bad = || format!("column {} is {:?} in the spec but got other data", c.name, c.ty);
     Ok(match (c.ty, d) {
-        (ColumnType::U64, ColumnData::U64(v)) => Arc::new(UInt64Array::from(v.clone())),
-        (ColumnType::U64, ColumnData::OptU64(v)) => Arc::new(UInt64Array::from(v.clone())),
-        (ColumnType::U32, ColumnData::U32(v)) => Arc::new(UInt32Array::from(v.clone())),
-        (ColumnType::U8, ColumnData::U8(v)) => Arc::new(UInt8Array::from(v.clone())),
-        (ColumnType::U8, ColumnData::OptU8(v)) => Arc::new(UInt8Array::from(v.clone())),
-        (ColumnType::I64, ColumnData::I64(v)) => Arc::new(Int64Array::from(v.clone())),
+        (ColumnType::U64, ColumnData::U64(v)) => Arc::new(UInt64Array::from(v)),
+        (ColumnType::U64, ColumnData::OptU64(v)) => Arc::new(UInt64Array::from(v)),
+        (ColumnType::U32, ColumnData::U32(v)) => Arc::new(UInt32Array::from(v)),
+        (ColumnType::U8, ColumnData::U8(v)) => Arc::new(UInt8Array::from(v)),
+        (ColumnType::U8, ColumnData::OptU8(v)) => Arc::new(UInt8Array::from(v)),
+        (ColumnType::I64, ColumnData::I64(v)) => Arc::new(Int64Array::from(v)),
         (ColumnType::F64, ColumnData::F64(v)) => {
-            if c.nullable {
-                Arc::new(v.iter().map(|x| (!x.is_nan()).then_some(*x)).collect::<Float64Array>())
-            } else {
-                Arc::new(Float64Array::from(v.clone()))
-            }
+            // NaN means null in nullable columns; most batches have none, and then the
+            // array needs no validity buffer
+            let nulls = (c.nullable && v.iter().any(|x| x.is_nan()))
+                .then(|| arrow_buffer::NullBuffer::from_iter(v.iter().map(|x| !x.is_nan())));
+            Arc::new(Float64Array::new(v.into(), nulls))
         }
-        (ColumnType::Bool, ColumnData::Bool(v)) => Arc::new(BooleanArray::from(v.clone())),
+        (ColumnType::Bool, ColumnData::Bool(v)) => Arc::new(BooleanArray::from(v)),
         (ColumnType::Utf8, ColumnData::Str(v)) => Arc::new(StringArray::from_iter_values(v.iter())),
         (ColumnType::Utf8, ColumnData::Char(v)) => {
             let mut b = StringBuilder::with_capacity(v.len(), v.len());
-            for &ch in v {
+            for ch in v {
                 b.append_value(char::from(ch).encode_utf8(&mut [0; 4]));
             }
             Arc::new(b.finish())
         }
         (ColumnType::Utf8, ColumnData::ConstStr(s, n)) => {
-            let mut b = StringBuilder::with_capacity(*n, n * s.len());
-            for _ in 0..*n {
-                b.append_value(s);
+            let mut b = StringBuilder::with_capacity(n, n * s.len());
+            for _ in 0..n {
+                b.append_value(&s);
             }
             Arc::new(b.finish())
         }
@@ -142,7 +143,13 @@ fn properties(spec: &TableSpec, kv: Vec<KeyValue>) -> WriterProperties {
             ColumnType::U64 | ColumnType::U32 | ColumnType::I64 => {
                 b.set_column_encoding(path, Encoding::DELTA_BINARY_PACKED)
             }
-            ColumnType::F64 => b,
+            // byte-stream split puts the exponent bytes together: zstd is faster and
+            // smaller on it (readable by pyarrow >= 2 and polars)
+            // no min/max statistics on floats: nothing reads them, and they cost 4 % of
+            // ingest; the integer indices keep theirs (row-group pruning on frame, record)
+            ColumnType::F64 => b
+                .set_column_encoding(path.clone(), Encoding::BYTE_STREAM_SPLIT)
+                .set_column_statistics_enabled(path, EnabledStatistics::None),
         };
     }
     b.build()
@@ -188,7 +195,7 @@ impl TableWriter {
     }
 
     /// Appends rows.
-    pub fn write(&mut self, t: &Table) -> Result<(), ParquetError> {
+    pub fn write(&mut self, t: Table) -> Result<(), ParquetError> {
         if t.rows() == 0 {
             return Ok(());
         }
@@ -207,7 +214,7 @@ impl TableWriter {
             .spec
             .columns
             .iter()
-            .zip(&t.columns)
+            .zip(t.columns)
             .map(|(c, d)| array(c, d))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|message| ParquetError::Contract {
@@ -222,7 +229,7 @@ impl TableWriter {
             path: self.path.clone(),
             source,
         })?;
-        self.rows += t.rows() as u64;
+        self.rows += batch.num_rows() as u64;
         Ok(())
     }
 
@@ -248,7 +255,7 @@ impl TableWriter {
 }
 
 /// Writes a whole table at once.
-pub fn write_table(path: &Path, spec: &TableSpec, t: &Table, kv: &[(String, String)]) -> Result<u64, ParquetError> {
+pub fn write_table(path: &Path, spec: &TableSpec, t: Table, kv: &[(String, String)]) -> Result<u64, ParquetError> {
     let mut w = TableWriter::create(path, spec, kv)?;
     w.write(t)?;
     w.finish()
@@ -430,7 +437,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("t.parquet");
         let mut w = TableWriter::create(&p, &spec(), &[("pipeline.session".into(), "cal".into())]).unwrap();
-        w.write(&table()).unwrap();
+        w.write(table()).unwrap();
         w.metadata("pipeline.counts", "{\"n\":3}".into());
         assert_eq!(w.finish().unwrap(), 3);
         let r = read_table(&p).unwrap();
@@ -458,8 +465,8 @@ mod tests {
     fn same_rows_same_bytes() {
         let dir = tempfile::tempdir().unwrap();
         let (a, b) = (dir.path().join("a.parquet"), dir.path().join("b.parquet"));
-        write_table(&a, &spec(), &table(), &[]).unwrap();
-        write_table(&b, &spec(), &table(), &[]).unwrap();
+        write_table(&a, &spec(), table(), &[]).unwrap();
+        write_table(&b, &spec(), table(), &[]).unwrap();
         assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     }
 
@@ -469,7 +476,7 @@ mod tests {
         let p = dir.path().join("bad.parquet");
         let mut t = table();
         t.columns[1] = ColumnData::F64(vec![0.0; 3]);
-        let e = write_table(&p, &spec(), &t, &[]).unwrap_err();
+        let e = write_table(&p, &spec(), t, &[]).unwrap_err();
         assert!(e.to_string().contains("column i is U64"), "{e}");
         assert!(!p.exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);

@@ -540,13 +540,8 @@ pub fn write_session(scene: &Scene, spec: &SessionSpec, dir: &Path) -> Result<Ve
         ),
         ("pipeline.simulation".to_string(), describe(scene, spec)),
     ];
-    crate::io::parquet::write_table(
-        &truth_path,
-        &truth_spec(),
-        &truth_table(&spec.id, &records, &fates),
-        &kv,
-    )
-    .map_err(|e| e.to_string())?;
+    crate::io::parquet::write_table(&truth_path, &truth_spec(), truth_table(&spec.id, &records, &fates), &kv)
+        .map_err(|e| e.to_string())?;
     Ok(vec![log_path, truth_path])
 }
 
