@@ -371,3 +371,70 @@ fn records_agree_with_the_ground_truth() {
     let p99 = dist[dist.len() * 99 / 100];
     assert!(median < 1.0 && p99 < 3.0, "median {median} mm, P99 {p99} mm");
 }
+
+#[test]
+fn every_output_item_gives_the_same_poses() {
+    // direction cosines, extended precision, relative movement and the stylus switch,
+    // against the quaternion list, on the same simulated poses
+    for list in [
+        &[2u16, 5, 6, 7, 1][..],
+        &[2, 5, 7, 1],
+        &[52, 61, 1],
+        &[52, 54, 1],
+        &[2, 3, 4, 16, 1],
+        &[2, 55, 56, 57, 1],
+    ] {
+        let (_d, [a, q]) = two_ways(
+            (list, RawFormat::FastrakAscii),
+            (&[2, 11, 1], RawFormat::FastrakAscii),
+            RawLengthUnit::Inch,
+        );
+        assert_eq!(a.table.rows(), q.table.rows(), "{list:?}");
+        let worst = max_angle(&a, &q);
+        assert!(worst < 0.03, "{list:?}: {worst}°");
+        let (xa, xq) = (f64s(&a, "x_mm"), f64s(&q, "x_mm"));
+        let dx = xa.iter().zip(&xq).map(|(p, r)| (p - r).abs()).fold(0.0, f64::max);
+        assert!(dx <= 0.127 + 1e-9, "{list:?}: {dx} mm (half of 0.01 in)");
+    }
+}
+
+#[test]
+fn ctrl_c_stops_cleanly_and_leaves_no_partial_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let one = std::fs::read(short_session(d, "s", 1)).unwrap();
+    // a log big enough to still be running when interrupted
+    let mut big = Vec::with_capacity(80 << 20);
+    while big.len() < 80 << 20 {
+        big.extend_from_slice(&one);
+    }
+    std::fs::write(d.join("big.log"), &big).unwrap();
+    study(d, "c", "  - {id: big, role: measurement, file: big.log}\n");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+        .args(["run", "c.yaml", "--jobs", "1", "--progress", "lines"])
+        .current_dir(d)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let st = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("interrupted: finished before the interruption: nothing"),
+        "{stdout}"
+    );
+    assert!(!d.join("out/sessions/big/records.parquet").exists());
+    assert_no_temporaries(&d.join("out"));
+}

@@ -3,6 +3,7 @@
 mod check;
 mod configs;
 mod ingest;
+mod inspect;
 mod interop;
 mod real_data;
 mod simulate;

@@ -107,6 +107,7 @@ impl NumberReader for AsciiNumbers {
             Precision::Extended => {
                 super::fields::parse_extended_decimal(record.get(field.offset + 13 * i..field.offset + 13 * i + 13)?)
             }
+            Precision::Digit => super::fields::parse_fixed_decimal(record.get(field.offset + i..field.offset + i + 1)?),
         };
         d.map(|d| d.to_f64(scale))
     }

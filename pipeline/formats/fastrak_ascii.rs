@@ -362,6 +362,19 @@ mod tests {
     }
 
     #[test]
+    fn stylus_switch_is_one_digit() {
+        // list 2,16,1: position, the stylus switch, CR LF
+        let (out, d, _) = read_all(
+            settings(&[1], &[2, 16, 1], 25.4),
+            b"01    1.00   2.00   3.001\r\n01    1.00   2.00   3.00x\r\n",
+            4096,
+        );
+        assert_eq!(out.len(), 1, "{d:?}");
+        assert_eq!(out.get(0).p, [25.4, 50.8, 76.2]);
+        assert_eq!(d[0].reason, Reason::BadField);
+    }
+
+    #[test]
     fn chunking_does_not_matter() {
         let mut log = Vec::new();
         for _ in 0..5 {

@@ -121,6 +121,8 @@ pub enum Precision {
     Fixed,
     /// `Sx.xxxxxESxx` plus a blank: 13 bytes per value.
     Extended,
+    /// One ASCII digit (the stylus switch, item 16).
+    Digit,
 }
 
 /// A numeric field of a record: where it starts and how it is encoded.
@@ -226,10 +228,10 @@ impl Layout {
                 Item::Space => spaces.push(offset),
                 Item::CrLf => {}
                 _ => {
-                    let precision = if matches!(item, Item::Extended(_)) {
-                        Precision::Extended
-                    } else {
-                        Precision::Fixed
+                    let precision = match item {
+                        Item::Extended(_) => Precision::Extended,
+                        Item::Stylus => Precision::Digit,
+                        _ => Precision::Fixed,
                     };
                     fields.push((item, Field { offset, precision }));
                 }
