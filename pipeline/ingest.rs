@@ -133,6 +133,84 @@ pub fn session_dir(out: &Path, id: &str) -> PathBuf {
     out.join("sessions").join(id)
 }
 
+/// Where batches of records go: the frame assembler and the two streaming writers.
+struct Sink {
+    session: String,
+    records: TableWriter,
+    frames: TableWriter,
+    assembler: FrameAssembler,
+    frame_buf: FrameBuf,
+    written: u64,
+    per_station: BTreeMap<u8, u64>,
+}
+
+impl Sink {
+    /// Assembles the batch's frames and writes both tables; `buf` is left empty.
+    fn flush(&mut self, buf: &mut RecordBuf, diags: &mut Vec<Diagnostic>) -> Result<(), IngestError> {
+        if buf.is_empty() {
+            return Ok(());
+        }
+        for &s in &buf.station {
+            *self.per_station.entry(s).or_insert(0) += 1;
+        }
+        self.assembler.push(buf, self.written, &mut self.frame_buf, diags);
+        let n = buf.len() as u64;
+        self.records.write(buf.take_table(&self.session, self.written))?;
+        self.frames.write(self.frame_buf.take_table(&self.session))?;
+        self.written += n;
+        Ok(())
+    }
+
+    /// Closes the last cycle.
+    fn finish_frames(&mut self, diags: &mut Vec<Diagnostic>) -> Result<(), IngestError> {
+        self.assembler.finish(&mut self.frame_buf, diags);
+        self.frames.write(self.frame_buf.take_table(&self.session))?;
+        Ok(())
+    }
+}
+
+impl Reader {
+    fn new(session: &Session, study: &Study) -> Reader {
+        match session.tracker.format {
+            RawFormat::FastrakAscii => Reader::Ascii(Box::new(AsciiReader::new(fastrak_settings(session, study)))),
+            RawFormat::FastrakBinary => Reader::Binary(Box::new(BinaryReader::new(fastrak_settings(session, study)))),
+            RawFormat::Table => Reader::Table(Box::new(TableReader::new(
+                session.tracker.table.clone().expect("validated: tables have a mapping"),
+            ))),
+        }
+    }
+
+    fn feed(&mut self, chunk: &[u8], out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) -> Result<(), TableError> {
+        match self {
+            Reader::Ascii(r) => r.feed(chunk, out, diags),
+            Reader::Binary(r) => r.feed(chunk, out, diags),
+            Reader::Table(r) => r.feed(chunk, out, diags)?,
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) -> Result<(), TableError> {
+        match self {
+            Reader::Ascii(r) => r.finish(out, diags),
+            Reader::Binary(r) => r.finish(out, diags),
+            Reader::Table(r) => r.finish(out, diags)?,
+        }
+        Ok(())
+    }
+
+    /// How records get their time, for the files' metadata.
+    fn time_origin(&self) -> String {
+        match self {
+            Reader::Table(r) => match r.origin {
+                Some(TimeOrigin::Integer(i)) => format!("{i} (first row, in the time column's unit)"),
+                Some(TimeOrigin::Float(f)) => format!("{f} (first row, in the time column's unit)"),
+                None => "nominal tracker slot time from the first record".to_string(),
+            },
+            _ => "nominal tracker slot time from the first record (FASTRAK logs carry no clock)".to_string(),
+        }
+    }
+}
+
 /// Ingests one session into `session_dir(out, id)`.
 /// `progress` is told how many bytes of the file have been read.
 pub fn run(
@@ -147,18 +225,15 @@ pub fn run(
         path: path.clone(),
         source,
     };
-    let mut source = Source::open(&path).map_err(read_err)?;
-    let mut reader = match session.tracker.format {
-        RawFormat::FastrakAscii => Reader::Ascii(Box::new(AsciiReader::new(fastrak_settings(session, study)))),
-        RawFormat::FastrakBinary => Reader::Binary(Box::new(BinaryReader::new(fastrak_settings(session, study)))),
-        RawFormat::Table => Reader::Table(Box::new(TableReader::new(
-            session.tracker.table.clone().expect("validated: tables have a mapping"),
-        ))),
+    let table_err = |source| IngestError::Table {
+        path: path.clone(),
+        source,
     };
+    let mut source = Source::open(&path).map_err(read_err)?;
+    let mut reader = Reader::new(session, study);
     let stations = session.tracker.stations.clone();
     let dir = session_dir(out, &session.id);
-    let config = config_of(session, study);
-    let config_text = serde_json::to_string(&config).expect("serialisable");
+    let config_text = serde_json::to_string(&config_of(session, study)).expect("serialisable");
     let kv = vec![
         (
             "pipeline.tool_version".to_string(),
@@ -167,123 +242,71 @@ pub fn run(
         ("pipeline.session".to_string(), session.id.clone()),
         ("pipeline.role".to_string(), session.role.name().to_string()),
         ("pipeline.source.path".to_string(), session.file.clone()),
-        ("pipeline.config".to_string(), config_text.clone()),
         (
             "pipeline.config_hash".to_string(),
             blake3::hash(config_text.as_bytes()).to_hex().to_string(),
         ),
+        ("pipeline.config".to_string(), config_text),
     ];
-    let records_spec = records::spec();
-    let frames_spec = frames::spec(&stations);
-    let mut rec_w = TableWriter::create(&dir.join(RECORDS_FILE), &records_spec, &kv)?;
-    let mut frame_w = TableWriter::create(&dir.join(FRAMES_FILE), &frames_spec, &kv)?;
-
+    let mut sink = Sink {
+        session: session.id.clone(),
+        records: TableWriter::create(&dir.join(RECORDS_FILE), &records::spec(), &kv)?,
+        frames: TableWriter::create(&dir.join(FRAMES_FILE), &frames::spec(&stations), &kv)?,
+        assembler: FrameAssembler::new(&stations),
+        frame_buf: FrameBuf::new(&stations),
+        written: 0,
+        per_station: stations.iter().map(|&s| (s, 0)).collect(),
+    };
     let mut buf = RecordBuf::default();
-    let mut frames_buf = FrameBuf::new(&stations);
     let mut diags: Vec<Diagnostic> = Vec::new();
-    let mut assembler = FrameAssembler::new(&stations);
-    let mut written: u64 = 0;
-    let mut per_station: BTreeMap<u8, u64> = stations.iter().map(|&s| (s, 0)).collect();
     let mut bytes_read: u64 = 0;
 
-    let mut flush = |buf: &mut RecordBuf,
-                     frames_buf: &mut FrameBuf,
-                     diags: &mut Vec<Diagnostic>,
-                     assembler: &mut FrameAssembler,
-                     written: &mut u64,
-                     rec_w: &mut TableWriter,
-                     frame_w: &mut TableWriter|
-     -> Result<(), IngestError> {
-        if buf.is_empty() {
-            return Ok(());
-        }
-        for &s in &buf.station {
-            *per_station.entry(s).or_insert(0) += 1;
-        }
-        assembler.push(buf, *written, frames_buf, diags);
-        let n = buf.len() as u64;
-        rec_w.write(buf.take_table(&session.id, *written))?;
-        frame_w.write(frames_buf.take_table(&session.id))?;
-        *written += n;
-        Ok(())
-    };
-
-    let result = for_each_chunk(&mut source, CHUNK, read_err, |chunk, position| {
+    for_each_chunk(&mut source, CHUNK, read_err, |chunk, position| {
         if cancel.load(Ordering::Relaxed) {
             return Err(IngestError::Interrupted);
         }
         progress(position);
         bytes_read += chunk.len() as u64;
-        match &mut reader {
-            Reader::Ascii(r) => r.feed(chunk, &mut buf, &mut diags),
-            Reader::Binary(r) => r.feed(chunk, &mut buf, &mut diags),
-            Reader::Table(r) => r.feed(chunk, &mut buf, &mut diags).map_err(|e| IngestError::Table {
-                path: path.clone(),
-                source: e,
-            })?,
-        }
-        if written + (buf.len() as u64) == 0 && reader.lines() >= EARLY_ABORT_LINES {
+        reader.feed(chunk, &mut buf, &mut diags).map_err(table_err)?;
+        if sink.written + (buf.len() as u64) == 0 && reader.lines() >= EARLY_ABORT_LINES {
             return Err(no_records(&path, &reader, &diags));
         }
         if buf.len() >= BATCH {
-            flush(
-                &mut buf,
-                &mut frames_buf,
-                &mut diags,
-                &mut assembler,
-                &mut written,
-                &mut rec_w,
-                &mut frame_w,
-            )?;
+            sink.flush(&mut buf, &mut diags)?;
         }
         Ok(())
-    });
-    result?;
-    match &mut reader {
-        Reader::Ascii(r) => r.finish(&mut buf, &mut diags),
-        Reader::Binary(r) => r.finish(&mut buf, &mut diags),
-        Reader::Table(r) => r.finish(&mut buf, &mut diags).map_err(|e| IngestError::Table {
-            path: path.clone(),
-            source: e,
-        })?,
-    }
-    flush(
-        &mut buf,
-        &mut frames_buf,
-        &mut diags,
-        &mut assembler,
-        &mut written,
-        &mut rec_w,
-        &mut frame_w,
-    )?;
-    assembler.finish(&mut frames_buf, &mut diags);
-    frame_w.write(frames_buf.take_table(&session.id))?;
+    })?;
+    reader.finish(&mut buf, &mut diags).map_err(table_err)?;
+    sink.flush(&mut buf, &mut diags)?;
+    sink.finish_frames(&mut diags)?;
     let digest = source.finish().map_err(read_err)?;
 
+    // does the session stand?
+    let written = sink.written;
     if bytes_read == 0 {
         return Err(IngestError::Empty { path });
     }
     if written == 0 {
         return Err(no_records(&path, &reader, &diags));
     }
-    if let Some((&station, _)) = per_station.iter().find(|(_, n)| **n == 0) {
-        let seen: Vec<String> = per_station.iter().map(|(s, n)| format!("{s}: {n}")).collect();
+    if let Some((&station, _)) = sink.per_station.iter().find(|(_, n)| **n == 0) {
+        let seen: Vec<String> = sink.per_station.iter().map(|(s, n)| format!("{s}: {n}")).collect();
         return Err(IngestError::StationAbsent {
             path,
             station,
             seen: seen.join(", "),
         });
     }
+    let by_reason = count_by_reason(&diags);
     let defective = diags.iter().filter(|d| d.reason.is_defect()).count() as u64;
     let lines = reader.lines().max(written);
     let max = study.stages.ingest.max_defective_fraction;
     if defective as f64 > max * lines as f64 {
-        let by = count_by_reason(&diags);
         let detail = match &reader {
-            Reader::Ascii(r) if by.get("wrong_length").copied().unwrap_or(0) * 2 > defective => {
-                length_hint(&r.stats, &fastrak_settings(session, study))
+            Reader::Ascii(r) if by_reason.get("wrong_length").copied().unwrap_or(0) * 2 > defective => {
+                length_hint(&r.stats, r.settings())
             }
-            _ => format!("{by:?}"),
+            _ => format!("{by_reason:?}"),
         };
         return Err(IngestError::TooManyDefects {
             path,
@@ -294,48 +317,41 @@ pub fn run(
         });
     }
 
-    let by_reason = count_by_reason(&diags);
+    // provenance known only at the end, then commit the three files
     let parse_counts = serde_json::json!({
         "lines": reader.lines(),
         "records": written,
-        "records_per_station": per_station,
+        "records_per_station": sink.per_station,
         "defective_lines": defective,
         "diagnostics": by_reason,
     });
-    let time_origin = match &reader {
-        Reader::Table(r) => match r.origin {
-            Some(TimeOrigin::Integer(i)) => format!("{i} (first row, in the time column's unit)"),
-            Some(TimeOrigin::Float(f)) => format!("{f} (first row, in the time column's unit)"),
-            None => "nominal tracker slot time from the first record".to_string(),
-        },
-        _ => "nominal tracker slot time from the first record (FASTRAK logs carry no clock)".to_string(),
-    };
-    let frame_counts = serde_json::to_string(&assembler.counts).expect("serialisable");
     let end_kv = [
         ("pipeline.source.bytes", digest.bytes.to_string()),
         ("pipeline.source.blake3", digest.blake3.clone()),
         ("pipeline.source.compression", digest.compression.name().to_string()),
         ("pipeline.parse_counts", parse_counts.to_string()),
-        ("pipeline.frame_counts", frame_counts),
-        ("pipeline.time_origin", time_origin),
+        (
+            "pipeline.frame_counts",
+            serde_json::to_string(&sink.assembler.counts).expect("serialisable"),
+        ),
+        ("pipeline.time_origin", reader.time_origin()),
     ];
-    for (k, v) in &end_kv {
-        rec_w.metadata(k, v.clone());
-        frame_w.metadata(k, v.clone());
-    }
     let mut diag_w = TableWriter::create(&dir.join(DIAGNOSTICS_FILE), &diagnostics::spec(), &kv)?;
     for (k, v) in &end_kv {
+        sink.records.metadata(k, v.clone());
+        sink.frames.metadata(k, v.clone());
         diag_w.metadata(k, v.clone());
     }
     diag_w.write(diagnostics::to_table(&session.id, &diags))?;
-    rec_w.finish()?;
-    frame_w.finish()?;
+    let frames = sink.assembler.counts.clone();
+    sink.records.finish()?;
+    sink.frames.finish()?;
     diag_w.finish()?;
     Ok(IngestOutcome {
         lines: reader.lines(),
         records: written,
-        records_per_station: per_station,
-        frames: assembler.counts.clone(),
+        records_per_station: sink.per_station,
+        frames,
         diagnostics: by_reason,
         defective,
         source: digest,

@@ -32,6 +32,19 @@ pub struct FastrakSettings {
     pub resplit_fused: bool,
 }
 
+impl FastrakSettings {
+    /// Each active station's layout, indexed by station number (for the readers' hot path).
+    pub fn layout_table(&self) -> [Option<Layout>; 10] {
+        let mut table: [Option<Layout>; 10] = Default::default();
+        for (&s, l) in &self.layouts {
+            if let Some(slot) = table.get_mut(s as usize) {
+                *slot = Some(l.clone());
+            }
+        }
+        table
+    }
+}
+
 /// Assigns cycles and nominal times to records in stream order.
 #[derive(Clone, Debug)]
 pub struct CycleClock {

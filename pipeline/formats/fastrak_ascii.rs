@@ -45,12 +45,7 @@ pub struct AsciiReader {
 
 impl AsciiReader {
     pub fn new(settings: FastrakSettings) -> AsciiReader {
-        let mut layouts: [Option<Layout>; 10] = Default::default();
-        for (&s, l) in &settings.layouts {
-            if (s as usize) < layouts.len() {
-                layouts[s as usize] = Some(l.clone());
-            }
-        }
+        let layouts = settings.layout_table();
         let clock = CycleClock::new(&settings.stations, settings.rate_hz);
         AsciiReader {
             settings,

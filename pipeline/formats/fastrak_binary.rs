@@ -35,12 +35,7 @@ pub struct BinaryReader {
 
 impl BinaryReader {
     pub fn new(settings: FastrakSettings) -> BinaryReader {
-        let mut layouts: [Option<Layout>; 10] = Default::default();
-        for (&s, l) in &settings.layouts {
-            if (s as usize) < layouts.len() {
-                layouts[s as usize] = Some(l.clone());
-            }
-        }
+        let layouts = settings.layout_table();
         let clock = CycleClock::new(&settings.stations, settings.rate_hz);
         BinaryReader {
             settings,
