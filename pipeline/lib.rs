@@ -8,17 +8,23 @@
 //! filter → partition → fit → apply → summarize. Stage cores take and return in-memory
 //! types; Parquet and text IO live in [`io`].
 
+pub mod align;
+pub mod basis;
 pub mod columns;
 pub mod config;
 pub mod diagnostics;
+pub mod filter;
 pub mod formats;
 pub mod frames;
+pub mod frameset;
 pub mod geometry;
 pub mod ingest;
 pub mod inspect;
 pub mod io;
 pub mod metrics;
 pub mod object;
+pub mod pairs;
+pub mod partition;
 pub mod random;
 pub mod records;
 pub mod run;
