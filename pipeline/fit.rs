@@ -1,0 +1,1373 @@
+//! The `fit` stage (METHOD.md section 5): from calibration frames, the polynomials of
+//! every zone.
+//!
+//! **Orientation first.** For a pair `(i, j)`, `D_ij = R̃_i R_ij R̃_jᵀ` follows from the
+//! measurements and the object alone, and `vec q(D_ij) ≈ f_q(p_j) − f_q(p_i)`. Gauss–Newton:
+//! correct the rotations with the current `f_q`, take the residual discrepancy
+//! `D'_ij = R'_i R_ij R'_jᵀ`, fit the increment, add it; the objective is
+//! `Σ |vec q(D'_ij)|²` (`w ≥ 0`). It stops when the relative decrease falls below
+//! `tolerance`, or after `max_iterations`, or when the objective would increase (the
+//! previous iterate is kept); the reason is recorded.
+//!
+//! **Position second.** With the corrected rotations, `f_p(p_j) − f_p(p_i) = y_ij` with
+//! `y_ij = ½(R'_i t_ij − R'_j t_ji) − (p_j − p_i)`: linear, one solve.
+//!
+//! **Rows.** `method: difference` uses the exact rows `φ(u_j) − φ(u_i)`; `method: gradient`
+//! the thesis' `∇φ(u_m) · (u_j − u_i)` at the pair midpoint, iterated (fit, correct,
+//! recompute) keeping the best iterate; straddling pairs of joint zones, which have no
+//! common gradient, use difference rows. The basis is always evaluated at the *measured*
+//! positions, so the design is fixed and one factorisation serves every iteration. A
+//! frame's `K(K−1)/2` difference rows are combinations of its `K` sensors' basis rows with
+//! the incidence matrix Δ (rank `K − 1`); replacing them by the `K − 1` rows of an
+//! orthogonal reduction of Δ (weighted by the pairs' IRLS weights) gives exactly the same
+//! least-squares problem with half the rows.
+//!
+//! **Zones and constants.** Each zone has its own normalisation (the centre and half-range
+//! of its calibration data) and polynomials. Differences cancel constants: the first zone
+//! of each solve has no constant column and its fields are fixed to zero at its centre
+//! (for Legendre products the constant is set to `−Σ c_t φ_t(0)`); with joint zones every
+//! other zone has constant columns, pinned by the straddling pairs and not penalised by
+//! the ridge. With `straddling: drop` each zone is solved alone, its constants zero at its
+//! own centre.
+//!
+//! **Numerics.** Householder QR (faer) or SVD of the design, never the normal equations;
+//! the singular values and rank are reported. Optional ridge on the non-constant
+//! coefficients (`λ Σ c_t²`, or `λ Σ (deg_t² c_t)²` degree-weighted) as extra rows;
+//! optional Huber loss by iteratively reweighted least squares (threshold `k` times the
+//! median pair residual). Without ridge, a design that is rank-deficient, or a zone with
+//! fewer than `2(R − 1)/(K − 1)` frames, is refused with what to do about it.
+
+use faer::Mat;
+use faer::linalg::solvers::SolveLstsq;
+use nalgebra::{Quaternion, UnitQuaternion};
+
+use crate::basis::{Basis, BasisKind, term_count};
+use crate::geometry::{Quat, Vec3, angle_deg, canonical};
+use crate::model::{Field3, ModelZone, StageReport};
+use crate::object::{Object, Pair};
+use crate::partition::{Straddling, Zones};
+
+/// Which rows the fit uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Exact differences `φ(u_j) − φ(u_i)` (the default).
+    Difference,
+    /// The thesis' midpoint gradients `∇φ(u_m) · (u_j − u_i)`, iterated.
+    Gradient,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Difference => "difference",
+            Method::Gradient => "gradient",
+        }
+    }
+}
+
+/// How the least-squares problems are solved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Solver {
+    /// Householder QR.
+    Qr,
+    /// Singular value decomposition.
+    Svd,
+}
+
+/// Ridge regularisation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ridge {
+    /// λ_p, for the position coefficients (mm²).
+    pub position: f64,
+    /// λ_q, for the orientation coefficients (quaternion units²).
+    pub orientation: f64,
+    /// Weight each coefficient by its term's degree squared.
+    pub degree_weighted: bool,
+}
+
+/// Parameters of the fit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitParams {
+    pub basis: BasisKind,
+    pub degree: usize,
+    pub method: Method,
+    pub solver: Solver,
+    pub ridge: Option<Ridge>,
+    /// Huber threshold in median pair residuals, if robust.
+    pub huber_k: Option<f64>,
+    pub max_iterations: usize,
+    pub tolerance: f64,
+    pub zones: Zones,
+    pub straddling: Straddling,
+}
+
+impl FitParams {
+    /// The defaults of METHOD.md: degree 4, difference rows, QR, no ridge, no robust loss,
+    /// 30 iterations, tolerance 1e-6, one zone.
+    pub fn default_for(degree: usize) -> FitParams {
+        FitParams {
+            basis: BasisKind::Legendre,
+            degree,
+            method: Method::Difference,
+            solver: Solver::Qr,
+            ridge: None,
+            huber_k: None,
+            max_iterations: 30,
+            tolerance: 1e-6,
+            zones: Zones::one(),
+            straddling: Straddling::Joint,
+        }
+    }
+}
+
+/// Calibration frames: `k` sensors per frame (the object's stations, in object order),
+/// frame-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FitData {
+    pub k: usize,
+    pub p: Vec<Vec3>,
+    pub q: Vec<Quat>,
+}
+
+impl FitData {
+    pub fn frames(&self) -> usize {
+        if self.k == 0 { 0 } else { self.p.len() / self.k }
+    }
+}
+
+/// Why a fit was refused.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("no calibration frame is left to fit (check the calibration sessions and their filters)")]
+    NoFrames,
+    #[error(
+        "zone {zone} ({label}) has no calibration frame; move or remove the boundary, or widen the calibration sweep"
+    )]
+    EmptyZone { zone: usize, label: String },
+    #[error(
+        "zone {zone} ({label}) has {frames} calibration frames; a degree-{degree} fit ({terms} terms) needs at least {needed} without ridge (METHOD.md 5.5: 2(R-1)/(K-1)). Record more frames, lower fit.degree, or add fit.ridge"
+    )]
+    TooFewFrames {
+        zone: usize,
+        label: String,
+        frames: usize,
+        needed: usize,
+        degree: usize,
+        terms: usize,
+    },
+    #[error(
+        "no calibration frame straddles the boundary at {boundary_mm} mm, so the offset between the zones is undetermined; sweep across it, or use partition.straddling: drop"
+    )]
+    NoStraddling { boundary_mm: f64 },
+    #[error(
+        "the {stage} design is rank-deficient (rank {rank} of {columns}, smallest singular value {smallest:.3e}){hint}; add fit.ridge, lower fit.degree, or record frames that cover the volume"
+    )]
+    RankDeficient {
+        stage: &'static str,
+        rank: usize,
+        columns: usize,
+        smallest: f64,
+        hint: String,
+    },
+    #[error("the fit failed numerically: {0}")]
+    Numerical(String),
+}
+
+/// The fitted zones and the fit's diagnostics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fitted {
+    pub zones: Vec<ModelZone>,
+    pub orientation: StageReport,
+    pub position: StageReport,
+    pub frames: usize,
+    pub pairs: usize,
+    pub warnings: Vec<String>,
+}
+
+/// One least-squares problem: the zones it solves for and where their columns are.
+struct Block {
+    zones: Vec<usize>,
+    /// Column of term `t` of zone `z`: `offset[z] + t - skip[z]` for `t >= skip[z]`.
+    offset: Vec<Option<usize>>,
+    /// 1 when the zone's constant is fixed (no column), else 0.
+    skip: Vec<usize>,
+    ncols: usize,
+    frames: Vec<usize>,
+}
+
+/// Everything per sensor that does not change during the fit.
+struct Prepared {
+    k: usize,
+    basis: Basis,
+    r: usize,
+    pairs: Vec<Pair>,
+    /// Known `t_ji = R_jᵀ (t_i − t_j)` for each pair.
+    t_ji: Vec<Vec3>,
+    zone: Vec<usize>,
+    /// Basis values of each sensor, `r` per sensor, frame-major.
+    phi: Vec<f64>,
+    /// Normalised positions.
+    u: Vec<[f64; 3]>,
+    zones: Vec<ModelZone>,
+}
+
+fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Result<Prepared, FitError> {
+    let k = data.k;
+    let basis = Basis::new(params.basis, params.degree);
+    let r = basis.len();
+    let nz = params.zones.count();
+    let zone: Vec<usize> = data.p.iter().map(|p| params.zones.of(p.norm())).collect();
+    let mut lo = vec![[f64::INFINITY; 3]; nz];
+    let mut hi = vec![[f64::NEG_INFINITY; 3]; nz];
+    let mut frames_in = vec![0usize; nz];
+    for f in 0..data.frames() {
+        let mut seen = vec![false; nz];
+        for s in 0..k {
+            let (p, z) = (data.p[f * k + s], zone[f * k + s]);
+            seen[z] = true;
+            for a in 0..3 {
+                lo[z][a] = lo[z][a].min(p[a]);
+                hi[z][a] = hi[z][a].max(p[a]);
+            }
+        }
+        for z in 0..nz {
+            frames_in[z] += usize::from(seen[z]);
+        }
+    }
+    let mut zones = Vec::with_capacity(nz);
+    for z in 0..nz {
+        if frames_in[z] == 0 {
+            return Err(FitError::EmptyZone {
+                zone: z,
+                label: params.zones.label(z),
+            });
+        }
+        let centre = [0, 1, 2].map(|a| (lo[z][a] + hi[z][a]) / 2.0);
+        let scale = [0, 1, 2].map(|a| ((hi[z][a] - lo[z][a]) / 2.0).max(1.0));
+        let (r_min_mm, r_max_mm) = params.zones.range(z);
+        zones.push(ModelZone {
+            index: z,
+            r_min_mm,
+            r_max_mm,
+            centre_mm: centre,
+            scale_mm: scale,
+            box_min_mm: lo[z],
+            box_max_mm: hi[z],
+            frames: frames_in[z],
+            position: Field3::zeros(r),
+            orientation: Field3::zeros(r),
+        });
+    }
+    let mut phi = vec![0.0; data.p.len() * r];
+    let mut u = Vec::with_capacity(data.p.len());
+    for (i, p) in data.p.iter().enumerate() {
+        let zz = &zones[zone[i]];
+        let ui = [0, 1, 2].map(|a| (p[a] - zz.centre_mm[a]) / zz.scale_mm[a]);
+        basis.eval(ui, &mut phi[i * r..(i + 1) * r]);
+        u.push(ui);
+    }
+    let pairs = object.pairs();
+    let t_ji = pairs
+        .iter()
+        .map(|pr| object.stations[pr.j].r.inverse() * (object.stations[pr.i].t - object.stations[pr.j].t))
+        .collect();
+    Ok(Prepared {
+        k,
+        basis,
+        r,
+        pairs,
+        t_ji,
+        zone,
+        phi,
+        u,
+        zones,
+    })
+}
+
+/// An orthonormal basis of the column space of `m` (`rows × cols`, rank `cols − 1`): the
+/// first `cols − 1` columns by modified Gram–Schmidt, twice. Returns `Qᵀ` (`(cols−1) × rows`).
+fn reduce(m: &[Vec<f64>], cols: usize) -> Vec<Vec<f64>> {
+    let rows = m.len();
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(cols - 1);
+    for c in 0..cols - 1 {
+        let mut v: Vec<f64> = (0..rows).map(|r| m[r][c]).collect();
+        for _ in 0..2 {
+            for b in &q {
+                let d: f64 = b.iter().zip(&v).map(|(x, y)| x * y).sum();
+                for (vi, bi) in v.iter_mut().zip(b) {
+                    *vi -= d * bi;
+                }
+            }
+        }
+        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        q.push(v.iter().map(|x| x / n).collect());
+    }
+    q
+}
+
+/// A factored design: the matrix's factorisation and, for difference rows, each frame's
+/// reduction `Qᵀ` (shared by all frames when the weights are uniform).
+struct Design {
+    factor: Factor,
+    singular_values: Vec<f64>,
+    reductions: Vec<Vec<Vec<f64>>>,
+    uniform: bool,
+    rows: usize,
+}
+
+enum Factor {
+    Qr(faer::linalg::solvers::Qr<f64>),
+    Svd { u: Mat<f64>, s: Vec<f64>, v: Mat<f64> },
+}
+
+impl Prepared {
+    fn npairs(&self) -> usize {
+        self.pairs.len()
+    }
+
+    fn straddles(&self, f: usize) -> bool {
+        (1..self.k).any(|s| self.zone[f * self.k + s] != self.zone[f * self.k])
+    }
+
+    /// `diag(√w) Δ` of frame `f` (pairs × sensors).
+    fn incidence(&self, f: usize, weights: &[f64]) -> Vec<Vec<f64>> {
+        let np = self.npairs();
+        let mut mm = vec![vec![0.0; self.k]; np];
+        for (pi, pr) in self.pairs.iter().enumerate() {
+            let w = weights[f * np + pi].sqrt();
+            mm[pi][pr.i] = -w;
+            mm[pi][pr.j] = w;
+        }
+        mm
+    }
+
+    /// Builds and factors the design of `block` for these pair weights.
+    fn design(
+        &self,
+        block: &Block,
+        method: Method,
+        weights: &[f64],
+        uniform: bool,
+        ridge: Option<(f64, bool)>,
+        solver: Solver,
+    ) -> Result<Design, FitError> {
+        let (k, r, np) = (self.k, self.r, self.npairs());
+        let reduced = method == Method::Difference;
+        let per_frame = if reduced { k - 1 } else { np };
+        let nridge = if ridge.is_some() { block.ncols } else { 0 };
+        let m = block.frames.len() * per_frame + nridge;
+        let mut a = Mat::<f64>::zeros(m, block.ncols);
+        let mut reductions = Vec::new();
+        if reduced && uniform {
+            reductions.push(reduce(&self.incidence(block.frames[0], weights), k));
+        }
+        let mut row = 0;
+        let mut grad = vec![0.0; r];
+        for &f in &block.frames {
+            if reduced {
+                let mm = self.incidence(f, weights);
+                if !uniform {
+                    reductions.push(reduce(&mm, k));
+                }
+                let qt = reductions.last().expect("a reduction");
+                for qrow in qt {
+                    for s in 0..k {
+                        let coef: f64 = (0..np).map(|pi| qrow[pi] * mm[pi][s]).sum();
+                        let z = self.zone[f * k + s];
+                        let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                        let ph = &self.phi[(f * k + s) * r..(f * k + s + 1) * r];
+                        for t in sk..r {
+                            a[(row, off + t - sk)] += coef * ph[t];
+                        }
+                    }
+                    row += 1;
+                }
+            } else {
+                let straddling = self.straddles(f);
+                for (pi, pr) in self.pairs.iter().enumerate() {
+                    let w = weights[f * np + pi].sqrt();
+                    let (si, sj) = (f * k + pr.i, f * k + pr.j);
+                    let (zi, zj) = (self.zone[si], self.zone[sj]);
+                    if straddling || zi != zj {
+                        for (sensor, z, sign) in [(si, zi, -w), (sj, zj, w)] {
+                            let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                            for t in sk..r {
+                                a[(row, off + t - sk)] += sign * self.phi[sensor * r + t];
+                            }
+                        }
+                    } else {
+                        let (ui, uj) = (self.u[si], self.u[sj]);
+                        let um = [0, 1, 2].map(|x| (ui[x] + uj[x]) / 2.0);
+                        let du = [0, 1, 2].map(|x| uj[x] - ui[x]);
+                        self.basis.eval_directional(um, du, &mut grad);
+                        let (off, sk) = (block.offset[zi].expect("zone in block"), block.skip[zi]);
+                        for t in sk..r {
+                            a[(row, off + t - sk)] = w * grad[t];
+                        }
+                    }
+                    row += 1;
+                }
+            }
+        }
+        if let Some((lambda, by_degree)) = ridge {
+            for &z in &block.zones {
+                let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                for t in sk..r {
+                    // the other zones' constants are not penalised (their row stays empty)
+                    if t > 0 {
+                        let d = self.basis.term_degree(t) as f64;
+                        a[(row, off + t - sk)] = lambda.sqrt() * if by_degree { d * d } else { 1.0 };
+                    }
+                    row += 1;
+                }
+            }
+        }
+        debug_assert_eq!(row, m);
+        let (factor, singular_values) = match solver {
+            Solver::Qr => {
+                let qr = a.qr();
+                let sv = qr
+                    .thin_R()
+                    .to_owned()
+                    .singular_values()
+                    .map_err(|e| FitError::Numerical(format!("{e:?}")))?;
+                (Factor::Qr(qr), sv)
+            }
+            Solver::Svd => {
+                let svd = a.thin_svd().map_err(|e| FitError::Numerical(format!("{e:?}")))?;
+                let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
+                (
+                    Factor::Svd {
+                        u: svd.U().to_owned(),
+                        s: s.clone(),
+                        v: svd.V().to_owned(),
+                    },
+                    s,
+                )
+            }
+        };
+        Ok(Design {
+            factor,
+            singular_values,
+            reductions,
+            uniform,
+            rows: m,
+        })
+    }
+
+    /// The right-hand sides for these targets (with ridge also the current coefficients:
+    /// the penalty is on the total coefficient while the solve is for an increment).
+    #[allow(clippy::too_many_arguments)]
+    fn rhs(
+        &self,
+        d: &Design,
+        block: &Block,
+        method: Method,
+        targets: &[Vec3],
+        weights: &[f64],
+        ridge: Option<(f64, bool)>,
+        coefs: &Coefs,
+    ) -> Mat<f64> {
+        let (r, np) = (self.r, self.npairs());
+        let mut b = Mat::<f64>::zeros(d.rows, 3);
+        let mut row = 0;
+        for (fi, &f) in block.frames.iter().enumerate() {
+            if method == Method::Difference {
+                let qt = &d.reductions[if d.uniform { 0 } else { fi }];
+                for qrow in qt {
+                    for c in 0..3 {
+                        b[(row, c)] = (0..np)
+                            .map(|pi| qrow[pi] * weights[f * np + pi].sqrt() * targets[f * np + pi][c])
+                            .sum();
+                    }
+                    row += 1;
+                }
+            } else {
+                for pi in 0..np {
+                    let w = weights[f * np + pi].sqrt();
+                    for c in 0..3 {
+                        b[(row, c)] = w * targets[f * np + pi][c];
+                    }
+                    row += 1;
+                }
+            }
+        }
+        if let Some((lambda, by_degree)) = ridge {
+            for &z in &block.zones {
+                for t in block.skip[z]..r {
+                    if t > 0 {
+                        let dg = self.basis.term_degree(t) as f64;
+                        let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
+                        for c in 0..3 {
+                            b[(row, c)] = -w * coefs[z][t][c];
+                        }
+                    }
+                    row += 1;
+                }
+            }
+        }
+        b
+    }
+}
+
+impl Design {
+    fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
+        match &self.factor {
+            Factor::Qr(qr) => qr.solve_lstsq(b),
+            Factor::Svd { u, s, v } => {
+                let smax = s.iter().cloned().fold(0.0, f64::max);
+                let mut x = Mat::<f64>::zeros(v.nrows(), b.ncols());
+                for (i, &si) in s.iter().enumerate() {
+                    if si <= 1e-12 * smax {
+                        continue;
+                    }
+                    for c in 0..b.ncols() {
+                        let dot: f64 = (0..u.nrows()).map(|r| u[(r, i)] * b[(r, c)]).sum();
+                        for j in 0..v.nrows() {
+                            x[(j, c)] += v[(j, i)] * dot / si;
+                        }
+                    }
+                }
+                x
+            }
+        }
+    }
+
+    fn rank(&self) -> usize {
+        let smax = self.singular_values.iter().cloned().fold(0.0, f64::max);
+        self.singular_values.iter().filter(|&&x| x > 1e-10 * smax).count()
+    }
+}
+
+/// Which of the two fields a stage fits.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Target {
+    Orientation,
+    Position,
+}
+
+impl Target {
+    fn name(self) -> &'static str {
+        match self {
+            Target::Orientation => "orientation",
+            Target::Position => "position",
+        }
+    }
+}
+
+/// Coefficients of every zone: `coefs[z][t]` = the 3 components of term `t`.
+type Coefs = Vec<Vec<[f64; 3]>>;
+
+fn field_value(prep: &Prepared, coefs: &Coefs, sensor: usize) -> Vec3 {
+    let r = prep.r;
+    let z = prep.zone[sensor];
+    let ph = &prep.phi[sensor * r..(sensor + 1) * r];
+    let mut v = Vec3::zeros();
+    for t in 0..r {
+        for c in 0..3 {
+            v[c] += coefs[z][t][c] * ph[t];
+        }
+    }
+    v
+}
+
+fn error_rotation(v: &Vec3) -> Option<Quat> {
+    let n2 = v.norm_squared();
+    (n2 < 1.0).then(|| UnitQuaternion::new_unchecked(Quaternion::new((1.0 - n2).sqrt(), v.x, v.y, v.z)))
+}
+
+/// The per-pair residual targets at the current coefficients.
+fn targets(prep: &Prepared, data: &FitData, which: Target, q_coefs: &Coefs, p_coefs: &Coefs) -> Option<Vec<Vec3>> {
+    let (k, np) = (prep.k, prep.npairs());
+    let n = data.frames();
+    let mut out = Vec::with_capacity(n * np);
+    let mut corrected_q = vec![Quat::identity(); k];
+    let mut corrected_p = vec![Vec3::zeros(); k];
+    for f in 0..n {
+        for s in 0..k {
+            let i = f * k + s;
+            corrected_q[s] = error_rotation(&field_value(prep, q_coefs, i))? * data.q[i];
+            // residual targets at the current coefficients: with corrected positions the
+            // difference rows' residual is exactly y₀ − A c, so both methods iterate on
+            // increments
+            corrected_p[s] = if which == Target::Position {
+                data.p[i] + field_value(prep, p_coefs, i)
+            } else {
+                data.p[i]
+            };
+        }
+        for (pi, pr) in prep.pairs.iter().enumerate() {
+            let y = match which {
+                Target::Orientation => {
+                    let d = canonical(corrected_q[pr.i] * pr.r_ij * corrected_q[pr.j].inverse());
+                    Vec3::new(d.i, d.j, d.k)
+                }
+                Target::Position => {
+                    let expect = (corrected_q[pr.i] * pr.t_ij - corrected_q[pr.j] * prep.t_ji[pi]) / 2.0;
+                    expect - (corrected_p[pr.j] - corrected_p[pr.i])
+                }
+            };
+            out.push(y);
+        }
+    }
+    Some(out)
+}
+
+fn huber_weights(res: &[f64], k: f64) -> Vec<f64> {
+    let mut s = res.to_vec();
+    s.sort_by(f64::total_cmp);
+    let med = s[s.len() / 2].max(1e-300);
+    let c = k * med;
+    res.iter().map(|&r| if r <= c { 1.0 } else { c / r }).collect()
+}
+
+fn objective(y: &[Vec3], w: &[f64]) -> f64 {
+    y.iter().zip(w).map(|(v, w)| w * v.norm_squared()).sum()
+}
+
+fn rms(values: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for v in values {
+        s += v * v;
+        n += 1;
+    }
+    (s / n.max(1) as f64).sqrt()
+}
+
+/// RMS of the stage's residuals in reporting units (degrees or mm).
+fn residual_rms(y: &[Vec3], which: Target) -> f64 {
+    match which {
+        Target::Orientation => rms(y.iter().map(|v| (2.0 * v.norm().min(1.0).asin()).to_degrees())),
+        Target::Position => rms(y.iter().map(|v| v.norm())),
+    }
+}
+
+/// Fixes the reference zone's constant so that its field is zero at its centre. The other
+/// zones' constants were solved relative to it, so they move by the same amount: a common
+/// constant is exactly what the pairs cannot see, and the offsets between zones are kept.
+fn fix_constants(prep: &Prepared, block: &Block, coefs: &mut Coefs) {
+    let zero = prep.basis.at_zero();
+    let z0 = block.zones[0];
+    for c in 0..3 {
+        let wanted = -(1..prep.r).map(|t| coefs[z0][t][c] * zero[t]).sum::<f64>();
+        let shift = wanted - coefs[z0][0][c];
+        for &z in &block.zones {
+            coefs[z][0][c] += shift;
+        }
+    }
+}
+
+/// Runs one stage (orientation or position) on one block.
+fn stage(
+    prep: &Prepared,
+    data: &FitData,
+    block: &Block,
+    which: Target,
+    params: &FitParams,
+    q_coefs: &mut Coefs,
+    p_coefs: &mut Coefs,
+) -> Result<StageReport, FitError> {
+    let np = prep.npairs();
+    let gradient = params.method == Method::Gradient;
+    let ridge = params.ridge.map(|r| {
+        (
+            if which == Target::Orientation {
+                r.orientation
+            } else {
+                r.position
+            },
+            r.degree_weighted,
+        )
+    });
+    let in_block = |all: &[Vec3]| -> Vec<Vec3> {
+        block
+            .frames
+            .iter()
+            .flat_map(|&f| all[f * np..(f + 1) * np].iter().copied())
+            .collect()
+    };
+    let targets_at = |q: &Coefs, p: &Coefs| targets(prep, data, which, q, p);
+    let mine = |q: &Coefs, p: &Coefs| {
+        if which == Target::Orientation {
+            q.clone()
+        } else {
+            p.clone()
+        }
+    };
+    let penalty = |c: &Coefs| -> f64 {
+        let Some((lambda, by_degree)) = ridge else { return 0.0 };
+        let mut sum = 0.0;
+        for &z in &block.zones {
+            for t in 1..prep.r {
+                let d = prep.basis.term_degree(t) as f64;
+                let w = if by_degree { d * d } else { 1.0 };
+                sum += lambda * w * w * (c[z][t][0].powi(2) + c[z][t][1].powi(2) + c[z][t][2].powi(2));
+            }
+        }
+        sum
+    };
+    let objective_of = |y: &[Vec3], w: &[f64], c: &Coefs| -> f64 {
+        block
+            .frames
+            .iter()
+            .map(|&f| objective(&y[f * np..(f + 1) * np], &w[f * np..(f + 1) * np]))
+            .sum::<f64>()
+            + penalty(c)
+    };
+    let reweight = |y: &[Vec3], w: &mut [f64]| {
+        if let Some(k) = params.huber_k {
+            let norms: Vec<f64> = block
+                .frames
+                .iter()
+                .flat_map(|&f| y[f * np..(f + 1) * np].iter().map(|v| v.norm()))
+                .collect();
+            let hw = huber_weights(&norms, k);
+            for (i, &f) in block.frames.iter().enumerate() {
+                w[f * np..(f + 1) * np].copy_from_slice(&hw[i * np..(i + 1) * np]);
+            }
+        }
+    };
+
+    let mut y =
+        targets_at(q_coefs, p_coefs).ok_or_else(|| FitError::Numerical("|f_q| >= 1 at a calibration sensor".into()))?;
+    let rms_before = residual_rms(&in_block(&y), which);
+    let mut weights = vec![1.0; y.len()];
+    reweight(&y, &mut weights);
+    let uniform = params.huber_k.is_none();
+    // the design is fixed unless the IRLS weights change: factor it once
+    let mut design = prep.design(block, params.method, &weights, uniform, ridge, params.solver)?;
+    let (sv, rank) = (design.singular_values.clone(), design.rank());
+    if rank < block.ncols {
+        let smallest = sv.iter().cloned().fold(f64::INFINITY, f64::min);
+        let hint = if block.zones.len() > 1 {
+            format!(" (zones {:?} fitted jointly)", block.zones)
+        } else {
+            String::new()
+        };
+        return Err(FitError::RankDeficient {
+            stage: which.name(),
+            rank,
+            columns: block.ncols,
+            smallest,
+            hint,
+        });
+    }
+    let linear = which == Target::Position && !gradient && params.huber_k.is_none();
+    let mut obj = objective_of(&y, &weights, &mine(q_coefs, p_coefs));
+    let mut iterations = 0;
+    let mut stop = String::from("iteration limit reached");
+    for it in 1..=params.max_iterations {
+        iterations = it;
+        let current = mine(q_coefs, p_coefs);
+        let b = prep.rhs(&design, block, params.method, &y, &weights, ridge, &current);
+        let dx = design.solve(&b);
+        let mut cand = current.clone();
+        for &z in &block.zones {
+            let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+            for t in sk..prep.r {
+                for c in 0..3 {
+                    cand[z][t][c] += dx[(off + t - sk, c)];
+                }
+            }
+        }
+        fix_constants(prep, block, &mut cand);
+        let (q_new, p_new) = if which == Target::Orientation {
+            (cand.clone(), p_coefs.clone())
+        } else {
+            (q_coefs.clone(), cand.clone())
+        };
+        let Some(y_new) = targets_at(&q_new, &p_new) else {
+            stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
+            break;
+        };
+        let obj_new = objective_of(&y_new, &weights, &cand);
+        if obj_new > obj && !linear {
+            stop = "the objective increased (previous iterate kept)".into();
+            break;
+        }
+        let decrease = (obj - obj_new) / obj.max(1e-300);
+        if which == Target::Orientation {
+            *q_coefs = cand;
+        } else {
+            *p_coefs = cand;
+        }
+        y = y_new;
+        obj = obj_new;
+        if linear {
+            stop = "linear least squares (one exact solve)".into();
+            break;
+        }
+        if decrease < params.tolerance {
+            stop = format!("relative decrease below {:e}", params.tolerance);
+            break;
+        }
+        if !uniform {
+            reweight(&y, &mut weights);
+            design = prep.design(block, params.method, &weights, false, ridge, params.solver)?;
+            obj = objective_of(&y, &weights, &mine(q_coefs, p_coefs));
+        }
+    }
+    Ok(StageReport {
+        iterations,
+        stop,
+        rms_before,
+        rms_after: residual_rms(&in_block(&y), which),
+        columns: block.ncols,
+        rank,
+        smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
+        largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
+    })
+}
+
+fn merge(reports: Vec<StageReport>) -> StageReport {
+    let mut stops: Vec<String> = reports.iter().map(|r| r.stop.clone()).collect();
+    stops.dedup();
+    StageReport {
+        iterations: reports.iter().map(|r| r.iterations).max().unwrap_or(0),
+        stop: stops.join("; "),
+        rms_before: rms(reports.iter().map(|r| r.rms_before)),
+        rms_after: rms(reports.iter().map(|r| r.rms_after)),
+        columns: reports.iter().map(|r| r.columns).sum(),
+        rank: reports.iter().map(|r| r.rank).sum(),
+        smallest_singular_value: reports
+            .iter()
+            .map(|r| r.smallest_singular_value)
+            .fold(f64::INFINITY, f64::min),
+        largest_singular_value: reports.iter().map(|r| r.largest_singular_value).fold(0.0, f64::max),
+    }
+}
+
+/// Fits the model's zones from calibration frames.
+pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted, FitError> {
+    let n = data.frames();
+    if n == 0 {
+        return Err(FitError::NoFrames);
+    }
+    let prep = prepare(object, data, params)?;
+    let (k, r) = (prep.k, prep.r);
+    let nz = params.zones.count();
+    let mut warnings = Vec::new();
+    // which frames each solve uses
+    let blocks: Vec<Block> = match params.straddling {
+        Straddling::Joint => {
+            for b in 0..nz - 1 {
+                let tied = (0..n).any(|f| {
+                    let zs: Vec<usize> = (0..k).map(|s| prep.zone[f * k + s]).collect();
+                    zs.contains(&b) && zs.contains(&(b + 1))
+                });
+                if !tied {
+                    return Err(FitError::NoStraddling {
+                        boundary_mm: params.zones.boundaries_mm[b],
+                    });
+                }
+            }
+            let mut offset = vec![None; nz];
+            let mut skip = vec![0; nz];
+            let mut col = 0;
+            for z in 0..nz {
+                offset[z] = Some(col);
+                skip[z] = usize::from(z == 0);
+                col += r - skip[z];
+            }
+            vec![Block {
+                zones: (0..nz).collect(),
+                offset,
+                skip,
+                ncols: col,
+                frames: (0..n).collect(),
+            }]
+        }
+        Straddling::Drop => (0..nz)
+            .map(|z| {
+                let mut offset = vec![None; nz];
+                offset[z] = Some(0);
+                let mut skip = vec![0; nz];
+                skip[z] = 1;
+                let frames: Vec<usize> = (0..n).filter(|&f| (0..k).all(|s| prep.zone[f * k + s] == z)).collect();
+                Block {
+                    zones: vec![z],
+                    offset,
+                    skip,
+                    ncols: r - 1,
+                    frames,
+                }
+            })
+            .collect(),
+    };
+    // METHOD.md 5.5: the frame-count rule, per zone
+    let needed = (2 * (r - 1)).div_ceil(k - 1);
+    let warn_below = 5 * (r - 1) / (k - 1);
+    for b in &blocks {
+        for &z in &b.zones {
+            let frames = match params.straddling {
+                Straddling::Joint => prep.zones[z].frames,
+                Straddling::Drop => b.frames.len(),
+            };
+            if frames == 0 {
+                return Err(FitError::EmptyZone {
+                    zone: z,
+                    label: params.zones.label(z),
+                });
+            }
+            if params.ridge.is_none() && frames < needed {
+                return Err(FitError::TooFewFrames {
+                    zone: z,
+                    label: params.zones.label(z),
+                    frames,
+                    needed,
+                    degree: params.degree,
+                    terms: term_count(params.degree),
+                });
+            }
+            if frames < warn_below {
+                warnings.push(format!(
+                    "zone {z} ({}) has {frames} frames, fewer than {warn_below} = 5(R-1)/(K-1): a fit just above the minimum generalises poorly",
+                    params.zones.label(z)
+                ));
+            }
+        }
+    }
+    let mut q_coefs: Coefs = vec![vec![[0.0; 3]; r]; nz];
+    let mut p_coefs: Coefs = vec![vec![[0.0; 3]; r]; nz];
+    let mut reports_q = Vec::new();
+    for b in &blocks {
+        reports_q.push(stage(
+            &prep,
+            data,
+            b,
+            Target::Orientation,
+            params,
+            &mut q_coefs,
+            &mut p_coefs,
+        )?);
+    }
+    let mut reports_p = Vec::new();
+    for b in &blocks {
+        reports_p.push(stage(
+            &prep,
+            data,
+            b,
+            Target::Position,
+            params,
+            &mut q_coefs,
+            &mut p_coefs,
+        )?);
+    }
+    let mut zones = prep.zones.clone();
+    for (z, zone) in zones.iter_mut().enumerate() {
+        for c in 0..3 {
+            *zone.orientation.component_mut(c) = (0..r).map(|t| q_coefs[z][t][c]).collect();
+            *zone.position.component_mut(c) = (0..r).map(|t| p_coefs[z][t][c]).collect();
+        }
+    }
+    let used: usize = blocks.iter().map(|b| b.frames.len()).sum();
+    Ok(Fitted {
+        zones,
+        orientation: merge(reports_q),
+        position: merge(reports_p),
+        frames: used,
+        pairs: used * prep.npairs(),
+        warnings,
+    })
+}
+
+/// The largest rotation difference between two models' orientation corrections at some
+/// points, in degrees (for tests and reports).
+pub fn max_rotation_difference(
+    a: &crate::model::CompiledModel,
+    b: &crate::model::CompiledModel,
+    points: &[Vec3],
+) -> f64 {
+    let mut pa = vec![0.0; a.basis.len()];
+    let mut pb = vec![0.0; b.basis.len()];
+    points
+        .iter()
+        .map(|p| {
+            let ca = a.correct(p, &Quat::identity(), &mut pa);
+            let cb = b.correct(p, &Quat::identity(), &mut pb);
+            angle_deg(&(ca.q.inverse() * cb.q))
+        })
+        .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::model::{
+        ABOUT, CompiledModel, Constants, FitReport, MODEL_FORMAT, MODEL_VERSION, Model, Provenance, TrackerInfo,
+    };
+    use crate::random::Rng;
+
+    pub(crate) fn tetra() -> Object {
+        crate::simulate::tetrahedron(200.0)
+    }
+
+    /// A model with given zones, in the file format (for evaluation).
+    pub(crate) fn model_of(basis: BasisKind, degree: usize, zones: Vec<ModelZone>, boundaries: Vec<f64>) -> Model {
+        let b = Basis::new(basis, degree);
+        let stage = StageReport {
+            iterations: 0,
+            stop: String::new(),
+            rms_before: 0.0,
+            rms_after: 0.0,
+            columns: 0,
+            rank: 0,
+            smallest_singular_value: 0.0,
+            largest_singular_value: 0.0,
+        };
+        Model {
+            format: MODEL_FORMAT.into(),
+            version: MODEL_VERSION,
+            about: ABOUT.into(),
+            basis,
+            degree,
+            exponents: b.terms.clone(),
+            terms: (0..b.len()).map(|t| b.term_name(t)).collect(),
+            boundaries_mm: boundaries,
+            straddling: Straddling::Joint,
+            blend_mm: 0.0,
+            zones,
+            constants: Constants {
+                method: "test".into(),
+                detail: String::new(),
+            },
+            fit: FitReport {
+                method: "test".into(),
+                solver: "qr".into(),
+                ridge: None,
+                huber_k: None,
+                frames: 0,
+                pairs: 0,
+                orientation: stage.clone(),
+                position: stage,
+                warnings: vec![],
+            },
+            tracker: TrackerInfo::default(),
+            provenance: Provenance {
+                study: String::new(),
+                config_hash: String::new(),
+                variant: String::new(),
+                tool_version: String::new(),
+                calibration_sessions: vec![],
+            },
+        }
+    }
+
+    /// True object poses: random in a shell of the +Y half-space, random orientations.
+    pub(crate) fn poses(n: usize, seed: u64, r_lo: f64, r_hi: f64) -> Vec<(Vec3, Quat)> {
+        let mut rng = Rng::new(seed);
+        (0..n)
+            .map(|_| {
+                let u = rng.unit_vector();
+                let c = Vec3::new(u[0], u[1].abs().max(0.3), u[2]).normalize() * rng.range(r_lo, r_hi);
+                let q = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * rng.range(0.0, 3.0));
+                (c, q)
+            })
+            .collect()
+    }
+
+    /// What a tracker whose distortion is exactly `truth` measures for the object at `poses`.
+    pub(crate) fn measure(truth: &CompiledModel, object: &Object, poses: &[(Vec3, Quat)]) -> FitData {
+        let k = object.stations.len();
+        let mut data = FitData {
+            k,
+            p: Vec::new(),
+            q: Vec::new(),
+        };
+        let mut phi = vec![0.0; truth.basis.len()];
+        'pose: for (c, r) in poses {
+            let mut frame = Vec::new();
+            for st in &object.stations {
+                let (pt, qt) = (c + r * st.t, r * st.r);
+                // p_meas + f_p(p_meas) = p_true, by fixed point; a piecewise field that jumps
+                // at a zone boundary can have no solution there: such poses are skipped
+                let mut pm = pt;
+                for _ in 0..60 {
+                    let (fp, _, _) = truth.fields_at(&pm, &mut phi);
+                    pm = pt - fp;
+                }
+                let (fp, v, _) = truth.fields_at(&pm, &mut phi);
+                if (pm + fp - pt).norm() > 1e-11 {
+                    continue 'pose;
+                }
+                frame.push((pm, canonical(error_rotation(&v).unwrap().inverse() * qt)));
+            }
+            for (p, q) in frame {
+                data.p.push(p);
+                data.q.push(q);
+            }
+        }
+        data
+    }
+
+    /// A random degree-`r` field per zone (a few mm, about a degree), whose zone-0 fields
+    /// vanish at the box centre of the measured data — the fit's convention — by a few
+    /// fixed-point passes.
+    pub(crate) fn synthetic(
+        basis: BasisKind,
+        degree: usize,
+        boundaries: Vec<f64>,
+        poses: &[(Vec3, Quat)],
+        seed: u64,
+    ) -> (CompiledModel, FitData) {
+        let object = tetra();
+        let b = Basis::new(basis, degree);
+        let mut rng = Rng::new(seed);
+        let nz = boundaries.len() + 1;
+        let zones_def = Zones {
+            boundaries_mm: boundaries.clone(),
+        };
+        let mut zones: Vec<ModelZone> = (0..nz)
+            .map(|z| {
+                let mut f = |scale: f64| {
+                    let mut fld = Field3::zeros(b.len());
+                    for c in 0..3 {
+                        for t in 0..b.len() {
+                            fld.component_mut(c)[t] = rng.normal() * scale / (1.0 + b.term_degree(t) as f64).powi(2);
+                        }
+                    }
+                    fld
+                };
+                let (position, orientation) = (f(6.0), f(0.01));
+                let (lo, hi) = zones_def.range(z);
+                ModelZone {
+                    index: z,
+                    r_min_mm: lo,
+                    r_max_mm: hi,
+                    centre_mm: [0.0, 500.0, 0.0],
+                    scale_mm: [700.0, 500.0, 700.0],
+                    box_min_mm: [-1e9; 3],
+                    box_max_mm: [1e9; 3],
+                    frames: 0,
+                    position,
+                    orientation,
+                }
+            })
+            .collect();
+        for _ in 0..60 {
+            let truth = model_of(basis, degree, zones.clone(), boundaries.clone()).compile();
+            let data = measure(&truth, &object, poses);
+            // box centre of the measured data in zone 0
+            let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for p in data.p.iter().filter(|p| zones_def.of(p.norm()) == 0) {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+            let centre = Vec3::from([0, 1, 2].map(|a| (lo[a] + hi[a]) / 2.0));
+            let mut phi = vec![0.0; b.len()];
+            let (fp, fq) = truth.fields(0, &centre, &mut phi);
+            if fp.norm() < 1e-13 && fq.norm() < 1e-16 {
+                return (truth, data);
+            }
+            for c in 0..3 {
+                zones[0].position.component_mut(c)[0] -= fp[c];
+                zones[0].orientation.component_mut(c)[0] -= fq[c];
+            }
+        }
+        panic!("the synthetic field's constants did not settle")
+    }
+
+    /// Largest difference between two models' fields at the data's positions, relative to
+    /// the largest field value.
+    pub(crate) fn field_error(a: &CompiledModel, b: &CompiledModel, at: &[Vec3]) -> (f64, f64) {
+        let (mut pa, mut pb) = (vec![0.0; a.basis.len()], vec![0.0; b.basis.len()]);
+        let (mut dp, mut mp, mut dq, mut mq) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for p in at {
+            let (fa, qa, _) = a.fields_at(p, &mut pa);
+            let (fb, qb, _) = b.fields_at(p, &mut pb);
+            dp = dp.max((fa - fb).norm());
+            mp = mp.max(fa.norm());
+            dq = dq.max((qa - qb).norm());
+            mq = mq.max(qa.norm());
+        }
+        (dp / mp, dq / mq)
+    }
+
+    fn fitted_model(f: &Fitted, params: &FitParams) -> CompiledModel {
+        let mut m = model_of(
+            params.basis,
+            params.degree,
+            f.zones.clone(),
+            params.zones.boundaries_mm.clone(),
+        );
+        m.straddling = params.straddling;
+        m.compile()
+    }
+
+    #[test]
+    fn polynomial_field_is_recovered_exactly_by_both_methods() {
+        let poses = poses(600, 1, 250.0, 700.0);
+        for (kind, degree) in [
+            (BasisKind::Legendre, 4),
+            (BasisKind::Monomial, 3),
+            (BasisKind::Legendre, 2),
+        ] {
+            let (truth, data) = synthetic(kind, degree, vec![], &poses, 7);
+            for method in [Method::Difference, Method::Gradient] {
+                let params = FitParams {
+                    basis: kind,
+                    method,
+                    ..FitParams::default_for(degree)
+                };
+                let f = fit(&tetra(), &data, &params).unwrap();
+                let (ep, eq) = field_error(&truth, &fitted_model(&f, &params), &data.p);
+                assert!(
+                    ep < 1e-6 && eq < 1e-6,
+                    "{kind:?} r={degree} {method:?}: {ep:e} {eq:e} ({:?})",
+                    f.orientation.stop
+                );
+                assert!(
+                    f.orientation.rms_after < 1e-7 && f.position.rms_after < 1e-6,
+                    "{:?} {:?}",
+                    f.orientation,
+                    f.position
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn joint_zones_are_recovered_exactly() {
+        let poses = poses(900, 2, 200.0, 720.0);
+        let (truth, data) = synthetic(BasisKind::Legendre, 3, vec![420.0], &poses, 3);
+        for method in [Method::Difference, Method::Gradient] {
+            let params = FitParams {
+                method,
+                zones: Zones {
+                    boundaries_mm: vec![420.0],
+                },
+                ..FitParams::default_for(3)
+            };
+            let f = fit(&tetra(), &data, &params).unwrap();
+            let (ep, eq) = field_error(&truth, &fitted_model(&f, &params), &data.p);
+            assert!(
+                ep < 1e-6 && eq < 1e-6,
+                "{method:?}: {ep:e} {eq:e}\n{:?}\n{:?}",
+                f.orientation,
+                f.position
+            );
+        }
+    }
+
+    #[test]
+    fn reduction_keeps_the_least_squares_problem() {
+        // ‖MΦc − b‖² − ‖(QᵀM)Φc − Qᵀb‖² does not depend on c
+        let pairs = tetra().pairs();
+        let mut rng = Rng::new(9);
+        let w: Vec<f64> = pairs.iter().map(|_| rng.range(0.1, 1.0)).collect();
+        let mut m = vec![vec![0.0; 4]; pairs.len()];
+        for (i, p) in pairs.iter().enumerate() {
+            m[i][p.i] = -w[i].sqrt();
+            m[i][p.j] = w[i].sqrt();
+        }
+        let qt = reduce(&m, 4);
+        let b: Vec<f64> = pairs.iter().map(|_| rng.normal()).collect();
+        let gap = |x: [f64; 4]| {
+            let full: f64 = (0..pairs.len())
+                .map(|i| ((0..4).map(|s| m[i][s] * x[s]).sum::<f64>() - b[i]).powi(2))
+                .sum();
+            let red: f64 = qt
+                .iter()
+                .map(|q| {
+                    let rx: f64 = (0..4)
+                        .map(|s| (0..pairs.len()).map(|i| q[i] * m[i][s]).sum::<f64>() * x[s])
+                        .sum();
+                    let qb: f64 = (0..pairs.len()).map(|i| q[i] * b[i]).sum();
+                    (rx - qb).powi(2)
+                })
+                .sum();
+            full - red
+        };
+        let g1 = gap([0.3, -1.0, 2.0, 0.5]);
+        let g2 = gap([-4.0, 0.1, 0.0, 7.0]);
+        assert!((g1 - g2).abs() < 1e-9, "{g1} {g2}");
+    }
+
+    #[test]
+    fn too_few_frames_and_rank_deficiency_are_refused_unless_ridge() {
+        let poses = poses(20, 3, 300.0, 600.0);
+        let (_, data) = synthetic(BasisKind::Legendre, 4, vec![], &poses, 1);
+        // degree 4, K = 4: at least 2·34/3 = 23 frames
+        let e = fit(&tetra(), &data, &FitParams::default_for(4)).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                FitError::TooFewFrames {
+                    frames: 20,
+                    needed: 23,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("fit.ridge"), "{e}");
+        let ridge = Ridge {
+            position: 1e-3,
+            orientation: 1e-9,
+            degree_weighted: true,
+        };
+        assert!(
+            fit(
+                &tetra(),
+                &data,
+                &FitParams {
+                    ridge: Some(ridge),
+                    ..FitParams::default_for(4)
+                }
+            )
+            .is_ok()
+        );
+        // 30 identical frames: enough frames, but four points cannot determine 34 terms
+        let same: Vec<(Vec3, Quat)> = (0..30).map(|_| poses[0]).collect();
+        let (_, data) = synthetic(BasisKind::Legendre, 4, vec![], &same, 1);
+        let e = fit(&tetra(), &data, &FitParams::default_for(4)).unwrap_err();
+        assert!(matches!(e, FitError::RankDeficient { .. }), "{e}");
+    }
+
+    #[test]
+    fn zones_need_frames_and_straddling() {
+        let poses = poses(300, 4, 300.0, 500.0);
+        let (_, data) = synthetic(BasisKind::Legendre, 2, vec![], &poses, 1);
+        let e = fit(
+            &tetra(),
+            &data,
+            &FitParams {
+                zones: Zones {
+                    boundaries_mm: vec![900.0],
+                },
+                ..FitParams::default_for(2)
+            },
+        )
+        .unwrap_err();
+        assert!(matches!(e, FitError::EmptyZone { zone: 1, .. }), "{e}");
+        // two clouds far apart: no frame straddles 600 mm
+        let mut two = self::poses(200, 5, 250.0, 350.0);
+        two.extend(self::poses(200, 6, 800.0, 900.0));
+        let (_, data) = synthetic(BasisKind::Legendre, 2, vec![], &two, 1);
+        let e = fit(
+            &tetra(),
+            &data,
+            &FitParams {
+                zones: Zones {
+                    boundaries_mm: vec![600.0],
+                },
+                ..FitParams::default_for(2)
+            },
+        )
+        .unwrap_err();
+        assert!(matches!(e, FitError::NoStraddling { .. }), "{e}");
+        // with straddling: drop, each zone alone
+        let params = FitParams {
+            zones: Zones {
+                boundaries_mm: vec![600.0],
+            },
+            straddling: Straddling::Drop,
+            ..FitParams::default_for(2)
+        };
+        assert!(fit(&tetra(), &data, &params).is_ok());
+    }
+}
