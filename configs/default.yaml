@@ -54,3 +54,28 @@ stages:
   ingest:
     resplit_fused_lines: true
     max_defective_fraction: 0.5
+  pairs:
+    align: interpolate          # stations resampled to the frame's common time
+  filter:
+    # The thesis' ideal calibration volume: a 75 cm half-ball, 30 cm above the treadmill
+    # belt (650 mm below the transmitter in this simulated scene).
+    calibration:
+      max_radius_mm: 750
+      half_space: {normal: [0, 0, 1], offset_mm: 350}
+    # The validation sessions' "filtered" statistics use the same volume; "all" uses every frame.
+    validation:
+      max_radius_mm: 750
+      half_space: {normal: [0, 0, 1], offset_mm: 350}
+  partition:
+    boundaries_mm: []           # one zone
+  fit:
+    basis: legendre
+    degree: 4
+    method: difference
+    robust: huber
+  apply:
+    # val_cm was recorded with another output list and in centimetres, on purpose: the
+    # poses are the same quantities once ingested, so the model may be applied to it.
+    allow_other_tracker_settings: true
+  summarize:
+    bin_mm: 100

@@ -20,7 +20,9 @@ use crate::geometry::{Quat, Vec3, slerp};
 use crate::records::RecordBuf;
 
 /// How frames are aligned.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AlignMode {
     /// Each station's pose as recorded, at its own instant (the thesis' practice).

@@ -135,6 +135,60 @@ pub fn fate_name(f: Fate) -> &'static str {
     f.map_or("kept", DropReason::name)
 }
 
+/// The contract of `selection.parquet`: each frame's fate in a variant's filters.
+pub fn selection_spec() -> crate::columns::TableSpec {
+    use crate::columns::{ColumnType as T, col};
+    crate::columns::TableSpec {
+        name: "selection",
+        version: 1,
+        description: "One row per frame: `kept`, or the filter that dropped it.",
+        columns: vec![
+            col("session", T::Utf8, None, "Session id."),
+            col("frame", T::U64, None, "Frame id."),
+            col(
+                "status",
+                T::Utf8,
+                None,
+                "kept, alignment_gap, status_flag, out_of_order, duplicate, radius, half_space, distance_error, rotation_error, statistical, straddling or subsample.",
+            ),
+        ],
+        per_station_pattern: None,
+    }
+}
+
+/// The fates as a table of [`selection_spec`].
+pub fn selection_table(session: &str, frames: &FrameSet, fates: &[Fate]) -> crate::columns::Table {
+    use crate::columns::ColumnData;
+    crate::columns::Table {
+        columns: vec![
+            ColumnData::ConstStr(session.to_string(), fates.len()),
+            ColumnData::U64(frames.frame.clone()),
+            ColumnData::Str(fates.iter().map(|f| fate_name(*f).to_string()).collect()),
+        ],
+    }
+}
+
+/// Reads fates back.
+pub fn selection_from(t: &crate::io::parquet::ReadTable) -> Result<Vec<Fate>, String> {
+    match t.column("status") {
+        Some(crate::columns::ColumnData::Str(v)) => v
+            .iter()
+            .map(|s| {
+                if s == "kept" {
+                    Ok(None)
+                } else {
+                    DropReason::ALL
+                        .into_iter()
+                        .find(|r| r.name() == s)
+                        .map(Some)
+                        .ok_or(format!("unknown status {s:?}"))
+                }
+            })
+            .collect(),
+        _ => Err("column status is missing".into()),
+    }
+}
+
 /// Frames by fate.
 #[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct FilterReport {

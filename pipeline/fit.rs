@@ -133,7 +133,7 @@ pub struct FitData {
 
 impl FitData {
     pub fn frames(&self) -> usize {
-        if self.k == 0 { 0 } else { self.p.len() / self.k }
+        self.p.len().checked_div(self.k).unwrap_or(0)
     }
 }
 
@@ -302,7 +302,12 @@ fn reduce(m: &[Vec<f64>], cols: usize) -> Vec<Vec<f64>> {
             }
         }
         let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        q.push(v.iter().map(|x| x / n).collect());
+        // a direction with no weight left (all its pairs weigh 0) contributes a zero row
+        if n > 1e-12 * (1.0 + (0..rows).map(|r| m[r][c].abs()).fold(0.0, f64::max)) {
+            q.push(v.iter().map(|x| x / n).collect());
+        } else {
+            q.push(vec![0.0; rows]);
+        }
     }
     q
 }

@@ -13,6 +13,8 @@ pub struct FrameSet {
     pub stations: Vec<u8>,
     /// Frame ids (`frames.frame`).
     pub frame: Vec<u64>,
+    /// Tracker cycle of each frame.
+    pub cycle: Vec<u64>,
     /// Frame times (the mean of the stations' record times, or the common time after
     /// alignment), s.
     pub time_s: Vec<f64>,
@@ -34,6 +36,7 @@ impl FrameSet {
         FrameSet {
             stations: stations.to_vec(),
             frame: Vec::new(),
+            cycle: Vec::new(),
             time_s: Vec::new(),
             p: vec![Vec::new(); k],
             q: vec![Vec::new(); k],
@@ -62,6 +65,7 @@ impl FrameSet {
         FrameSet {
             stations: self.stations.clone(),
             frame: idx.iter().map(|&i| self.frame[i]).collect(),
+            cycle: idx.iter().map(|&i| self.cycle[i]).collect(),
             time_s: idx.iter().map(|&i| self.time_s[i]).collect(),
             p: self.p.iter().map(pick).collect(),
             q: self.q.iter().map(|v| idx.iter().map(|&i| v[i]).collect()).collect(),
@@ -83,6 +87,33 @@ impl FrameSet {
         }
     }
 
+    /// The frames as a table of the frames contract (`frames::spec`), for these stations.
+    pub fn to_table(&self, session: &str) -> crate::columns::Table {
+        let n = self.len();
+        let mut columns = vec![
+            ColumnData::ConstStr(session.to_string(), n),
+            ColumnData::U64(self.frame.clone()),
+            ColumnData::U64(self.cycle.clone()),
+            ColumnData::F64(self.time_s.clone()),
+        ];
+        for k in 0..self.stations.len() {
+            let w: Vec<[f64; 4]> = self.q[k].iter().map(crate::geometry::wxyz).collect();
+            columns.extend([
+                ColumnData::U64(self.record[k].clone()),
+                ColumnData::F64(self.record_time[k].clone()),
+                ColumnData::Char(self.status[k].clone()),
+                ColumnData::F64(self.p[k].iter().map(|p| p.x).collect()),
+                ColumnData::F64(self.p[k].iter().map(|p| p.y).collect()),
+                ColumnData::F64(self.p[k].iter().map(|p| p.z).collect()),
+                ColumnData::F64(w.iter().map(|q| q[0]).collect()),
+                ColumnData::F64(w.iter().map(|q| q[1]).collect()),
+                ColumnData::F64(w.iter().map(|q| q[2]).collect()),
+                ColumnData::F64(w.iter().map(|q| q[3]).collect()),
+            ]);
+        }
+        crate::columns::Table { columns }
+    }
+
     /// Reads a frames table back (`frames.parquet`), for the given stations.
     pub fn from_table(t: &ReadTable, stations: &[u8]) -> Result<FrameSet, String> {
         let f64s = |name: &str| match t.column(name) {
@@ -95,6 +126,7 @@ impl FrameSet {
         };
         let mut fs = FrameSet::empty(stations);
         fs.frame = u64s("frame")?.to_vec();
+        fs.cycle = u64s("cycle")?.to_vec();
         fs.time_s = f64s("time_s")?.to_vec();
         for (k, s) in stations.iter().enumerate() {
             let c = |n: &str| format!("s{s}_{n}");

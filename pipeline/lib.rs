@@ -8,7 +8,12 @@
 //! filter → partition → fit → apply → summarize. Stage cores take and return in-memory
 //! types; Parquet and text IO live in [`io`].
 
+// Numerical code indexes several parallel arrays (frames × stations × terms) with the same
+// loop variable; iterator zips over four arrays read worse than the index.
+#![allow(clippy::needless_range_loop)]
+
 pub mod align;
+pub mod apply;
 pub mod basis;
 pub mod columns;
 pub mod config;
@@ -22,6 +27,7 @@ pub mod geometry;
 pub mod ingest;
 pub mod inspect;
 pub mod io;
+pub mod layout;
 pub mod metrics;
 pub mod model;
 pub mod object;
@@ -32,3 +38,5 @@ pub mod records;
 pub mod run;
 pub mod schemas;
 pub mod simulate;
+pub mod summarize;
+pub mod tasks;

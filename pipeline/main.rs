@@ -215,11 +215,22 @@ impl Observer for Lines {
     }
 }
 
+type BarKey = (
+    run::Stage,
+    Option<usize>,
+    Option<usize>,
+    Option<pipeline::align::AlignMode>,
+);
+
+fn bar_key(t: &run::Task) -> BarKey {
+    (t.stage, t.session, t.variant, t.align)
+}
+
 /// Progress as indicatif bars, one per running task.
 struct Bars {
     multi: indicatif::MultiProgress,
     overall: indicatif::ProgressBar,
-    bars: std::sync::Mutex<std::collections::HashMap<(pipeline::run::Stage, usize), indicatif::ProgressBar>>,
+    bars: std::sync::Mutex<std::collections::HashMap<BarKey, indicatif::ProgressBar>>,
 }
 
 impl Bars {
@@ -227,7 +238,7 @@ impl Bars {
         let multi = indicatif::MultiProgress::new();
         let overall = multi.add(indicatif::ProgressBar::new(total));
         overall.set_style(
-            indicatif::ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} tasks {elapsed}")
+            indicatif::ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} tasks {elapsed}")
                 .expect("template")
                 .progress_chars("=> "),
         );
@@ -242,29 +253,41 @@ impl Bars {
 
 impl Observer for Bars {
     fn started(&self, study: &pipeline::config::Study, task: &run::Task) {
-        let s = &study.sessions[task.session];
-        let len = std::fs::metadata(&s.path).map(|m| m.len()).unwrap_or(0);
-        let bar = self
-            .multi
-            .insert_before(&self.overall, indicatif::ProgressBar::new(len));
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{prefix:>8} {msg:<16} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec}",
-            )
-            .expect("template")
-            .progress_chars("=> "),
-        );
+        let bar = if task.stage == run::Stage::Ingest {
+            let s = &study.sessions[task.session.expect("ingest tasks have a session")];
+            let len = std::fs::metadata(&s.path).map(|m| m.len()).unwrap_or(0);
+            let bar = self
+                .multi
+                .insert_before(&self.overall, indicatif::ProgressBar::new(len));
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix:>9} {msg:<24} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec}",
+                )
+                .expect("template")
+                .progress_chars("=> "),
+            );
+            bar
+        } else {
+            let bar = self
+                .multi
+                .insert_before(&self.overall, indicatif::ProgressBar::new_spinner());
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{prefix:>9} {msg:<24} {spinner} {elapsed}").expect("template"),
+            );
+            bar.enable_steady_tick(std::time::Duration::from_millis(120));
+            bar
+        };
         bar.set_prefix(task.stage.name());
-        bar.set_message(s.id.clone());
-        self.bars.lock().expect("lock").insert((task.stage, task.session), bar);
+        bar.set_message(task.label(study));
+        self.bars.lock().expect("lock").insert(bar_key(task), bar);
     }
     fn progress(&self, task: &run::Task, done: u64) {
-        if let Some(b) = self.bars.lock().expect("lock").get(&(task.stage, task.session)) {
+        if let Some(b) = self.bars.lock().expect("lock").get(&bar_key(task)) {
             b.set_position(done);
         }
     }
     fn finished(&self, _study: &pipeline::config::Study, r: &TaskReport) {
-        if let Some(b) = self.bars.lock().expect("lock").remove(&(r.task.stage, r.task.session)) {
+        if let Some(b) = self.bars.lock().expect("lock").remove(&bar_key(&r.task)) {
             b.finish_and_clear();
         }
         self.multi.suspend(|| eprintln!("{}", task_line(r)));
@@ -285,16 +308,53 @@ fn thousands(n: u64) -> String {
 }
 
 fn task_line(r: &TaskReport) -> String {
-    let head = format!("{:>8} {:<16}", r.task.stage.name(), r.session_id);
+    let head = format!("{:<34}", r.label);
+    let secs = r.duration.as_secs_f64();
     match &r.result {
         Ok(TaskOutput::Ingest(o)) => format!(
-            "{head} ok      {:>9} records {:>8} frames {:>5} defective lines  {:.2} s",
+            "{head} ok  {:>9} records {:>8} frames {:>5} defective lines  {secs:.2} s",
             thousands(o.records),
             thousands(o.frames.frames),
-            o.defective,
-            r.duration.as_secs_f64()
+            o.defective
         ),
+        Ok(TaskOutput::Pairs(o)) => format!("{head} ok  {} frames, {} aligned  {secs:.2} s", o.frames, o.aligned),
+        Ok(TaskOutput::Filter(o)) => {
+            let dropped: Vec<String> = o.dropped.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            let why = if dropped.is_empty() {
+                String::new()
+            } else {
+                format!(" (dropped: {})", dropped.join(", "))
+            };
+            format!("{head} ok  {} of {} frames kept{why}  {secs:.2} s", o.kept, o.frames)
+        }
+        Ok(TaskOutput::Fit(o)) => {
+            let warnings: String = o
+                .warnings
+                .iter()
+                .map(|w| format!("\n{:34}     warning: {w}", ""))
+                .collect();
+            format!(
+                "{head} ok  {} frames; pair residuals: rotation {:.3} -> {:.3} deg, position {:.3} -> {:.3} mm (RMS)  {secs:.2} s{warnings}",
+                o.frames, o.orientation_rms.0, o.orientation_rms.1, o.position_rms.0, o.position_rms.1
+            )
+        }
+        Ok(TaskOutput::Apply(o)) => {
+            let m = o.means.map_or(String::new(), |(b, a)| {
+                format!(
+                    "; mean distance {:.2} -> {:.2} mm, rotation {:.2} -> {:.2} deg",
+                    b[0], a[0], b[1], a[1]
+                )
+            });
+            format!(
+                "{head} ok  {} records corrected, {} refused, {:.1}% outside the calibration box{m}  {secs:.2} s",
+                thousands(o.stats.corrected),
+                o.stats.refused,
+                100.0 * o.stats.outside_fraction()
+            )
+        }
+        Ok(TaskOutput::Summarize(_)) => format!("{head} ok  {secs:.2} s"),
         Err(e) if e.is_interruption() => format!("{head} interrupted"),
+        Err(e @ run::TaskError::Skipped(_)) => format!("{head} {e}"),
         Err(e) => format!("{head} FAILED  {e}"),
     }
 }
@@ -334,10 +394,11 @@ fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, prog
         _ => false,
     };
     eprintln!(
-        "study {:?} ({}): {} session(s), {} task(s), {jobs} thread(s)",
+        "study {:?} ({}): {} session(s), {} variant(s), {} task(s), {jobs} thread(s)",
         s.name,
         s.file,
         s.sessions.len(),
+        s.variants.len(),
         total
     );
     let report = if bars {
@@ -350,22 +411,44 @@ fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, prog
     } else {
         run::execute(s, &plan, &out_dir, jobs, &cancel, &Lines)
     };
+    for t in &report.tasks {
+        if let Ok(TaskOutput::Summarize(headline)) = &t.result {
+            let v = t.task.variant.map(|v| s.variants[v].name.as_str()).unwrap_or("");
+            let dir = pipeline::layout::variant_dir(&report.out_dir, v);
+            println!(
+                "\npair errors, variant {v}, mean ± SD (tables: {}/summary.*):\n{headline}",
+                dir.display()
+            );
+        }
+    }
     let ok = report.tasks.iter().filter(|t| t.result.is_ok()).count();
-    let failed: Vec<&TaskReport> = report.failed().collect();
+    let skipped = report
+        .tasks
+        .iter()
+        .filter(|t| matches!(t.result, Err(run::TaskError::Skipped(_))))
+        .count();
+    let failed: Vec<&TaskReport> = report
+        .failed()
+        .filter(|t| !matches!(t.result, Err(run::TaskError::Skipped(_))))
+        .collect();
     println!(
-        "\n{} task(s) ok, {} failed{} in {:.2} s; outputs in {}",
-        ok,
+        "\n{ok} task(s) ok, {} failed{}{} in {:.2} s; outputs in {}",
         failed.len(),
+        if skipped > 0 {
+            format!(", {skipped} skipped after a failure")
+        } else {
+            String::new()
+        },
         if report.interrupted { ", run interrupted" } else { "" },
         report.elapsed.as_secs_f64(),
-        report.out_dir.join("sessions").display()
+        report.out_dir.display()
     );
     if let Some(mib) = peak_memory_mib() {
         println!("peak memory: {mib:.1} MiB");
     }
     for f in &failed {
         if let Err(e) = &f.result {
-            println!("  FAILED {} {}: {e}", f.task.stage.name(), f.session_id);
+            println!("  FAILED {}: {e}", f.label);
         }
     }
     if report.interrupted {
@@ -373,7 +456,7 @@ fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, prog
             .tasks
             .iter()
             .filter(|t| t.result.is_ok())
-            .map(|t| t.session_id.as_str())
+            .map(|t| t.label.as_str())
             .collect();
         println!(
             "interrupted: finished before the interruption: {}",
@@ -385,7 +468,7 @@ fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, prog
         );
         return ExitCode::from(EXIT_INTERRUPTED);
     }
-    if failed.is_empty() {
+    if failed.is_empty() && skipped == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(EXIT_SESSIONS_FAILED)

@@ -378,7 +378,7 @@ impl CompiledModel {
         let zb = &self.model.zones[zone];
         let outside_box = (0..3).any(|a| p[a] < zb.box_min_mm[a] || p[a] > zb.box_max_mm[a]);
         let n2 = v.norm_squared();
-        if !(n2 < 1.0) {
+        if n2.is_nan() || n2 >= 1.0 {
             return Corrected {
                 p: *p,
                 q: *q,

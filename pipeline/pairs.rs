@@ -68,6 +68,126 @@ pub fn pair_table(object: &Object, frames: &FrameSet) -> Result<PairErrorTable, 
     })
 }
 
+/// The contract of `aligned-MODE.parquet`: the frames contract, poses at the frame's
+/// common time (or as sampled for `none`), and whether the frame could be aligned.
+pub fn aligned_spec(stations: &[u8]) -> TableSpec {
+    let mut s = crate::frames::spec(stations);
+    s.name = "aligned";
+    s.description =
+        "The frames with every station's pose at the frame's common time (alignment), and whether it could be aligned.";
+    s.columns.push(col(
+        "aligned",
+        T::Bool,
+        None,
+        "False for frames next to a gap (their poses are the raw ones).",
+    ));
+    s
+}
+
+/// The aligned frames and flags as a table of [`aligned_spec`].
+pub fn aligned_table(session: &str, frames: &FrameSet, ok: &[bool]) -> Table {
+    let mut t = frames.to_table(session);
+    t.columns.push(ColumnData::Bool(ok.to_vec()));
+    t
+}
+
+/// Reads an aligned table back.
+pub fn aligned_from(t: &crate::io::parquet::ReadTable, stations: &[u8]) -> Result<(FrameSet, Vec<bool>), String> {
+    let fs = FrameSet::from_table(t, stations)?;
+    match t.column("aligned") {
+        Some(ColumnData::Bool(v)) => Ok((fs, v.clone())),
+        _ => Err("column aligned is missing".into()),
+    }
+}
+
+/// The contract of `pair-errors-MODE.parquet`: the pair errors before correction.
+pub fn pair_errors_spec() -> TableSpec {
+    let full = spec();
+    let keep = [
+        "session",
+        "frame",
+        "pair",
+        "mid_x_mm",
+        "mid_y_mm",
+        "mid_z_mm",
+        "distance_error_mm",
+        "vector_error_mm",
+        "rotation_error_deg",
+    ];
+    TableSpec {
+        name: "pair_errors",
+        version: 1,
+        description: "One row per frame and pair: the pair errors as measured (aligned), before any filter or correction.",
+        columns: full
+            .columns
+            .into_iter()
+            .filter(|c| keep.contains(&c.name.as_str()))
+            .collect(),
+        per_station_pattern: None,
+    }
+}
+
+/// The errors as a table of [`pair_errors_spec`].
+pub fn pair_errors_table(session: &str, frames: &FrameSet, e: &PairErrorTable) -> Table {
+    let n = e.errors.len();
+    let np = e.pairs.len();
+    let ix = &e.station_index;
+    let names: Vec<String> = e
+        .pairs
+        .iter()
+        .map(|p| format!("{}-{}", frames.stations[ix[p.i]], frames.stations[ix[p.j]]))
+        .collect();
+    Table {
+        columns: vec![
+            ColumnData::ConstStr(session.to_string(), n),
+            ColumnData::U64((0..n).map(|i| frames.frame[i / np]).collect()),
+            ColumnData::Str((0..n).map(|i| names[i % np].clone()).collect()),
+            ColumnData::F64(e.midpoint.iter().map(|m| m.x).collect()),
+            ColumnData::F64(e.midpoint.iter().map(|m| m.y).collect()),
+            ColumnData::F64(e.midpoint.iter().map(|m| m.z).collect()),
+            ColumnData::F64(e.errors.iter().map(|x| x.distance_mm).collect()),
+            ColumnData::F64(e.errors.iter().map(|x| x.vector_mm).collect()),
+            ColumnData::F64(e.errors.iter().map(|x| x.rotation_deg).collect()),
+        ],
+    }
+}
+
+/// Reads pair errors back, for the object and frame set they were computed from.
+pub fn pair_errors_from(
+    t: &crate::io::parquet::ReadTable,
+    object: &Object,
+    frames: &FrameSet,
+) -> Result<PairErrorTable, String> {
+    let f = |name: &str| match t.column(name) {
+        Some(ColumnData::F64(v)) => Ok(v.clone()),
+        _ => Err(format!("column {name} is missing")),
+    };
+    let (x, y, z) = (f("mid_x_mm")?, f("mid_y_mm")?, f("mid_z_mm")?);
+    let (d, v, r) = (f("distance_error_mm")?, f("vector_error_mm")?, f("rotation_error_deg")?);
+    let pairs = object.pairs();
+    if d.len() != pairs.len() * frames.len() {
+        return Err(format!(
+            "{} pair rows for {} frames of {} pairs",
+            d.len(),
+            frames.len(),
+            pairs.len()
+        ));
+    }
+    Ok(PairErrorTable {
+        station_index: station_map(object, frames)?,
+        pairs,
+        n_frames: frames.len(),
+        errors: (0..d.len())
+            .map(|i| PairErrors {
+                distance_mm: d[i],
+                vector_mm: v[i],
+                rotation_deg: r[i],
+            })
+            .collect(),
+        midpoint: (0..d.len()).map(|i| Vec3::new(x[i], y[i], z[i])).collect(),
+    })
+}
+
 /// The contract of `pairs.parquet`.
 pub fn spec() -> TableSpec {
     TableSpec {

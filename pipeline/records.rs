@@ -139,6 +139,7 @@ impl RecordBuf {
         };
         let u8s = |i: usize| match &t.columns.get(i)? {
             ColumnData::U8(v) | ColumnData::Char(v) => Some(v.clone()),
+            ColumnData::Str(v) => Some(v.iter().map(|s| s.bytes().next().unwrap_or(b' ')).collect()),
             _ => None,
         };
         let f64s = |i: usize| match &t.columns.get(i)? {

@@ -1,29 +1,52 @@
 //! The run plan and the parallel executor.
 //!
-//! A study becomes a [`Plan`]: levels of [`Task`]s, each task one stage of the closed set
-//! [`Stage`] applied to one session. Levels run one after the other (a level depends only
-//! on the ones before it); the tasks of a level run in parallel on a rayon pool of
-//! `--jobs` threads. Tasks share no mutable state: each writes its own session folder, so
-//! the outputs are the same bytes whatever the number of threads, and results are
-//! reported in plan order (sessions sorted by id).
+//! A study becomes a [`Plan`]: levels of [`Task`]s, each one stage of the closed set
+//! [`Stage`] applied to a session, a variant, or both. Levels run one after the other; the
+//! tasks of a level run in parallel on a rayon pool of `--jobs` threads:
 //!
-//! One task failing never stops the others; a cancelled run (Ctrl-C) stops starting new
-//! tasks, lets the running ones abandon their temporaries, and says what finished.
+//! 1. `ingest` — every session;
+//! 2. `pairs` — alignment and pair errors, once per calibration/validation session and
+//!    alignment mode used by some variant (shared by the variants);
+//! 3. `filter` — filters and zones, per variant and calibration/validation session;
+//! 4. `fit` — per variant, unless it applies a given model file;
+//! 5. `apply` — per variant and session (measurement sessions only when a model exists);
+//! 6. `summarize` — per variant.
+//!
+//! Tasks share no mutable state and communicate through files (see `layout`), so the
+//! outputs are the same bytes whatever the number of threads; reports are in plan order.
+//! A task whose prerequisite failed is skipped with the reason; `fit` and `summarize` use
+//! the sessions that succeeded and say which did not. A cancelled run (Ctrl-C) stops
+//! starting tasks; the running ones abandon their temporaries.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 
+use crate::align::AlignMode;
 use crate::config::Study;
+use crate::config::raw::RawRole;
+use crate::filter::FilterReport;
 use crate::ingest::{self, IngestError, IngestOutcome};
+use crate::tasks::{self, ApplyOutcome, FitOutcome, PairsOutcome, StageError};
 
 /// The stages, in the order data flows through them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Stage {
     /// Raw file → records, frames, diagnostics.
     Ingest,
+    /// Station time alignment and pair errors.
+    Pairs,
+    /// Filters and zones (the `filter` and `partition` keys).
+    Filter,
+    /// The model.
+    Fit,
+    /// Corrected poses and pair errors after correction.
+    Apply,
+    /// Summary tables.
+    Summarize,
 }
 
 impl Stage {
@@ -31,6 +54,11 @@ impl Stage {
     pub fn name(self) -> &'static str {
         match self {
             Stage::Ingest => "ingest",
+            Stage::Pairs => "pairs",
+            Stage::Filter => "filter",
+            Stage::Fit => "fit",
+            Stage::Apply => "apply",
+            Stage::Summarize => "summarize",
         }
     }
 }
@@ -40,43 +68,205 @@ impl Stage {
 pub struct Task {
     pub stage: Stage,
     /// Index into `study.sessions`.
-    pub session: usize,
+    pub session: Option<usize>,
+    /// Index into `study.variants`.
+    pub variant: Option<usize>,
+    /// The alignment mode (pairs tasks).
+    pub align: Option<AlignMode>,
+    /// Tasks (indices into the plan) that must have succeeded.
+    pub requires: Vec<usize>,
+    /// Tasks whose successes it uses (at least one must have succeeded).
+    pub uses: Vec<usize>,
 }
 
-/// Levels of tasks; a level runs after the previous one.
+impl Task {
+    fn new(stage: Stage) -> Task {
+        Task {
+            stage,
+            session: None,
+            variant: None,
+            align: None,
+            requires: Vec::new(),
+            uses: Vec::new(),
+        }
+    }
+
+    /// A label such as `fit default` or `apply default/val_a`.
+    pub fn label(&self, study: &Study) -> String {
+        let s = self.session.map(|i| study.sessions[i].id.as_str());
+        let v = self.variant.map(|i| study.variants[i].name.as_str());
+        match (v, s) {
+            (Some(v), Some(s)) => format!("{v}/{s}"),
+            (Some(v), None) => v.to_string(),
+            (None, Some(s)) => match self.align {
+                Some(AlignMode::None) => format!("{s} (align none)"),
+                _ => s.to_string(),
+            },
+            (None, None) => String::new(),
+        }
+    }
+}
+
+/// The tasks, in levels: a level runs after the previous one.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Plan {
-    pub levels: Vec<Vec<Task>>,
+    pub tasks: Vec<Task>,
+    /// Task indices of each level.
+    pub levels: Vec<Vec<usize>>,
 }
 
 impl Plan {
     pub fn tasks(&self) -> impl Iterator<Item = &Task> {
-        self.levels.iter().flatten()
+        self.tasks.iter()
+    }
+
+    fn add(&mut self, level: usize, t: Task) -> usize {
+        while self.levels.len() <= level {
+            self.levels.push(Vec::new());
+        }
+        self.tasks.push(t);
+        let i = self.tasks.len() - 1;
+        self.levels[level].push(i);
+        i
+    }
+
+    fn find(
+        &self,
+        stage: Stage,
+        session: Option<usize>,
+        variant: Option<usize>,
+        align: Option<AlignMode>,
+    ) -> Option<usize> {
+        self.tasks.iter().position(|t| {
+            t.stage == stage && t.session == session && t.variant == variant && (align.is_none() || t.align == align)
+        })
     }
 }
 
 /// The plan of a study.
 pub fn plan(study: &Study) -> Plan {
-    let ingest = (0..study.sessions.len())
-        .map(|session| Task {
-            stage: Stage::Ingest,
-            session,
-        })
-        .collect();
-    Plan { levels: vec![ingest] }
+    let mut p = Plan {
+        tasks: Vec::new(),
+        levels: Vec::new(),
+    };
+    let n = study.sessions.len();
+    for s in 0..n {
+        p.add(
+            0,
+            Task {
+                session: Some(s),
+                ..Task::new(Stage::Ingest)
+            },
+        );
+    }
+    let paired = |s: usize| study.sessions[s].role != RawRole::Measurement && study.object.is_some();
+    let modes: BTreeSet<AlignMode> = study.variants.iter().map(|v| v.stages.align).collect();
+    for s in (0..n).filter(|&s| paired(s)) {
+        for &m in &modes {
+            let ing = p.find(Stage::Ingest, Some(s), None, None).expect("ingest planned");
+            p.add(
+                1,
+                Task {
+                    session: Some(s),
+                    align: Some(m),
+                    requires: vec![ing],
+                    ..Task::new(Stage::Pairs)
+                },
+            );
+        }
+    }
+    for (v, variant) in study.variants.iter().enumerate() {
+        for s in (0..n).filter(|&s| paired(s)) {
+            let pr = p
+                .find(Stage::Pairs, Some(s), None, Some(variant.stages.align))
+                .expect("pairs planned");
+            p.add(
+                2,
+                Task {
+                    session: Some(s),
+                    variant: Some(v),
+                    requires: vec![pr],
+                    ..Task::new(Stage::Filter)
+                },
+            );
+        }
+        let cal: Vec<usize> = (0..n)
+            .filter(|&s| paired(s) && study.sessions[s].role == RawRole::Calibration)
+            .collect();
+        let fit = if variant.stages.apply.model.is_none() && !cal.is_empty() {
+            let uses = cal
+                .iter()
+                .map(|&s| p.find(Stage::Filter, Some(s), Some(v), None).expect("filter planned"))
+                .collect();
+            Some(p.add(
+                3,
+                Task {
+                    variant: Some(v),
+                    uses,
+                    ..Task::new(Stage::Fit)
+                },
+            ))
+        } else {
+            None
+        };
+        let has_model = fit.is_some() || variant.stages.apply.model.is_some();
+        let mut applied = Vec::new();
+        for s in 0..n {
+            let role = study.sessions[s].role;
+            if role == RawRole::Measurement && !has_model {
+                continue; // ingest only: nothing to correct it with
+            }
+            let mut requires: Vec<usize> = fit.into_iter().collect();
+            requires.push(if paired(s) {
+                p.find(Stage::Filter, Some(s), Some(v), None).expect("filter planned")
+            } else {
+                p.find(Stage::Ingest, Some(s), None, None).expect("ingest planned")
+            });
+            let a = p.add(
+                4,
+                Task {
+                    session: Some(s),
+                    variant: Some(v),
+                    requires,
+                    ..Task::new(Stage::Apply)
+                },
+            );
+            if paired(s) {
+                applied.push(a);
+            }
+        }
+        if !applied.is_empty() {
+            p.add(
+                5,
+                Task {
+                    variant: Some(v),
+                    uses: applied,
+                    ..Task::new(Stage::Summarize)
+                },
+            );
+        }
+    }
+    p
 }
 
 /// What a finished task produced.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TaskOutput {
     Ingest(IngestOutcome),
+    Pairs(PairsOutcome),
+    Filter(FilterReport),
+    Fit(FitOutcome),
+    Apply(ApplyOutcome),
+    /// The headline table.
+    Summarize(String),
 }
 
 /// How a task ended.
 #[derive(Debug)]
 pub struct TaskReport {
     pub task: Task,
-    pub session_id: String,
+    /// `ingest cal`, `apply default/val_a`, …
+    pub label: String,
     pub result: Result<TaskOutput, TaskError>,
     pub duration: Duration,
 }
@@ -86,6 +276,10 @@ pub struct TaskReport {
 pub enum TaskError {
     #[error(transparent)]
     Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Stage(#[from] StageError),
+    #[error("skipped: {0} failed")]
+    Skipped(String),
     #[error("interrupted before it started")]
     NotStarted,
 }
@@ -121,6 +315,7 @@ pub struct RunReport {
 }
 
 impl RunReport {
+    /// Tasks that failed (not those skipped because of a failure, nor interrupted ones).
     pub fn failed(&self) -> impl Iterator<Item = &TaskReport> {
         self.tasks
             .iter()
@@ -138,48 +333,105 @@ pub fn execute(
     observer: &dyn Observer,
 ) -> RunReport {
     let start = Instant::now();
+    faer::set_global_parallelism(faer::Par::Seq);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.max(1))
         .thread_name(|i| format!("pipeline-{i}"))
         .build()
         .expect("a thread pool");
-    let mut reports = Vec::new();
+    let mut done: Vec<Option<bool>> = vec![None; plan.tasks.len()];
+    let mut reports: Vec<Option<TaskReport>> = (0..plan.tasks.len()).map(|_| None).collect();
     for level in &plan.levels {
-        let level_reports: Vec<TaskReport> = pool.install(|| {
+        let results: Vec<(usize, TaskReport)> = pool.install(|| {
             level
                 .par_iter()
-                .map(|task| run_task(study, task, out, cancel, observer))
+                .map(|&i| (i, run_task(study, plan, i, &done, &reports, out, cancel, observer)))
                 .collect()
         });
-        reports.extend(level_reports);
+        for (i, r) in results {
+            done[i] = Some(r.result.is_ok());
+            reports[i] = Some(r);
+        }
     }
     RunReport {
         out_dir: out.to_path_buf(),
-        tasks: reports,
+        tasks: reports.into_iter().flatten().collect(),
         interrupted: cancel.load(Ordering::Relaxed),
         elapsed: start.elapsed(),
     }
 }
 
-fn run_task(study: &Study, task: &Task, out: &Path, cancel: &AtomicBool, observer: &dyn Observer) -> TaskReport {
-    let session = &study.sessions[task.session];
+#[allow(clippy::too_many_arguments)]
+fn run_task(
+    study: &Study,
+    plan: &Plan,
+    i: usize,
+    done: &[Option<bool>],
+    reports: &[Option<TaskReport>],
+    out: &Path,
+    cancel: &AtomicBool,
+    observer: &dyn Observer,
+) -> TaskReport {
+    let task = &plan.tasks[i];
+    let label = format!("{} {}", task.stage.name(), task.label(study));
     let t0 = Instant::now();
+    let name = |j: usize| reports[j].as_ref().map_or_else(String::new, |r| r.label.clone());
+    let failed_required = task.requires.iter().find(|&&j| done[j] != Some(true));
+    let used: Vec<usize> = task.uses.iter().copied().filter(|&j| done[j] == Some(true)).collect();
     let result = if cancel.load(Ordering::Relaxed) {
         Err(TaskError::NotStarted)
+    } else if let Some(&j) = failed_required {
+        Err(TaskError::Skipped(name(j)))
+    } else if !task.uses.is_empty() && used.is_empty() {
+        Err(TaskError::Skipped(
+            task.uses.iter().map(|&j| name(j)).collect::<Vec<_>>().join(", "),
+        ))
     } else {
         observer.started(study, task);
+        let session = task.session.map(|s| &study.sessions[s]);
+        let variant = task.variant.map(|v| &study.variants[v]);
+        let sessions_of = |js: &[usize]| -> Vec<&crate::config::Session> {
+            js.iter()
+                .filter_map(|&j| plan.tasks[j].session)
+                .map(|s| &study.sessions[s])
+                .collect()
+        };
         match task.stage {
             Stage::Ingest => {
-                let progress = |done: u64| observer.progress(task, done);
-                ingest::run(session, study, out, cancel, &progress)
+                let progress = |d: u64| observer.progress(task, d);
+                ingest::run(session.expect("session task"), study, out, cancel, &progress)
                     .map(TaskOutput::Ingest)
                     .map_err(TaskError::from)
             }
+            Stage::Pairs => tasks::pairs_task(study, session.expect("session"), task.align.expect("align"), out)
+                .map(TaskOutput::Pairs)
+                .map_err(TaskError::from),
+            Stage::Filter => tasks::filter_task(study, variant.expect("variant"), session.expect("session"), out)
+                .map(TaskOutput::Filter)
+                .map_err(TaskError::from),
+            Stage::Fit => {
+                let missing: Vec<String> = task
+                    .uses
+                    .iter()
+                    .filter(|&&j| done[j] != Some(true))
+                    .filter_map(|&j| plan.tasks[j].session)
+                    .map(|s| study.sessions[s].id.clone())
+                    .collect();
+                tasks::fit_task(study, variant.expect("variant"), &sessions_of(&used), &missing, out)
+                    .map(TaskOutput::Fit)
+                    .map_err(TaskError::from)
+            }
+            Stage::Apply => tasks::apply_task(study, variant.expect("variant"), session.expect("session"), out)
+                .map(TaskOutput::Apply)
+                .map_err(TaskError::from),
+            Stage::Summarize => tasks::summarize_task(study, variant.expect("variant"), &sessions_of(&used), out)
+                .map(TaskOutput::Summarize)
+                .map_err(TaskError::from),
         }
     };
     let report = TaskReport {
         task: task.clone(),
-        session_id: session.id.clone(),
+        label,
         result,
         duration: t0.elapsed(),
     };

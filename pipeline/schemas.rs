@@ -23,5 +23,21 @@ pub fn all() -> Vec<(String, String)> {
             pretty(&crate::frames::spec(&[1, 2, 3, 4])),
         ),
         ("truth.columns.json".into(), pretty(&crate::simulate::truth_spec())),
+        (
+            "aligned.columns.json".into(),
+            pretty(&crate::pairs::aligned_spec(&[1, 2, 3, 4])),
+        ),
+        (
+            "pair_errors.columns.json".into(),
+            pretty(&crate::pairs::pair_errors_spec()),
+        ),
+        (
+            "selection.columns.json".into(),
+            pretty(&crate::filter::selection_spec()),
+        ),
+        ("pairs.columns.json".into(), pretty(&crate::pairs::spec())),
+        ("corrected.columns.json".into(), pretty(&crate::apply::spec())),
+        ("summary.columns.json".into(), pretty(&crate::summarize::spec())),
+        ("model.schema.json".into(), pretty(&crate::model::model_schema())),
     ]
 }

@@ -131,7 +131,7 @@ fn missing_files_fail_check_but_only_their_session_in_run() {
     study(
         dir.path(),
         "s",
-        "  - {id: good, role: validation, file: good.log}\n  - {id: gone, role: validation, file: gone.log}\n  - {glob: 'raw/*.log', role: validation}\n",
+        "  - {id: good, role: measurement, file: good.log}\n  - {id: gone, role: measurement, file: gone.log}\n  - {glob: 'raw/*.log', role: measurement}\n",
     );
     let r = pipeline(dir.path(), &["check", "s.yaml"]);
     assert_eq!(r.code, 3, "{}", r.all());

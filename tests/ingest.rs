@@ -37,12 +37,39 @@ fn default_study_runs_on_the_sample_sessions() {
     );
     assert_eq!(r.code, 0, "{}", r.all());
     for s in ["cal", "val_a", "val_b", "val_cm"] {
-        for f in ["records.parquet", "frames.parquet", "diagnostics.parquet"] {
+        for f in [
+            "records.parquet",
+            "frames.parquet",
+            "diagnostics.parquet",
+            "aligned-interpolate.parquet",
+            "pair-errors-interpolate.parquet",
+        ] {
             assert!(out.path().join("sessions").join(s).join(f).is_file(), "{s}/{f}");
         }
-        assert!(r.stderr.contains(&format!("ingest {s:<16} ok")), "{}", r.stderr);
+        for f in [
+            "selection.parquet",
+            "filter.json",
+            "corrected.parquet",
+            "pairs.parquet",
+            "apply.json",
+        ] {
+            assert!(
+                out.path().join("variants/default/sessions").join(s).join(f).is_file(),
+                "{s}/{f}"
+            );
+        }
+        assert!(r.stderr.contains(&format!("ingest {s}")), "{}", r.stderr);
     }
-    assert!(r.stdout.contains("4 task(s) ok, 0 failed"), "{}", r.stdout);
+    for f in [
+        "model.json",
+        "summary.parquet",
+        "summary.csv",
+        "summary.md",
+        "summary.tex",
+    ] {
+        assert!(out.path().join("variants/default").join(f).is_file(), "{f}");
+    }
+    assert!(r.stdout.contains("18 task(s) ok, 0 failed"), "{}", r.stdout);
     let frames = read_table(&out.path().join("sessions/cal/frames.parquet")).unwrap();
     assert!(frames.table.rows() > 23_000, "{}", frames.table.rows());
 }
@@ -76,7 +103,11 @@ fn one_or_two_threads_give_the_same_bytes() {
     );
     assert_eq!((ra.code, rb.code), (0, 0), "{}\n{}", ra.all(), rb.all());
     let (ta, tb) = (tree(a.path()), tree(b.path()));
-    assert_eq!(ta.len(), 12);
+    assert!(
+        ta.len() > 40 && ta.keys().any(|k| k.ends_with("model.json")),
+        "{:?}",
+        ta.keys()
+    );
     assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>());
     for (k, v) in &ta {
         assert!(v == &tb[k], "{k} differs between --jobs 1 and --jobs 2");
@@ -116,12 +147,12 @@ fn bad_inputs_fail_alone_with_clear_errors_and_leave_nothing_behind() {
     study(
         d,
         "bad",
-        "  - {id: good, role: validation, file: good.log}
-  - {id: missing, role: validation, file: missing.log}
-  - {id: empty, role: validation, file: empty.log}
-  - {id: wronglist, role: validation, file: wronglist.log}
-  - {id: binary, role: validation, file: binary.bin}
-  - {id: nostation4, role: validation, file: nostation4.log}
+        "  - {id: good, role: measurement, file: good.log}
+  - {id: missing, role: measurement, file: missing.log}
+  - {id: empty, role: measurement, file: empty.log}
+  - {id: wronglist, role: measurement, file: wronglist.log}
+  - {id: binary, role: measurement, file: binary.bin}
+  - {id: nostation4, role: measurement, file: nostation4.log}
 ",
     );
     let r = pipeline(d, &["run", "bad.yaml", "--progress", "lines"]);
@@ -178,7 +209,7 @@ fn compressed_inputs_read_the_same() {
     study(
         d,
         "c",
-        "  - {id: plain, role: validation, file: plain.log}\n  - {id: gz, role: validation, file: gz.log.gz}\n  - {id: zst, role: validation, file: zst.log.zst}\n",
+        "  - {id: plain, role: measurement, file: plain.log}\n  - {id: gz, role: measurement, file: gz.log.gz}\n  - {id: zst, role: measurement, file: zst.log.zst}\n",
     );
     let r = pipeline(d, &["run", "c.yaml", "--progress", "none"]);
     assert_eq!(r.code, 0, "{}", r.all());
@@ -229,7 +260,7 @@ fn two_ways(
         d,
         "w",
         &format!(
-            "  - {{id: a, role: validation, file: {}, tracker: {{format: {}, output_list: [{}], units: {u}}}}}\n  - {{id: b, role: validation, file: {}, tracker: {{format: {}, output_list: [{}], units: {u}}}}}\n",
+            "  - {{id: a, role: measurement, file: {}, tracker: {{format: {}, output_list: [{}], units: {u}}}}}\n  - {{id: b, role: measurement, file: {}, tracker: {{format: {}, output_list: [{}], units: {u}}}}}\n",
             a.file_name().unwrap().to_string_lossy(),
             fmt(list_a.1),
             lst(list_a.0),
@@ -305,7 +336,7 @@ fn records_agree_with_the_ground_truth() {
             truncate_last: true,
         },
     );
-    study(d, "t", "  - {id: s, role: validation, file: s.log}\n");
+    study(d, "t", "  - {id: s, role: measurement, file: s.log}\n");
     let r = pipeline(d, &["run", "t.yaml", "--progress", "none"]);
     assert_eq!(r.code, 0, "{}", r.all());
     let truth = read_table(&d.join("s.truth.parquet")).unwrap();

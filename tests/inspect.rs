@@ -38,7 +38,7 @@ fn sample_log_and_parquet_outputs() {
     assert!(r.stdout.contains("nominal 30.00 Hz"), "{}", r.stdout);
     let dir = tempfile::tempdir().unwrap();
     short_session(dir.path(), "s", 4);
-    crate::util::study(dir.path(), "i", "  - {id: s, role: validation, file: s.log}\n");
+    crate::util::study(dir.path(), "i", "  - {id: s, role: measurement, file: s.log}\n");
     assert_eq!(pipeline(dir.path(), &["run", "i.yaml", "--progress", "none"]).code, 0);
     let r = pipeline(dir.path(), &["inspect", "out/sessions/s/records.parquet"]);
     assert_eq!(r.code, 0, "{}", r.all());

@@ -122,7 +122,25 @@ fn default_scene_has_the_thesis_magnitudes() {
     let (d, r) = (mean(inside, "distance"), mean(inside, "rotation"));
     assert!((5.0..=8.0).contains(&d), "{report}");
     assert!((1.2..=1.9).contains(&r), "{report}");
-    // near the slab errors explode
-    let everywhere = report.lines().find(|l| l.contains("everywhere")).unwrap();
-    assert!(mean(everywhere, "distance") > 1.5 * d, "{report}");
+}
+
+#[test]
+fn errors_explode_near_the_slab() {
+    // the distorted relative position of a 200 mm pair, at mid-volume and 5 cm above the belt
+    let scene = Scene::default_scene();
+    let err = |z: f64| {
+        let (a, b) = (
+            pipeline::geometry::Vec3::new(-100.0, 400.0, z),
+            pipeline::geometry::Vec3::new(100.0, 400.0, z),
+        );
+        let q = pipeline::geometry::Quat::identity();
+        let (ma, _) = scene.field.measure(&a, &q, None);
+        let (mb, _) = scene.field.measure(&b, &q, None);
+        ((mb - ma).norm() - 200.0).abs()
+    };
+    let (mid, near) = (err(0.0), err(pipeline::simulate::SLAB_Z_MM - 50.0));
+    assert!(
+        near > 5.0 * mid && near > 20.0,
+        "mid-volume {mid} mm, 5 cm above the slab {near} mm"
+    );
 }

@@ -108,10 +108,214 @@ pub struct Ingest {
     pub max_defective_fraction: f64,
 }
 
+/// Validated apply parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ApplyParams {
+    /// A model file to use instead of fitting one.
+    pub model: Option<PathBuf>,
+    pub blend_mm: f64,
+    pub csv: bool,
+    pub allow_other_tracker_settings: bool,
+}
+
 /// The validated stages.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stages {
     pub ingest: Ingest,
+    pub align: crate::align::AlignMode,
+    pub filter_calibration: crate::filter::FilterParams,
+    pub filter_validation: crate::filter::FilterParams,
+    /// Zones and straddling policy are also in `fit`.
+    pub fit: crate::fit::FitParams,
+    pub apply: ApplyParams,
+    pub bin_mm: f64,
+}
+
+/// A named set of stage parameters: everything after pair metrics runs once per variant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Variant {
+    pub name: String,
+    pub stages: Stages,
+    pub raw: RawStages,
+}
+
+fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::filter::FilterParams {
+    let positive = |v: Option<f64>, key: &str, f: &mut Findings| {
+        if let Some(x) = v
+            && !(x.is_finite() && x > 0.0)
+        {
+            f.errors
+                .push(Problem::error(at.key(key), "must be positive").found(x.to_string()));
+        }
+    };
+    positive(r.max_distance_error_mm, "max_distance_error_mm", f);
+    positive(r.max_rotation_error_deg, "max_rotation_error_deg", f);
+    positive(r.sd_k, "sd_k", f);
+    positive(r.max_radius_mm, "max_radius_mm", f);
+    let half_space = r.half_space.as_ref().and_then(|h| {
+        let n = crate::geometry::Vec3::from(h.normal);
+        if n.norm() < 1e-12 {
+            f.errors.push(
+                Problem::error(at.key("half_space").key("normal"), "the normal is zero")
+                    .found(format!("{:?}", h.normal)),
+            );
+            return None;
+        }
+        let u = n / n.norm();
+        Some(crate::filter::HalfSpace {
+            normal: [u.x, u.y, u.z],
+            offset_mm: h.offset_mm,
+        })
+    });
+    let subsample = r.subsample.as_ref().map(|s| {
+        if s.frames == 0 {
+            f.errors
+                .push(Problem::error(at.key("subsample").key("frames"), "must be at least 1"));
+        }
+        crate::filter::Subsample {
+            frames: s.frames,
+            per_zone: s.per_zone,
+            seed: s.seed,
+        }
+    });
+    crate::filter::FilterParams {
+        max_distance_error_mm: r.max_distance_error_mm,
+        max_rotation_error_deg: r.max_rotation_error_deg,
+        reduce: r.reduce,
+        sd_k: r.sd_k,
+        max_radius_mm: r.max_radius_mm,
+        half_space,
+        drop_flagged: r.drop_flagged,
+        drop_duplicates: r.drop_duplicates,
+        subsample,
+    }
+}
+
+/// Validates the stage parameters written at `at` (`stages`, or a variant's).
+pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut Findings) -> Stages {
+    let ing = &raw.ingest;
+    if !(0.0..=1.0).contains(&ing.max_defective_fraction) {
+        f.errors.push(
+            Problem::error(at.key("ingest").key("max_defective_fraction"), "not a fraction")
+                .found(ing.max_defective_fraction.to_string())
+                .expected("a number from 0 to 1"),
+        );
+    }
+    let fa = at.key("filter");
+    let filter_calibration = validate_filter(&raw.filter.calibration, &fa.key("calibration"), f);
+    let filter_validation = validate_filter(&raw.filter.validation, &fa.key("validation"), f);
+    let pa = at.key("partition");
+    let b = &raw.partition.boundaries_mm;
+    for (i, x) in b.iter().enumerate() {
+        if !(x.is_finite() && *x > 0.0) {
+            f.errors.push(
+                Problem::error(
+                    pa.key("boundaries_mm").index(i),
+                    "a boundary must be a positive distance",
+                )
+                .found(x.to_string()),
+            );
+        }
+    }
+    if b.windows(2).any(|w| w[0] >= w[1]) {
+        f.errors
+            .push(Problem::error(pa.key("boundaries_mm"), "boundaries must be ascending").found(format!("{b:?}")));
+    }
+    let fi = at.key("fit");
+    let rf = &raw.fit;
+    if !(1..=6).contains(&rf.degree) {
+        f.errors.push(
+            Problem::error(fi.key("degree"), "unsupported degree")
+                .found(rf.degree.to_string())
+                .expected("1 to 6"),
+        );
+    }
+    if let Some(r) = &rf.ridge {
+        for (v, k) in [(r.position, "position"), (r.orientation, "orientation")] {
+            if !(v.is_finite() && v >= 0.0) {
+                f.errors.push(
+                    Problem::error(fi.key("ridge").key(k), "ridge weights must be 0 or more").found(v.to_string()),
+                );
+            }
+        }
+    }
+    if !(rf.huber_k.is_finite() && rf.huber_k > 0.0) {
+        f.errors
+            .push(Problem::error(fi.key("huber_k"), "must be positive").found(rf.huber_k.to_string()));
+    }
+    if rf.max_iterations == 0 {
+        f.errors
+            .push(Problem::error(fi.key("max_iterations"), "must be at least 1"));
+    }
+    if !(rf.tolerance.is_finite() && rf.tolerance > 0.0) {
+        f.errors
+            .push(Problem::error(fi.key("tolerance"), "must be positive").found(rf.tolerance.to_string()));
+    }
+    let ap = &raw.apply;
+    let min_gap = b
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .chain(b.first().copied())
+        .fold(f64::INFINITY, f64::min);
+    if !(ap.blend_mm.is_finite() && ap.blend_mm >= 0.0) || (ap.blend_mm > 0.0 && ap.blend_mm >= min_gap) {
+        f.errors.push(
+            Problem::error(
+                at.key("apply").key("blend_mm"),
+                "the blending band must be 0 or more, and narrower than the gaps between boundaries",
+            )
+            .found(ap.blend_mm.to_string()),
+        );
+    }
+    let model = ap.model.as_ref().map(|m| {
+        let p = clean_path(&base_dir.join(m));
+        if !p.is_file() {
+            f.file_problems.push(
+                Problem::error(at.key("apply").key("model"), "model file not found").found(p.display().to_string()),
+            );
+        }
+        p
+    });
+    if !(raw.summarize.bin_mm.is_finite() && raw.summarize.bin_mm > 0.0) {
+        f.errors.push(
+            Problem::error(at.key("summarize").key("bin_mm"), "must be positive")
+                .found(raw.summarize.bin_mm.to_string()),
+        );
+    }
+    let zones = crate::partition::Zones {
+        boundaries_mm: b.clone(),
+    };
+    Stages {
+        ingest: Ingest {
+            resplit_fused_lines: ing.resplit_fused_lines,
+            max_defective_fraction: ing.max_defective_fraction,
+        },
+        align: raw.pairs.align,
+        filter_calibration,
+        filter_validation,
+        fit: crate::fit::FitParams {
+            basis: rf.basis,
+            degree: rf.degree.clamp(1, 6),
+            method: rf.method,
+            solver: rf.solver,
+            ridge: rf.ridge.as_ref().map(|r| crate::fit::Ridge {
+                position: r.position,
+                orientation: r.orientation,
+                degree_weighted: r.degree_weighted,
+            }),
+            huber_k: (rf.robust == RawRobust::Huber).then_some(rf.huber_k),
+            max_iterations: rf.max_iterations,
+            tolerance: rf.tolerance,
+            zones,
+            straddling: raw.partition.straddling,
+        },
+        apply: ApplyParams {
+            model,
+            blend_mm: ap.blend_mm,
+            csv: ap.csv,
+            allow_other_tracker_settings: ap.allow_other_tracker_settings,
+        },
+        bin_mm: raw.summarize.bin_mm,
+    }
 }
 
 /// A validated study.
@@ -128,7 +332,10 @@ pub struct Study {
     pub object: Option<Object>,
     /// Sessions sorted by id.
     pub sessions: Vec<Session>,
+    /// The stages as the study file writes them.
     pub stages: Stages,
+    /// The variants (without `variants` in the file: one, `default`, with `stages`).
+    pub variants: Vec<Variant>,
     pub raw: RawStudy,
     /// blake3 of the canonical JSON of the raw study.
     pub hash: String,
@@ -602,20 +809,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         }
         None => None,
     };
-    let ing = &raw.stages.ingest;
-    if !(0.0..=1.0).contains(&ing.max_defective_fraction) {
-        f.errors.push(
-            Problem::error(
-                YamlPath::root()
-                    .key("stages")
-                    .key("ingest")
-                    .key("max_defective_fraction"),
-                "not a fraction",
-            )
-            .found(ing.max_defective_fraction.to_string())
-            .expected("a number from 0 to 1"),
-        );
-    }
+    let stages = validate_stages(&raw.stages, base_dir, &YamlPath::root().key("stages"), &mut f);
     if raw.sessions.is_empty() {
         f.errors.push(Problem::error(
             YamlPath::root().key("sessions"),
@@ -780,12 +974,12 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         output_dir: clean_path(&base_dir.join(&raw.output)),
         object,
         sessions,
-        stages: Stages {
-            ingest: Ingest {
-                resplit_fused_lines: ing.resplit_fused_lines,
-                max_defective_fraction: ing.max_defective_fraction,
-            },
-        },
+        variants: vec![Variant {
+            name: "default".into(),
+            stages: stages.clone(),
+            raw: raw.stages.clone(),
+        }],
+        stages,
         raw: raw.clone(),
         hash,
     };

@@ -2,4 +2,5 @@
 //! it writes them atomically (temporary then rename), as Parquet or text.
 
 pub mod atomic;
+pub mod csv;
 pub mod parquet;

@@ -117,9 +117,11 @@ pub struct Scene {
 /// The default scene's distortion: metal a metre or more from the volume, a treadmill slab
 /// 65 cm below the transmitter, and the uniform background of the building. Its strengths
 /// were chosen (with `simulate --report`) so that the 200 mm tetrahedron, inside 75 cm
-/// and 30 cm above the slab, shows pair errors of 6.3 ± 6.2 mm and 1.56 ± 1.35° as
+/// and 30 cm above the slab, shows pair errors of 6.3 ± 6.2 mm and 1.62 ± 1.48° as
 /// measured during the default calibration sweep (thesis table 4.1: 5.7 ± 3.1 mm and
 /// 1.54 ± 0.82°, after its 10 mm / 10° outlier filter, hence its narrower spread).
+/// The operator's sweeps stay inside the 75 cm hemisphere and come down to 15 cm above the
+/// slab, below the 30 cm the thesis excluded; closer still, errors explode.
 pub fn default_field() -> Field {
     let b = 0.55;
     Field {
@@ -209,8 +211,9 @@ impl Scene {
             object: tetrahedron(200.0),
             volume: Volume {
                 r_min: 250.0,
-                r_max: 750.0,
-                z_max: SLAB_Z_MM - 150.0,
+                r_max: 650.0,
+                z_max: SLAB_Z_MM - 270.0,
+                y_min: 200.0,
             },
             noise: Noise::fastrak(),
             receiver_error: 0.0,

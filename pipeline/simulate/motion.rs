@@ -31,6 +31,10 @@ pub struct Volume {
     pub r_max: f64,
     /// Largest z of the object's centre (it stays this far above the slab), mm.
     pub z_max: f64,
+    /// Smallest y of the object's centre: its clearance from the plane that bounds the
+    /// tracker's hemisphere (+Y), mm. Sensors beyond the plane would be solved on the other
+    /// side and mirrored through the transmitter; an operator stays clear of it.
+    pub y_min: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -148,9 +152,7 @@ fn clamp_centre(c: Vec3, v: &Volume, margin: f64) -> Vec3 {
     let r = c.norm();
     c *= r.clamp(v.r_min + margin, v.r_max - margin) / r;
     c.z = c.z.min(v.z_max - margin);
-    if c.y < v.r_min * 0.5 + margin {
-        c.y = v.r_min * 0.5 + margin;
-    }
+    c.y = c.y.max(v.y_min + margin);
     c
 }
 
@@ -242,7 +244,7 @@ pub fn validation(rng: &mut Rng, v: &Volume, seconds: f64) -> Trajectory {
     let random_point = |rng: &mut Rng| loop {
         let r = rng.range(v.r_min, v.r_max).max(rng.range(v.r_min, v.r_max));
         let c = from_spherical(r, rng.range(0.05, 1.0), rng.range(0.0, std::f64::consts::TAU));
-        if c.z <= v.z_max - 60.0 && c.norm() >= v.r_min + 60.0 && c.norm() <= v.r_max - 40.0 {
+        if c.z <= v.z_max - 60.0 && c.y >= v.y_min && c.norm() >= v.r_min + 60.0 && c.norm() <= v.r_max - 40.0 {
             return c;
         }
     };
@@ -273,6 +275,7 @@ mod tests {
             r_min: 250.0,
             r_max: 750.0,
             z_max: 480.0,
+            y_min: 200.0,
         }
     }
 

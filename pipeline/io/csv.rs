@@ -1,0 +1,104 @@
+//! CSV from column contracts: a header of the spec's column names, one line per row,
+//! floats at a fixed precision chosen by the column's unit (mm: 4 decimals, s: 6,
+//! quaternion components: 8, degrees: 5, others: 6), nulls as empty cells. Written
+//! atomically like everything else.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::columns::{ColumnData, Table, TableSpec};
+
+fn decimals(unit: Option<&str>) -> usize {
+    match unit {
+        Some("mm") => 4,
+        Some("s") => 6,
+        Some("1") => 8,
+        Some("deg") => 5,
+        Some("%") => 2,
+        _ => 6,
+    }
+}
+
+fn quote(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// The table as CSV text.
+pub fn to_csv(spec: &TableSpec, t: &Table) -> String {
+    let mut out = String::new();
+    let names: Vec<String> = spec.columns.iter().map(|c| quote(&c.name)).collect();
+    out.push_str(&names.join(","));
+    out.push_str("\r\n");
+    for r in 0..t.rows() {
+        for (i, (c, d)) in spec.columns.iter().zip(&t.columns).enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            let _ = match d {
+                ColumnData::U64(v) => write!(out, "{}", v[r]),
+                ColumnData::U32(v) => write!(out, "{}", v[r]),
+                ColumnData::U8(v) => write!(out, "{}", v[r]),
+                ColumnData::OptU8(v) => match v[r] {
+                    Some(x) => write!(out, "{x}"),
+                    None => Ok(()),
+                },
+                ColumnData::OptU64(v) => match v[r] {
+                    Some(x) => write!(out, "{x}"),
+                    None => Ok(()),
+                },
+                ColumnData::I64(v) => write!(out, "{}", v[r]),
+                ColumnData::F64(v) if v[r].is_nan() => Ok(()),
+                ColumnData::F64(v) => write!(out, "{:.*}", decimals(c.unit), v[r]),
+                ColumnData::Bool(v) => write!(out, "{}", v[r]),
+                ColumnData::Str(v) => write!(out, "{}", quote(&v[r])),
+                ColumnData::Char(v) => write!(out, "{}", quote(&(v[r] as char).to_string())),
+                ColumnData::ConstStr(s, _) => write!(out, "{}", quote(s)),
+            };
+        }
+        out.push_str("\r\n");
+    }
+    out
+}
+
+/// Writes the table as CSV, atomically.
+pub fn write_csv(path: &Path, spec: &TableSpec, t: &Table) -> std::io::Result<()> {
+    super::atomic::write_atomic(path, to_csv(spec, t).as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::columns::{ColumnType as T, col};
+
+    #[test]
+    fn fixed_precision_and_nulls() {
+        let spec = TableSpec {
+            name: "t",
+            version: 1,
+            description: "",
+            columns: vec![
+                col("id", T::Utf8, None, ""),
+                col("x_mm", T::F64, Some("mm"), "").nullable(),
+                col("q", T::F64, Some("1"), ""),
+                col("ok", T::Bool, None, ""),
+            ],
+            per_station_pattern: None,
+        };
+        let t = Table {
+            columns: vec![
+                ColumnData::Str(vec!["a,b".into(), "c".into()]),
+                ColumnData::F64(vec![1.0 / 3.0, f64::NAN]),
+                ColumnData::F64(vec![0.5, -0.25]),
+                ColumnData::Bool(vec![true, false]),
+            ],
+        };
+        assert_eq!(
+            to_csv(&spec, &t),
+            "id,x_mm,q,ok\r\n\"a,b\",0.3333,0.50000000,true\r\nc,,-0.25000000,false\r\n"
+        );
+    }
+}

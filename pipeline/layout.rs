@@ -1,0 +1,61 @@
+//! Where every output lives under the output folder. One place, so that stages, the
+//! incremental runner and the tests agree.
+//!
+//! ```text
+//! OUT/sessions/ID/records.parquet, frames.parquet, diagnostics.parquet   ingest
+//! OUT/sessions/ID/aligned-MODE.parquet, pair-errors-MODE.parquet          pairs (MODE: interpolate | none)
+//! OUT/variants/V/sessions/ID/selection.parquet, filter.json               filter (with partition)
+//! OUT/variants/V/model.json                                               fit
+//! OUT/variants/V/sessions/ID/corrected.parquet [.csv], pairs.parquet, apply.json   apply
+//! OUT/variants/V/summary.parquet, .csv, .md, .tex                         summarize
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use crate::align::AlignMode;
+
+pub fn session_dir(out: &Path, id: &str) -> PathBuf {
+    out.join("sessions").join(id)
+}
+pub fn records(out: &Path, id: &str) -> PathBuf {
+    session_dir(out, id).join("records.parquet")
+}
+pub fn frames(out: &Path, id: &str) -> PathBuf {
+    session_dir(out, id).join("frames.parquet")
+}
+pub fn aligned(out: &Path, id: &str, mode: AlignMode) -> PathBuf {
+    session_dir(out, id).join(format!("aligned-{}.parquet", mode.name()))
+}
+pub fn pair_errors(out: &Path, id: &str, mode: AlignMode) -> PathBuf {
+    session_dir(out, id).join(format!("pair-errors-{}.parquet", mode.name()))
+}
+pub fn variant_dir(out: &Path, variant: &str) -> PathBuf {
+    out.join("variants").join(variant)
+}
+pub fn variant_session_dir(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_dir(out, variant).join("sessions").join(id)
+}
+pub fn selection(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("selection.parquet")
+}
+pub fn filter_report(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("filter.json")
+}
+pub fn model(out: &Path, variant: &str) -> PathBuf {
+    variant_dir(out, variant).join("model.json")
+}
+pub fn corrected(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("corrected.parquet")
+}
+pub fn corrected_csv(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("corrected.csv")
+}
+pub fn pairs(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("pairs.parquet")
+}
+pub fn apply_report(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("apply.json")
+}
+pub fn summary(out: &Path, variant: &str, ext: &str) -> PathBuf {
+    variant_dir(out, variant).join(format!("summary.{ext}"))
+}

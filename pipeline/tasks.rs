@@ -1,0 +1,553 @@
+//! The IO shells of the stages after ingest: each task reads its inputs from the output
+//! folder, calls the stage's pure core and writes its outputs atomically (paths in
+//! [`crate::layout`]). Tasks communicate only through these files, which is what lets a
+//! run reuse them, shard them, or be killed and resumed.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::align::{self, AlignMode};
+use crate::config::raw::RawRole;
+use crate::config::study::Variant;
+use crate::config::{Session, Study};
+use crate::filter::{self, Fate, FilterInput, FilterReport};
+use crate::fit::{self, FitData, FitError};
+use crate::frameset::FrameSet;
+use crate::io::atomic::write_atomic;
+use crate::io::parquet::{ParquetError, read_metadata, read_table, write_table};
+use crate::model::{
+    ABOUT, Constants, FitReport, MODEL_FORMAT, MODEL_VERSION, Model, ModelError, Provenance, RidgeReport, SourceSession,
+};
+use crate::object::Object;
+use crate::pairs::{self, PairErrorTable, PairRows};
+use crate::partition;
+use crate::records::RecordBuf;
+use crate::summarize::{self, PairObs, SummaryRow};
+use crate::{apply, layout};
+
+/// Why a task failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    #[error(transparent)]
+    Parquet(#[from] ParquetError),
+    #[error("{path}: {message}")]
+    File { path: PathBuf, message: String },
+    #[error("fit: {0}")]
+    Fit(#[from] FitError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("{0}")]
+    NoModel(String),
+    #[error(
+        "the model does not fit this session's tracker settings: {0}; set stages.apply.allow_other_tracker_settings to apply it anyway"
+    )]
+    Incompatible(String),
+    #[error("{0}")]
+    Input(String),
+}
+
+fn file_err(path: &Path, message: impl Into<String>) -> StageError {
+    StageError::File {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn object(study: &Study) -> Result<&Object, StageError> {
+    study
+        .object
+        .as_ref()
+        .ok_or_else(|| StageError::Input("the study has no calibration object".into()))
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), StageError> {
+    let mut text = serde_json::to_string_pretty(value).expect("serialisable");
+    text.push('\n');
+    write_atomic(path, text.as_bytes()).map_err(|e| file_err(path, e.to_string()))
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, StageError> {
+    let text = std::fs::read_to_string(path).map_err(|e| file_err(path, e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| file_err(path, e.to_string()))
+}
+
+fn kv(study: &Study, session: &Session, stage: &str, config: &serde_json::Value) -> Vec<(String, String)> {
+    let text = serde_json::to_string(config).expect("serialisable");
+    vec![
+        ("pipeline.tool_version".into(), env!("CARGO_PKG_VERSION").into()),
+        ("pipeline.study".into(), study.name.clone()),
+        ("pipeline.session".into(), session.id.clone()),
+        ("pipeline.stage".into(), stage.into()),
+        (
+            "pipeline.config_hash".into(),
+            blake3::hash(text.as_bytes()).to_hex().to_string(),
+        ),
+        ("pipeline.config".into(), text),
+    ]
+}
+
+/// Reads a session's aligned frames (for the object's stations' frame set).
+pub fn load_aligned(out: &Path, session: &Session, mode: AlignMode) -> Result<(FrameSet, Vec<bool>), StageError> {
+    let path = layout::aligned(out, &session.id, mode);
+    let t = read_table(&path)?;
+    pairs::aligned_from(&t, &session.tracker.stations).map_err(|m| file_err(&path, m))
+}
+
+fn load_pair_errors(
+    out: &Path,
+    session: &Session,
+    mode: AlignMode,
+    object: &Object,
+    frames: &FrameSet,
+) -> Result<PairErrorTable, StageError> {
+    let path = layout::pair_errors(out, &session.id, mode);
+    let t = read_table(&path)?;
+    pairs::pair_errors_from(&t, object, frames).map_err(|m| file_err(&path, m))
+}
+
+fn load_selection(out: &Path, variant: &str, session: &Session) -> Result<Vec<Fate>, StageError> {
+    let path = layout::selection(out, variant, &session.id);
+    let t = read_table(&path)?;
+    filter::selection_from(&t).map_err(|m| file_err(&path, m))
+}
+
+/// What the pairs task produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairsOutcome {
+    pub frames: usize,
+    pub aligned: usize,
+}
+
+/// Aligns a session's frames and computes their pair errors.
+pub fn pairs_task(study: &Study, session: &Session, mode: AlignMode, out: &Path) -> Result<PairsOutcome, StageError> {
+    let object = object(study)?;
+    let frames_path = layout::frames(out, &session.id);
+    let ft = read_table(&frames_path)?;
+    let frames = FrameSet::from_table(&ft, &session.tracker.stations).map_err(|m| file_err(&frames_path, m))?;
+    let (aligned, ok) = match mode {
+        AlignMode::None => (frames.clone(), vec![true; frames.len()]),
+        AlignMode::Interpolate => {
+            let rp = layout::records(out, &session.id);
+            let rt = read_table(&rp)?;
+            let recs = RecordBuf::from_table(&rt.table).ok_or_else(|| file_err(&rp, "not a records table"))?;
+            align::align(&frames, &recs)
+        }
+    };
+    let errors = pairs::pair_table(object, &aligned).map_err(StageError::Input)?;
+    let config = serde_json::json!({"stage": "pairs", "stage_version": pairs::STAGE_VERSION, "align": mode.name(), "object": study.raw.object});
+    let meta = kv(study, session, "pairs", &config);
+    write_table(
+        &layout::aligned(out, &session.id, mode),
+        &pairs::aligned_spec(&session.tracker.stations),
+        pairs::aligned_table(&session.id, &aligned, &ok),
+        &meta,
+    )?;
+    write_table(
+        &layout::pair_errors(out, &session.id, mode),
+        &pairs::pair_errors_spec(),
+        pairs::pair_errors_table(&session.id, &aligned, &errors),
+        &meta,
+    )?;
+    Ok(PairsOutcome {
+        frames: aligned.len(),
+        aligned: ok.iter().filter(|b| **b).count(),
+    })
+}
+
+/// The filters a role uses in a variant.
+fn role_filter(variant: &Variant, role: RawRole) -> &filter::FilterParams {
+    if role == RawRole::Calibration {
+        &variant.stages.filter_calibration
+    } else {
+        &variant.stages.filter_validation
+    }
+}
+
+/// Applies a variant's filters and partition to a session.
+pub fn filter_task(
+    study: &Study,
+    variant: &Variant,
+    session: &Session,
+    out: &Path,
+) -> Result<FilterReport, StageError> {
+    let object = object(study)?;
+    let mode = variant.stages.align;
+    let (frames, ok) = load_aligned(out, session, mode)?;
+    let errors = load_pair_errors(out, session, mode, object, &frames)?;
+    let zones = &variant.stages.fit.zones;
+    let labels = partition::labels(&frames, zones);
+    let params = role_filter(variant, session.role);
+    let input = FilterInput {
+        frames: &frames,
+        aligned: &ok,
+        errors: &errors,
+        zones,
+        labels: &labels,
+        straddling: variant.stages.fit.straddling,
+        stream: &session.id,
+    };
+    let fates = filter::filter(&input, params);
+    let report = FilterReport::of(&fates);
+    let role_key = if session.role == RawRole::Calibration {
+        "calibration"
+    } else {
+        "validation"
+    };
+    let config = serde_json::json!({
+        "stage": "filter",
+        "variant": variant.name,
+        "align": mode.name(),
+        "filter": if session.role == RawRole::Calibration { &variant.raw.filter.calibration } else { &variant.raw.filter.validation },
+        "role": role_key,
+        "partition": variant.raw.partition,
+    });
+    let meta = kv(study, session, "filter", &config);
+    write_table(
+        &layout::selection(out, &variant.name, &session.id),
+        &filter::selection_spec(),
+        filter::selection_table(&session.id, &frames, &fates),
+        &meta,
+    )?;
+    write_json(&layout::filter_report(out, &variant.name, &session.id), &report)?;
+    Ok(report)
+}
+
+/// What the fit task produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitOutcome {
+    pub frames: usize,
+    pub orientation_rms: (f64, f64),
+    pub position_rms: (f64, f64),
+    pub warnings: Vec<String>,
+}
+
+/// Fits a variant's model from its calibration sessions (those whose filter task succeeded).
+pub fn fit_task(
+    study: &Study,
+    variant: &Variant,
+    sessions: &[&Session],
+    missing: &[String],
+    out: &Path,
+) -> Result<FitOutcome, StageError> {
+    let object = object(study)?;
+    let k = object.stations.len();
+    let mut data = FitData {
+        k,
+        p: Vec::new(),
+        q: Vec::new(),
+    };
+    let mut provenance = Vec::new();
+    for s in sessions {
+        let (frames, _) = load_aligned(out, s, variant.stages.align)?;
+        let fates = load_selection(out, &variant.name, s)?;
+        let map = pairs::station_map(object, &frames).map_err(StageError::Input)?;
+        let kept: Vec<usize> = (0..frames.len()).filter(|&f| fates[f].is_none()).collect();
+        for &f in &kept {
+            for &i in &map {
+                data.p.push(frames.p[i][f]);
+                data.q.push(frames.q[i][f]);
+            }
+        }
+        let md = read_metadata(&layout::records(out, &s.id))?.kv;
+        provenance.push(SourceSession {
+            id: s.id.clone(),
+            file: s.file.clone(),
+            blake3: md.get("pipeline.source.blake3").cloned().unwrap_or_default(),
+            bytes: md
+                .get("pipeline.source.bytes")
+                .and_then(|b| b.parse().ok())
+                .unwrap_or(0),
+            frames_used: kept.len(),
+        });
+    }
+    let params = &variant.stages.fit;
+    let fitted = fit::fit(object, &data, params)?;
+    let mut warnings = fitted.warnings.clone();
+    for m in missing {
+        warnings.push(format!(
+            "calibration session {m} failed before the fit and was not used"
+        ));
+    }
+    let config = serde_json::json!({
+        "stage": "fit",
+        "variant": variant.name,
+        "pairs": variant.raw.pairs,
+        "filter": variant.raw.filter.calibration,
+        "partition": variant.raw.partition,
+        "fit": variant.raw.fit,
+        "blend_mm": variant.raw.apply.blend_mm,
+        "object": study.raw.object,
+        "sessions": provenance.iter().map(|p| (&p.id, &p.blake3)).collect::<Vec<_>>(),
+    });
+    let basis = crate::basis::Basis::new(params.basis, params.degree);
+    let zero_note = match params.basis {
+        crate::basis::BasisKind::Monomial => "the constant term is dropped",
+        crate::basis::BasisKind::Legendre => {
+            "the constant coefficient is set to -sum_t c_t phi_t(0), as even Legendre products are not zero there"
+        }
+    };
+    let model = Model {
+        format: MODEL_FORMAT.into(),
+        version: MODEL_VERSION,
+        about: ABOUT.into(),
+        basis: params.basis,
+        degree: params.degree,
+        exponents: basis.terms.clone(),
+        terms: (0..basis.len()).map(|t| basis.term_name(t)).collect(),
+        boundaries_mm: params.zones.boundaries_mm.clone(),
+        straddling: params.straddling,
+        blend_mm: variant.stages.apply.blend_mm,
+        zones: fitted.zones.clone(),
+        constants: Constants {
+            method: "zero_at_centre".into(),
+            detail: format!(
+                "Pair data cannot see a global rigid motion of the corrected data (METHOD.md 5.4). Both fields are zero at the normalisation centre of {} ({zero_note}){}; relative metrics do not depend on this choice.",
+                if params.straddling == partition::Straddling::Drop || params.zones.count() == 1 {
+                    "each zone"
+                } else {
+                    "zone 0; the other zones' constants are fitted from the straddling pairs"
+                },
+                ", fixed before the position stage"
+            ),
+        },
+        fit: FitReport {
+            method: params.method.name().into(),
+            solver: format!("{:?}", params.solver).to_lowercase(),
+            ridge: params.ridge.map(|r| RidgeReport {
+                position: r.position,
+                orientation: r.orientation,
+                degree_weighted: r.degree_weighted,
+            }),
+            huber_k: params.huber_k,
+            frames: fitted.frames,
+            pairs: fitted.pairs,
+            orientation: fitted.orientation.clone(),
+            position: fitted.position.clone(),
+            warnings: warnings.clone(),
+        },
+        tracker: sessions
+            .first()
+            .map(|s| apply::tracker_info(&s.tracker))
+            .unwrap_or_default(),
+        provenance: Provenance {
+            study: study.name.clone(),
+            config_hash: blake3::hash(config.to_string().as_bytes()).to_hex().to_string(),
+            variant: variant.name.clone(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            calibration_sessions: provenance,
+        },
+    };
+    write_json(&layout::model(out, &variant.name), &model)?;
+    Ok(FitOutcome {
+        frames: fitted.frames,
+        orientation_rms: (fitted.orientation.rms_before, fitted.orientation.rms_after),
+        position_rms: (fitted.position.rms_before, fitted.position.rms_after),
+        warnings,
+    })
+}
+
+/// The model a variant applies: its own fit, or the study's `stages.apply.model`.
+pub fn model_for(variant: &Variant, out: &Path) -> Result<Model, StageError> {
+    let path = match &variant.stages.apply.model {
+        Some(p) => p.clone(),
+        None => layout::model(out, &variant.name),
+    };
+    let mut m = Model::load(&path)?;
+    m.blend_mm = variant.stages.apply.blend_mm;
+    Ok(m)
+}
+
+/// What the apply task produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ApplyOutcome {
+    pub stats: apply::ApplyStats,
+    /// Mean distance and rotation errors before and after, over the frames (calibration and
+    /// validation sessions).
+    pub means: Option<([f64; 2], [f64; 2])>,
+}
+
+/// Corrects a session with its variant's model.
+pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Path) -> Result<ApplyOutcome, StageError> {
+    if variant.stages.apply.model.is_none() && !study.sessions.iter().any(|s| s.role == RawRole::Calibration) {
+        return Err(StageError::NoModel(format!(
+            "no calibration model for {} session {}: the study has no calibration session and no stages.apply.model",
+            session.role.name(),
+            session.id
+        )));
+    }
+    let model = model_for(variant, out)?;
+    if !variant.stages.apply.allow_other_tracker_settings
+        && let Some(why) = apply::incompatibility(&model.tracker, &apply::tracker_info(&session.tracker))
+    {
+        return Err(StageError::Incompatible(why));
+    }
+    let compiled = model.compile();
+    let rp = layout::records(out, &session.id);
+    let rt = read_table(&rp)?;
+    let recs = RecordBuf::from_table(&rt.table).ok_or_else(|| file_err(&rp, "not a records table"))?;
+    let (table, stats) = apply::correct_records(&compiled, &session.id, &recs);
+    let config = serde_json::json!({"stage": "apply", "variant": variant.name, "model": model.provenance.config_hash, "apply": variant.raw.apply});
+    let meta = kv(study, session, "apply", &config);
+    if variant.stages.apply.csv {
+        crate::io::csv::write_csv(
+            &layout::corrected_csv(out, &variant.name, &session.id),
+            &apply::spec(),
+            &table,
+        )
+        .map_err(|e| file_err(&layout::corrected_csv(out, &variant.name, &session.id), e.to_string()))?;
+    }
+    write_table(
+        &layout::corrected(out, &variant.name, &session.id),
+        &apply::spec(),
+        table,
+        &meta,
+    )?;
+    let mut means = None;
+    if session.role != RawRole::Measurement {
+        let object = object(study)?;
+        let mode = variant.stages.align;
+        let (frames, _) = load_aligned(out, session, mode)?;
+        let before = load_pair_errors(out, session, mode, object, &frames)?;
+        let fates = load_selection(out, &variant.name, session)?;
+        let (corrected, ok) = apply::correct_frames(&compiled, &frames);
+        let mut after = pairs::pair_table(object, &corrected).map_err(StageError::Input)?;
+        let np = after.pairs.len();
+        for (f, good) in ok.iter().enumerate() {
+            if !good {
+                for e in &mut after.errors[f * np..(f + 1) * np] {
+                    *e = crate::metrics::PairErrors {
+                        distance_mm: f64::NAN,
+                        vector_mm: f64::NAN,
+                        rotation_deg: f64::NAN,
+                    };
+                }
+            }
+        }
+        let status: Vec<&'static str> = fates.iter().map(|f| filter::fate_name(*f)).collect();
+        let labels = partition::labels(&frames, &variant.stages.fit.zones);
+        let rows = PairRows {
+            session: &session.id,
+            frames: &frames,
+            before: &before,
+            after: Some(&after),
+            status: &status,
+            zones: &labels,
+        };
+        write_table(
+            &layout::pairs(out, &variant.name, &session.id),
+            &pairs::spec(),
+            pairs::to_table(&rows),
+            &meta,
+        )?;
+        let mean = |t: &PairErrorTable, g: fn(&crate::metrics::PairErrors) -> f64| {
+            let v: Vec<f64> = t.errors.iter().map(g).filter(|x| !x.is_nan()).collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        means = Some((
+            [mean(&before, |e| e.distance_mm), mean(&before, |e| e.rotation_deg)],
+            [mean(&after, |e| e.distance_mm), mean(&after, |e| e.rotation_deg)],
+        ));
+    }
+    write_json(&layout::apply_report(out, &variant.name, &session.id), &stats)?;
+    Ok(ApplyOutcome { stats, means })
+}
+
+/// The summary of a variant: its tables, and the headline text.
+pub fn summarize_task(
+    study: &Study,
+    variant: &Variant,
+    sessions: &[&Session],
+    out: &Path,
+) -> Result<String, StageError> {
+    use crate::columns::ColumnData;
+    let zones = &variant.stages.fit.zones;
+    let labels: Vec<String> = (0..zones.count()).map(|z| zones.label(z)).collect();
+    let mut rows: Vec<SummaryRow> = Vec::new();
+    for s in sessions {
+        let path = layout::pairs(out, &variant.name, &s.id);
+        let t = read_table(&path)?;
+        let f = |name: &str| match t.column(name) {
+            Some(ColumnData::F64(v)) => Ok(v.clone()),
+            _ => Err(file_err(&path, format!("column {name} is missing"))),
+        };
+        let st = |name: &str| match t.column(name) {
+            Some(ColumnData::Str(v)) => Ok(v.clone()),
+            _ => Err(file_err(&path, format!("column {name} is missing"))),
+        };
+        let (r, zone, status) = (f("mid_r_mm")?, st("zone")?, st("status")?);
+        let before = [f("distance_error_mm")?, f("vector_error_mm")?, f("rotation_error_deg")?];
+        let after = [
+            f("distance_error_after_mm")?,
+            f("vector_error_after_mm")?,
+            f("rotation_error_after_deg")?,
+        ];
+        let obs: Vec<PairObs> = (0..r.len())
+            .filter(|&i| status[i] != "alignment_gap" && !after[0][i].is_nan())
+            .map(|i| PairObs {
+                mid_r_mm: r[i],
+                zone: zone[i].parse().ok(),
+                before: [before[0][i], before[1][i], before[2][i]],
+                after: [after[0][i], after[1][i], after[2][i]],
+                kept: status[i] == "kept",
+            })
+            .collect();
+        rows.extend(summarize::session_rows(
+            &s.id,
+            s.role.name(),
+            &obs,
+            variant.stages.bin_mm,
+            &labels,
+        ));
+    }
+    let table = summarize::to_table(&variant.name, &rows);
+    let spec = summarize::spec();
+    let csv = crate::io::csv::to_csv(&spec, &table);
+    write_atomic(&layout::summary(out, &variant.name, "csv"), csv.as_bytes())
+        .map_err(|e| file_err(&layout::summary(out, &variant.name, "csv"), e.to_string()))?;
+    let config = serde_json::json!({"stage": "summarize", "variant": variant.name, "summarize": variant.raw.summarize});
+    let text = serde_json::to_string(&config).expect("serialisable");
+    let meta = vec![
+        (
+            "pipeline.tool_version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        ("pipeline.study".to_string(), study.name.clone()),
+        (
+            "pipeline.config_hash".to_string(),
+            blake3::hash(text.as_bytes()).to_hex().to_string(),
+        ),
+    ];
+    write_table(&layout::summary(out, &variant.name, "parquet"), &spec, table, &meta)?;
+    let title = format!("{} — variant {}", study.name, variant.name);
+    let md = summarize::markdown(&title, &rows);
+    write_atomic(&layout::summary(out, &variant.name, "md"), md.as_bytes())
+        .map_err(|e| file_err(&layout::summary(out, &variant.name, "md"), e.to_string()))?;
+    let mut tex = String::new();
+    for (scope, what) in [("all", "all frames"), ("filtered", "frames kept by the filters")] {
+        tex.push_str(&summarize::latex(
+            &format!(
+                "Pair errors before and after correction, {what} ({}, variant {})",
+                study.name, variant.name
+            ),
+            &format!("tab:{}-{}-{scope}", study.name, variant.name),
+            &rows,
+            scope,
+        ));
+        tex.push('\n');
+    }
+    write_atomic(&layout::summary(out, &variant.name, "tex"), tex.as_bytes())
+        .map_err(|e| file_err(&layout::summary(out, &variant.name, "tex"), e.to_string()))?;
+    Ok(summarize::headline(&rows))
+}
+
+/// Frames used per calibration session, from the filter reports (for run summaries).
+pub fn filter_reports(out: &Path, variant: &str, sessions: &[&Session]) -> BTreeMap<String, FilterReport> {
+    sessions
+        .iter()
+        .filter_map(|s| {
+            read_json(&layout::filter_report(out, variant, &s.id))
+                .ok()
+                .map(|r| (s.id.clone(), r))
+        })
+        .collect()
+}
