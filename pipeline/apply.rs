@@ -58,7 +58,7 @@ pub fn incompatibility(model: &TrackerInfo, session: &TrackerInfo) -> Option<Str
     }
     if model.units != session.units {
         return Some(format!(
-            "the model was fitted on sessions in {} but this session is declared in {}",
+            "the model's calibration sessions were declared with units `{}`, this session with `{}`",
             model.units.as_deref().unwrap_or("?"),
             session.units.as_deref().unwrap_or("?")
         ));
@@ -229,7 +229,7 @@ mod tests {
         assert!(
             incompatibility(&info("in", &[2, 4, 1]), &info("cm", &[2, 4, 1]))
                 .unwrap()
-                .contains("declared in cm")
+                .contains("this session with `cm`")
         );
         assert!(
             incompatibility(&info("in", &[2, 4, 1]), &info("in", &[2, 11, 1]))

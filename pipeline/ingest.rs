@@ -18,7 +18,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::config::raw::RawFormat;
-use crate::config::{Session, Study};
+use crate::config::study::Ingest;
+use crate::config::Session;
 use crate::diagnostics::{self, Diagnostic, Reason, count_by_reason};
 use crate::formats::fastrak::FastrakSettings;
 use crate::formats::fastrak_ascii::{AsciiReader, length_hint};
@@ -105,7 +106,7 @@ impl Reader {
 
 /// The canonical description of everything in the study that determines this session's
 /// ingest outputs. Its blake3 is the file's `pipeline.config_hash`.
-pub fn config_of(session: &Session, study: &Study) -> serde_json::Value {
+pub fn config_of(session: &Session, params: &Ingest) -> serde_json::Value {
     serde_json::json!({
         "stage": "ingest",
         "stage_version": STAGE_VERSION,
@@ -113,18 +114,18 @@ pub fn config_of(session: &Session, study: &Study) -> serde_json::Value {
         "role": session.role.name(),
         "file": session.file,
         "tracker": session.tracker.raw,
-        "ingest": study.raw.stages.ingest,
+        "ingest": params,
     })
 }
 
-fn fastrak_settings(session: &Session, study: &Study) -> FastrakSettings {
+fn fastrak_settings(session: &Session, params: &Ingest) -> FastrakSettings {
     let t = &session.tracker;
     FastrakSettings {
         stations: t.stations.clone(),
         layouts: t.layouts.clone(),
         scale: t.units.expect("validated: FASTRAK formats have units").scale(),
         rate_hz: t.rate_hz,
-        resplit_fused: study.stages.ingest.resplit_fused_lines,
+        resplit_fused: params.resplit_fused_lines,
     }
 }
 
@@ -170,10 +171,10 @@ impl Sink {
 }
 
 impl Reader {
-    fn new(session: &Session, study: &Study) -> Reader {
+    fn new(session: &Session, params: &Ingest) -> Reader {
         match session.tracker.format {
-            RawFormat::FastrakAscii => Reader::Ascii(Box::new(AsciiReader::new(fastrak_settings(session, study)))),
-            RawFormat::FastrakBinary => Reader::Binary(Box::new(BinaryReader::new(fastrak_settings(session, study)))),
+            RawFormat::FastrakAscii => Reader::Ascii(Box::new(AsciiReader::new(fastrak_settings(session, params)))),
+            RawFormat::FastrakBinary => Reader::Binary(Box::new(BinaryReader::new(fastrak_settings(session, params)))),
             RawFormat::Table => Reader::Table(Box::new(TableReader::new(
                 session.tracker.table.clone().expect("validated: tables have a mapping"),
             ))),
@@ -215,7 +216,7 @@ impl Reader {
 /// `progress` is told how many bytes of the file have been read.
 pub fn run(
     session: &Session,
-    study: &Study,
+    params: &Ingest,
     out: &Path,
     cancel: &AtomicBool,
     progress: &dyn Fn(u64),
@@ -230,10 +231,10 @@ pub fn run(
         source,
     };
     let mut source = Source::open(&path).map_err(read_err)?;
-    let mut reader = Reader::new(session, study);
+    let mut reader = Reader::new(session, params);
     let stations = session.tracker.stations.clone();
     let dir = session_dir(out, &session.id);
-    let config_text = serde_json::to_string(&config_of(session, study)).expect("serialisable");
+    let config_text = serde_json::to_string(&config_of(session, params)).expect("serialisable");
     let kv = vec![
         (
             "pipeline.tool_version".to_string(),
@@ -300,7 +301,7 @@ pub fn run(
     let by_reason = count_by_reason(&diags);
     let defective = diags.iter().filter(|d| d.reason.is_defect()).count() as u64;
     let lines = reader.lines().max(written);
-    let max = study.stages.ingest.max_defective_fraction;
+    let max = params.max_defective_fraction;
     if defective as f64 > max * lines as f64 {
         let detail = match &reader {
             Reader::Ascii(r) if by_reason.get("wrong_length").copied().unwrap_or(0) * 2 > defective => {

@@ -40,3 +40,4 @@ pub mod schemas;
 pub mod simulate;
 pub mod summarize;
 pub mod tasks;
+pub mod apply_command;

@@ -57,6 +57,8 @@ enum Command {
     },
     /// Write simulated sessions (a synthetic distortion field; see `simulate --help`).
     Simulate(Box<pipeline::simulate::cli::SimulateArgs>),
+    /// Correct recordings with a model file (outside any study).
+    Apply(pipeline::apply_command::ApplyArgs),
     /// Describe a raw log or one of the pipeline's Parquet files.
     Inspect(pipeline::inspect::InspectArgs),
     /// Write the JSON Schemas of the study file and of the tables into a folder.
@@ -91,6 +93,23 @@ fn main() -> ExitCode {
         Command::Check { study } => cmd_check(study.as_deref()),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
         Command::Inspect(args) => report(pipeline::inspect::run(&args).map(|text| print!("{text}"))),
+        Command::Apply(args) => match pipeline::apply_command::run(&args) {
+            Ok(r) => {
+                for l in &r.lines {
+                    println!("{l}");
+                }
+                if r.failed > 0 {
+                    eprintln!("{} of {} file(s) failed", r.failed, args.files.len());
+                    ExitCode::from(EXIT_SESSIONS_FAILED)
+                } else {
+                    ExitCode::SUCCESS
+                }
+            }
+            Err(e) => {
+                print_error(&e);
+                ExitCode::from(EXIT_FAILURE)
+            }
+        },
         Command::Schemas { dir, check } => cmd_schemas(&dir, check),
     }
 }

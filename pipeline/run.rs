@@ -399,7 +399,7 @@ fn run_task(
         match task.stage {
             Stage::Ingest => {
                 let progress = |d: u64| observer.progress(task, d);
-                ingest::run(session.expect("session task"), study, out, cancel, &progress)
+                ingest::run(session.expect("session task"), &study.stages.ingest, out, cancel, &progress)
                     .map(TaskOutput::Ingest)
                     .map_err(TaskError::from)
             }

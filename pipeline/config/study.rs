@@ -102,7 +102,7 @@ pub struct Session {
 }
 
 /// Validated ingest parameters.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Ingest {
     pub resplit_fused_lines: bool,
     pub max_defective_fraction: f64,
@@ -376,6 +376,17 @@ fn merged_tracker(base: &RawTracker, o: Option<&RawTrackerOverride>) -> RawTrack
         }
     }
     t
+}
+
+/// Validates tracker settings given outside a study (`pipeline apply`); problems are
+/// returned with their keys.
+pub fn tracker_from_raw(t: &RawTracker) -> Result<Tracker, Vec<Problem>> {
+    let mut f = Findings::default();
+    let at = |k: &str| YamlPath::root().key("tracker").key(k);
+    match validate_tracker(t, &at, true, &mut f) {
+        Some(tr) if f.errors.is_empty() => Ok(tr),
+        _ => Err(f.errors),
+    }
 }
 
 /// Validates the tracker settings; `at` is where each field is written
