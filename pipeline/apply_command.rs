@@ -13,10 +13,10 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::apply;
-use crate::config::raw::{RawFormat, RawLengthUnit, RawStationList, RawTracker};
-use crate::config::study::{stem, tracker_from_raw, valid_id, Ingest};
 use crate::config::Session;
 use crate::config::raw::RawRole;
+use crate::config::raw::{RawFormat, RawLengthUnit, RawStationList, RawTracker};
+use crate::config::study::{Ingest, stem, tracker_from_raw, valid_id};
 use crate::layout;
 use crate::model::Model;
 use crate::records::RecordBuf;
@@ -89,14 +89,24 @@ fn raw_tracker(model: &Model, args: &ApplyArgs) -> RawTracker {
             _ => None,
         },
     };
-    let model_stations: Vec<u8> = model.tracker.output_lists.keys().filter_map(|k| k.parse().ok()).collect();
+    let model_stations: Vec<u8> = model
+        .tracker
+        .output_lists
+        .keys()
+        .filter_map(|k| k.parse().ok())
+        .collect();
     let stations = args.stations.clone().unwrap_or(model_stations);
     let (output_list, station_output_lists) = match &args.output_list {
         Some(l) => (l.clone(), Vec::new()),
         None => {
             let lists: Vec<RawStationList> = stations
                 .iter()
-                .filter_map(|s| model.tracker.output_lists.get(&s.to_string()).map(|l| RawStationList { station: *s, output_list: l.clone() }))
+                .filter_map(|s| {
+                    model.tracker.output_lists.get(&s.to_string()).map(|l| RawStationList {
+                        station: *s,
+                        output_list: l.clone(),
+                    })
+                })
                 .collect();
             (lists.first().map_or(vec![2, 4, 1], |l| l.output_list.clone()), lists)
         }
@@ -107,7 +117,11 @@ fn raw_tracker(model: &Model, args: &ApplyArgs) -> RawTracker {
         output_list,
         station_output_lists,
         units,
-        rate_hz: args.rate_hz.unwrap_or(if model.tracker.rate_hz > 0.0 { model.tracker.rate_hz } else { 120.0 }),
+        rate_hz: args.rate_hz.unwrap_or(if model.tracker.rate_hz > 0.0 {
+            model.tracker.rate_hz
+        } else {
+            120.0
+        }),
         table: None,
     }
 }
@@ -122,22 +136,38 @@ pub fn run(args: &ApplyArgs) -> Result<ApplyCommandReport, ApplyCommandError> {
         ));
     }
     let tracker = tracker_from_raw(&raw).map_err(|ps| {
-        ApplyCommandError::Tracker(ps.iter().map(|p| format!("{}: {}", p.path, p.message)).collect::<Vec<_>>().join("; "))
+        ApplyCommandError::Tracker(
+            ps.iter()
+                .map(|p| format!("{}: {}", p.path, p.message))
+                .collect::<Vec<_>>()
+                .join("; "),
+        )
     })?;
     if !args.allow_other_tracker_settings
         && let Some(why) = apply::incompatibility(&model.tracker, &apply::tracker_info(&tracker))
     {
-        return Err(ApplyCommandError::Tracker(format!("{why}; pass --allow-other-tracker-settings to apply it anyway")));
+        return Err(ApplyCommandError::Tracker(format!(
+            "{why}; pass --allow-other-tracker-settings to apply it anyway"
+        )));
     }
     let compiled = model.compile();
-    let params = Ingest { resplit_fused_lines: true, max_defective_fraction: 0.5 };
+    let params = Ingest {
+        resplit_fused_lines: true,
+        max_defective_fraction: 0.5,
+    };
     let cancel = std::sync::atomic::AtomicBool::new(false);
-    let mut report = ApplyCommandReport { lines: Vec::new(), failed: 0 };
+    let mut report = ApplyCommandReport {
+        lines: Vec::new(),
+        failed: 0,
+    };
     for file in &args.files {
         let id = stem(file);
         if !valid_id(&id) {
             report.failed += 1;
-            report.lines.push(format!("{}: FAILED: {id:?} is not usable as a folder name", file.display()));
+            report.lines.push(format!(
+                "{}: FAILED: {id:?} is not usable as a folder name",
+                file.display()
+            ));
             continue;
         }
         let session = Session {
@@ -155,14 +185,19 @@ pub fn run(args: &ApplyArgs) -> Result<ApplyCommandReport, ApplyCommandError> {
             let (table, stats) = apply::correct_records(&compiled, &id, &recs);
             let dir = layout::session_dir(&args.out, &id);
             if args.csv {
-                crate::io::csv::write_csv(&dir.join("corrected.csv"), &apply::spec(), &table).map_err(|e| e.to_string())?;
+                crate::io::csv::write_csv(&dir.join("corrected.csv"), &apply::spec(), &table)
+                    .map_err(|e| e.to_string())?;
             }
             let kv = vec![
-                ("pipeline.tool_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                (
+                    "pipeline.tool_version".to_string(),
+                    env!("CARGO_PKG_VERSION").to_string(),
+                ),
                 ("pipeline.model".to_string(), args.model.display().to_string()),
                 ("pipeline.model_hash".to_string(), model.provenance.config_hash.clone()),
             ];
-            crate::io::parquet::write_table(&dir.join("corrected.parquet"), &apply::spec(), table, &kv).map_err(|e| e.to_string())?;
+            crate::io::parquet::write_table(&dir.join("corrected.parquet"), &apply::spec(), table, &kv)
+                .map_err(|e| e.to_string())?;
             Ok(format!(
                 "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box ({} defective lines) -> {}",
                 file.display(),

@@ -17,9 +17,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::config::Session;
 use crate::config::raw::RawFormat;
 use crate::config::study::Ingest;
-use crate::config::Session;
 use crate::diagnostics::{self, Diagnostic, Reason, count_by_reason};
 use crate::formats::fastrak::FastrakSettings;
 use crate::formats::fastrak_ascii::{AsciiReader, length_hint};

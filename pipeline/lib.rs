@@ -14,6 +14,7 @@
 
 pub mod align;
 pub mod apply;
+pub mod apply_command;
 pub mod basis;
 pub mod columns;
 pub mod config;
@@ -40,4 +41,3 @@ pub mod schemas;
 pub mod simulate;
 pub mod summarize;
 pub mod tasks;
-pub mod apply_command;

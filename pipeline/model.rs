@@ -317,7 +317,7 @@ pub struct Corrected {
 }
 
 /// A model with its basis, for fast evaluation.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct CompiledModel {
     pub basis: Basis,
     pub model: Model,

@@ -399,9 +399,15 @@ fn run_task(
         match task.stage {
             Stage::Ingest => {
                 let progress = |d: u64| observer.progress(task, d);
-                ingest::run(session.expect("session task"), &study.stages.ingest, out, cancel, &progress)
-                    .map(TaskOutput::Ingest)
-                    .map_err(TaskError::from)
+                ingest::run(
+                    session.expect("session task"),
+                    &study.stages.ingest,
+                    out,
+                    cancel,
+                    &progress,
+                )
+                .map(TaskOutput::Ingest)
+                .map_err(TaskError::from)
             }
             Stage::Pairs => tasks::pairs_task(study, session.expect("session"), task.align.expect("align"), out)
                 .map(TaskOutput::Pairs)

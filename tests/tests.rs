@@ -2,6 +2,7 @@
 
 mod check;
 mod configs;
+mod correction;
 mod ingest;
 mod inspect;
 mod interop;

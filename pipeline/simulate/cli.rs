@@ -42,6 +42,8 @@ pub enum FieldArg {
     Physical,
     /// No distortion at all.
     None,
+    /// Exactly the polynomial model of `--model FILE` (known coefficients).
+    Model,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -99,6 +101,9 @@ pub struct SimulateArgs {
     /// Edge of the tetrahedral object, mm.
     #[arg(long, default_value_t = 200.0)]
     pub edge_mm: f64,
+    /// The model file for `--field model`.
+    #[arg(long, required_if_eq("field", "model"))]
+    pub model: Option<PathBuf>,
     /// A JSON file describing the distortion field (metals, slab, hemisphere) instead of
     /// the default scene's; `--field none` still wins.
     #[arg(long)]
@@ -130,6 +135,11 @@ impl SimulateArgs {
         }
         if self.field == FieldArg::None {
             s.field = super::field::Field::none();
+        }
+        if self.field == FieldArg::Model {
+            let path = self.model.as_ref().expect("clap requires --model");
+            let m = crate::model::Model::load(path).map_err(|e| SimulateError(e.to_string()))?;
+            s.polynomial = Some(Box::new(m.compile()));
         }
         if self.noise == OnOff::None {
             s.noise = Noise::none();

@@ -112,6 +112,30 @@ pub struct Scene {
     pub receiver_error: f64,
     /// Seed of the receivers' imperfections (a property of the hardware, not the session).
     pub receiver_seed: u64,
+    /// When set, the distortion is exactly this model (METHOD.md's model class) instead of
+    /// `field`: for tests with known coefficients.
+    pub polynomial: Option<Box<crate::model::CompiledModel>>,
+}
+
+/// What a tracker whose distortion is exactly `model` reports for the true pose `(p, q)`:
+/// the measured position solves `p_m + f_p(p_m) = p` (by fixed point, the field's gradient
+/// being small), and `q_m = q_e(f_q(p_m))⁻¹ ⊗ q`.
+pub fn measure_with_model(model: &crate::model::CompiledModel, p: &Vec3, q: &Quat) -> (Vec3, Quat) {
+    let mut phi = vec![0.0; model.basis.len()];
+    let mut pm = *p;
+    for _ in 0..100 {
+        let (fp, _, _) = model.fields_at(&pm, &mut phi);
+        let next = p - fp;
+        let done = (next - pm).norm() < 1e-12;
+        pm = next;
+        if done {
+            break;
+        }
+    }
+    let (_, v, _) = model.fields_at(&pm, &mut phi);
+    let w = (1.0 - v.norm_squared()).max(0.0).sqrt();
+    let qe = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, v.x, v.y, v.z));
+    (pm, crate::geometry::canonical(qe.inverse() * q))
 }
 
 /// The default scene's distortion: metal a metre or more from the volume, a treadmill slab
@@ -218,6 +242,7 @@ impl Scene {
             noise: Noise::fastrak(),
             receiver_error: 0.0,
             receiver_seed: 2009,
+            polynomial: None,
         }
     }
 
@@ -337,7 +362,10 @@ pub fn simulate_records(scene: &Scene, spec: &SessionSpec) -> Vec<SimRecord> {
             let pose = traj.pose(time_s);
             let p_true = pose.c + pose.q * st.t;
             let q_true = pose.q * st.r;
-            let (p_ideal, q_ideal) = scene.field.measure(&p_true, &q_true, receivers[k].as_ref());
+            let (p_ideal, q_ideal) = match &scene.polynomial {
+                Some(m) => measure_with_model(m, &p_true, &q_true),
+                None => scene.field.measure(&p_true, &q_true, receivers[k].as_ref()),
+            };
             let mut p_meas = p_ideal + Vec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma_p;
             let rot_noise = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma_r;
             let mut q_meas = UnitQuaternion::from_scaled_axis(rot_noise) * q_ideal;
@@ -558,7 +586,7 @@ pub fn describe(scene: &Scene, spec: &SessionSpec) -> String {
         "output_list": spec.output.output_list,
         "units": spec.output.units.name(),
         "rate_hz": spec.rate_hz,
-        "field": scene.field,
+        "field": if scene.polynomial.is_some() { serde_json::json!("a polynomial model (--field model)") } else { serde_json::to_value(&scene.field).expect("serialisable") },
         "volume": scene.volume,
         "noise": scene.noise,
         "defects": spec.defects,
