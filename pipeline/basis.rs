@@ -9,7 +9,8 @@
 //! normalised coordinates `u = (p − c) / s` of the calibration data live.
 //!
 //! Evaluation computes each axis' `r + 1` one-variable values once (Legendre by the
-//! three-term recurrence `(n+1) P_{n+1} = (2n+1) u P_n − n P_{n−1}`), then each term as a
+//! three-term recurrence `(n+1) P_{n+1} = (2n+1) u P_n − n P_{n−1}`, with the
+//! coefficients divided out beforehand), then each term as a
 //! product of three of them: about `3R` multiplications per point, no allocation.
 
 use serde::{Deserialize, Serialize};
@@ -26,6 +27,22 @@ pub enum BasisKind {
 
 /// Highest supported degree.
 pub const MAX_DEGREE: usize = 8;
+
+/// The recurrence `P_{n+1} = a_n u P_n − b_n P_{n−1}`: `(a_n, b_n) = ((2n+1)/(n+1), n/(n+1))`
+/// (multiplications instead of a division per step).
+const LEGENDRE: [(f64, f64); MAX_DEGREE] = {
+    let mut t = [(0.0, 0.0); MAX_DEGREE];
+    let mut n = 0;
+    while n < MAX_DEGREE {
+        let nf = n as f64;
+        t[n] = ((2.0 * nf + 1.0) / (nf + 1.0), nf / (nf + 1.0));
+        n += 1;
+    }
+    t
+};
+
+/// Points evaluated together by [`Basis::field_lanes`].
+pub const LANES: usize = 8;
 
 /// A polynomial basis.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -90,8 +107,8 @@ impl Basis {
             }
             BasisKind::Legendre => {
                 for n in 1..r {
-                    let nf = n as f64;
-                    v[n + 1] = ((2.0 * nf + 1.0) * x * v[n] - nf * v[n - 1]) / (nf + 1.0);
+                    let (a, b) = LEGENDRE[n];
+                    v[n + 1] = a * x * v[n] - b * v[n - 1];
                 }
                 if let Some(dv) = dv {
                     // P'_{n+1} = P'_{n-1} + (2n+1) P_n
@@ -117,6 +134,56 @@ impl Basis {
         for (o, e) in out.iter_mut().zip(&self.terms) {
             *o = ax[0][e[0] as usize] * ax[1][e[1] as usize] * ax[2][e[2] as usize];
         }
+    }
+
+    /// A three-component field `Σ_t c_t φ_t(u)` at [`LANES`] points at once (`u[axis][lane]`,
+    /// `coefs[t][component]`), returned as `[component][lane]`.
+    ///
+    /// The same arithmetic as [`Basis::eval`] followed by a running sum over the terms, lane
+    /// by lane: laid out so the compiler keeps the lanes in vector registers, with no
+    /// per-point table of basis values to stream from memory.
+    #[inline(always)]
+    pub fn field_lanes(&self, u: &[[f64; LANES]; 3], coefs: &[[f64; 3]]) -> [[f64; LANES]; 3] {
+        let r = self.degree;
+        let mut ax = [[[0.0; LANES]; MAX_DEGREE + 1]; 3];
+        for k in 0..3 {
+            let (v, x) = (&mut ax[k], &u[k]);
+            v[0] = [1.0; LANES];
+            if r >= 1 {
+                v[1] = *x;
+            }
+            match self.kind {
+                BasisKind::Monomial => {
+                    for n in 2..=r {
+                        for l in 0..LANES {
+                            v[n][l] = v[n - 1][l] * x[l];
+                        }
+                    }
+                }
+                BasisKind::Legendre => {
+                    for n in 1..r {
+                        let (a, b) = LEGENDRE[n];
+                        for l in 0..LANES {
+                            v[n + 1][l] = a * x[l] * v[n][l] - b * v[n - 1][l];
+                        }
+                    }
+                }
+            }
+        }
+        let mut out = [[0.0; LANES]; 3];
+        for (e, c) in self.terms.iter().zip(coefs) {
+            let (a, b, d) = (&ax[0][e[0] as usize], &ax[1][e[1] as usize], &ax[2][e[2] as usize]);
+            let mut phi = [0.0; LANES];
+            for l in 0..LANES {
+                phi[l] = a[l] * b[l] * d[l];
+            }
+            for comp in 0..3 {
+                for l in 0..LANES {
+                    out[comp][l] += c[comp] * phi[l];
+                }
+            }
+        }
+        out
     }
 
     /// The directional derivative of every term at `u` along `d` (`∇φ_t(u) · d`).
@@ -206,6 +273,32 @@ mod tests {
             b.eval([u[0] - h * d[0], u[1] - h * d[1], u[2] - h * d[2]], &mut fm);
             for t in 0..b.len() {
                 assert!((g[t] - (fp[t] - fm[t]) / (2.0 * h)).abs() < 1e-7, "{kind:?} term {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn field_lanes_match_pointwise_evaluation() {
+        for kind in [BasisKind::Monomial, BasisKind::Legendre] {
+            let b = Basis::new(kind, 4);
+            let coefs: Vec<[f64; 3]> = (0..b.len())
+                .map(|t| [t as f64 * 0.1 - 1.0, (t as f64).sin(), 0.5 / (1.0 + t as f64)])
+                .collect();
+            let pts = [
+                [0.2, -0.6, 0.45],
+                [0.9, 0.1, -0.7],
+                [-1.0, 1.0, 0.0],
+                [0.33, -0.25, 0.8],
+            ];
+            let u: [[f64; LANES]; 3] = std::array::from_fn(|a| std::array::from_fn(|l| pts[l % pts.len()][a]));
+            let got = b.field_lanes(&u, &coefs);
+            let mut phi = vec![0.0; b.len()];
+            for l in 0..LANES {
+                b.eval(pts[l % pts.len()], &mut phi);
+                for c in 0..3 {
+                    let want: f64 = (0..b.len()).map(|t| coefs[t][c] * phi[t]).sum();
+                    assert!((got[c][l] - want).abs() < 1e-13, "{kind:?} point {l} component {c}");
+                }
             }
         }
     }

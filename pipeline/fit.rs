@@ -41,7 +41,7 @@ use faer::Mat;
 use faer::linalg::solvers::SolveLstsq;
 use nalgebra::{Quaternion, UnitQuaternion};
 
-use crate::basis::{Basis, BasisKind, term_count};
+use crate::basis::{Basis, BasisKind, LANES, term_count};
 use crate::geometry::{Quat, Vec3, angle_deg, canonical};
 use crate::model::{Field3, ModelZone, StageReport};
 use crate::object::{Object, Pair};
@@ -206,9 +206,9 @@ struct Prepared {
     /// Known `t_ji = R_jᵀ (t_i − t_j)` for each pair.
     t_ji: Vec<Vec3>,
     zone: Vec<usize>,
-    /// Basis values of each sensor, `r` per sensor, frame-major.
-    phi: Vec<f64>,
-    /// Normalised positions.
+    /// The sensors (frame-major indices) of each zone.
+    by_zone: Vec<Vec<usize>>,
+    /// Normalised positions (in the sensor's zone).
     u: Vec<[f64; 3]>,
     zones: Vec<ModelZone>,
 }
@@ -260,13 +260,12 @@ fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Result<Prepar
             orientation: Field3::zeros(r),
         });
     }
-    let mut phi = vec![0.0; data.p.len() * r];
+    let mut by_zone = vec![Vec::new(); nz];
     let mut u = Vec::with_capacity(data.p.len());
     for (i, p) in data.p.iter().enumerate() {
         let zz = &zones[zone[i]];
-        let ui = [0, 1, 2].map(|a| (p[a] - zz.centre_mm[a]) / zz.scale_mm[a]);
-        basis.eval(ui, &mut phi[i * r..(i + 1) * r]);
-        u.push(ui);
+        u.push([0, 1, 2].map(|a| (p[a] - zz.centre_mm[a]) / zz.scale_mm[a]));
+        by_zone[zone[i]].push(i);
     }
     let pairs = object.pairs();
     let t_ji = pairs
@@ -280,7 +279,7 @@ fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Result<Prepar
         pairs,
         t_ji,
         zone,
-        phi,
+        by_zone,
         u,
         zones,
     })
@@ -312,19 +311,134 @@ fn reduce(m: &[Vec<f64>], cols: usize) -> Vec<Vec<f64>> {
     q
 }
 
-/// A factored design: the matrix's factorisation and, for difference rows, each frame's
+/// A factored design: the matrix's factorisation, the square roots of the pair weights it
+/// was built with (none when they are all 1) and, for difference rows, each frame's
 /// reduction `Qᵀ` (shared by all frames when the weights are uniform).
 struct Design {
     factor: Factor,
     singular_values: Vec<f64>,
     reductions: Vec<Vec<Vec<f64>>>,
-    uniform: bool,
+    sqrt_w: Option<Vec<f64>>,
     rows: usize,
 }
 
 enum Factor {
-    Qr(faer::linalg::solvers::Qr<f64>),
-    Svd { u: Mat<f64>, s: Vec<f64>, v: Mat<f64> },
+    /// TSQR: Householder QR of row blocks, then of their stacked R factors.
+    Qr(TallQr),
+    Svd {
+        u: Mat<f64>,
+        s: Vec<f64>,
+        v: Mat<f64>,
+    },
+}
+
+/// Rows per block of [`TallQr`]: a block (with 34 columns, 2 MiB) stays in cache while it is
+/// built and factored, where one Householder QR of a 300 000-row matrix streams it from
+/// memory once per column panel.
+const TSQR_BLOCK: usize = 8192;
+
+/// Householder reflections applied together (faer's block size) in [`TallQr`] blocks: for
+/// these narrow matrices 8, without recursive sub-blocking, is about 25% faster than faer's
+/// default (measured on 300 000 × 34 designs).
+const HOUSEHOLDER_BLOCK: usize = 8;
+
+/// A QR factorisation of a tall matrix by row blocks (TSQR): `A = [Q_1 R_1; …; Q_b R_b]`,
+/// then `[R_1; …; R_b] = Q_t R`. It is the same kind of factorisation (Householder
+/// reflections, never the normal equations), computed block by block in cache, and the
+/// whole matrix never exists at once; `Qᵀ b` is applied block by block.
+struct TallQr {
+    /// Per block: its first row, the factored block (`R` above the diagonal, the Householder
+    /// vectors below) and the block reflectors' factors.
+    blocks: Vec<(usize, Mat<f64>, Mat<f64>)>,
+    top: Option<faer::linalg::solvers::Qr<f64>>,
+    ncols: usize,
+    rows: usize,
+}
+
+impl TallQr {
+    fn new(ncols: usize) -> TallQr {
+        TallQr {
+            blocks: Vec::new(),
+            top: None,
+            ncols,
+            rows: 0,
+        }
+    }
+
+    /// Factors the next rows (row-major, `ncols` per row).
+    fn push(&mut self, rows: &[f64]) {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::qr::no_pivoting::factor as qr;
+        let (m, n) = (rows.len() / self.ncols, self.ncols);
+        if m == 0 {
+            return;
+        }
+        let mut block = faer::MatRef::from_row_major_slice(rows, m, n).to_owned();
+        let bs = HOUSEHOLDER_BLOCK.min(m.min(n)).max(1);
+        let mut h = Mat::<f64>::zeros(bs, m.min(n));
+        let mut params = <qr::QrParams as faer::Auto<f64>>::auto();
+        params.blocking_threshold = usize::MAX;
+        let scratch = qr::qr_in_place_scratch::<f64>(m, n, bs, faer::Par::Seq, params.into());
+        qr::qr_in_place(
+            block.as_mut(),
+            h.as_mut(),
+            faer::Par::Seq,
+            MemStack::new(&mut MemBuffer::new(scratch)),
+            params.into(),
+        );
+        self.blocks.push((self.rows, block, h));
+        self.rows += m;
+    }
+
+    /// Factors the stacked `R` of the blocks.
+    fn finish(&mut self) {
+        let n = self.ncols;
+        let heights: Vec<usize> = self.blocks.iter().map(|(_, b, _)| b.nrows().min(n)).collect();
+        let mut stacked = Mat::<f64>::zeros(heights.iter().sum(), n);
+        let mut row = 0;
+        for ((_, b, _), &h) in self.blocks.iter().zip(&heights) {
+            for j in 0..n {
+                for i in 0..h.min(j + 1) {
+                    stacked[(row + i, j)] = b[(i, j)];
+                }
+            }
+            row += h;
+        }
+        self.top = Some(stacked.qr());
+    }
+
+    fn r(&self) -> faer::MatRef<'_, f64> {
+        self.top.as_ref().expect("finished").thin_R()
+    }
+
+    fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::householder as hh;
+        let (n, k) = (self.ncols, b.ncols());
+        let heights: Vec<usize> = self.blocks.iter().map(|(_, blk, _)| blk.nrows().min(n)).collect();
+        let mut c = Mat::<f64>::zeros(heights.iter().sum(), k);
+        let mut row = 0;
+        for ((start, blk, h), &height) in self.blocks.iter().zip(&heights) {
+            let len = blk.nrows();
+            let mut part = b.subrows(*start, len).to_owned();
+            let basis = blk.subcols(0, height);
+            let scratch =
+                hh::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(len, h.nrows(), k);
+            hh::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+                basis,
+                h.as_ref(),
+                faer::Conj::No,
+                part.as_mut(),
+                faer::Par::Seq,
+                MemStack::new(&mut MemBuffer::new(scratch)),
+            );
+            c.subrows_mut(row, height).copy_from(part.subrows(0, height));
+            row += height;
+        }
+        let mut x = self.top.as_ref().expect("finished").solve_lstsq(&c);
+        x.truncate(n, k);
+        x
+    }
 }
 
 impl Prepared {
@@ -337,69 +451,91 @@ impl Prepared {
     }
 
     /// `diag(√w) Δ` of frame `f` (pairs × sensors).
-    fn incidence(&self, f: usize, weights: &[f64]) -> Vec<Vec<f64>> {
+    fn incidence(&self, f: usize, sqrt_w: Option<&[f64]>) -> Vec<Vec<f64>> {
         let np = self.npairs();
         let mut mm = vec![vec![0.0; self.k]; np];
         for (pi, pr) in self.pairs.iter().enumerate() {
-            let w = weights[f * np + pi].sqrt();
+            let w = sqrt_w.map_or(1.0, |s| s[f * np + pi]);
             mm[pi][pr.i] = -w;
             mm[pi][pr.j] = w;
         }
         mm
     }
 
-    /// Builds and factors the design of `block` for these pair weights.
+    /// Builds and factors the design of `block` for these pair weights (`None`: all 1).
     fn design(
         &self,
         block: &Block,
         method: Method,
-        weights: &[f64],
-        uniform: bool,
+        weights: Option<&[f64]>,
         ridge: Option<(f64, bool)>,
         solver: Solver,
     ) -> Result<Design, FitError> {
-        let (k, r, np) = (self.k, self.r, self.npairs());
+        let (k, r, np, ncols) = (self.k, self.r, self.npairs(), block.ncols);
         let reduced = method == Method::Difference;
         let per_frame = if reduced { k - 1 } else { np };
-        let nridge = if ridge.is_some() { block.ncols } else { 0 };
-        let m = block.frames.len() * per_frame + nridge;
-        let mut a = Mat::<f64>::zeros(m, block.ncols);
+        let sqrt_w: Option<Vec<f64>> = weights.map(|w| w.iter().map(|x| x.sqrt()).collect());
+        let sw = sqrt_w.as_deref();
+        // QᵀM: how each reduced row combines the frame's sensors
+        let combine = |qt: &[Vec<f64>], mm: &[Vec<f64>]| -> Vec<Vec<f64>> {
+            qt.iter()
+                .map(|qrow| (0..k).map(|s| (0..np).map(|pi| qrow[pi] * mm[pi][s]).sum()).collect())
+                .collect()
+        };
         let mut reductions = Vec::new();
-        if reduced && uniform {
-            reductions.push(reduce(&self.incidence(block.frames[0], weights), k));
-        }
-        let mut row = 0;
+        // one reduction for all frames when the weights are uniform
+        let shared = if reduced && sw.is_none() {
+            let mm = self.incidence(block.frames[0], None);
+            reductions.push(reduce(&mm, k));
+            Some(combine(&reductions[0], &mm))
+        } else {
+            None
+        };
+        let mut phi = vec![0.0; k * r];
         let mut grad = vec![0.0; r];
-        for &f in &block.frames {
+        // the frame's rows, row-major, appended to `out`
+        let mut emit = |f: usize, out: &mut Vec<f64>, reductions: &mut Vec<Vec<Vec<f64>>>| {
+            let base = out.len();
+            out.resize(base + per_frame * ncols, 0.0);
+            let rows = &mut out[base..];
             if reduced {
-                let mm = self.incidence(f, weights);
-                if !uniform {
-                    reductions.push(reduce(&mm, k));
+                for s in 0..k {
+                    self.basis.eval(self.u[f * k + s], &mut phi[s * r..(s + 1) * r]);
                 }
-                let qt = reductions.last().expect("a reduction");
-                for qrow in qt {
+                let own;
+                let comb = match &shared {
+                    Some(c) => c,
+                    None => {
+                        let mm = self.incidence(f, sw);
+                        let qt = reduce(&mm, k);
+                        own = combine(&qt, &mm);
+                        reductions.push(qt);
+                        &own
+                    }
+                };
+                for (crow, row) in comb.iter().zip(rows.chunks_exact_mut(ncols)) {
                     for s in 0..k {
-                        let coef: f64 = (0..np).map(|pi| qrow[pi] * mm[pi][s]).sum();
+                        let coef = crow[s];
                         let z = self.zone[f * k + s];
                         let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
-                        let ph = &self.phi[(f * k + s) * r..(f * k + s + 1) * r];
-                        for t in sk..r {
-                            a[(row, off + t - sk)] += coef * ph[t];
+                        let (ph, dst) = (&phi[s * r + sk..(s + 1) * r], &mut row[off..off + r - sk]);
+                        for (d, p) in dst.iter_mut().zip(ph) {
+                            *d += coef * p;
                         }
                     }
-                    row += 1;
                 }
             } else {
                 let straddling = self.straddles(f);
-                for (pi, pr) in self.pairs.iter().enumerate() {
-                    let w = weights[f * np + pi].sqrt();
+                for ((pi, pr), row) in self.pairs.iter().enumerate().zip(rows.chunks_exact_mut(ncols)) {
+                    let w = sw.map_or(1.0, |s| s[f * np + pi]);
                     let (si, sj) = (f * k + pr.i, f * k + pr.j);
                     let (zi, zj) = (self.zone[si], self.zone[sj]);
                     if straddling || zi != zj {
                         for (sensor, z, sign) in [(si, zi, -w), (sj, zj, w)] {
                             let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                            self.basis.eval(self.u[sensor], &mut grad);
                             for t in sk..r {
-                                a[(row, off + t - sk)] += sign * self.phi[sensor * r + t];
+                                row[off + t - sk] += sign * grad[t];
                             }
                         }
                     } else {
@@ -409,91 +545,113 @@ impl Prepared {
                         self.basis.eval_directional(um, du, &mut grad);
                         let (off, sk) = (block.offset[zi].expect("zone in block"), block.skip[zi]);
                         for t in sk..r {
-                            a[(row, off + t - sk)] = w * grad[t];
+                            row[off + t - sk] = w * grad[t];
                         }
                     }
-                    row += 1;
                 }
             }
-        }
+        };
+        let mut ridge_rows = Vec::new();
         if let Some((lambda, by_degree)) = ridge {
             for &z in &block.zones {
                 let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
                 for t in sk..r {
+                    let mut row = vec![0.0; ncols];
                     // the other zones' constants are not penalised (their row stays empty)
                     if t > 0 {
                         let d = self.basis.term_degree(t) as f64;
-                        a[(row, off + t - sk)] = lambda.sqrt() * if by_degree { d * d } else { 1.0 };
+                        row[off + t - sk] = lambda.sqrt() * if by_degree { d * d } else { 1.0 };
                     }
-                    row += 1;
+                    ridge_rows.extend(row);
                 }
             }
         }
-        debug_assert_eq!(row, m);
-        let (factor, singular_values) = match solver {
+        let numerical = |e: &dyn std::fmt::Debug| FitError::Numerical(format!("{e:?}"));
+        let (factor, singular_values, rows) = match solver {
             Solver::Qr => {
-                let qr = a.qr();
-                let sv = qr
-                    .thin_R()
-                    .to_owned()
-                    .singular_values()
-                    .map_err(|e| FitError::Numerical(format!("{e:?}")))?;
-                (Factor::Qr(qr), sv)
+                let mut qr = TallQr::new(ncols);
+                let mut buf = Vec::with_capacity(TSQR_BLOCK * ncols);
+                for chunk in block.frames.chunks(TSQR_BLOCK.div_ceil(per_frame)) {
+                    buf.clear();
+                    for &f in chunk {
+                        emit(f, &mut buf, &mut reductions);
+                    }
+                    qr.push(&buf);
+                }
+                qr.push(&ridge_rows);
+                qr.finish();
+                let sv = qr.r().to_owned().singular_values().map_err(|e| numerical(&e))?;
+                let rows = qr.rows;
+                (Factor::Qr(qr), sv, rows)
             }
             Solver::Svd => {
-                let svd = a.thin_svd().map_err(|e| FitError::Numerical(format!("{e:?}")))?;
+                let mut buf = Vec::with_capacity(block.frames.len() * per_frame * ncols + ridge_rows.len());
+                for &f in &block.frames {
+                    emit(f, &mut buf, &mut reductions);
+                }
+                buf.extend_from_slice(&ridge_rows);
+                let rows = buf.len() / ncols;
+                let svd = faer::MatRef::from_row_major_slice(&buf, rows, ncols)
+                    .thin_svd()
+                    .map_err(|e| numerical(&e))?;
                 let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
-                (
-                    Factor::Svd {
-                        u: svd.U().to_owned(),
-                        s: s.clone(),
-                        v: svd.V().to_owned(),
-                    },
-                    s,
-                )
+                let factor = Factor::Svd {
+                    u: svd.U().to_owned(),
+                    s: s.clone(),
+                    v: svd.V().to_owned(),
+                };
+                (factor, s, rows)
             }
         };
+        debug_assert_eq!(rows, block.frames.len() * per_frame + ridge_rows.len() / ncols);
         Ok(Design {
             factor,
             singular_values,
             reductions,
-            uniform,
-            rows: m,
+            sqrt_w,
+            rows,
         })
     }
 
     /// The right-hand sides for these targets (with ridge also the current coefficients:
     /// the penalty is on the total coefficient while the solve is for an increment).
-    #[allow(clippy::too_many_arguments)]
     fn rhs(
         &self,
         d: &Design,
         block: &Block,
         method: Method,
         targets: &[Vec3],
-        weights: &[f64],
         ridge: Option<(f64, bool)>,
         coefs: &Coefs,
     ) -> Mat<f64> {
         let (r, np) = (self.r, self.npairs());
-        let mut b = Mat::<f64>::zeros(d.rows, 3);
+        let m = d.rows;
+        // column-major, three columns
+        let mut b = vec![0.0; 3 * m];
         let mut row = 0;
+        let sw = |f: usize, pi: usize| d.sqrt_w.as_ref().map_or(1.0, |s| s[f * np + pi]);
         for (fi, &f) in block.frames.iter().enumerate() {
+            let y = &targets[f * np..(f + 1) * np];
             if method == Method::Difference {
-                let qt = &d.reductions[if d.uniform { 0 } else { fi }];
+                let qt = &d.reductions[if d.sqrt_w.is_none() { 0 } else { fi }];
                 for qrow in qt {
+                    let mut acc = [0.0; 3];
+                    for pi in 0..np {
+                        let w = qrow[pi] * sw(f, pi);
+                        for c in 0..3 {
+                            acc[c] += w * y[pi][c];
+                        }
+                    }
                     for c in 0..3 {
-                        b[(row, c)] = (0..np)
-                            .map(|pi| qrow[pi] * weights[f * np + pi].sqrt() * targets[f * np + pi][c])
-                            .sum();
+                        b[c * m + row] = acc[c];
                     }
                     row += 1;
                 }
             } else {
                 for pi in 0..np {
-                    let w = weights[f * np + pi].sqrt();
+                    let w = sw(f, pi);
                     for c in 0..3 {
-                        b[(row, c)] = w * targets[f * np + pi][c];
+                        b[c * m + row] = w * y[pi][c];
                     }
                     row += 1;
                 }
@@ -506,21 +664,21 @@ impl Prepared {
                         let dg = self.basis.term_degree(t) as f64;
                         let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
                         for c in 0..3 {
-                            b[(row, c)] = -w * coefs[z][t][c];
+                            b[c * m + row] = -w * coefs[z][t][c];
                         }
                     }
                     row += 1;
                 }
             }
         }
-        b
+        faer::MatRef::from_column_major_slice(&b, m, 3).to_owned()
     }
 }
 
 impl Design {
     fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
         match &self.factor {
-            Factor::Qr(qr) => qr.solve_lstsq(b),
+            Factor::Qr(qr) => qr.solve(b),
             Factor::Svd { u, s, v } => {
                 let smax = s.iter().cloned().fold(0.0, f64::max);
                 let mut x = Mat::<f64>::zeros(v.nrows(), b.ncols());
@@ -565,17 +723,41 @@ impl Target {
 /// Coefficients of every zone: `coefs[z][t]` = the 3 components of term `t`.
 type Coefs = Vec<Vec<[f64; 3]>>;
 
-fn field_value(prep: &Prepared, coefs: &Coefs, sensor: usize) -> Vec3 {
-    let r = prep.r;
-    let z = prep.zone[sensor];
-    let ph = &prep.phi[sensor * r..(sensor + 1) * r];
-    let mut v = Vec3::zeros();
-    for t in 0..r {
-        for c in 0..3 {
-            v[c] += coefs[z][t][c] * ph[t];
+/// Every sensor's field value, zone by zone, [`LANES`] sensors at a time, compiled for the
+/// widest vector instructions the processor has (chosen at run time by `pulp`; the
+/// arithmetic, and so the result, is the same on every path).
+fn field_values(prep: &Prepared, coefs: &Coefs) -> Vec<Vec3> {
+    pulp::Arch::new().dispatch(FieldValues { prep, coefs })
+}
+
+struct FieldValues<'a> {
+    prep: &'a Prepared,
+    coefs: &'a Coefs,
+}
+
+impl pulp::WithSimd for FieldValues<'_> {
+    type Output = Vec<Vec3>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Vec<Vec3> {
+        let prep = self.prep;
+        let mut out = vec![Vec3::zeros(); prep.u.len()];
+        for (z, sensors) in prep.by_zone.iter().enumerate() {
+            for chunk in sensors.chunks(LANES) {
+                let mut u = [[0.0; LANES]; 3];
+                for (l, &i) in chunk.iter().enumerate() {
+                    for a in 0..3 {
+                        u[a][l] = prep.u[i][a];
+                    }
+                }
+                let v = prep.basis.field_lanes(&u, &self.coefs[z]);
+                for (l, &i) in chunk.iter().enumerate() {
+                    out[i] = Vec3::new(v[0][l], v[1][l], v[2][l]);
+                }
+            }
         }
+        out
     }
-    v
 }
 
 fn error_rotation(v: &Vec3) -> Option<Quat> {
@@ -583,8 +765,9 @@ fn error_rotation(v: &Vec3) -> Option<Quat> {
     (n2 < 1.0).then(|| UnitQuaternion::new_unchecked(Quaternion::new((1.0 - n2).sqrt(), v.x, v.y, v.z)))
 }
 
-/// The per-pair residual targets at the current coefficients.
-fn targets(prep: &Prepared, data: &FitData, which: Target, q_coefs: &Coefs, p_coefs: &Coefs) -> Option<Vec<Vec3>> {
+/// The per-pair residual targets for these sensor field values (`vp` only for the
+/// position stage).
+fn targets(prep: &Prepared, data: &FitData, which: Target, vq: &[Vec3], vp: &[Vec3]) -> Option<Vec<Vec3>> {
     let (k, np) = (prep.k, prep.npairs());
     let n = data.frames();
     let mut out = Vec::with_capacity(n * np);
@@ -593,12 +776,12 @@ fn targets(prep: &Prepared, data: &FitData, which: Target, q_coefs: &Coefs, p_co
     for f in 0..n {
         for s in 0..k {
             let i = f * k + s;
-            corrected_q[s] = error_rotation(&field_value(prep, q_coefs, i))? * data.q[i];
+            corrected_q[s] = error_rotation(&vq[i])? * data.q[i];
             // residual targets at the current coefficients: with corrected positions the
             // difference rows' residual is exactly y₀ − A c, so both methods iterate on
             // increments
             corrected_p[s] = if which == Target::Position {
-                data.p[i] + field_value(prep, p_coefs, i)
+                data.p[i] + vp[i]
             } else {
                 data.p[i]
             };
@@ -664,6 +847,12 @@ fn fix_constants(prep: &Prepared, block: &Block, coefs: &mut Coefs) {
     }
 }
 
+/// The coefficients of both fields, zone by zone.
+struct FieldCoefs {
+    q: Coefs,
+    p: Coefs,
+}
+
 /// Runs one stage (orientation or position) on one block.
 fn stage(
     prep: &Prepared,
@@ -671,9 +860,10 @@ fn stage(
     block: &Block,
     which: Target,
     params: &FitParams,
-    q_coefs: &mut Coefs,
-    p_coefs: &mut Coefs,
-) -> Result<StageReport, FitError> {
+    coefs: &mut FieldCoefs,
+    reuse: Option<Design>,
+) -> Result<(StageReport, Design), FitError> {
+    let FieldCoefs { q: q_coefs, p: p_coefs } = coefs;
     let np = prep.npairs();
     let gradient = params.method == Method::Gradient;
     let ridge = params.ridge.map(|r| {
@@ -693,7 +883,12 @@ fn stage(
             .flat_map(|&f| all[f * np..(f + 1) * np].iter().copied())
             .collect()
     };
-    let targets_at = |q: &Coefs, p: &Coefs| targets(prep, data, which, q, p);
+    // the position stage does not change the rotations: their field is evaluated once
+    let fixed_vq = (which == Target::Position).then(|| field_values(prep, q_coefs));
+    let targets_at = |q: &Coefs, p: &Coefs| match &fixed_vq {
+        Some(vq) => targets(prep, data, which, vq, &field_values(prep, p)),
+        None => targets(prep, data, which, &field_values(prep, q), &[]),
+    };
     let mine = |q: &Coefs, p: &Coefs| {
         if which == Target::Orientation {
             q.clone()
@@ -741,8 +936,18 @@ fn stage(
     let mut weights = vec![1.0; y.len()];
     reweight(&y, &mut weights);
     let uniform = params.huber_k.is_none();
-    // the design is fixed unless the IRLS weights change: factor it once
-    let mut design = prep.design(block, params.method, &weights, uniform, ridge, params.solver)?;
+    // the design is fixed unless the IRLS weights change: factor it once (or take the
+    // orientation stage's, when it is the same matrix)
+    let mut design = match reuse {
+        Some(d) => d,
+        None => prep.design(
+            block,
+            params.method,
+            (!uniform).then_some(&weights[..]),
+            ridge,
+            params.solver,
+        )?,
+    };
     let (sv, rank) = (design.singular_values.clone(), design.rank());
     if rank < block.ncols {
         let smallest = sv.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -766,7 +971,7 @@ fn stage(
     for it in 1..=params.max_iterations {
         iterations = it;
         let current = mine(q_coefs, p_coefs);
-        let b = prep.rhs(&design, block, params.method, &y, &weights, ridge, &current);
+        let b = prep.rhs(&design, block, params.method, &y, ridge, &current);
         let dx = design.solve(&b);
         let mut cand = current.clone();
         for &z in &block.zones {
@@ -810,11 +1015,11 @@ fn stage(
         }
         if !uniform {
             reweight(&y, &mut weights);
-            design = prep.design(block, params.method, &weights, false, ridge, params.solver)?;
+            design = prep.design(block, params.method, Some(&weights), ridge, params.solver)?;
             obj = objective_of(&y, &weights, &mine(q_coefs, p_coefs));
         }
     }
-    Ok(StageReport {
+    let report = StageReport {
         iterations,
         stop,
         rms_before,
@@ -823,7 +1028,8 @@ fn stage(
         rank,
         smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
         largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
-    })
+    };
+    Ok((report, design))
 }
 
 fn merge(reports: Vec<StageReport>) -> StageReport {
@@ -859,7 +1065,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
         Straddling::Joint => {
             for b in 0..nz - 1 {
                 let tied = (0..n).any(|f| {
-                    let zs: Vec<usize> = (0..k).map(|s| prep.zone[f * k + s]).collect();
+                    let zs = &prep.zone[f * k..(f + 1) * k];
                     zs.contains(&b) && zs.contains(&(b + 1))
                 });
                 if !tied {
@@ -934,37 +1140,29 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
             }
         }
     }
-    let mut q_coefs: Coefs = vec![vec![[0.0; 3]; r]; nz];
-    let mut p_coefs: Coefs = vec![vec![[0.0; 3]; r]; nz];
+    let mut coefs = FieldCoefs {
+        q: vec![vec![[0.0; 3]; r]; nz],
+        p: vec![vec![[0.0; 3]; r]; nz],
+    };
+    // both stages solve with the same matrix when the weights are uniform and the ridge is
+    // the same: factor it once for both
+    let same_design = params.huber_k.is_none() && params.ridge.is_none_or(|r| r.position == r.orientation);
     let mut reports_q = Vec::new();
+    let mut designs = Vec::new();
     for b in &blocks {
-        reports_q.push(stage(
-            &prep,
-            data,
-            b,
-            Target::Orientation,
-            params,
-            &mut q_coefs,
-            &mut p_coefs,
-        )?);
+        let (report, design) = stage(&prep, data, b, Target::Orientation, params, &mut coefs, None)?;
+        reports_q.push(report);
+        designs.push(same_design.then_some(design));
     }
     let mut reports_p = Vec::new();
-    for b in &blocks {
-        reports_p.push(stage(
-            &prep,
-            data,
-            b,
-            Target::Position,
-            params,
-            &mut q_coefs,
-            &mut p_coefs,
-        )?);
+    for (b, d) in blocks.iter().zip(designs) {
+        reports_p.push(stage(&prep, data, b, Target::Position, params, &mut coefs, d)?.0);
     }
     let mut zones = prep.zones.clone();
     for (z, zone) in zones.iter_mut().enumerate() {
         for c in 0..3 {
-            *zone.orientation.component_mut(c) = (0..r).map(|t| q_coefs[z][t][c]).collect();
-            *zone.position.component_mut(c) = (0..r).map(|t| p_coefs[z][t][c]).collect();
+            *zone.orientation.component_mut(c) = (0..r).map(|t| coefs.q[z][t][c]).collect();
+            *zone.position.component_mut(c) = (0..r).map(|t| coefs.p[z][t][c]).collect();
         }
     }
     let used: usize = blocks.iter().map(|b| b.frames.len()).sum();
