@@ -203,11 +203,15 @@ struct Prepared {
     basis: Basis,
     r: usize,
     pairs: Vec<Pair>,
-    /// Known `t_ji = R_jᵀ (t_i − t_j)` for each pair.
-    t_ji: Vec<Vec3>,
+    /// `R_sᵀ` of each station.
+    rho_inv: Vec<Quat>,
+    /// `t_j − t_i` of each pair, object frame.
+    d_obj: Vec<Vec3>,
     zone: Vec<usize>,
     /// The sensors (frame-major indices) of each zone.
     by_zone: Vec<Vec<usize>>,
+    /// `u` of `by_zone`'s sensors, [`LANES`] at a time, axis-major (the last chunk padded).
+    lanes: Vec<Vec<[[f64; LANES]; 3]>>,
     /// Normalised positions (in the sensor's zone).
     u: Vec<[f64; 3]>,
     zones: Vec<ModelZone>,
@@ -268,17 +272,36 @@ fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Result<Prepar
         by_zone[zone[i]].push(i);
     }
     let pairs = object.pairs();
-    let t_ji = pairs
+    let rho_inv = object.stations.iter().map(|st| st.r.inverse()).collect();
+    let d_obj = pairs
         .iter()
-        .map(|pr| object.stations[pr.j].r.inverse() * (object.stations[pr.i].t - object.stations[pr.j].t))
+        .map(|pr| object.stations[pr.j].t - object.stations[pr.i].t)
         .collect();
     Ok(Prepared {
         k,
         basis,
         r,
         pairs,
-        t_ji,
+        rho_inv,
+        d_obj,
         zone,
+        lanes: by_zone
+            .iter()
+            .map(|sensors| {
+                sensors
+                    .chunks(LANES)
+                    .map(|chunk| {
+                        let mut l = [[0.0; LANES]; 3];
+                        for (j, &i) in chunk.iter().enumerate() {
+                            for a in 0..3 {
+                                l[a][j] = u[i][a];
+                            }
+                        }
+                        l
+                    })
+                    .collect()
+            })
+            .collect(),
         by_zone,
         u,
         zones,
@@ -727,6 +750,9 @@ type Coefs = Vec<Vec<[f64; 3]>>;
 /// widest vector instructions the processor has (chosen at run time by `pulp`; the
 /// arithmetic, and so the result, is the same on every path).
 fn field_values(prep: &Prepared, coefs: &Coefs) -> Vec<Vec3> {
+    if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
+        return vec![Vec3::zeros(); prep.u.len()];
+    }
     pulp::Arch::new().dispatch(FieldValues { prep, coefs })
 }
 
@@ -743,14 +769,8 @@ impl pulp::WithSimd for FieldValues<'_> {
         let prep = self.prep;
         let mut out = vec![Vec3::zeros(); prep.u.len()];
         for (z, sensors) in prep.by_zone.iter().enumerate() {
-            for chunk in sensors.chunks(LANES) {
-                let mut u = [[0.0; LANES]; 3];
-                for (l, &i) in chunk.iter().enumerate() {
-                    for a in 0..3 {
-                        u[a][l] = prep.u[i][a];
-                    }
-                }
-                let v = prep.basis.field_lanes(&u, &self.coefs[z]);
+            for (chunk, u) in sensors.chunks(LANES).zip(&prep.lanes[z]) {
+                let v = prep.basis.field_lanes(u, &self.coefs[z]);
                 for (l, &i) in chunk.iter().enumerate() {
                     out[i] = Vec3::new(v[0][l], v[1][l], v[2][l]);
                 }
@@ -771,29 +791,32 @@ fn targets(prep: &Prepared, data: &FitData, which: Target, vq: &[Vec3], vp: &[Ve
     let (k, np) = (prep.k, prep.npairs());
     let n = data.frames();
     let mut out = Vec::with_capacity(n * np);
-    let mut corrected_q = vec![Quat::identity(); k];
+    // each sensor's corrected orientation times its station's inverse: the object's
+    // orientation as that sensor sees it, so that `q_i r_ij q_jᵀ = w_i w_jᵀ` and
+    // `(q_i t_ij − q_j t_ji)/2 = (w_i + w_j) d_ij / 2` with `d_ij = t_j − t_i`
+    let mut w = vec![Quat::identity(); k];
+    let mut wm = vec![nalgebra::Matrix3::<f64>::identity(); k];
     let mut corrected_p = vec![Vec3::zeros(); k];
     for f in 0..n {
         for s in 0..k {
             let i = f * k + s;
-            corrected_q[s] = error_rotation(&vq[i])? * data.q[i];
-            // residual targets at the current coefficients: with corrected positions the
-            // difference rows' residual is exactly y₀ − A c, so both methods iterate on
-            // increments
-            corrected_p[s] = if which == Target::Position {
-                data.p[i] + vp[i]
-            } else {
-                data.p[i]
-            };
+            w[s] = error_rotation(&vq[i])? * data.q[i] * prep.rho_inv[s];
+            if which == Target::Position {
+                // residual targets at the current coefficients: with corrected positions
+                // the difference rows' residual is exactly y₀ − A c, so both methods
+                // iterate on increments
+                wm[s] = *w[s].to_rotation_matrix().matrix();
+                corrected_p[s] = data.p[i] + vp[i];
+            }
         }
         for (pi, pr) in prep.pairs.iter().enumerate() {
             let y = match which {
                 Target::Orientation => {
-                    let d = canonical(corrected_q[pr.i] * pr.r_ij * corrected_q[pr.j].inverse());
+                    let d = canonical(w[pr.i] * w[pr.j].inverse());
                     Vec3::new(d.i, d.j, d.k)
                 }
                 Target::Position => {
-                    let expect = (corrected_q[pr.i] * pr.t_ij - corrected_q[pr.j] * prep.t_ji[pi]) / 2.0;
+                    let expect = (wm[pr.i] + wm[pr.j]) * prep.d_obj[pi] / 2.0;
                     expect - (corrected_p[pr.j] - corrected_p[pr.i])
                 }
             };
@@ -824,11 +847,12 @@ fn rms(values: impl Iterator<Item = f64>) -> f64 {
     (s / n.max(1) as f64).sqrt()
 }
 
-/// RMS of the stage's residuals in reporting units (degrees or mm).
-fn residual_rms(y: &[Vec3], which: Target) -> f64 {
+/// RMS of the stage's residuals over a block's frames, in reporting units (degrees or mm).
+fn residual_rms(y: &[Vec3], frames: &[usize], np: usize, which: Target) -> f64 {
+    let of = frames.iter().flat_map(|&f| &y[f * np..(f + 1) * np]);
     match which {
-        Target::Orientation => rms(y.iter().map(|v| (2.0 * v.norm().min(1.0).asin()).to_degrees())),
-        Target::Position => rms(y.iter().map(|v| v.norm())),
+        Target::Orientation => rms(of.map(|v| (2.0 * v.norm().min(1.0).asin()).to_degrees())),
+        Target::Position => rms(of.map(|v| v.norm())),
     }
 }
 
@@ -876,13 +900,6 @@ fn stage(
             r.degree_weighted,
         )
     });
-    let in_block = |all: &[Vec3]| -> Vec<Vec3> {
-        block
-            .frames
-            .iter()
-            .flat_map(|&f| all[f * np..(f + 1) * np].iter().copied())
-            .collect()
-    };
     // the position stage does not change the rotations: their field is evaluated once
     let fixed_vq = (which == Target::Position).then(|| field_values(prep, q_coefs));
     let targets_at = |q: &Coefs, p: &Coefs| match &fixed_vq {
@@ -932,7 +949,7 @@ fn stage(
 
     let mut y =
         targets_at(q_coefs, p_coefs).ok_or_else(|| FitError::Numerical("|f_q| >= 1 at a calibration sensor".into()))?;
-    let rms_before = residual_rms(&in_block(&y), which);
+    let rms_before = residual_rms(&y, &block.frames, np, which);
     let mut weights = vec![1.0; y.len()];
     reweight(&y, &mut weights);
     let uniform = params.huber_k.is_none();
@@ -1023,7 +1040,7 @@ fn stage(
         iterations,
         stop,
         rms_before,
-        rms_after: residual_rms(&in_block(&y), which),
+        rms_after: residual_rms(&y, &block.frames, np, which),
         columns: block.ncols,
         rank,
         smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
