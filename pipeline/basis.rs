@@ -136,14 +136,22 @@ impl Basis {
         }
     }
 
-    /// A three-component field `Σ_t c_t φ_t(u)` at [`LANES`] points at once (`u[axis][lane]`,
-    /// `coefs[t][component]`), returned as `[component][lane]`.
-    ///
-    /// The same arithmetic as [`Basis::eval`] followed by a running sum over the terms, lane
-    /// by lane: laid out so the compiler keeps the lanes in vector registers, with no
-    /// per-point table of basis values to stream from memory.
+    /// Every term at [`LANES`] points at once (`u[axis][lane]`), written as `out[t][lane]`:
+    /// the same arithmetic as [`Basis::eval`], lane by lane.
     #[inline(always)]
-    pub fn field_lanes(&self, u: &[[f64; LANES]; 3], coefs: &[[f64; 3]]) -> [[f64; LANES]; 3] {
+    pub fn eval_lanes(&self, u: &[[f64; LANES]; 3], out: &mut [[f64; LANES]]) {
+        let ax = self.axes_lanes(u);
+        for (o, e) in out.iter_mut().zip(&self.terms) {
+            let (a, b, d) = (&ax[0][e[0] as usize], &ax[1][e[1] as usize], &ax[2][e[2] as usize]);
+            for l in 0..LANES {
+                o[l] = a[l] * b[l] * d[l];
+            }
+        }
+    }
+
+    /// The one-dimensional polynomials of each axis at [`LANES`] points: `[axis][n][lane]`.
+    #[inline(always)]
+    fn axes_lanes(&self, u: &[[f64; LANES]; 3]) -> [[[f64; LANES]; MAX_DEGREE + 1]; 3] {
         let r = self.degree;
         let mut ax = [[[0.0; LANES]; MAX_DEGREE + 1]; 3];
         for k in 0..3 {
@@ -170,6 +178,18 @@ impl Basis {
                 }
             }
         }
+        ax
+    }
+
+    /// A three-component field `Σ_t c_t φ_t(u)` at [`LANES`] points at once (`u[axis][lane]`,
+    /// `coefs[t][component]`), returned as `[component][lane]`.
+    ///
+    /// The same arithmetic as [`Basis::eval`] followed by a running sum over the terms, lane
+    /// by lane: laid out so the compiler keeps the lanes in vector registers, with no
+    /// per-point table of basis values to stream from memory.
+    #[inline(always)]
+    pub fn field_lanes(&self, u: &[[f64; LANES]; 3], coefs: &[[f64; 3]]) -> [[f64; LANES]; 3] {
+        let ax = self.axes_lanes(u);
         let mut out = [[0.0; LANES]; 3];
         for (e, c) in self.terms.iter().zip(coefs) {
             let (a, b, d) = (&ax[0][e[0] as usize], &ax[1][e[1] as usize], &ax[2][e[2] as usize]);
@@ -292,9 +312,14 @@ mod tests {
             ];
             let u: [[f64; LANES]; 3] = std::array::from_fn(|a| std::array::from_fn(|l| pts[l % pts.len()][a]));
             let got = b.field_lanes(&u, &coefs);
+            let mut each = vec![[0.0; LANES]; b.len()];
+            b.eval_lanes(&u, &mut each);
             let mut phi = vec![0.0; b.len()];
             for l in 0..LANES {
                 b.eval(pts[l % pts.len()], &mut phi);
+                for t in 0..b.len() {
+                    assert_eq!(each[t][l], phi[t], "{kind:?} term {t} point {l}");
+                }
                 for c in 0..3 {
                     let want: f64 = (0..b.len()).map(|t| coefs[t][c] * phi[t]).sum();
                     assert!((got[c][l] - want).abs() < 1e-13, "{kind:?} point {l} component {c}");

@@ -485,6 +485,31 @@ impl Prepared {
         mm
     }
 
+    /// The basis values of every sensor of `frames`, sensor by sensor (`frames.len() · k · r`
+    /// values), [`LANES`] sensors at a time.
+    fn basis_of_frames(&self, frames: &[usize], phi: &mut Vec<f64>) {
+        let (k, r) = (self.k, self.r);
+        phi.clear();
+        phi.resize(frames.len() * k * r, 0.0);
+        let sensors: Vec<usize> = frames.iter().flat_map(|&f| f * k..(f + 1) * k).collect();
+        let mut each = vec![[0.0; LANES]; r];
+        for (c, chunk) in sensors.chunks(LANES).enumerate() {
+            let mut u = [[0.0; LANES]; 3];
+            for (l, &i) in chunk.iter().enumerate() {
+                for a in 0..3 {
+                    u[a][l] = self.u[i][a];
+                }
+            }
+            self.basis.eval_lanes(&u, &mut each);
+            for l in 0..chunk.len() {
+                let dst = &mut phi[(c * LANES + l) * r..(c * LANES + l + 1) * r];
+                for (d, e) in dst.iter_mut().zip(&each) {
+                    *d = e[l];
+                }
+            }
+        }
+    }
+
     /// Builds and factors the design of `block` for these pair weights (`None`: all 1).
     fn design(
         &self,
@@ -514,17 +539,14 @@ impl Prepared {
         } else {
             None
         };
-        let mut phi = vec![0.0; k * r];
         let mut grad = vec![0.0; r];
-        // the frame's rows, row-major, appended to `out`
-        let mut emit = |f: usize, out: &mut Vec<f64>, reductions: &mut Vec<Vec<Vec<f64>>>| {
+        // the frame's rows, row-major, appended to `out`; `phi`: its sensors' basis values
+        // (difference method only)
+        let mut emit = |f: usize, phi: &[f64], out: &mut Vec<f64>, reductions: &mut Vec<Vec<Vec<f64>>>| {
             let base = out.len();
             out.resize(base + per_frame * ncols, 0.0);
             let rows = &mut out[base..];
             if reduced {
-                for s in 0..k {
-                    self.basis.eval(self.u[f * k + s], &mut phi[s * r..(s + 1) * r]);
-                }
                 let own;
                 let comb = match &shared {
                     Some(c) => c,
@@ -594,10 +616,19 @@ impl Prepared {
             Solver::Qr => {
                 let mut qr = TallQr::new(ncols);
                 let mut buf = Vec::with_capacity(TSQR_BLOCK * ncols);
+                let mut phi = Vec::new();
                 for chunk in block.frames.chunks(TSQR_BLOCK.div_ceil(per_frame)) {
                     buf.clear();
-                    for &f in chunk {
-                        emit(f, &mut buf, &mut reductions);
+                    if reduced {
+                        self.basis_of_frames(chunk, &mut phi);
+                    }
+                    for (fi, &f) in chunk.iter().enumerate() {
+                        emit(
+                            f,
+                            phi.get(fi * k * r..(fi + 1) * k * r).unwrap_or(&[]),
+                            &mut buf,
+                            &mut reductions,
+                        );
                     }
                     qr.push(&buf);
                 }
@@ -609,8 +640,17 @@ impl Prepared {
             }
             Solver::Svd => {
                 let mut buf = Vec::with_capacity(block.frames.len() * per_frame * ncols + ridge_rows.len());
-                for &f in &block.frames {
-                    emit(f, &mut buf, &mut reductions);
+                let mut phi = Vec::new();
+                if reduced {
+                    self.basis_of_frames(&block.frames, &mut phi);
+                }
+                for (fi, &f) in block.frames.iter().enumerate() {
+                    emit(
+                        f,
+                        phi.get(fi * k * r..(fi + 1) * k * r).unwrap_or(&[]),
+                        &mut buf,
+                        &mut reductions,
+                    );
                 }
                 buf.extend_from_slice(&ridge_rows);
                 let rows = buf.len() / ncols;
@@ -649,8 +689,7 @@ impl Prepared {
     ) -> Mat<f64> {
         let (r, np) = (self.r, self.npairs());
         let m = d.rows;
-        // column-major, three columns
-        let mut b = vec![0.0; 3 * m];
+        let mut b = Mat::<f64>::zeros(m, 3);
         let mut row = 0;
         let sw = |f: usize, pi: usize| d.sqrt_w.as_ref().map_or(1.0, |s| s[f * np + pi]);
         for (fi, &f) in block.frames.iter().enumerate() {
@@ -666,7 +705,7 @@ impl Prepared {
                         }
                     }
                     for c in 0..3 {
-                        b[c * m + row] = acc[c];
+                        b[(row, c)] = acc[c];
                     }
                     row += 1;
                 }
@@ -674,7 +713,7 @@ impl Prepared {
                 for pi in 0..np {
                     let w = sw(f, pi);
                     for c in 0..3 {
-                        b[c * m + row] = w * y[pi][c];
+                        b[(row, c)] = w * y[pi][c];
                     }
                     row += 1;
                 }
@@ -687,14 +726,14 @@ impl Prepared {
                         let dg = self.basis.term_degree(t) as f64;
                         let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
                         for c in 0..3 {
-                            b[c * m + row] = -w * coefs[z][t][c];
+                            b[(row, c)] = -w * coefs[z][t][c];
                         }
                     }
                     row += 1;
                 }
             }
         }
-        faer::MatRef::from_column_major_slice(&b, m, 3).to_owned()
+        b
     }
 }
 
@@ -749,25 +788,29 @@ type Coefs = Vec<Vec<[f64; 3]>>;
 /// Every sensor's field value, zone by zone, [`LANES`] sensors at a time, compiled for the
 /// widest vector instructions the processor has (chosen at run time by `pulp`; the
 /// arithmetic, and so the result, is the same on every path).
-fn field_values(prep: &Prepared, coefs: &Coefs) -> Vec<Vec3> {
+/// Written into `out` (reused across iterations: fresh buffers of this size cost their page
+/// faults every time).
+fn field_values(prep: &Prepared, coefs: &Coefs, out: &mut Vec<Vec3>) {
+    out.clear();
+    out.resize(prep.u.len(), Vec3::zeros());
     if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
-        return vec![Vec3::zeros(); prep.u.len()];
+        return;
     }
-    pulp::Arch::new().dispatch(FieldValues { prep, coefs })
+    pulp::Arch::new().dispatch(FieldValues { prep, coefs, out })
 }
 
 struct FieldValues<'a> {
     prep: &'a Prepared,
     coefs: &'a Coefs,
+    out: &'a mut [Vec3],
 }
 
 impl pulp::WithSimd for FieldValues<'_> {
-    type Output = Vec<Vec3>;
+    type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Vec<Vec3> {
-        let prep = self.prep;
-        let mut out = vec![Vec3::zeros(); prep.u.len()];
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let (prep, out) = (self.prep, self.out);
         for (z, sensors) in prep.by_zone.iter().enumerate() {
             for (chunk, u) in sensors.chunks(LANES).zip(&prep.lanes[z]) {
                 let v = prep.basis.field_lanes(u, &self.coefs[z]);
@@ -776,7 +819,6 @@ impl pulp::WithSimd for FieldValues<'_> {
                 }
             }
         }
-        out
     }
 }
 
@@ -787,10 +829,19 @@ fn error_rotation(v: &Vec3) -> Option<Quat> {
 
 /// The per-pair residual targets for these sensor field values (`vp` only for the
 /// position stage).
-fn targets(prep: &Prepared, data: &FitData, which: Target, vq: &[Vec3], vp: &[Vec3]) -> Option<Vec<Vec3>> {
+/// Written into `out`; `None` when `|f_q| >= 1` at some sensor.
+fn targets(
+    prep: &Prepared,
+    data: &FitData,
+    which: Target,
+    vq: &[Vec3],
+    vp: &[Vec3],
+    out: &mut Vec<Vec3>,
+) -> Option<()> {
     let (k, np) = (prep.k, prep.npairs());
     let n = data.frames();
-    let mut out = Vec::with_capacity(n * np);
+    out.clear();
+    out.reserve(n * np);
     // each sensor's corrected orientation times its station's inverse: the object's
     // orientation as that sensor sees it, so that `q_i r_ij q_jᵀ = w_i w_jᵀ` and
     // `(q_i t_ij − q_j t_ji)/2 = (w_i + w_j) d_ij / 2` with `d_ij = t_j − t_i`
@@ -823,7 +874,7 @@ fn targets(prep: &Prepared, data: &FitData, which: Target, vq: &[Vec3], vp: &[Ve
             out.push(y);
         }
     }
-    Some(out)
+    Some(())
 }
 
 fn huber_weights(res: &[f64], k: f64) -> Vec<f64> {
@@ -901,10 +952,21 @@ fn stage(
         )
     });
     // the position stage does not change the rotations: their field is evaluated once
-    let fixed_vq = (which == Target::Position).then(|| field_values(prep, q_coefs));
-    let targets_at = |q: &Coefs, p: &Coefs| match &fixed_vq {
-        Some(vq) => targets(prep, data, which, vq, &field_values(prep, p)),
-        None => targets(prep, data, which, &field_values(prep, q), &[]),
+    let fixed_vq = (which == Target::Position).then(|| {
+        let mut v = Vec::new();
+        field_values(prep, q_coefs, &mut v);
+        v
+    });
+    let mut field = Vec::new();
+    let mut targets_at = |q: &Coefs, p: &Coefs, out: &mut Vec<Vec3>| match &fixed_vq {
+        Some(vq) => {
+            field_values(prep, p, &mut field);
+            targets(prep, data, which, vq, &field, out)
+        }
+        None => {
+            field_values(prep, q, &mut field);
+            targets(prep, data, which, &field, &[], out)
+        }
     };
     let mine = |q: &Coefs, p: &Coefs| {
         if which == Target::Orientation {
@@ -947,8 +1009,9 @@ fn stage(
         }
     };
 
-    let mut y =
-        targets_at(q_coefs, p_coefs).ok_or_else(|| FitError::Numerical("|f_q| >= 1 at a calibration sensor".into()))?;
+    let (mut y, mut y_new) = (Vec::new(), Vec::new());
+    targets_at(q_coefs, p_coefs, &mut y)
+        .ok_or_else(|| FitError::Numerical("|f_q| >= 1 at a calibration sensor".into()))?;
     let rms_before = residual_rms(&y, &block.frames, np, which);
     let mut weights = vec![1.0; y.len()];
     reweight(&y, &mut weights);
@@ -1005,7 +1068,7 @@ fn stage(
         } else {
             (q_coefs.clone(), cand.clone())
         };
-        let Some(y_new) = targets_at(&q_new, &p_new) else {
+        let Some(()) = targets_at(&q_new, &p_new, &mut y_new) else {
             stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
             break;
         };
@@ -1020,7 +1083,7 @@ fn stage(
         } else {
             *p_coefs = cand;
         }
-        y = y_new;
+        std::mem::swap(&mut y, &mut y_new);
         obj = obj_new;
         if linear {
             stop = "linear least squares (one exact solve)".into();
