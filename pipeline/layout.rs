@@ -8,6 +8,7 @@
 //! OUT/variants/V/model.json                                               fit
 //! OUT/variants/V/sessions/ID/corrected.parquet [.csv], pairs.parquet, apply.json   apply
 //! OUT/variants/V/summary.parquet, .csv, .md, .tex                         summarize
+//! OUT/study/variants.parquet, .csv, repeats.parquet, .csv, study.md, .tex  summarize (the study)
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -58,4 +59,7 @@ pub fn apply_report(out: &Path, variant: &str, id: &str) -> PathBuf {
 }
 pub fn summary(out: &Path, variant: &str, ext: &str) -> PathBuf {
     variant_dir(out, variant).join(format!("summary.{ext}"))
+}
+pub fn study_dir(out: &Path) -> PathBuf {
+    out.join("study")
 }

@@ -17,6 +17,7 @@ pub mod apply;
 pub mod apply_command;
 pub mod basis;
 pub mod columns;
+pub mod combine;
 pub mod config;
 pub mod diagnostics;
 pub mod filter;

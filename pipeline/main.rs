@@ -22,6 +22,7 @@ use pipeline::config::{self, Loaded, StudyError};
 use pipeline::run::{self, Observer, TaskOutput, TaskReport};
 
 const EXIT_FAILURE: u8 = 1;
+const EXIT_USAGE: u8 = 2;
 const EXIT_INVALID_STUDY: u8 = 3;
 const EXIT_SESSIONS_FAILED: u8 = 4;
 const EXIT_INTERRUPTED: u8 = 130;
@@ -49,6 +50,10 @@ enum Command {
         /// Progress display.
         #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
         progress: ProgressMode,
+        /// Run only this variant (a name, a variant group without its repeat suffix, or a
+        /// sweep's name); repeatable. `pipeline check` lists them.
+        #[arg(long = "variant", value_name = "NAME")]
+        variants: Vec<String>,
     },
     /// Validate a study without reading any data; report every problem.
     Check {
@@ -89,7 +94,8 @@ fn main() -> ExitCode {
             jobs,
             out,
             progress,
-        } => cmd_run(study.as_deref(), jobs, out, progress),
+            variants,
+        } => cmd_run(study.as_deref(), jobs, out, progress, &variants),
         Command::Check { study } => cmd_check(study.as_deref()),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
         Command::Inspect(args) => report(pipeline::inspect::run(&args).map(|text| print!("{text}"))),
@@ -183,6 +189,20 @@ fn cmd_check(study: Option<&Path>) -> ExitCode {
             t.format.name(),
             lists.join("/"),
             t.units.map_or("", |u| u.name())
+        );
+    }
+    println!("{} variant(s):", s.variants.len());
+    for v in &s.variants {
+        let params: Vec<String> = v.params.iter().map(|(k, val)| format!("{k}={val}")).collect();
+        println!(
+            "  {:<40} {}{}",
+            v.name,
+            v.sweep.as_ref().map_or(String::new(), |w| format!("[sweep {w}] ")),
+            if params.is_empty() {
+                "(the stages as written)".to_string()
+            } else {
+                params.join(" ")
+            }
         );
     }
     println!("output: {}", s.output_dir.display());
@@ -372,6 +392,7 @@ fn task_line(r: &TaskReport) -> String {
             )
         }
         Ok(TaskOutput::Summarize(_)) => format!("{head} ok  {secs:.2} s"),
+        Ok(TaskOutput::Combine(c)) => format!("{head} ok  {} variant(s)  {secs:.2} s", c.variants),
         Err(e) if e.is_interruption() => format!("{head} interrupted"),
         Err(e @ run::TaskError::Skipped(_)) => format!("{head} {e}"),
         Err(e) => format!("{head} FAILED  {e}"),
@@ -386,11 +407,39 @@ fn peak_memory_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, progress: ProgressMode) -> ExitCode {
-    let loaded = match load(study) {
+/// Whether `--variant` names select `v` (by name, group or sweep).
+fn selected(v: &pipeline::config::study::Variant, names: &[String]) -> bool {
+    names
+        .iter()
+        .any(|n| *n == v.name || *n == v.group || v.sweep.as_deref() == Some(n.as_str()))
+}
+
+fn cmd_run(
+    study: Option<&Path>,
+    jobs: Option<usize>,
+    out: Option<PathBuf>,
+    progress: ProgressMode,
+    only: &[String],
+) -> ExitCode {
+    let mut loaded = match load(study) {
         Ok(l) => l,
         Err(e) => return print_study_error(&e),
     };
+    if !only.is_empty() {
+        let all = loaded.study.variants.clone();
+        for name in only {
+            if !all.iter().any(|v| selected(v, std::slice::from_ref(name))) {
+                let names: Vec<&str> = all.iter().map(|v| v.name.as_str()).collect();
+                let hint = pipeline::config::problem::closest(name, names.iter().copied())
+                    .map_or(String::new(), |h| format!(" (did you mean {h:?}?)"));
+                eprintln!(
+                    "error: the study has no variant, variant group or sweep {name:?}{hint}; `pipeline check` lists them"
+                );
+                return ExitCode::from(EXIT_USAGE);
+            }
+        }
+        loaded.study.variants.retain(|v| selected(v, only));
+    }
     let s = &loaded.study;
     for w in loaded.warnings.iter().chain(&loaded.file_problems) {
         eprintln!("{}", w.render(&s.file));
@@ -430,8 +479,20 @@ fn cmd_run(study: Option<&Path>, jobs: Option<usize>, out: Option<PathBuf>, prog
     } else {
         run::execute(s, &plan, &out_dir, jobs, &cancel, &Lines)
     };
+    let many = s.variants.len() > 3;
     for t in &report.tasks {
-        if let Ok(TaskOutput::Summarize(headline)) = &t.result {
+        if let Ok(TaskOutput::Combine(c)) = &t.result
+            && many
+        {
+            println!(
+                "\n{}\n(tables: {}/variants.*, study.md, study.tex)",
+                c.markdown.trim_end(),
+                pipeline::layout::study_dir(&report.out_dir).display()
+            );
+        }
+        if let Ok(TaskOutput::Summarize(headline)) = &t.result
+            && !many
+        {
             let v = t.task.variant.map(|v| s.variants[v].name.as_str()).unwrap_or("");
             let dir = pipeline::layout::variant_dir(&report.out_dir, v);
             println!(

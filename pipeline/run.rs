@@ -10,7 +10,8 @@
 //! 3. `filter` — filters and zones, per variant and calibration/validation session;
 //! 4. `fit` — per variant, unless it applies a given model file;
 //! 5. `apply` — per variant and session (measurement sessions only when a model exists);
-//! 6. `summarize` — per variant.
+//! 6. `summarize` — per variant;
+//! 7. `summarize` of the study — the tables across variants (`combine`), once.
 //!
 //! Tasks share no mutable state and communicate through files (see `layout`), so the
 //! outputs are the same bytes whatever the number of threads; reports are in plan order.
@@ -102,7 +103,7 @@ impl Task {
                 Some(AlignMode::None) => format!("{s} (align none)"),
                 _ => s.to_string(),
             },
-            (None, None) => String::new(),
+            (None, None) => "(study)".to_string(),
         }
     }
 }
@@ -149,6 +150,7 @@ pub fn plan(study: &Study) -> Plan {
         tasks: Vec::new(),
         levels: Vec::new(),
     };
+    let mut summaries = Vec::new();
     let n = study.sessions.len();
     for s in 0..n {
         p.add(
@@ -236,15 +238,24 @@ pub fn plan(study: &Study) -> Plan {
             }
         }
         if !applied.is_empty() {
-            p.add(
+            summaries.push(p.add(
                 5,
                 Task {
                     variant: Some(v),
                     uses: applied,
                     ..Task::new(Stage::Summarize)
                 },
-            );
+            ));
         }
+    }
+    if !summaries.is_empty() {
+        p.add(
+            6,
+            Task {
+                uses: summaries,
+                ..Task::new(Stage::Summarize)
+            },
+        );
     }
     p
 }
@@ -259,6 +270,8 @@ pub enum TaskOutput {
     Apply(ApplyOutcome),
     /// The headline table.
     Summarize(String),
+    /// The study tables.
+    Combine(crate::combine::Combined),
 }
 
 /// How a task ended.
@@ -278,6 +291,8 @@ pub enum TaskError {
     Ingest(#[from] IngestError),
     #[error(transparent)]
     Stage(#[from] StageError),
+    #[error(transparent)]
+    Combine(#[from] crate::combine::CombineError),
     #[error("skipped: {0} failed")]
     Skipped(String),
     #[error("interrupted before it started")]
@@ -430,9 +445,21 @@ fn run_task(
             Stage::Apply => tasks::apply_task(study, variant.expect("variant"), session.expect("session"), out)
                 .map(TaskOutput::Apply)
                 .map_err(TaskError::from),
-            Stage::Summarize => tasks::summarize_task(study, variant.expect("variant"), &sessions_of(&used), out)
-                .map(TaskOutput::Summarize)
-                .map_err(TaskError::from),
+            Stage::Summarize => match variant {
+                Some(v) => tasks::summarize_task(study, v, &sessions_of(&used), out)
+                    .map(TaskOutput::Summarize)
+                    .map_err(TaskError::from),
+                None => {
+                    let variants: Vec<&crate::config::study::Variant> = used
+                        .iter()
+                        .filter_map(|&j| plan.tasks[j].variant)
+                        .map(|v| &study.variants[v])
+                        .collect();
+                    crate::combine::combine(study, &variants, out)
+                        .map(TaskOutput::Combine)
+                        .map_err(TaskError::from)
+                }
+            },
         }
     };
     let report = TaskReport {

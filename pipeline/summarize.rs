@@ -17,8 +17,11 @@ use std::fmt::Write as _;
 
 use crate::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
 
+/// The session name of the rows pooling every validation session's pairs.
+pub const POOLED: &str = "pooled";
+
 /// Statistics of a sample.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Stats {
     pub n: usize,
     pub mean: f64,
@@ -250,10 +253,13 @@ fn find<'a>(rows: &'a [SummaryRow], session: &str, scope: &str, metric: &str) ->
 
 /// The sessions in the order tables list them: calibration first, then by id.
 fn sessions(rows: &[SummaryRow]) -> Vec<(String, String)> {
-    let mut s: Vec<(String, String)> = rows.iter().map(|r| (r.role.clone(), r.session.clone())).collect();
+    let mut s: Vec<(String, bool, String)> = rows
+        .iter()
+        .map(|r| (r.role.clone(), r.session == POOLED, r.session.clone()))
+        .collect();
     s.sort();
     s.dedup();
-    s.into_iter().map(|(role, id)| (id, role)).collect()
+    s.into_iter().map(|(role, _, id)| (id, role)).collect()
 }
 
 /// The headline table, as text: per session and scope, mean ± SD of the distance and

@@ -463,6 +463,8 @@ pub fn summarize_task(
     let zones = &variant.stages.fit.zones;
     let labels: Vec<String> = (0..zones.count()).map(|z| zones.label(z)).collect();
     let mut rows: Vec<SummaryRow> = Vec::new();
+    // every validation session's pairs together: the study tables' headline figures
+    let mut pooled: Vec<PairObs> = Vec::new();
     for s in sessions {
         let path = layout::pairs(out, &variant.name, &s.id);
         let t = read_table(&path)?;
@@ -495,6 +497,18 @@ pub fn summarize_task(
             &s.id,
             s.role.name(),
             &obs,
+            variant.stages.bin_mm,
+            &labels,
+        ));
+        if s.role == RawRole::Validation {
+            pooled.extend(obs);
+        }
+    }
+    if !pooled.is_empty() {
+        rows.extend(summarize::session_rows(
+            summarize::POOLED,
+            RawRole::Validation.name(),
+            &pooled,
             variant.stages.bin_mm,
             &labels,
         ));

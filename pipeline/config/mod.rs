@@ -10,6 +10,7 @@ pub mod problem;
 pub mod raw;
 pub mod schema_check;
 pub mod study;
+pub mod variants;
 pub mod yaml;
 
 use std::path::{Path, PathBuf};

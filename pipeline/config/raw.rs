@@ -34,6 +34,62 @@ pub struct RawStudy {
     /// Parameters of the stages.
     #[serde(default)]
     pub stages: RawStages,
+    /// Named variants: overrides of `stages`. When the study declares variants or sweeps,
+    /// the stages as written run only through them (declare a variant with an empty `set`
+    /// to keep them as a reference).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub variants: Vec<RawVariant>,
+    /// Sweeps: every combination of the listed values, each a variant.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sweeps: Vec<RawSweep>,
+}
+
+/// A variant: the stages with some parameters changed.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawVariant {
+    /// Name (letters, digits and `._=+-`); derived from the overrides when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Overrides: a parameter's dotted path under `stages` and its value, e.g.
+    /// `fit.degree: 6` or `filter.calibration.subsample: {frames: 100, seed: 1}`.
+    #[serde(default)]
+    pub set: std::collections::BTreeMap<String, serde_json::Value>,
+    /// Runs with `repeat` seeds (every `subsample.seed` plus 0, 1, …): the spread of a
+    /// random choice.
+    #[serde(default = "one_repeat")]
+    pub repeat: usize,
+}
+
+/// A sweep: the cartesian product of some parameters' values.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawSweep {
+    /// Prefix of the variants' names and name of the sweep's tables and figures.
+    pub name: String,
+    /// Overrides shared by every point of the sweep.
+    #[serde(default)]
+    pub set: std::collections::BTreeMap<String, serde_json::Value>,
+    /// The swept parameters, in order (the first varies slowest).
+    pub over: Vec<RawSweepAxis>,
+    /// Runs every point with `repeat` seeds (every `subsample.seed` plus 0, 1, …); the
+    /// tables give the mean and SD across repeats (the thesis drew 3 subsets per size).
+    #[serde(default = "one_repeat")]
+    pub repeat: usize,
+}
+
+/// One swept parameter.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawSweepAxis {
+    /// Dotted path under `stages`, e.g. `filter.calibration.subsample.frames`.
+    pub param: String,
+    /// Its values.
+    pub values: Vec<serde_json::Value>,
+}
+
+fn one_repeat() -> usize {
+    1
 }
 
 fn default_output() -> String {

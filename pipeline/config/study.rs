@@ -131,13 +131,7 @@ pub struct Stages {
     pub bin_mm: f64,
 }
 
-/// A named set of stage parameters: everything after pair metrics runs once per variant.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Variant {
-    pub name: String,
-    pub stages: Stages,
-    pub raw: RawStages,
-}
+pub use super::variants::Variant;
 
 fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::filter::FilterParams {
     let positive = |v: Option<f64>, key: &str, f: &mut Findings| {
@@ -971,6 +965,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         let mut seen = BTreeSet::new();
         list.retain(|p| seen.insert((p.path.clone(), p.message.clone())));
     }
+    let variants = super::variants::expand(raw, &stages, base_dir, &mut f);
     if !f.errors.is_empty() {
         return (None, f);
     }
@@ -985,11 +980,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         output_dir: clean_path(&base_dir.join(&raw.output)),
         object,
         sessions,
-        variants: vec![Variant {
-            name: "default".into(),
-            stages: stages.clone(),
-            raw: raw.stages.clone(),
-        }],
+        variants,
         stages,
         raw: raw.clone(),
         hash,
