@@ -9,3 +9,4 @@ mod interop;
 mod real_data;
 mod simulate;
 mod util;
+mod variants;
