@@ -38,6 +38,14 @@ pub fn all() -> Vec<(String, String)> {
         ("pairs.columns.json".into(), pretty(&crate::pairs::spec())),
         ("corrected.columns.json".into(), pretty(&crate::apply::spec())),
         ("summary.columns.json".into(), pretty(&crate::summarize::spec())),
+        (
+            "study-variants.columns.json".into(),
+            pretty(&crate::combine::variants_spec()),
+        ),
+        (
+            "study-repeats.columns.json".into(),
+            pretty(&crate::combine::repeats_spec()),
+        ),
         ("model.schema.json".into(), pretty(&crate::model::model_schema())),
     ]
 }
