@@ -69,7 +69,11 @@ fn default_study_runs_on_the_sample_sessions() {
     ] {
         assert!(out.path().join("variants/default").join(f).is_file(), "{f}");
     }
-    assert!(r.stdout.contains("18 task(s) ok, 0 failed"), "{}", r.stdout);
+    for f in ["variants.parquet", "variants.csv", "study.md", "study.tex"] {
+        assert!(out.path().join("study").join(f).is_file(), "{f}");
+    }
+    // 4 ingest, 4 pairs, 4 filter, 1 fit, 4 apply, 1 summarize, 1 study tables
+    assert!(r.stdout.contains("19 task(s) ok, 0 failed"), "{}", r.stdout);
     let frames = read_table(&out.path().join("sessions/cal/frames.parquet")).unwrap();
     assert!(frames.table.rows() > 23_000, "{}", frames.table.rows());
 }
