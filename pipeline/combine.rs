@@ -576,6 +576,15 @@ pub fn combine(study: &Study, variants: &[&Variant], out: &Path) -> Result<Combi
         let p = dir.join("repeats.parquet");
         crate::io::parquet::write_table(&p, &spec, t, &meta).map_err(|e| err(&p, e))?;
     }
+    let mut sweeps: Vec<&str> = variants.iter().filter_map(|v| v.sweep.as_deref()).collect();
+    sweeps.dedup();
+    let figures = crate::layout::figures_dir(&dir);
+    for sw in sweeps {
+        if let Some(c) = crate::plots::sweep_figure(&study.name, sw, variants, &rows) {
+            let p = figures.join(format!("sweep-{sw}"));
+            crate::figures::write(&c, &p).map_err(|e| err(&p.with_extension("svg"), e))?;
+        }
+    }
     let (md, tex) = headline_tables(&study.name, &rows, &repeats);
     write("study.md", md.as_bytes())?;
     write("study.tex", tex.as_bytes())?;

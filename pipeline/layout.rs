@@ -8,6 +8,8 @@
 //! OUT/variants/V/model.json                                               fit
 //! OUT/variants/V/sessions/ID/corrected.parquet [.csv], pairs.parquet, apply.json   apply
 //! OUT/variants/V/summary.parquet, .csv, .md, .tex                         summarize
+//! OUT/variants/V/figures/error-vs-distance.svg, .png, frames-ID.svg, .png   summarize
+//! OUT/study/figures/sweep-NAME.svg, .png                                  summarize (the study)
 //! OUT/study/variants.parquet, .csv, repeats.parquet, .csv, study.md, .tex  summarize (the study)
 //! ```
 
@@ -62,4 +64,8 @@ pub fn summary(out: &Path, variant: &str, ext: &str) -> PathBuf {
 }
 pub fn study_dir(out: &Path) -> PathBuf {
     out.join("study")
+}
+/// The figures of a variant or of the study (`dir` is the variant's or the study's folder).
+pub fn figures_dir(dir: &Path) -> PathBuf {
+    dir.join("figures")
 }

@@ -465,6 +465,7 @@ pub fn summarize_task(
     let mut rows: Vec<SummaryRow> = Vec::new();
     // every validation session's pairs together: the study tables' headline figures
     let mut pooled: Vec<PairObs> = Vec::new();
+    let mut calibration_frames: Vec<(String, Vec<crate::plots::FramePoint>)> = Vec::new();
     for s in sessions {
         let path = layout::pairs(out, &variant.name, &s.id);
         let t = read_table(&path)?;
@@ -502,6 +503,16 @@ pub fn summarize_task(
         ));
         if s.role == RawRole::Validation {
             pooled.extend(obs);
+        } else if s.role == RawRole::Calibration && variant.stages.figures {
+            let frame = match t.column("frame") {
+                Some(ColumnData::U64(v)) => v.clone(),
+                _ => return Err(file_err(&path, "column frame is missing")),
+            };
+            let (x, y, z) = (f("mid_x_mm")?, f("mid_y_mm")?, f("mid_z_mm")?);
+            calibration_frames.push((
+                s.id.clone(),
+                crate::plots::frame_points(&frame, [&x, &y, &z], &before[0]),
+            ));
         }
     }
     if !pooled.is_empty() {
@@ -551,6 +562,30 @@ pub fn summarize_task(
     }
     write_atomic(&layout::summary(out, &variant.name, "tex"), tex.as_bytes())
         .map_err(|e| file_err(&layout::summary(out, &variant.name, "tex"), e.to_string()))?;
+    if variant.stages.figures {
+        let dir = layout::figures_dir(&layout::variant_dir(out, &variant.name));
+        let draw = |c: crate::figures::canvas::Canvas, stem: &str| {
+            let p = dir.join(stem);
+            crate::figures::write(&c, &p).map_err(|e| file_err(&p.with_extension("svg"), e.to_string()))
+        };
+        if let Some(c) = crate::plots::distance_figure(
+            &format!(
+                "{}, variant {}: pair errors by distance from the transmitter",
+                study.name, variant.name
+            ),
+            &rows,
+        ) {
+            draw(c, "error-vs-distance")?;
+        }
+        for (id, frames) in &calibration_frames {
+            if let Some(c) = crate::plots::frames_figure(
+                &format!("{}, calibration session {id}: frames coloured by error", study.name),
+                frames,
+            ) {
+                draw(c, &format!("frames-{id}"))?;
+            }
+        }
+    }
     Ok(summarize::headline(&rows))
 }
 

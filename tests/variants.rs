@@ -96,6 +96,21 @@ fn a_sweep_shares_ingest_and_pairs_and_tabulates_every_variant() {
     assert!((sd - (a - b).abs() / 2f64.sqrt()).abs() < 1e-12);
     let md = std::fs::read_to_string(d.join("out/study/study.md")).unwrap();
     assert!(md.contains("| frames_frames=300 | 2 | 300 |"), "{md}");
+    let svg = std::fs::read_to_string(d.join("out/study/figures/sweep-frames.svg")).unwrap();
+    assert!(
+        svg.contains("filter.calibration.subsample.frames") && svg.contains("mean distance error (mm)"),
+        "{svg}"
+    );
+    let png = std::fs::read(d.join("out/study/figures/sweep-frames.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+    for f in [
+        "error-vs-distance.svg",
+        "error-vs-distance.png",
+        "frames-cal.svg",
+        "frames-cal.png",
+    ] {
+        assert!(d.join("out/variants/all/figures").join(f).is_file(), "{f}");
+    }
     let tex = std::fs::read_to_string(d.join("out/study/study.tex")).unwrap();
     assert!(
         tex.contains("frames\\_frames=60\\_r1") && tex.contains("\\toprule"),

@@ -649,6 +649,11 @@ pub struct RawSummarize {
     /// Width of the distance-from-transmitter bins, mm.
     #[serde(default = "default_bin")]
     pub bin_mm: f64,
+    /// Draw the variant's figures (error against distance from the transmitter, the
+    /// calibration frames coloured by error) as SVG and PNG. The study's sweep figures are
+    /// always drawn.
+    #[serde(default = "yes")]
+    pub figures: bool,
 }
 
 fn default_bin() -> f64 {
@@ -657,7 +662,10 @@ fn default_bin() -> f64 {
 
 impl Default for RawSummarize {
     fn default() -> Self {
-        RawSummarize { bin_mm: default_bin() }
+        RawSummarize {
+            bin_mm: default_bin(),
+            figures: true,
+        }
     }
 }
 

@@ -129,6 +129,8 @@ pub struct Stages {
     pub fit: crate::fit::FitParams,
     pub apply: ApplyParams,
     pub bin_mm: f64,
+    /// Draw the variant's figures.
+    pub figures: bool,
 }
 
 pub use super::variants::Variant;
@@ -309,6 +311,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
             allow_other_tracker_settings: ap.allow_other_tracker_settings,
         },
         bin_mm: raw.summarize.bin_mm,
+        figures: raw.summarize.figures,
     }
 }
 
