@@ -32,20 +32,27 @@ pub struct Stats {
     pub max: f64,
 }
 
-/// Linear-interpolation quantile of sorted data (type 7).
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
+/// Linear-interpolation quantile (type 7) of `v`, which it reorders: the two order
+/// statistics around `q` are found by selection, in linear time.
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
         return f64::NAN;
     }
-    let h = (sorted.len() - 1) as f64 * q;
-    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+    let h = (v.len() - 1) as f64 * q;
+    let lo = h.floor() as usize;
+    let (_, a, right) = v.select_nth_unstable_by(lo, f64::total_cmp);
+    let a = *a;
+    let b = if h > lo as f64 {
+        right.iter().copied().fold(f64::INFINITY, f64::min)
+    } else {
+        a
+    };
+    a + (h - lo as f64) * (b - a)
 }
 
 /// The statistics of `v` (NaN values are ignored).
 pub fn stats(v: &[f64]) -> Stats {
     let mut s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
-    s.sort_by(f64::total_cmp);
     let n = s.len();
     let nf = n as f64;
     let mean = s.iter().sum::<f64>() / nf;
@@ -55,14 +62,17 @@ pub fn stats(v: &[f64]) -> Stats {
         f64::NAN
     };
     let rms = (s.iter().map(|x| x * x).sum::<f64>() / nf).sqrt();
+    let max = s.iter().copied().fold(f64::NAN, f64::max);
+    let median = quantile(&mut s, 0.5);
+    let p95 = quantile(&mut s, 0.95);
     Stats {
         n,
         mean,
         sd,
         rms,
-        median: quantile(&s, 0.5),
-        p95: quantile(&s, 0.95),
-        max: s.last().copied().unwrap_or(f64::NAN),
+        median,
+        p95,
+        max,
     }
 }
 
@@ -437,6 +447,23 @@ mod tests {
         assert_eq!(s.median, 2.5);
         assert!((s.p95 - 3.85).abs() < 1e-12); // numpy.percentile([1,2,3,4], 95)
         assert_eq!(s.max, 4.0);
+    }
+
+    #[test]
+    fn quantiles_by_selection_match_those_of_the_sorted_data() {
+        let mut rng = crate::random::Rng::new(5);
+        for n in [1usize, 2, 3, 10, 101, 1000] {
+            let v: Vec<f64> = (0..n).map(|_| (rng.range(0.0, 20.0)).round() / 4.0).collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            for q in [0.0, 0.05, 0.5, 0.95, 1.0] {
+                let h = (n - 1) as f64 * q;
+                let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+                let want = sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]);
+                let got = quantile(&mut v.clone(), q);
+                assert!((got - want).abs() < 1e-12, "n {n} q {q}: {got} vs {want}");
+            }
+        }
     }
 
     fn obs(r: f64, zone: Option<usize>, before: f64, after: f64, kept: bool) -> PairObs {

@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use crate::align::{self, AlignMode};
 use crate::config::raw::RawRole;
@@ -87,11 +88,62 @@ fn kv(study: &Study, session: &Session, stage: &str, config: &serde_json::Value)
 }
 
 /// Reads a session's aligned frames (for the object's stations' frame set).
-pub fn load_aligned(out: &Path, session: &Session, mode: AlignMode) -> Result<(FrameSet, Vec<bool>), StageError> {
+pub fn load_aligned(out: &Path, session: &Session, mode: AlignMode) -> Result<Arc<(FrameSet, Vec<bool>)>, StageError> {
     let path = layout::aligned(out, &session.id, mode);
-    let t = read_table(&path)?;
-    pairs::aligned_from(&t, &session.tracker.stations).map_err(|m| file_err(&path, m))
+    ALIGNED.get_or_load(&path, || {
+        let t = read_table(&path)?;
+        pairs::aligned_from(&t, &session.tracker.stations).map_err(|m| file_err(&path, m))
+    })
 }
+
+/// A read-through cache of decoded session-level inputs, which every variant reads again
+/// (a sweep of 33 variants reads the calibration session's aligned frames 66 times). An
+/// entry is used only while its file has the same length and modification time; a few
+/// entries are kept, the oldest dropped first. It changes no output: it saves decoding.
+struct Cache<T> {
+    entries: Mutex<Vec<CacheEntry<T>>>,
+}
+
+/// A file, its (length, modification time) when it was read, and what it decoded to.
+type CacheEntry<T> = (PathBuf, (u64, std::time::SystemTime), Arc<T>);
+
+const CACHE_ENTRIES: usize = 8;
+
+impl<T> Cache<T> {
+    const fn new() -> Cache<T> {
+        Cache {
+            entries: Mutex::new(Vec::new()),
+        }
+    }
+
+    fn get_or_load(&self, path: &Path, load: impl FnOnce() -> Result<T, StageError>) -> Result<Arc<T>, StageError> {
+        let id = std::fs::metadata(path)
+            .and_then(|m| Ok((m.len(), m.modified()?)))
+            .map_err(|e| file_err(path, e.to_string()))?;
+        if let Some((_, _, v)) = self
+            .entries
+            .lock()
+            .expect("cache lock")
+            .iter()
+            .find(|(p, i, _)| p == path && *i == id)
+        {
+            return Ok(v.clone());
+        }
+        // decoded outside the lock: two tasks may decode the same file once each
+        let v = Arc::new(load()?);
+        let mut e = self.entries.lock().expect("cache lock");
+        e.retain(|(p, _, _)| p != path);
+        if e.len() >= CACHE_ENTRIES {
+            e.remove(0);
+        }
+        e.push((path.to_path_buf(), id, v.clone()));
+        Ok(v)
+    }
+}
+
+static ALIGNED: Cache<(FrameSet, Vec<bool>)> = Cache::new();
+static PAIR_ERRORS: Cache<PairErrorTable> = Cache::new();
+static RECORDS: Cache<RecordBuf> = Cache::new();
 
 fn load_pair_errors(
     out: &Path,
@@ -99,10 +151,22 @@ fn load_pair_errors(
     mode: AlignMode,
     object: &Object,
     frames: &FrameSet,
-) -> Result<PairErrorTable, StageError> {
+) -> Result<Arc<PairErrorTable>, StageError> {
     let path = layout::pair_errors(out, &session.id, mode);
-    let t = read_table(&path)?;
-    pairs::pair_errors_from(&t, object, frames).map_err(|m| file_err(&path, m))
+    PAIR_ERRORS.get_or_load(&path, || {
+        let t = crate::io::parquet::read_columns(
+            &path,
+            &[
+                "mid_x_mm",
+                "mid_y_mm",
+                "mid_z_mm",
+                "distance_error_mm",
+                "vector_error_mm",
+                "rotation_error_deg",
+            ],
+        )?;
+        pairs::pair_errors_from(&t, object, frames).map_err(|m| file_err(&path, m))
+    })
 }
 
 fn load_selection(out: &Path, variant: &str, session: &Session) -> Result<Vec<Fate>, StageError> {
@@ -172,14 +236,15 @@ pub fn filter_task(
 ) -> Result<FilterReport, StageError> {
     let object = object(study)?;
     let mode = variant.stages.align;
-    let (frames, ok) = load_aligned(out, session, mode)?;
-    let errors = load_pair_errors(out, session, mode, object, &frames)?;
+    let aligned = load_aligned(out, session, mode)?;
+    let (frames, ok) = (&aligned.0, &aligned.1);
+    let errors = load_pair_errors(out, session, mode, object, frames)?;
     let zones = &variant.stages.fit.zones;
-    let labels = partition::labels(&frames, zones);
+    let labels = partition::labels(frames, zones);
     let params = role_filter(variant, session.role);
     let input = FilterInput {
-        frames: &frames,
-        aligned: &ok,
+        frames,
+        aligned: ok,
         errors: &errors,
         zones,
         labels: &labels,
@@ -205,7 +270,7 @@ pub fn filter_task(
     write_table(
         &layout::selection(out, &variant.name, &session.id),
         &filter::selection_spec(),
-        filter::selection_table(&session.id, &frames, &fates),
+        filter::selection_table(&session.id, frames, &fates),
         &meta,
     )?;
     write_json(&layout::filter_report(out, &variant.name, &session.id), &report)?;
@@ -238,9 +303,10 @@ pub fn fit_task(
     };
     let mut provenance = Vec::new();
     for s in sessions {
-        let (frames, _) = load_aligned(out, s, variant.stages.align)?;
+        let aligned = load_aligned(out, s, variant.stages.align)?;
+        let frames = &aligned.0;
         let fates = load_selection(out, &variant.name, s)?;
-        let map = pairs::station_map(object, &frames).map_err(StageError::Input)?;
+        let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
         let kept: Vec<usize> = (0..frames.len()).filter(|&f| fates[f].is_none()).collect();
         for &f in &kept {
             for &i in &map {
@@ -383,12 +449,15 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
     }
     let compiled = model.compile();
     let rp = layout::records(out, &session.id);
-    let rt = read_table(&rp)?;
-    let recs = RecordBuf::from_table(&rt.table).ok_or_else(|| file_err(&rp, "not a records table"))?;
+    let recs = RECORDS.get_or_load(&rp, || {
+        let rt = read_table(&rp)?;
+        RecordBuf::from_table(&rt.table).ok_or_else(|| file_err(&rp, "not a records table"))
+    })?;
     let (table, stats) = apply::correct_records(&compiled, &session.id, &recs);
     let config = serde_json::json!({"stage": "apply", "variant": variant.name, "model": model.provenance.config_hash, "apply": variant.raw.apply});
     let meta = kv(study, session, "apply", &config);
-    if variant.stages.apply.csv {
+    let write_records = variant.stages.apply.records || session.role == RawRole::Measurement;
+    if write_records && variant.stages.apply.csv {
         crate::io::csv::write_csv(
             &layout::corrected_csv(out, &variant.name, &session.id),
             &apply::spec(),
@@ -396,20 +465,23 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
         )
         .map_err(|e| file_err(&layout::corrected_csv(out, &variant.name, &session.id), e.to_string()))?;
     }
-    write_table(
-        &layout::corrected(out, &variant.name, &session.id),
-        &apply::spec(),
-        table,
-        &meta,
-    )?;
+    if write_records {
+        write_table(
+            &layout::corrected(out, &variant.name, &session.id),
+            &apply::spec(),
+            table,
+            &meta,
+        )?;
+    }
     let mut means = None;
     if session.role != RawRole::Measurement {
         let object = object(study)?;
         let mode = variant.stages.align;
-        let (frames, _) = load_aligned(out, session, mode)?;
-        let before = load_pair_errors(out, session, mode, object, &frames)?;
+        let aligned = load_aligned(out, session, mode)?;
+        let frames = &aligned.0;
+        let before = load_pair_errors(out, session, mode, object, frames)?;
         let fates = load_selection(out, &variant.name, session)?;
-        let (corrected, ok) = apply::correct_frames(&compiled, &frames);
+        let (corrected, ok) = apply::correct_frames(&compiled, frames);
         let mut after = pairs::pair_table(object, &corrected).map_err(StageError::Input)?;
         let np = after.pairs.len();
         for (f, good) in ok.iter().enumerate() {
@@ -424,10 +496,10 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
             }
         }
         let status: Vec<&'static str> = fates.iter().map(|f| filter::fate_name(*f)).collect();
-        let labels = partition::labels(&frames, &variant.stages.fit.zones);
+        let labels = partition::labels(frames, &variant.stages.fit.zones);
         let rows = PairRows {
             session: &session.id,
-            frames: &frames,
+            frames,
             before: &before,
             after: Some(&after),
             status: &status,
@@ -468,7 +540,24 @@ pub fn summarize_task(
     let mut calibration_frames: Vec<(String, Vec<crate::plots::FramePoint>)> = Vec::new();
     for s in sessions {
         let path = layout::pairs(out, &variant.name, &s.id);
-        let t = read_table(&path)?;
+        let t = crate::io::parquet::read_columns(
+            &path,
+            &[
+                "frame",
+                "mid_x_mm",
+                "mid_y_mm",
+                "mid_z_mm",
+                "mid_r_mm",
+                "zone",
+                "status",
+                "distance_error_mm",
+                "vector_error_mm",
+                "rotation_error_deg",
+                "distance_error_after_mm",
+                "vector_error_after_mm",
+                "rotation_error_after_deg",
+            ],
+        )?;
         let f = |name: &str| match t.column(name) {
             Some(ColumnData::F64(v)) => Ok(v.clone()),
             _ => Err(file_err(&path, format!("column {name} is missing"))),

@@ -318,15 +318,15 @@ fn relative_metrics_do_not_depend_on_the_constants() {
     let study = loaded.study;
     let object = study.object.clone().unwrap();
     let session = study.sessions.iter().find(|s| s.id == "val_a").unwrap();
-    let (frames, _) =
-        pipeline::tasks::load_aligned(out.path(), session, pipeline::align::AlignMode::Interpolate).unwrap();
+    let aligned = pipeline::tasks::load_aligned(out.path(), session, pipeline::align::AlignMode::Interpolate).unwrap();
+    let frames = &aligned.0;
     let model = pipeline::model::Model::load(&out.path().join("variants/default/model.json")).unwrap();
     assert!(
         model.constants.detail.contains("relative metrics do not depend"),
         "{}",
         model.constants.detail
     );
-    let (corrected, _) = pipeline::apply::correct_frames(&model.compile(), &frames);
+    let (corrected, _) = pipeline::apply::correct_frames(&model.compile(), frames);
     // another choice of constants: a global rigid motion of every corrected pose
     let omega = pipeline::geometry::quat_from_fastrak_euler_deg(3.0, -2.0, 1.5);
     let b = pipeline::geometry::Vec3::new(12.0, -7.0, 30.0);

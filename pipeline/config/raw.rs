@@ -629,6 +629,12 @@ pub struct RawApply {
     /// calibration sessions (refused by default).
     #[serde(default)]
     pub allow_other_tracker_settings: bool,
+    /// Write every corrected record (`corrected.parquet`). `false` keeps only the pair
+    /// errors after correction of calibration and validation sessions (`pairs.parquet`),
+    /// for sweeps whose variants are compared by their tables; measurement sessions are
+    /// always written.
+    #[serde(default = "yes")]
+    pub records: bool,
 }
 
 impl Default for RawApply {
@@ -638,6 +644,7 @@ impl Default for RawApply {
             blend_mm: 0.0,
             csv: false,
             allow_other_tracker_settings: false,
+            records: true,
         }
     }
 }

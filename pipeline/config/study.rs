@@ -116,6 +116,8 @@ pub struct ApplyParams {
     pub blend_mm: f64,
     pub csv: bool,
     pub allow_other_tracker_settings: bool,
+    /// Write the corrected records of calibration and validation sessions.
+    pub records: bool,
 }
 
 /// The validated stages.
@@ -309,6 +311,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
             blend_mm: ap.blend_mm,
             csv: ap.csv,
             allow_other_tracker_settings: ap.allow_other_tracker_settings,
+            records: ap.records,
         },
         bin_mm: raw.summarize.bin_mm,
         figures: raw.summarize.figures,

@@ -319,6 +319,17 @@ fn kv_of(kv: Option<&Vec<KeyValue>>) -> BTreeMap<String, String> {
 
 /// Reads a whole Parquet file into memory (our per-session tables are small).
 pub fn read_table(path: &Path) -> Result<ReadTable, ParquetError> {
+    read_projected(path, None)
+}
+
+/// Reads only the named columns (all of them with `None`): decoding is most of a read's
+/// cost, and string columns cost an allocation per row. Columns not in the file are
+/// absent from the result ([`ReadTable::column`] gives `None`).
+pub fn read_columns(path: &Path, names: &[&str]) -> Result<ReadTable, ParquetError> {
+    read_projected(path, Some(names))
+}
+
+fn read_projected(path: &Path, only: Option<&[&str]>) -> Result<ReadTable, ParquetError> {
     let perr = |source| ParquetError::Parquet {
         path: path.to_path_buf(),
         source,
@@ -327,9 +338,31 @@ pub fn read_table(path: &Path) -> Result<ReadTable, ParquetError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let b = ParquetRecordBatchReaderBuilder::try_new(file).map_err(perr)?;
+    let mut b = ParquetRecordBatchReaderBuilder::try_new(file).map_err(perr)?;
     let metadata = kv_of(b.metadata().file_metadata().key_value_metadata());
-    let schema = b.schema().clone();
+    if let Some(names) = only {
+        let indices: Vec<usize> = b
+            .schema()
+            .fields()
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| names.contains(&f.name().as_str()))
+            .map(|(i, _)| i)
+            .collect();
+        let mask = parquet::arrow::ProjectionMask::roots(b.parquet_schema(), indices);
+        b = b.with_projection(mask);
+    }
+    let schema = match only {
+        None => b.schema().clone(),
+        Some(names) => std::sync::Arc::new(arrow_schema::Schema::new(
+            b.schema()
+                .fields()
+                .iter()
+                .filter(|f| names.contains(&f.name().as_str()))
+                .cloned()
+                .collect::<Vec<_>>(),
+        )),
+    };
     let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
     let units: Vec<Option<String>> = schema
         .fields()
