@@ -90,7 +90,7 @@ sweeps:
     repeat: 3
   - name: frames-ridge
     set:
-      fit.ridge: {position: 1.0, orientation: 1.0e-3, degree_weighted: true}
+      fit.ridge: {position: 0.01, orientation: 1.0e-5, degree_weighted: true}
     over:
       - {param: filter.calibration.subsample.frames, values: [5, 6, 10, 25, 37, 50, 100, 1000, 7500, 10000, 10562]}
     repeat: 3

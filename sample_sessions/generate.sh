@@ -11,3 +11,6 @@ sim --id cal   --protocol calibration --seed 1 --output-list 2,4,1 --units in
 sim --id val_a --protocol validation  --seed 2 --seconds 60 --output-list 2,4,1 --units in
 sim --id val_b --protocol validation  --seed 3 --seconds 60 --output-list 2,4,1 --units in
 sim --id val_cm --protocol validation --seed 4 --seconds 60 --output-list 0,2,0,0,11,1 --units cm
+# The thesis' 15 cm sensor spacing (tables 4.1-4.2): the same protocols with a 150 mm object.
+sim --id cal150 --protocol calibration --seed 11 --output-list 2,4,1 --units in --edge-mm 150
+sim --id val150 --protocol validation  --seed 12 --seconds 60 --output-list 2,4,1 --units in --edge-mm 150

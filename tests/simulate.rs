@@ -34,8 +34,8 @@ fn same_seed_same_bytes() {
     assert_eq!(tree(a.path()), tree(b.path()));
 }
 
-/// The parameters of sample_sessions/generate.sh.
-fn sample_specs() -> Vec<SessionSpec> {
+/// The parameters of sample_sessions/generate.sh, with the object's edge (mm).
+fn sample_specs() -> Vec<(SessionSpec, f64)> {
     let spec = |id: &str, seed, protocol, list: &[u16], units| SessionSpec {
         id: id.into(),
         seed,
@@ -49,7 +49,7 @@ fn sample_specs() -> Vec<SessionSpec> {
         defects: Defects::realistic(),
         rate_hz: 120.0,
     };
-    vec![
+    let mut v: Vec<(SessionSpec, f64)> = vec![
         spec(
             "cal",
             1,
@@ -82,13 +82,41 @@ fn sample_specs() -> Vec<SessionSpec> {
             RawLengthUnit::Centimetre,
         ),
     ]
+    .into_iter()
+    .map(|s| (s, 200.0))
+    .collect();
+    v.push((
+        spec(
+            "cal150",
+            11,
+            Protocol::Calibration {
+                dwell_s: 15.0,
+                transition_s: 1.5,
+            },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        150.0,
+    ));
+    v.push((
+        spec(
+            "val150",
+            12,
+            Protocol::Validation { seconds: 60.0 },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        150.0,
+    ));
+    v
 }
 
 #[test]
 fn committed_sample_sessions_are_what_the_simulator_writes() {
     let script = std::fs::read_to_string(repo().join("sample_sessions/generate.sh")).unwrap();
-    let scene = Scene::default_scene();
-    for spec in sample_specs() {
+    for (spec, edge) in sample_specs() {
+        let mut scene = Scene::default_scene();
+        scene.object = simulate::tetrahedron(edge);
         assert!(
             script.contains(&format!("--id {} ", spec.id)),
             "generate.sh and this test disagree on {}",
@@ -115,7 +143,7 @@ fn mean(line: &str, what: &str) -> f64 {
 #[test]
 fn default_scene_has_the_thesis_magnitudes() {
     let scene = Scene::default_scene();
-    let spec = &sample_specs()[0];
+    let spec = &sample_specs()[0].0;
     let records = simulate::simulate_records(&scene, spec);
     let report = error_report(&scene, &records, ReportKind::Measured);
     let inside = report.lines().find(|l| l.contains("inside")).unwrap();

@@ -66,7 +66,13 @@ pub fn valid_name(name: &str) -> bool {
 fn value_text(v: &Value) -> String {
     let raw = match v {
         Value::String(s) => s.clone(),
+        Value::Array(a) if a.is_empty() => "none".into(),
         Value::Array(a) => a.iter().map(value_text).collect::<Vec<_>>().join("+"),
+        Value::Object(m) => m
+            .iter()
+            .map(|(k, v)| format!("{k}-{}", value_text(v)))
+            .collect::<Vec<_>>()
+            .join("+"),
         Value::Null => "none".into(),
         other => other.to_string(),
     };
@@ -399,6 +405,11 @@ mod tests {
         let v = &l.study.variants;
         assert_eq!(v.len(), 2);
         assert_eq!(v[0].name, "frames=50_align=none");
+        assert_eq!(value_text(&serde_json::json!([])), "none");
+        assert_eq!(
+            value_text(&serde_json::json!({"frames": 5, "per_zone": true})),
+            "frames-5+per_zone-true"
+        );
         let s = v[0].stages.filter_calibration.subsample.as_ref().unwrap();
         assert_eq!((s.frames, s.seed), (50, 0));
         assert_eq!(v[1].name, "reference");
