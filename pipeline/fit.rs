@@ -1326,6 +1326,7 @@ pub(crate) mod tests {
                 orientation: stage.clone(),
                 position: stage,
                 warnings: vec![],
+                selection: None,
             },
             tracker: TrackerInfo::default(),
             provenance: Provenance {

@@ -41,6 +41,7 @@ pub mod random;
 pub mod records;
 pub mod run;
 pub mod schemas;
+pub mod select;
 pub mod simulate;
 pub mod summarize;
 pub mod tasks;

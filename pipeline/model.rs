@@ -131,6 +131,9 @@ pub struct FitReport {
     /// Non-fatal remarks (few frames, extrapolation, …).
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// How the degree and ridge were chosen by cross-validation (`fit.select`), if they were.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection: Option<crate::select::SelectionReport>,
 }
 
 /// Ridge regularisation that was used.
@@ -225,6 +228,59 @@ pub enum ModelError {
 
 impl Model {
     /// Reads and checks a model file.
+    /// A model of these fitted zones and nothing else (no diagnostics, no provenance): what
+    /// model selection evaluates on held-out frames.
+    pub fn bare(params: &crate::fit::FitParams, zones: Vec<ModelZone>) -> Model {
+        let b = crate::basis::Basis::new(params.basis, params.degree);
+        let stage = StageReport {
+            iterations: 0,
+            stop: String::new(),
+            rms_before: 0.0,
+            rms_after: 0.0,
+            columns: 0,
+            rank: 0,
+            smallest_singular_value: 0.0,
+            largest_singular_value: 0.0,
+        };
+        Model {
+            format: MODEL_FORMAT.into(),
+            version: MODEL_VERSION,
+            about: ABOUT.into(),
+            basis: params.basis,
+            degree: params.degree,
+            exponents: b.terms.clone(),
+            terms: (0..b.len()).map(|t| b.term_name(t)).collect(),
+            boundaries_mm: params.zones.boundaries_mm.clone(),
+            straddling: params.straddling,
+            blend_mm: 0.0,
+            zones,
+            constants: Constants {
+                method: "zero_at_centre".into(),
+                detail: String::new(),
+            },
+            fit: FitReport {
+                method: params.method.name().into(),
+                solver: String::new(),
+                ridge: None,
+                huber_k: None,
+                frames: 0,
+                pairs: 0,
+                orientation: stage.clone(),
+                position: stage,
+                warnings: Vec::new(),
+                selection: None,
+            },
+            tracker: TrackerInfo::default(),
+            provenance: Provenance {
+                study: String::new(),
+                config_hash: String::new(),
+                variant: String::new(),
+                tool_version: env!("CARGO_PKG_VERSION").into(),
+                calibration_sessions: Vec::new(),
+            },
+        }
+    }
+
     pub fn load(path: &std::path::Path) -> Result<Model, ModelError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {

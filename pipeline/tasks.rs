@@ -326,7 +326,14 @@ pub fn fit_task(
             frames_used: kept.len(),
         });
     }
-    let params = &variant.stages.fit;
+    let (chosen, selection) = match &variant.stages.select {
+        Some(sp) => {
+            let (p, r) = crate::select::select(object, &data, &variant.stages.fit, sp)?;
+            (p, Some(r))
+        }
+        None => (variant.stages.fit.clone(), None),
+    };
+    let params = &chosen;
     let fitted = fit::fit(object, &data, params)?;
     let mut warnings = fitted.warnings.clone();
     for m in missing {
@@ -390,6 +397,7 @@ pub fn fit_task(
             orientation: fitted.orientation.clone(),
             position: fitted.position.clone(),
             warnings: warnings.clone(),
+            selection,
         },
         tracker: sessions
             .first()

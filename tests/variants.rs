@@ -142,3 +142,28 @@ fn one_variant_runs_alone_and_unknown_names_are_refused() {
     assert_eq!(r.code, 2, "{}", r.all());
     assert!(r.stderr.contains("did you mean \"frames_frames=60"), "{}", r.stderr);
 }
+
+#[test]
+fn cross_validation_chooses_the_degree_and_records_it_in_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, "");
+    let text = std::fs::read_to_string(d.join("sweep.yaml")).unwrap().replace(
+        "  fit: {degree: 3}\n",
+        "  fit:\n    degree: 3\n    select: {degrees: [2, 4], ridge: [none, {position: 0.01, orientation: 1.0e-5, degree_weighted: true}], folds: 3}\n",
+    );
+    std::fs::write(d.join("sweep.yaml"), text).unwrap();
+    let r = pipeline(d, &["run", "sweep.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/variants/default/model.json")).unwrap()).unwrap();
+    assert_eq!(model["degree"], 4, "degree 4 beats degree 2 on held-out frames");
+    let sel = &model["fit"]["selection"];
+    assert_eq!(sel["folds"], 3);
+    assert_eq!(sel["chosen_degree"], 4);
+    let c = sel["candidates"].as_array().unwrap();
+    assert_eq!(c.len(), 4);
+    let score = |i: usize| c[i]["score"].as_f64().unwrap();
+    assert!(score(2) < score(0) && score(0) < 1.0, "{sel}");
+    assert_eq!(c[0]["fold_scores"].as_array().unwrap().len(), 3);
+}

@@ -553,6 +553,48 @@ pub struct RawFit {
     /// Stop when the objective's relative decrease falls below this.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
+    /// Choose the degree and the ridge by cross-validation on the calibration frames
+    /// (contiguous blocks in recording order); `degree` and `ridge` above are then ignored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub select: Option<RawSelect>,
+}
+
+/// Model selection by cross-validation.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawSelect {
+    /// Candidate degrees (1 to 6).
+    pub degrees: Vec<usize>,
+    /// Candidate ridges; `none` for no ridge.
+    #[serde(default = "no_ridge")]
+    pub ridge: Vec<RawRidgeCandidate>,
+    /// Number of folds (contiguous blocks), at least 2.
+    #[serde(default = "five")]
+    pub folds: usize,
+}
+
+/// A ridge candidate: `none`, or the weights.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(untagged)]
+pub enum RawRidgeCandidate {
+    /// The word `none`: no ridge.
+    None(RawNone),
+    Ridge(RawRidge),
+}
+
+/// The word `none`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RawNone {
+    None,
+}
+
+fn no_ridge() -> Vec<RawRidgeCandidate> {
+    vec![RawRidgeCandidate::None(RawNone::None)]
+}
+
+fn five() -> usize {
+    5
 }
 
 fn default_basis() -> crate::basis::BasisKind {
@@ -592,6 +634,7 @@ impl Default for RawFit {
             huber_k: default_huber_k(),
             max_iterations: default_iterations(),
             tolerance: default_tolerance(),
+            select: None,
         }
     }
 }

@@ -129,6 +129,8 @@ pub struct Stages {
     pub filter_validation: crate::filter::FilterParams,
     /// Zones and straddling policy are also in `fit`.
     pub fit: crate::fit::FitParams,
+    /// Model selection by cross-validation, if asked for.
+    pub select: Option<crate::select::SelectParams>,
     pub apply: ApplyParams,
     pub bin_mm: f64,
     /// Draw the variant's figures.
@@ -249,6 +251,41 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
         f.errors
             .push(Problem::error(fi.key("tolerance"), "must be positive").found(rf.tolerance.to_string()));
     }
+    let select = rf.select.as_ref().map(|sel| {
+        let at = fi.key("select");
+        if sel.degrees.is_empty() || sel.degrees.iter().any(|d| !(1..=6).contains(d)) {
+            f.errors.push(
+                Problem::error(at.key("degrees"), "candidate degrees must be 1 to 6, at least one")
+                    .found(format!("{:?}", sel.degrees)),
+            );
+        }
+        if sel.folds < 2 {
+            f.errors
+                .push(Problem::error(at.key("folds"), "at least 2 folds").found(sel.folds.to_string()));
+        }
+        if sel.ridge.is_empty() {
+            f.errors.push(Problem::error(
+                at.key("ridge"),
+                "at least one candidate (`none` for no ridge)",
+            ));
+        }
+        crate::select::SelectParams {
+            degrees: sel.degrees.iter().map(|d| (*d).clamp(1, 6)).collect(),
+            ridges: sel
+                .ridge
+                .iter()
+                .map(|r| match r {
+                    super::raw::RawRidgeCandidate::None(_) => None,
+                    super::raw::RawRidgeCandidate::Ridge(r) => Some(crate::fit::Ridge {
+                        position: r.position,
+                        orientation: r.orientation,
+                        degree_weighted: r.degree_weighted,
+                    }),
+                })
+                .collect(),
+            folds: sel.folds,
+        }
+    });
     let ap = &raw.apply;
     let min_gap = b
         .windows(2)
@@ -306,6 +343,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
             zones,
             straddling: raw.partition.straddling,
         },
+        select,
         apply: ApplyParams {
             model,
             blend_mm: ap.blend_mm,
