@@ -94,3 +94,11 @@ sweeps:
     over:
       - {param: filter.calibration.subsample.frames, values: [5, 6, 10, 25, 37, 50, 100, 1000, 7500, 10000, 10562]}
     repeat: 3
+
+# The published figures, printed next to ours in out/thesis-frames/study/study.md and .tex.
+reference:
+  source: "thesis table 4.3"
+  rows:
+    frames_frames=100: {distance_mm: [6.6, 2.9], rotation_deg: [0.53, 0.13]}
+    frames_frames=1000: {distance_mm: [6.1, 3.0], rotation_deg: [0.49, 0.17]}
+    frames_frames=10562: {distance_mm: [6.1, 3.0], rotation_deg: [0.49, 0.17]}

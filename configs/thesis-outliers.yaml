@@ -96,3 +96,12 @@ variants:
     set: {filter.calibration: {max_radius_mm: 750, half_space: {normal: [0, 0, 1], offset_mm: 350}}}
   - name: huber-no-filter
     set: {fit.robust: huber}
+
+# The published figures, printed next to ours in out/thesis-outliers/study/study.md and .tex.
+reference:
+  source: "thesis annex VI table 9"
+  rows:
+    all-frames: {distance_mm: [6.3, 3.4], rotation_deg: [1.47, 0.84]}
+    volume: {distance_mm: [4.9, 2.6], rotation_deg: [0.43, 0.24]}
+    thesis-10-10: {distance_mm: [4.1, 2.5], rotation_deg: [0.32, 0.23]}
+    thesis-5-5: {distance_mm: [4.9, 3.2], rotation_deg: [0.4, 0.32]}

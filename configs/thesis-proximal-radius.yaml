@@ -94,3 +94,19 @@ sweeps:
     set: {partition.straddling: drop}
     over:
       - {param: partition.boundaries_mm, values: [[450], [500], [550]]}
+
+# The published figures, printed next to ours in out/thesis-proximal-radius/study/study.md and .tex.
+reference:
+  source: "thesis table 4.5 (zones fitted alone)"
+  rows:
+    one-polynomial: {distance_mm: [6.1, 3.0], rotation_deg: [0.49, 0.17]}
+    proximal-joint_boundaries_mm=350: {distance_mm: [6.0, 2.9], rotation_deg: [0.48, 0.43]}
+    proximal-joint_boundaries_mm=400: {distance_mm: [5.9, 2.9], rotation_deg: [0.47, 0.31]}
+    proximal-joint_boundaries_mm=450: {distance_mm: [6.0, 3.0], rotation_deg: [0.48, 0.29]}
+    proximal-joint_boundaries_mm=500: {distance_mm: [8.0, 8.2], rotation_deg: [0.61, 0.55]}
+    proximal-joint_boundaries_mm=550: {distance_mm: [7.4, 7.8], rotation_deg: [0.62, 0.65]}
+    proximal-joint_boundaries_mm=600: {distance_mm: [6.3, 3.1], rotation_deg: [0.57, 0.41]}
+    proximal-joint_boundaries_mm=650: {distance_mm: [6.2, 3.1], rotation_deg: [0.53, 0.34]}
+    proximal-drop_boundaries_mm=450: {distance_mm: [6.0, 3.0], rotation_deg: [0.48, 0.29]}
+    proximal-drop_boundaries_mm=500: {distance_mm: [8.0, 8.2], rotation_deg: [0.61, 0.55]}
+    proximal-drop_boundaries_mm=550: {distance_mm: [7.4, 7.8], rotation_deg: [0.62, 0.65]}

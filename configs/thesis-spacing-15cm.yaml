@@ -67,3 +67,9 @@ stages:
     robust: none
   summarize:
     bin_mm: 100
+
+# The published figures, printed next to ours in out/thesis-spacing-15cm/study/study.md and .tex.
+reference:
+  source: "thesis table 4.2"
+  rows:
+    default: {distance_mm: [6.9, 5.3], rotation_deg: [1.04, 0.6]}

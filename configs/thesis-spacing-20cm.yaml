@@ -65,3 +65,9 @@ stages:
     robust: none
   summarize:
     bin_mm: 100
+
+# The published figures, printed next to ours in out/thesis-spacing-20cm/study/study.md and .tex.
+reference:
+  source: "thesis table 4.2"
+  rows:
+    default: {distance_mm: [6.1, 3.0], rotation_deg: [0.49, 0.31]}

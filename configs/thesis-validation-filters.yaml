@@ -78,12 +78,21 @@ stages:
     bin_mm: 100
     figures: false
 
+variants:
+  - {name: thresholds-10, set: {filter.validation.max_distance_error_mm: 10, filter.validation.max_rotation_error_deg: 10}}
+  - {name: thresholds-13, set: {filter.validation.max_distance_error_mm: 13, filter.validation.max_rotation_error_deg: 13}}
+  - {name: thresholds-16, set: {filter.validation.max_distance_error_mm: 16, filter.validation.max_rotation_error_deg: 16}}
+  - {name: thresholds-20, set: {filter.validation.max_distance_error_mm: 20, filter.validation.max_rotation_error_deg: 20}}
 sweeps:
-  - name: thresholds
-    over:
-      - {param: filter.validation.max_distance_error_mm, values: [10, 13, 16, 20]}
-    set:
-      filter.validation.max_rotation_error_deg: 10
   - name: radius
     over:
       - {param: filter.validation.max_radius_mm, values: [750, 900, 1100, 1400]}
+
+# The published figures, printed next to ours in out/thesis-validation-filters/study/study.md and .tex.
+reference:
+  source: "thesis annex V, one polynomial"
+  rows:
+    thresholds-10: {distance_mm: [4.6, 3.3], rotation_deg: [0.49, 0.46]}
+    thresholds-13: {distance_mm: [6.5, 5.9], rotation_deg: [0.67, 0.74]}
+    thresholds-16: {distance_mm: [9.8, 10.0], rotation_deg: [0.96, 1.0]}
+    thresholds-20: {distance_mm: [17.2, 22.5], rotation_deg: [1.41, 1.51]}

@@ -87,3 +87,17 @@ sweeps:
     over:
       - {param: filter.validation.max_radius_mm, values: [380, 1400, 750]}
       - {param: partition.boundaries_mm, values: [[], [400], [375]]}
+
+# The published figures, printed next to ours in out/thesis-volumes/study/study.md and .tex.
+reference:
+  source: "thesis tables 4.9-4.11"
+  rows:
+    volumes_max_radius_mm=380_boundaries_mm=none: {distance_mm: [2.9, 1.9], rotation_deg: [0.4, 0.24]}
+    volumes_max_radius_mm=380_boundaries_mm=400: {distance_mm: [2.5, 1.9], rotation_deg: [0.36, 0.23]}
+    volumes_max_radius_mm=380_boundaries_mm=375: {distance_mm: [2.5, 1.8], rotation_deg: [0.35, 0.23]}
+    volumes_max_radius_mm=1400_boundaries_mm=none: {distance_mm: [6.5, 5.9], rotation_deg: [0.67, 0.74]}
+    volumes_max_radius_mm=1400_boundaries_mm=400: {distance_mm: [6.2, 5.5], rotation_deg: [0.51, 0.49]}
+    volumes_max_radius_mm=1400_boundaries_mm=375: {distance_mm: [6.4, 5.6], rotation_deg: [0.49, 0.42]}
+    volumes_max_radius_mm=750_boundaries_mm=none: {distance_mm: [10.9, 31.2], rotation_deg: [0.9, 1.74]}
+    volumes_max_radius_mm=750_boundaries_mm=400: {distance_mm: [8.8, 23.8], rotation_deg: [0.89, 1.48]}
+    volumes_max_radius_mm=750_boundaries_mm=375: {distance_mm: [8.5, 20.7], rotation_deg: [0.91, 1.53]}

@@ -94,3 +94,17 @@ sweeps:
     over:
       - {param: filter.calibration.subsample.frames, values: [100, 1000, 7500]}
     repeat: 3
+
+# The published figures, printed next to ours in out/thesis-zone-frames/study/study.md and .tex.
+reference:
+  source: "thesis tables 4.6-4.7"
+  rows:
+    two-polynomials_frames=50: {distance_mm: [6.8, 4.1], rotation_deg: [0.61, 0.77]}
+    two-polynomials_frames=100: {distance_mm: [7.2, 5.5], rotation_deg: [0.6, 0.67]}
+    two-polynomials_frames=500: {distance_mm: [6.3, 3.6], rotation_deg: [0.53, 0.56]}
+    two-polynomials_frames=1000: {distance_mm: [6.1, 3.2], rotation_deg: [0.51, 0.55]}
+    two-polynomials_frames=2000: {distance_mm: [6.1, 3.2], rotation_deg: [0.52, 0.58]}
+    two-polynomials_frames=2608: {distance_mm: [6.1, 3.2], rotation_deg: [0.52, 0.56]}
+    one-polynomial_frames=100: {distance_mm: [6.6, 2.9], rotation_deg: [0.53, 0.13]}
+    one-polynomial_frames=1000: {distance_mm: [6.1, 3.0], rotation_deg: [0.49, 0.32]}
+    one-polynomial_frames=7500: {distance_mm: [6.1, 2.96], rotation_deg: [0.49, 0.81]}

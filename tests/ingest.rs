@@ -108,7 +108,10 @@ fn one_or_two_threads_give_the_same_bytes() {
     assert_eq!((ra.code, rb.code), (0, 0), "{}\n{}", ra.all(), rb.all());
     let (ta, tb) = (tree(a.path()), tree(b.path()));
     assert!(
-        ta.len() > 40 && ta.keys().any(|k| k.ends_with("model.json")),
+        ta.len() > 40
+            && ta.keys().any(|k| k.ends_with("model.json"))
+            && ta.keys().any(|k| k.ends_with("figures/frames-cal.png"))
+            && ta.keys().any(|k| k.ends_with("study/study.tex")),
         "{:?}",
         ta.keys()
     );

@@ -42,6 +42,31 @@ pub struct RawStudy {
     /// Sweeps: every combination of the listed values, each a variant.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sweeps: Vec<RawSweep>,
+    /// Published figures to print next to ours in the study tables (say, the thesis').
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<RawReference>,
+}
+
+/// Published results, by variant or variant group.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawReference {
+    /// Where they come from, for the tables' captions ("thesis table 4.5").
+    pub source: String,
+    /// Variant or variant-group name → the published mean error after correction and its SD.
+    pub rows: std::collections::BTreeMap<String, RawReferenceRow>,
+}
+
+/// One published result: `[mean, sd]` of the error after correction.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawReferenceRow {
+    /// Distance error, mm: `[mean, sd]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_mm: Option<[f64; 2]>,
+    /// Rotation error, degrees: `[mean, sd]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_deg: Option<[f64; 2]>,
 }
 
 /// A variant: the stages with some parameters changed.

@@ -246,6 +246,11 @@ pub fn expand(raw: &RawStudy, base: &Stages, base_dir: &Path, f: &mut Findings) 
         }
     }
     let base_json = serde_json::to_value(&raw.stages).expect("serialisable");
+    let reference_names: Vec<String> = raw
+        .reference
+        .as_ref()
+        .map(|r| r.rows.keys().cloned().collect())
+        .unwrap_or_default();
     let mut out: Vec<Variant> = Vec::new();
     let mut names: BTreeMap<String, YamlPath> = BTreeMap::new();
     for spec in specs {
@@ -338,6 +343,20 @@ pub fn expand(raw: &RawStudy, base: &Stages, base_dir: &Path, f: &mut Findings) 
                 repeats: spec.repeats,
                 params: spec.overrides.iter().map(|(p, v, _)| (p.clone(), v.clone())).collect(),
             });
+        }
+    }
+    for name in reference_names {
+        if !out.iter().any(|v| v.name == name || v.group == name) {
+            let names: Vec<&str> = out.iter().map(|v| v.group.as_str()).collect();
+            let mut p = Problem::error(
+                YamlPath::root().key("reference").key("rows").key(&name),
+                "no variant or variant group has this name",
+            )
+            .found(name.clone());
+            if let Some(h) = super::problem::closest(&name, names.iter().copied()) {
+                p = p.hint(format!("did you mean {h:?}?"));
+            }
+            f.errors.push(p);
         }
     }
     out
@@ -440,6 +459,19 @@ mod tests {
             .find(|p| p.path.to_string() == "variants[1].set.fit.degree")
             .unwrap();
         assert_eq!(degree.line, 11);
+    }
+
+    #[test]
+    fn reference_rows_must_name_variants_or_groups() {
+        let text = format!(
+            "{HEAD}sweeps:\n  - {{name: s, over: [{{param: fit.degree, values: [2, 3]}}], repeat: 2}}\nreference:\n  source: thesis\n  rows:\n    s_degree=2: {{distance_mm: [6.0, 2.9]}}\n    s_degree=3_r1: {{rotation_deg: [0.5, 0.1]}}\n    s_degre=3: {{distance_mm: [1, 1]}}\n"
+        );
+        let Err(super::super::StudyError::Invalid { problems, .. }) = load(&text) else {
+            panic!("accepted")
+        };
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].path.to_string(), "reference.rows.s_degre=3");
+        assert_eq!(problems[0].hint.as_deref(), Some("did you mean \"s_degree=3\"?"));
     }
 
     #[test]
