@@ -166,22 +166,7 @@ pub fn variants_spec() -> TableSpec {
         col("frames", T::U64, None, "Calibration frames the fit used."),
         col("n", T::U64, None, "Pairs."),
     ];
-    for when in ["before", "after"] {
-        for s in STATS {
-            columns.push(col(
-                format!("{when}_{s}"),
-                T::F64,
-                None,
-                format!("{s} {when} correction (mm or degrees, by metric)."),
-            ));
-        }
-    }
-    columns.push(col(
-        "reduction_pct",
-        T::F64,
-        Some("%"),
-        "Reduction of the mean by the correction.",
-    ));
+    columns.extend(crate::summarize::stat_columns());
     TableSpec {
         name: "study-variants",
         version: 1,

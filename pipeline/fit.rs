@@ -1278,9 +1278,7 @@ pub fn max_rotation_difference(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::model::{
-        ABOUT, CompiledModel, Constants, FitReport, MODEL_FORMAT, MODEL_VERSION, Model, Provenance, TrackerInfo,
-    };
+    use crate::model::{CompiledModel, Model};
     use crate::random::Rng;
 
     pub(crate) fn tetra() -> Object {
@@ -1289,54 +1287,14 @@ pub(crate) mod tests {
 
     /// A model with given zones, in the file format (for evaluation).
     pub(crate) fn model_of(basis: BasisKind, degree: usize, zones: Vec<ModelZone>, boundaries: Vec<f64>) -> Model {
-        let b = Basis::new(basis, degree);
-        let stage = StageReport {
-            iterations: 0,
-            stop: String::new(),
-            rms_before: 0.0,
-            rms_after: 0.0,
-            columns: 0,
-            rank: 0,
-            smallest_singular_value: 0.0,
-            largest_singular_value: 0.0,
-        };
-        Model {
-            format: MODEL_FORMAT.into(),
-            version: MODEL_VERSION,
-            about: ABOUT.into(),
+        let params = FitParams {
             basis,
-            degree,
-            exponents: b.terms.clone(),
-            terms: (0..b.len()).map(|t| b.term_name(t)).collect(),
-            boundaries_mm: boundaries,
-            straddling: Straddling::Joint,
-            blend_mm: 0.0,
-            zones,
-            constants: Constants {
-                method: "test".into(),
-                detail: String::new(),
+            zones: Zones {
+                boundaries_mm: boundaries,
             },
-            fit: FitReport {
-                method: "test".into(),
-                solver: "qr".into(),
-                ridge: None,
-                huber_k: None,
-                frames: 0,
-                pairs: 0,
-                orientation: stage.clone(),
-                position: stage,
-                warnings: vec![],
-                selection: None,
-            },
-            tracker: TrackerInfo::default(),
-            provenance: Provenance {
-                study: String::new(),
-                config_hash: String::new(),
-                variant: String::new(),
-                tool_version: String::new(),
-                calibration_sessions: vec![],
-            },
-        }
+            ..FitParams::default_for(degree)
+        };
+        Model::bare(&params, zones)
     }
 
     /// True object poses: random in a shell of the +Y half-space, random orientations.

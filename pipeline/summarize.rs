@@ -174,6 +174,29 @@ pub fn session_rows(
     rows
 }
 
+/// The statistics columns before and after correction and the reduction, as every summary
+/// table has them.
+pub fn stat_columns() -> Vec<crate::columns::ColumnSpec> {
+    let mut columns = Vec::new();
+    for when in ["before", "after"] {
+        for s in ["mean", "sd", "rms", "median", "p95", "max"] {
+            columns.push(col(
+                format!("{when}_{s}"),
+                T::F64,
+                None,
+                format!("{s} {when} correction (mm or degrees, by metric)."),
+            ));
+        }
+    }
+    columns.push(col(
+        "reduction_pct",
+        T::F64,
+        Some("%"),
+        "Reduction of the mean by the correction.",
+    ));
+    columns
+}
+
 /// The contract of `summary.parquet` / `summary.csv`.
 pub fn spec() -> TableSpec {
     let mut columns = vec![
@@ -201,22 +224,7 @@ pub fn spec() -> TableSpec {
         ),
         col("n", T::U64, None, "Pairs."),
     ];
-    for when in ["before", "after"] {
-        for s in ["mean", "sd", "rms", "median", "p95", "max"] {
-            columns.push(col(
-                format!("{when}_{s}"),
-                T::F64,
-                None,
-                format!("{s} {when} correction (mm or degrees, by metric)."),
-            ));
-        }
-    }
-    columns.push(col(
-        "reduction_pct",
-        T::F64,
-        Some("%"),
-        "Reduction of the mean by the correction.",
-    ));
+    columns.extend(stat_columns());
     TableSpec {
         name: "summary",
         version: 1,

@@ -120,3 +120,47 @@ fn ros_exports_ingest_with_the_shipped_mapping() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn vicon_csv_and_c3d_samples_read() {
+    let Some(real) = real_data() else { return };
+    use pipeline::formats::optical;
+    // pyomeca's Nexus export: 51 markers, 580 frames, gaps kept as missing
+    let csv = std::fs::read(real.join("pyomeca/tests/data/markers.csv")).unwrap();
+    let o = optical::read(&csv).unwrap();
+    assert_eq!((o.markers.len(), o.n_frames()), (51, 580));
+    assert_eq!(o.rate_hz, 100.0);
+    assert_eq!(o.markers[0], "boite:gauche_ext");
+    let gaps: usize = (0..o.markers.len()).map(|m| o.missing(m)).sum();
+    assert!(gaps > 0, "the export has gaps");
+    assert!(o.positions.iter().flatten().all(|p| p.iter().all(|v| v.abs() < 1e4)));
+    // c3d.org sample 02: the same trial as int16 and as float, Intel encoding
+    let dir = real.join("c3dio/tests/c3d_org_samples");
+    let int = optical::read(&std::fs::read(dir.join("sample_02/pc_int.c3d")).unwrap()).unwrap();
+    let real32 = optical::read(&std::fs::read(dir.join("sample_02/pc_real.c3d")).unwrap()).unwrap();
+    assert_eq!(int.markers, real32.markers);
+    assert_eq!(int.n_frames(), real32.n_frames());
+    assert!(int.n_frames() > 0 && !int.markers.is_empty());
+    let mut compared = 0;
+    for (a, b) in int.positions.iter().zip(&real32.positions) {
+        assert_eq!(a.is_some(), b.is_some(), "the same points are invalid in both");
+        if let (Some(a), Some(b)) = (a, b) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() < 0.5, "{a:?} vs {b:?}");
+            }
+            compared += 1;
+        }
+    }
+    assert!(compared > 100, "{compared}");
+    // a Vicon Nexus C3D (float)
+    let v = optical::read(
+        &std::fs::read(dir.join("sample_00/Vicon Motion Systems/pyCGM2 lower limb CGM24 Walking01.c3d")).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        v.n_frames() > 100 && v.markers.iter().any(|m| m.contains("ASI")),
+        "{:?}",
+        &v.markers[..5]
+    );
+    assert!(v.rate_hz > 0.0);
+}

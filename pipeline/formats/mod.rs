@@ -6,6 +6,7 @@ pub mod fastrak_ascii;
 pub mod fastrak_binary;
 pub mod fields;
 pub mod lines;
+pub mod optical;
 pub mod output_list;
 pub mod source;
 pub mod table;
