@@ -31,6 +31,8 @@ pub enum InspectFormat {
     FastrakAscii,
     FastrakBinary,
     Parquet,
+    /// A Vicon Nexus CSV export or a C3D file.
+    Optical,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -83,8 +85,74 @@ pub fn run(args: &InspectArgs) -> Result<String, InspectError> {
     match args.format {
         InspectFormat::Parquet => parquet(path),
         InspectFormat::Auto if is_parquet => parquet(path),
+        InspectFormat::Optical => optical(path),
+        InspectFormat::Auto if looks_optical(path) => optical(path),
         _ => raw(args),
     }
+}
+
+/// C3D (key byte 0x50 at offset 1 of a 512-byte header) or a Nexus CSV (`Trajectories`
+/// in its first lines).
+fn looks_optical(path: &std::path::Path) -> bool {
+    let Ok((data, _)) = read_all(path) else { return false };
+    if data.len() >= 512 && data[1] == 0x50 {
+        return true;
+    }
+    let head = String::from_utf8_lossy(&data[..data.len().min(4096)]).to_string();
+    head.lines()
+        .take(8)
+        .any(|l| l.trim_start_matches([',', '\t']).starts_with("Trajectories"))
+}
+
+/// What an optical recording holds: markers, frames, rate, gaps per marker, value ranges.
+fn optical(path: &std::path::Path) -> Result<String, InspectError> {
+    let (data, compression) = read_all(path)?;
+    let o = crate::formats::optical::read(&data).map_err(|e| err(path, e.to_string()))?;
+    let mut out = String::new();
+    let n = o.n_frames();
+    let _ = writeln!(
+        out,
+        "file: {}\noptical recording (compression {compression}): {} markers, {n} frames at {} Hz ({:.2} s), frames {}..{}",
+        path.display(),
+        o.markers.len(),
+        o.rate_hz,
+        n as f64 / o.rate_hz,
+        o.frames.first().copied().unwrap_or(0),
+        o.frames.last().copied().unwrap_or(0)
+    );
+    let _ = writeln!(
+        out,
+        "{:<32} {:>8} {:>22} {:>22} {:>22}",
+        "marker", "missing", "x range (mm)", "y range (mm)", "z range (mm)"
+    );
+    for (m, label) in o.markers.iter().enumerate() {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for f in 0..n {
+            if let Some(p) = o.at(f, m) {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+        }
+        let range = |a: usize| {
+            if lo[a].is_finite() {
+                format!("{:.1} .. {:.1}", lo[a], hi[a])
+            } else {
+                "-".to_string()
+            }
+        };
+        let _ = writeln!(
+            out,
+            "{label:<32} {:>8} {:>22} {:>22} {:>22}",
+            o.missing(m),
+            range(0),
+            range(1),
+            range(2)
+        );
+    }
+    Ok(out)
 }
 
 fn read_all(path: &std::path::Path) -> Result<(Vec<u8>, &'static str), InspectError> {

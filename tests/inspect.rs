@@ -54,3 +54,31 @@ fn sample_log_and_parquet_outputs() {
     let r = pipeline(dir.path(), &["inspect", "out/sessions/s/diagnostics.parquet"]);
     assert!(r.stdout.contains("by reason: {"), "{}", r.stdout);
 }
+
+#[test]
+fn optical_recordings_are_described() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("trial.csv");
+    std::fs::write(
+        &p,
+        "Trajectories,,,,,,,,\n100,,,,,,,,\n,,obj:m1,,,obj:m2,,,\nFrame,Sub Frame,X,Y,Z,X,Y,Z\n,,mm,mm,mm,mm,mm,mm\n1,0,1,2,3,4,5,6\n2,0,,,,4.5,5,6\n",
+    )
+    .unwrap();
+    let r = crate::util::pipeline(dir.path(), &["inspect", "trial.csv"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(r.stdout.contains("2 markers, 2 frames at 100 Hz"), "{}", r.stdout);
+    assert!(
+        r.stdout.lines().any(|l| l.starts_with("obj:m1") && l.contains(" 1 ")),
+        "{}",
+        r.stdout
+    );
+    std::fs::write(&p, "Trajectories\nfast\n").unwrap();
+    let r = crate::util::pipeline(dir.path(), &["inspect", "trial.csv"]);
+    assert_ne!(r.code, 0);
+    assert!(
+        r.stderr
+            .contains("trial.csv: line 2: expected the section's rate in Hz"),
+        "{}",
+        r.stderr
+    );
+}
