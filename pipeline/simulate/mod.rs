@@ -18,6 +18,7 @@
 pub mod cli;
 pub mod field;
 pub mod motion;
+pub mod optical;
 pub mod write;
 
 use std::io::Write as _;
