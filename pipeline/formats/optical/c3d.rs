@@ -245,6 +245,79 @@ pub fn read(bytes: &[u8]) -> Result<Optical, OpticalError> {
     Ok(out)
 }
 
+/// Writes `o` as a C3D file: Intel byte order, float32 points (`POINT:SCALE` −1), no
+/// analog data; missing points get a negative fourth word. What the simulator produces.
+pub fn write(o: &Optical) -> Vec<u8> {
+    let n = o.markers.len();
+    let frames = o.n_frames();
+    let first = o.frames.first().copied().unwrap_or(1).max(1);
+    let mut b = vec![0u8; 1024];
+    let put16 = |b: &mut Vec<u8>, at: usize, v: u16| b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    let put32 = |b: &mut Vec<u8>, at: usize, v: f32| b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    // parameters: the POINT group
+    let mut p: Vec<u8> = vec![0, 0, 0, 84];
+    p.extend_from_slice(&[5, (-1i8) as u8]);
+    p.extend_from_slice(b"POINT");
+    p.extend_from_slice(&3i16.to_le_bytes());
+    p.push(0);
+    let label_len = o.markers.iter().map(String::len).max().unwrap_or(1).clamp(1, 30);
+    let mut param = |name: &str, ty: i8, dims: &[u8], data: &[u8]| {
+        p.push(name.len() as u8);
+        p.push(1);
+        p.extend_from_slice(name.as_bytes());
+        let len = 2 + 2 + dims.len() + data.len() + 1;
+        p.extend_from_slice(&(len as i16).to_le_bytes());
+        p.push(ty as u8);
+        p.push(dims.len() as u8);
+        p.extend_from_slice(dims);
+        p.extend_from_slice(data);
+        p.push(0);
+    };
+    param("USED", 2, &[], &(n as u16).to_le_bytes());
+    param("SCALE", 4, &[], &(-1.0f32).to_le_bytes());
+    param("RATE", 4, &[], &(o.rate_hz as f32).to_le_bytes());
+    param("FRAMES", 2, &[], &(frames.min(u16::MAX as usize) as u16).to_le_bytes());
+    let labels: Vec<u8> = o
+        .markers
+        .iter()
+        .flat_map(|m| {
+            let mut v: Vec<u8> = m.bytes().take(label_len).collect();
+            v.resize(label_len, b' ');
+            v
+        })
+        .collect();
+    param("LABELS", -1, &[label_len as u8, n.min(255) as u8], &labels);
+    p.extend_from_slice(&[0, 0]);
+    let pblocks = p.len().div_ceil(512);
+    p[2] = pblocks as u8;
+    p.resize(pblocks * 512, 0);
+    b.truncate(512);
+    b[0] = 2;
+    b[1] = 0x50;
+    put16(&mut b, 2, n as u16);
+    put16(&mut b, 4, 0);
+    put16(&mut b, 6, first.min(u16::MAX as u64) as u16);
+    put16(&mut b, 8, (first + frames as u64 - 1).min(u16::MAX as u64) as u16);
+    put32(&mut b, 12, -1.0);
+    put16(&mut b, 16, (2 + pblocks) as u16);
+    put32(&mut b, 20, o.rate_hz as f32);
+    b.extend_from_slice(&p);
+    for f in 0..frames {
+        for m in 0..n {
+            let (xyz, fourth) = match o.at(f, m) {
+                Some(q) => ([q[0] as f32, q[1] as f32, q[2] as f32], 0.0f32),
+                None => ([0.0; 3], -1.0),
+            };
+            for v in xyz.iter().chain(std::iter::once(&fourth)) {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    let len = b.len().div_ceil(512) * 512;
+    b.resize(len, 0);
+    b
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -364,77 +437,4 @@ pub(crate) mod tests {
         assert!(e.what.contains("3 frames announced"), "{e}");
         assert!(read(&[0u8; 600]).unwrap_err().what.contains("not a C3D file"));
     }
-}
-
-/// Writes `o` as a C3D file: Intel byte order, float32 points (`POINT:SCALE` −1), no
-/// analog data; missing points get a negative fourth word. What the simulator produces.
-pub fn write(o: &Optical) -> Vec<u8> {
-    let n = o.markers.len();
-    let frames = o.n_frames();
-    let first = o.frames.first().copied().unwrap_or(1).max(1);
-    let mut b = vec![0u8; 1024];
-    let put16 = |b: &mut Vec<u8>, at: usize, v: u16| b[at..at + 2].copy_from_slice(&v.to_le_bytes());
-    let put32 = |b: &mut Vec<u8>, at: usize, v: f32| b[at..at + 4].copy_from_slice(&v.to_le_bytes());
-    // parameters: the POINT group
-    let mut p: Vec<u8> = vec![0, 0, 0, 84];
-    p.extend_from_slice(&[5, (-1i8) as u8]);
-    p.extend_from_slice(b"POINT");
-    p.extend_from_slice(&3i16.to_le_bytes());
-    p.push(0);
-    let label_len = o.markers.iter().map(String::len).max().unwrap_or(1).clamp(1, 30);
-    let mut param = |name: &str, ty: i8, dims: &[u8], data: &[u8]| {
-        p.push(name.len() as u8);
-        p.push(1);
-        p.extend_from_slice(name.as_bytes());
-        let len = 2 + 2 + dims.len() + data.len() + 1;
-        p.extend_from_slice(&(len as i16).to_le_bytes());
-        p.push(ty as u8);
-        p.push(dims.len() as u8);
-        p.extend_from_slice(dims);
-        p.extend_from_slice(data);
-        p.push(0);
-    };
-    param("USED", 2, &[], &(n as u16).to_le_bytes());
-    param("SCALE", 4, &[], &(-1.0f32).to_le_bytes());
-    param("RATE", 4, &[], &(o.rate_hz as f32).to_le_bytes());
-    param("FRAMES", 2, &[], &(frames.min(u16::MAX as usize) as u16).to_le_bytes());
-    let labels: Vec<u8> = o
-        .markers
-        .iter()
-        .flat_map(|m| {
-            let mut v: Vec<u8> = m.bytes().take(label_len).collect();
-            v.resize(label_len, b' ');
-            v
-        })
-        .collect();
-    param("LABELS", -1, &[label_len as u8, n.min(255) as u8], &labels);
-    p.extend_from_slice(&[0, 0]);
-    let pblocks = p.len().div_ceil(512);
-    p[2] = pblocks as u8;
-    p.resize(pblocks * 512, 0);
-    b.truncate(512);
-    b[0] = 2;
-    b[1] = 0x50;
-    put16(&mut b, 2, n as u16);
-    put16(&mut b, 4, 0);
-    put16(&mut b, 6, first.min(u16::MAX as u64) as u16);
-    put16(&mut b, 8, (first + frames as u64 - 1).min(u16::MAX as u64) as u16);
-    put32(&mut b, 12, -1.0);
-    put16(&mut b, 16, (2 + pblocks) as u16);
-    put32(&mut b, 20, o.rate_hz as f32);
-    b.extend_from_slice(&p);
-    for f in 0..frames {
-        for m in 0..n {
-            let (xyz, fourth) = match o.at(f, m) {
-                Some(q) => ([q[0] as f32, q[1] as f32, q[2] as f32], 0.0f32),
-                None => ([0.0; 3], -1.0),
-            };
-            for v in xyz.iter().chain(std::iter::once(&fourth)) {
-                b.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-    }
-    let len = b.len().div_ceil(512) * 512;
-    b.resize(len, 0);
-    b
 }

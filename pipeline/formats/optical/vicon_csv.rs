@@ -135,6 +135,37 @@ pub fn read(text: &str) -> Result<Optical, OpticalError> {
     Ok(out)
 }
 
+/// Writes a Nexus-style CSV export (Trajectories only) of `o`: what the simulator produces
+/// and what [`read`] reads back (missing markers as empty cells).
+pub fn write(o: &Optical) -> String {
+    use std::fmt::Write as _;
+    let n = o.markers.len();
+    let mut s = String::from("Trajectories\n");
+    let _ = writeln!(s, "{}", o.rate_hz);
+    s.push_str(",,");
+    s.push_str(&o.markers.iter().map(|m| format!("{m},,,")).collect::<String>());
+    s.pop();
+    s.push('\n');
+    s.push_str("Frame,Sub Frame");
+    s.push_str(&",X,Y,Z".repeat(n));
+    s.push_str("\n,");
+    s.push_str(&",mm,mm,mm".repeat(n));
+    s.push('\n');
+    for (f, frame) in o.frames.iter().enumerate() {
+        let _ = write!(s, "{frame},0");
+        for m in 0..n {
+            match o.at(f, m) {
+                Some(p) => {
+                    let _ = write!(s, ",{:.5},{:.5},{:.5}", p[0], p[1], p[2]);
+                }
+                None => s.push_str(",,,"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,35 +198,4 @@ mod tests {
         assert!(e.what.contains("must be in mm"), "{e}");
         assert!(read("a,b\n1,2\n").unwrap_err().what.contains("no `Trajectories`"));
     }
-}
-
-/// Writes a Nexus-style CSV export (Trajectories only) of `o`: what the simulator produces
-/// and what [`read`] reads back (missing markers as empty cells).
-pub fn write(o: &Optical) -> String {
-    use std::fmt::Write as _;
-    let n = o.markers.len();
-    let mut s = String::from("Trajectories\n");
-    let _ = writeln!(s, "{}", o.rate_hz);
-    s.push_str(",,");
-    s.push_str(&o.markers.iter().map(|m| format!("{m},,,")).collect::<String>());
-    s.pop();
-    s.push('\n');
-    s.push_str("Frame,Sub Frame");
-    s.push_str(&",X,Y,Z".repeat(n));
-    s.push_str("\n,");
-    s.push_str(&",mm,mm,mm".repeat(n));
-    s.push('\n');
-    for (f, frame) in o.frames.iter().enumerate() {
-        let _ = write!(s, "{frame},0");
-        for m in 0..n {
-            match o.at(f, m) {
-                Some(p) => {
-                    let _ = write!(s, ",{:.5},{:.5},{:.5}", p[0], p[1], p[2]);
-                }
-                None => s.push_str(",,,"),
-            }
-        }
-        s.push('\n');
-    }
-    s
 }
