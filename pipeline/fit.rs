@@ -1256,6 +1256,79 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
     })
 }
 
+/// The prior work's direct fit (Ikits et al. 2001; METHOD.md section 8, `method: direct`):
+/// with a true pose for every calibration sensor (from an optical recording), fit `f_p` to
+/// `p_true − p` and `f_q` to the vector part of `q_true q⁻¹` directly, sensor by sensor,
+/// each zone alone (linear least squares by Householder QR; the constants are fitted too,
+/// since the truth fixes them). For the side-by-side comparison with the object-only fit.
+/// A zone with fewer sensors than terms, or a rank-deficient design, is refused.
+pub fn fit_direct(
+    object: &Object,
+    data: &FitData,
+    truth_p: &[Vec3],
+    truth_q: &[Quat],
+    params: &FitParams,
+) -> Result<Vec<ModelZone>, FitError> {
+    if truth_p.len() != data.p.len() || truth_q.len() != data.q.len() {
+        return Err(FitError::Numerical(format!(
+            "{} true poses for {} measured ones",
+            truth_p.len(),
+            data.p.len()
+        )));
+    }
+    let prep = prepare(object, data, params)?;
+    let r = prep.r;
+    let mut zones = prep.zones.clone();
+    let mut phi = vec![0.0; r];
+    for (z, sensors) in prep.by_zone.iter().enumerate() {
+        let n = sensors.len();
+        if n < r {
+            return Err(FitError::TooFewFrames {
+                zone: z,
+                label: params.zones.label(z),
+                frames: n,
+                needed: r,
+                degree: params.degree,
+                terms: r,
+            });
+        }
+        let mut a = Mat::<f64>::zeros(n, r);
+        let mut b = Mat::<f64>::zeros(n, 6);
+        for (row, &i) in sensors.iter().enumerate() {
+            prep.basis.eval(prep.u[i], &mut phi);
+            for t in 0..r {
+                a[(row, t)] = phi[t];
+            }
+            let dp = truth_p[i] - data.p[i];
+            let e = canonical(truth_q[i] * data.q[i].inverse());
+            for c in 0..3 {
+                b[(row, c)] = dp[c];
+            }
+            b[(row, 3)] = e.i;
+            b[(row, 4)] = e.j;
+            b[(row, 5)] = e.k;
+        }
+        let sv = a.singular_values().map_err(|e| FitError::Numerical(format!("{e:?}")))?;
+        let smax = sv.iter().cloned().fold(0.0, f64::max);
+        let rank = sv.iter().filter(|&&x| x > 1e-10 * smax).count();
+        if rank < r {
+            return Err(FitError::RankDeficient {
+                stage: "direct",
+                rank,
+                columns: r,
+                smallest: sv.iter().cloned().fold(f64::INFINITY, f64::min),
+                hint: format!(" (zone {z})"),
+            });
+        }
+        let x = a.qr().solve_lstsq(&b);
+        for c in 0..3 {
+            *zones[z].position.component_mut(c) = (0..r).map(|t| x[(t, c)]).collect();
+            *zones[z].orientation.component_mut(c) = (0..r).map(|t| x[(t, 3 + c)]).collect();
+        }
+    }
+    Ok(zones)
+}
+
 /// The largest rotation difference between two models' orientation corrections at some
 /// points, in degrees (for tests and reports).
 pub fn max_rotation_difference(
@@ -1427,6 +1500,43 @@ pub(crate) mod tests {
             mq = mq.max(qa.norm());
         }
         (dp / mp, dq / mq)
+    }
+
+    #[test]
+    fn the_direct_fit_recovers_a_polynomial_field_with_its_constants() {
+        let params = FitParams::default_for(3);
+        let (truth, _) = synthetic(BasisKind::Legendre, 3, vec![], &poses(300, 4, 250.0, 700.0), 11);
+        let truth = {
+            // a constant the pairs could not see: the truth fixes it
+            let mut m = truth.model.clone();
+            m.zones[0].position.component_mut(0)[0] += 4.0;
+            m.compile()
+        };
+        let data = measure(&truth, &tetra(), &poses(300, 4, 250.0, 700.0));
+        let mut phi = vec![0.0; truth.basis.len()];
+        let (tp, tq): (Vec<Vec3>, Vec<Quat>) = data
+            .p
+            .iter()
+            .zip(&data.q)
+            .map(|(p, q)| {
+                let c = truth.correct(p, q, &mut phi);
+                (c.p, c.q)
+            })
+            .unzip();
+        let zones = fit_direct(&tetra(), &data, &tp, &tq, &params).unwrap();
+        let fitted = model_of(BasisKind::Legendre, 3, zones, vec![]).compile();
+        let (ep, eq) = field_error(&truth, &fitted, &data.p);
+        assert!(ep < 1e-6 && eq < 1e-6, "{ep} {eq}");
+        // too few sensors for the terms
+        let few = FitData {
+            k: 4,
+            p: data.p[..16].to_vec(),
+            q: data.q[..16].to_vec(),
+        };
+        assert!(matches!(
+            fit_direct(&tetra(), &few, &tp[..16], &tq[..16], &params),
+            Err(FitError::TooFewFrames { .. })
+        ));
     }
 
     fn fitted_model(f: &Fitted, params: &FitParams) -> CompiledModel {
