@@ -14,3 +14,6 @@ sim --id val_cm --protocol validation --seed 4 --seconds 60 --output-list 0,2,0,
 # The thesis' 15 cm sensor spacing (tables 4.1-4.2): the same protocols with a 150 mm object.
 sim --id cal150 --protocol calibration --seed 11 --output-list 2,4,1 --units in --edge-mm 150
 sim --id val150 --protocol validation  --seed 12 --seconds 60 --output-list 2,4,1 --units in --edge-mm 150
+# A calibration session with its optical recording (issue 5): markers on the object, 100 Hz,
+# 0.1 mm noise, a lab frame and a clock offset (pipeline::simulate::optical).
+sim --id cal_optical --protocol calibration --seed 31 --dwell 2 --transition 1 --output-list 2,4,1 --units in --optical csv

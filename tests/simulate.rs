@@ -132,6 +132,19 @@ fn committed_sample_sessions_are_what_the_simulator_writes() {
             "sample_sessions/{} is not what the simulator writes: run sample_sessions/generate.sh",
             simulate::log_name(&spec)
         );
+        let optical = repo().join(format!("sample_sessions/{}.optical.csv.zst", spec.id));
+        if optical.exists() {
+            let o = simulate::optical::simulate(
+                &simulate::trajectory(&scene, &spec),
+                &simulate::optical::OpticalSpec::default_for(spec.seed),
+            );
+            let committed = zstd::decode_all(&std::fs::read(&optical).unwrap()[..]).unwrap();
+            assert!(
+                committed == pipeline::formats::optical::vicon_csv::write(&o).into_bytes(),
+                "{} is not what the simulator writes: run sample_sessions/generate.sh",
+                optical.display()
+            );
+        }
     }
 }
 

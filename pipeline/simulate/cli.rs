@@ -118,6 +118,18 @@ pub struct SimulateArgs {
     /// Print the study's `object:` block for this object and exit.
     #[arg(long)]
     pub print_object: bool,
+    /// Also write the session's optical recording (markers on the object, 100 Hz, 0.1 mm
+    /// noise, a lab frame and a clock offset: see `simulate::optical`) as a Vicon Nexus CSV
+    /// (`ID.optical.csv`) or a C3D file (`ID.optical.c3d`).
+    #[arg(long, value_enum)]
+    pub optical: Option<OpticalFormat>,
+}
+
+/// The optical recording's file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OpticalFormat {
+    Csv,
+    C3d,
 }
 
 /// Why a simulation failed.
@@ -270,6 +282,32 @@ pub fn run(args: &SimulateArgs) -> Result<(), SimulateError> {
     let paths = super::write_session(&scene, &spec, &dir).map_err(SimulateError)?;
     for p in &paths {
         println!("wrote {}", p.display());
+    }
+    if let Some(format) = args.optical {
+        let traj = super::trajectory(&scene, &spec);
+        let o = super::optical::simulate(&traj, &super::optical::OpticalSpec::default_for(spec.seed));
+        let (name, bytes) = match format {
+            OpticalFormat::Csv => (
+                format!("{}.optical.csv", spec.id),
+                crate::formats::optical::vicon_csv::write(&o).into_bytes(),
+            ),
+            OpticalFormat::C3d => (
+                format!("{}.optical.c3d", spec.id),
+                crate::formats::optical::c3d::write(&o),
+            ),
+        };
+        let ext = spec.output.compression.map_or(String::new(), |c| format!(".{c}"));
+        let bytes = super::compress(&bytes, spec.output.compression)
+            .map_err(|e| SimulateError(format!("compressing the optical recording: {e}")))?;
+        let path = dir.join(format!("{name}{ext}"));
+        crate::io::atomic::write_atomic(&path, &bytes)
+            .map_err(|e| SimulateError(format!("{}: {e}", path.display())))?;
+        println!(
+            "wrote {} ({} markers, {} frames)",
+            path.display(),
+            o.markers.len(),
+            o.n_frames()
+        );
     }
     if args.report {
         let records = super::simulate_records(&scene, &spec);

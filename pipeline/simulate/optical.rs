@@ -122,7 +122,7 @@ mod tests {
         let ospec = OpticalSpec::default_for(5);
         let mut o = simulate(&traj, &ospec);
         o.positions[7] = None; // a gap
-        // both formats round-trip (CSV at 1e-5 mm, C3D at float32 precision)
+        // both formats round-trip (CSV at 0.001 mm like Nexus, C3D at float32 precision)
         for back in [
             read(vicon_csv::write(&o).as_bytes()).unwrap(),
             read(&c3d::write(&o)).unwrap(),

@@ -156,7 +156,7 @@ pub fn write(o: &Optical) -> String {
         for m in 0..n {
             match o.at(f, m) {
                 Some(p) => {
-                    let _ = write!(s, ",{:.5},{:.5},{:.5}", p[0], p[1], p[2]);
+                    let _ = write!(s, ",{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
                 }
                 None => s.push_str(",,,"),
             }
