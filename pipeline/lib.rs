@@ -32,6 +32,7 @@ pub mod ingest;
 pub mod inspect;
 pub mod io;
 pub mod layout;
+pub mod manifest;
 pub mod metrics;
 pub mod model;
 pub mod object;

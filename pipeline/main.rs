@@ -55,6 +55,14 @@ enum Command {
         #[arg(long = "variant", value_name = "NAME")]
         variants: Vec<String>,
     },
+    /// What the latest run of a study did (its manifest): tasks ok, failed, skipped.
+    Status {
+        /// The study file (without it: the embedded default study).
+        study: Option<PathBuf>,
+        /// Output folder, instead of the study's `output`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a study without reading any data; report every problem.
     Check {
         /// The study file (without it: the embedded default study).
@@ -97,6 +105,7 @@ fn main() -> ExitCode {
             variants,
         } => cmd_run(study.as_deref(), jobs, out, progress, &variants),
         Command::Check { study } => cmd_check(study.as_deref()),
+        Command::Status { study, out } => cmd_status(study.as_deref(), out),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
         Command::Inspect(args) => report(pipeline::inspect::run(&args).map(|text| print!("{text}"))),
         Command::Apply(args) => match pipeline::apply_command::run(&args) {
@@ -157,6 +166,30 @@ fn print_study_error(e: &StudyError) -> ExitCode {
             eprintln!("{}", e.render());
             eprintln!("\n{} problem(s): the study is invalid.", problems.len());
             ExitCode::from(EXIT_INVALID_STUDY)
+        }
+    }
+}
+
+fn cmd_status(study: Option<&Path>, out: Option<PathBuf>) -> ExitCode {
+    let out_dir = match out {
+        Some(o) => o,
+        None => match load(study) {
+            Ok(l) => l.study.output_dir,
+            Err(e) => return print_study_error(&e),
+        },
+    };
+    match pipeline::manifest::latest(&out_dir) {
+        Ok(m) => {
+            print!("{}", pipeline::manifest::status_text(&m));
+            if m.tasks.iter().any(|t| t.status == "failed" || t.status == "skipped") {
+                ExitCode::from(EXIT_SESSIONS_FAILED)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILURE)
         }
     }
 }
@@ -450,6 +483,18 @@ fn cmd_run(
         eprintln!("error: cannot create the output folder {}: {e}", out_dir.display());
         return ExitCode::from(EXIT_FAILURE);
     }
+    let _lock = match pipeline::manifest::lock(&out_dir) {
+        Ok(l) => {
+            if let Some(owner) = &l.took_over {
+                eprintln!("note: took over the lock of a run that is gone ({owner})");
+            }
+            l
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILURE);
+        }
+    };
     let cancel = Arc::new(AtomicBool::new(false));
     if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGINT, cancel.clone()) {
         eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");
@@ -469,6 +514,7 @@ fn cmd_run(
         s.variants.len(),
         total
     );
+    let started = pipeline::manifest::now_unix();
     let report = if bars {
         let obs = Bars::new(total);
         let r = run::execute(s, &plan, &out_dir, jobs, &cancel, &obs);
@@ -479,6 +525,10 @@ fn cmd_run(
     } else {
         run::execute(s, &plan, &out_dir, jobs, &cancel, &Lines)
     };
+    let manifest = pipeline::manifest::of_run(s, &report, started, jobs);
+    if let Err(e) = pipeline::manifest::write(&out_dir, &manifest) {
+        eprintln!("warning: the run manifest could not be written: {e}");
+    }
     let many = s.variants.len() > 3;
     for t in &report.tasks {
         if let Ok(TaskOutput::Combine(c)) = &t.result

@@ -6,6 +6,7 @@ mod correction;
 mod ingest;
 mod inspect;
 mod interop;
+mod manifest;
 mod real_data;
 mod simulate;
 mod util;

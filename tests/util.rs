@@ -115,7 +115,16 @@ pub fn study(dir: &Path, name: &str, sessions: &str) -> PathBuf {
 }
 
 /// Every file under `dir`, by relative path, with its bytes.
+/// The outputs under `dir` (path → bytes), without the run manifests (`manifest.json`,
+/// `runs/`), the one place that records times and the host.
 pub fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut t = all_files(dir);
+    t.retain(|k, _| k != "manifest.json" && !k.starts_with("runs/"));
+    t
+}
+
+/// Every file under `dir` (path → bytes).
+pub fn all_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut out = BTreeMap::new();
     fn walk(base: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
         for e in std::fs::read_dir(d).unwrap() {
@@ -138,7 +147,7 @@ pub fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 
 /// No temporary file anywhere under `dir`.
 pub fn assert_no_temporaries(dir: &Path) {
-    let left: Vec<String> = tree(dir).into_keys().filter(|k| k.contains(".tmp-")).collect();
+    let left: Vec<String> = all_files(dir).into_keys().filter(|k| k.contains(".tmp-")).collect();
     assert!(left.is_empty(), "temporaries left behind: {left:?}");
 }
 
