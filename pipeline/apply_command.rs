@@ -177,6 +177,7 @@ pub fn run(args: &ApplyArgs) -> Result<ApplyCommandReport, ApplyCommandError> {
             file: file.display().to_string(),
             tracker: tracker.clone(),
             entry: 0,
+            optical: None,
         };
         let result = (|| -> Result<String, String> {
             let ing = crate::ingest::run(&session, &params, &args.out, &cancel, &|_| {}).map_err(|e| e.to_string())?;

@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! OUT/sessions/ID/records.parquet, frames.parquet, diagnostics.parquet   ingest
+//! OUT/sessions/ID/optical-poses.parquet                                 ingest (sessions with an optical recording)
 //! OUT/sessions/ID/aligned-MODE.parquet, pair-errors-MODE.parquet          pairs (MODE: interpolate | none)
 //! OUT/variants/V/sessions/ID/selection.parquet, filter.json               filter (with partition)
 //! OUT/variants/V/model.json                                               fit
@@ -68,4 +69,7 @@ pub fn study_dir(out: &Path) -> PathBuf {
 /// The figures of a variant or of the study (`dir` is the variant's or the study's folder).
 pub fn figures_dir(dir: &Path) -> PathBuf {
     dir.join("figures")
+}
+pub fn optical_poses(out: &Path, id: &str) -> PathBuf {
+    session_dir(out, id).join("optical-poses.parquet")
 }

@@ -383,11 +383,19 @@ fn task_line(r: &TaskReport) -> String {
     let head = format!("{:<34}", r.label);
     let secs = r.duration.as_secs_f64();
     match &r.result {
-        Ok(TaskOutput::Ingest(o)) => format!(
-            "{head} ok  {:>9} records {:>8} frames {:>5} defective lines  {secs:.2} s",
+        Ok(TaskOutput::Ingest(o, optical)) => format!(
+            "{head} ok  {:>9} records {:>8} frames {:>5} defective lines{}  {secs:.2} s",
             thousands(o.records),
             thousands(o.frames.frames),
-            o.defective
+            o.defective,
+            optical.as_ref().map_or(String::new(), |x| format!(
+                "; optical: {} frames at {} Hz, {} markers, dropped {} (too few markers) + {} (residual)",
+                thousands(x.frames as u64),
+                x.rate_hz,
+                x.markers,
+                thousands(x.too_few_markers as u64),
+                thousands(x.residual as u64)
+            ))
         ),
         Ok(TaskOutput::Pairs(o)) => format!("{head} ok  {} frames, {} aligned  {secs:.2} s", o.frames, o.aligned),
         Ok(TaskOutput::Filter(o)) => {

@@ -73,6 +73,8 @@ pub enum Dropped {
 pub struct ObjectPoses {
     /// Per optical frame: the object pose in the optical frame (`None`: dropped).
     pub poses: Vec<Option<RigidFit>>,
+    /// Per optical frame: why it was dropped.
+    pub reasons: Vec<Option<Dropped>>,
     pub too_few_markers: usize,
     pub residual: usize,
 }
@@ -96,6 +98,7 @@ pub fn object_poses(
         })?;
     let mut out = ObjectPoses {
         poses: Vec::with_capacity(optical.n_frames()),
+        reasons: Vec::with_capacity(optical.n_frames()),
         too_few_markers: 0,
         residual: 0,
     };
@@ -113,15 +116,112 @@ pub fn object_poses(
             None => {
                 out.too_few_markers += 1;
                 out.poses.push(None);
+                out.reasons.push(Some(Dropped::TooFewMarkers));
             }
             Some(fit) if fit.rms_mm > max_residual_mm => {
                 out.residual += 1;
                 out.poses.push(None);
+                out.reasons.push(Some(Dropped::Residual));
             }
-            Some(fit) => out.poses.push(Some(fit)),
+            Some(fit) => {
+                out.poses.push(Some(fit));
+                out.reasons.push(None);
+            }
         }
     }
     Ok(out)
+}
+
+/// The contract of `optical-poses.parquet`.
+pub fn poses_spec() -> crate::columns::TableSpec {
+    use crate::columns::{ColumnType as T, col};
+    let mut columns = vec![
+        col("session", T::Utf8, None, "Session id."),
+        col("frame", T::U64, None, "Optical frame number, as in the recording."),
+        col("time_s", T::F64, Some("s"), "frame / rate: the optical clock's time."),
+    ];
+    for (c, d) in [("x_mm", "x"), ("y_mm", "y"), ("z_mm", "z")] {
+        columns.push(
+            col(
+                c,
+                T::F64,
+                Some("mm"),
+                format!("Object origin, {d}, optical lab frame (null when dropped)."),
+            )
+            .nullable(),
+        );
+    }
+    for c in ["qw", "qx", "qy", "qz"] {
+        columns.push(
+            col(
+                c,
+                T::F64,
+                None,
+                "Object orientation, optical lab frame (null when dropped).",
+            )
+            .nullable(),
+        );
+    }
+    columns.push(
+        col(
+            "residual_mm",
+            T::F64,
+            Some("mm"),
+            "RMS distance of the markers to the fitted ones.",
+        )
+        .nullable(),
+    );
+    columns.push(col(
+        "status",
+        T::Utf8,
+        None,
+        "`ok`, `too_few_markers` (fewer than 3, or collinear) or `residual` (above the threshold).",
+    ));
+    crate::columns::TableSpec {
+        name: "optical_poses",
+        version: 1,
+        description: "The calibration object's pose in every optical frame, from its markers by SVD.",
+        columns,
+        per_station_pattern: None,
+    }
+}
+
+/// The poses as a table matching [`poses_spec`]; `reasons[f]` for dropped frames.
+pub fn poses_table(
+    session: &str,
+    optical: &Optical,
+    poses: &[Option<RigidFit>],
+    reasons: &[Option<Dropped>],
+) -> crate::columns::Table {
+    use crate::columns::ColumnData as C;
+    let n = poses.len();
+    let f = |g: &dyn Fn(&RigidFit) -> f64| C::F64(poses.iter().map(|p| p.as_ref().map_or(f64::NAN, g)).collect());
+    crate::columns::Table {
+        columns: vec![
+            C::ConstStr(session.to_string(), n),
+            C::U64(optical.frames.clone()),
+            C::F64(optical.frames.iter().map(|&k| k as f64 / optical.rate_hz).collect()),
+            f(&|p| p.t.x),
+            f(&|p| p.t.y),
+            f(&|p| p.t.z),
+            f(&|p| p.r.w),
+            f(&|p| p.r.i),
+            f(&|p| p.r.j),
+            f(&|p| p.r.k),
+            f(&|p| p.rms_mm),
+            C::Str(
+                reasons
+                    .iter()
+                    .map(|r| match r {
+                        None => "ok",
+                        Some(Dropped::TooFewMarkers) => "too_few_markers",
+                        Some(Dropped::Residual) => "residual",
+                    })
+                    .map(str::to_string)
+                    .collect(),
+            ),
+        ],
+    }
 }
 
 #[cfg(test)]

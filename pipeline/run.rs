@@ -263,7 +263,8 @@ pub fn plan(study: &Study) -> Plan {
 /// What a finished task produced.
 #[derive(Clone, Debug, PartialEq)]
 pub enum TaskOutput {
-    Ingest(IngestOutcome),
+    /// The records, frames and diagnostics, and the optical poses if there is a recording.
+    Ingest(IngestOutcome, Option<tasks::OpticalOutcome>),
     Pairs(PairsOutcome),
     Filter(FilterReport),
     Fit(FitOutcome),
@@ -414,15 +415,22 @@ fn run_task(
         match task.stage {
             Stage::Ingest => {
                 let progress = |d: u64| observer.progress(task, d);
-                ingest::run(
-                    session.expect("session task"),
-                    &study.stages.ingest,
-                    out,
-                    cancel,
-                    &progress,
-                )
-                .map(TaskOutput::Ingest)
-                .map_err(TaskError::from)
+                let session = session.expect("session task");
+                ingest::run(session, &study.stages.ingest, out, cancel, &progress)
+                    .map_err(TaskError::from)
+                    .and_then(|o| {
+                        // the optical recording, if any, is part of the session's ingest: if
+                        // it cannot be read, the session fails and leaves no output
+                        match tasks::optical_task(study, session, out) {
+                            Ok(optical) => Ok(TaskOutput::Ingest(o, optical)),
+                            Err(e) => {
+                                for p in &o.outputs {
+                                    let _ = std::fs::remove_file(p);
+                                }
+                                Err(TaskError::from(e))
+                            }
+                        }
+                    })
             }
             Stage::Pairs => tasks::pairs_task(study, session.expect("session"), task.align.expect("align"), out)
                 .map(TaskOutput::Pairs)

@@ -38,6 +38,7 @@ pub fn all() -> Vec<(String, String)> {
         ("pairs.columns.json".into(), pretty(&crate::pairs::spec())),
         ("corrected.columns.json".into(), pretty(&crate::apply::spec())),
         ("summary.columns.json".into(), pretty(&crate::summarize::spec())),
+        ("optical_poses.columns.json".into(), pretty(&crate::rigid::poses_spec())),
         (
             "study-variants.columns.json".into(),
             pretty(&crate::combine::variants_spec()),

@@ -697,3 +697,65 @@ pub fn filter_reports(out: &Path, variant: &str, sessions: &[&Session]) -> BTree
         })
         .collect()
 }
+
+/// What the optical part of an ingest found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpticalOutcome {
+    pub frames: usize,
+    pub markers: usize,
+    pub rate_hz: f64,
+    pub too_few_markers: usize,
+    pub residual: usize,
+}
+
+/// A session's optical recording → the object's pose per optical frame
+/// (`sessions/ID/optical-poses.parquet`); `None` for sessions without one.
+pub fn optical_task(study: &Study, session: &Session, out: &Path) -> Result<Option<OpticalOutcome>, StageError> {
+    let Some((path, shown)) = &session.optical else {
+        return Ok(None);
+    };
+    let setup = study
+        .optical
+        .as_ref()
+        .ok_or_else(|| StageError::Input("the study has no `optical` block".into()))?;
+    let mut bytes = Vec::new();
+    let mut src = crate::formats::source::Source::open(path).map_err(|e| file_err(path, e.to_string()))?;
+    std::io::Read::read_to_end(&mut src, &mut bytes).map_err(|e| file_err(path, e.to_string()))?;
+    let optical = crate::formats::optical::read(&bytes).map_err(|e| file_err(path, e.to_string()))?;
+    let poses =
+        crate::rigid::object_poses(&optical, &setup.markers, setup.max_residual_mm).map_err(|m| file_err(path, m))?;
+    let config = serde_json::json!({"stage": "ingest-optical", "optical": study.raw.optical, "file": shown});
+    let text = serde_json::to_string(&config).expect("serialisable");
+    let meta = vec![
+        (
+            "pipeline.tool_version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        ("pipeline.session".to_string(), session.id.clone()),
+        ("pipeline.source.path".to_string(), shown.clone()),
+        (
+            "pipeline.source.blake3".to_string(),
+            blake3::hash(&std::fs::read(path).map_err(|e| file_err(path, e.to_string()))?)
+                .to_hex()
+                .to_string(),
+        ),
+        (
+            "pipeline.config_hash".to_string(),
+            blake3::hash(text.as_bytes()).to_hex().to_string(),
+        ),
+        ("pipeline.config".to_string(), text),
+    ];
+    write_table(
+        &layout::optical_poses(out, &session.id),
+        &crate::rigid::poses_spec(),
+        crate::rigid::poses_table(&session.id, &optical, &poses.poses, &poses.reasons),
+        &meta,
+    )?;
+    Ok(Some(OpticalOutcome {
+        frames: optical.n_frames(),
+        markers: optical.markers.len(),
+        rate_hz: optical.rate_hz,
+        too_few_markers: poses.too_few_markers,
+        residual: poses.residual,
+    }))
+}

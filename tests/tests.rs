@@ -7,6 +7,7 @@ mod ingest;
 mod inspect;
 mod interop;
 mod manifest;
+mod optical;
 mod real_data;
 mod simulate;
 mod util;

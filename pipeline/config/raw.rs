@@ -45,6 +45,35 @@ pub struct RawStudy {
     /// Published figures to print next to ours in the study tables (say, the thesis').
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<RawReference>,
+    /// The optical markers on the calibration object, for sessions with an optical
+    /// recording (ground truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optical: Option<RawOpticalSetup>,
+}
+
+/// The object's optical markers.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawOpticalSetup {
+    /// Each marker's label in the recordings (`Subject:Marker`, or the marker alone) and
+    /// its position in the object frame, mm. At least 3, not collinear.
+    pub markers: Vec<RawMarker>,
+    /// An optical frame whose rigid fit leaves a larger RMS residual is dropped (a
+    /// mislabelled or swapped marker), mm.
+    #[serde(default = "two_mm")]
+    pub max_residual_mm: f64,
+}
+
+fn two_mm() -> f64 {
+    2.0
+}
+
+/// One optical marker.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawMarker {
+    pub label: String,
+    pub position_mm: [f64; 3],
 }
 
 /// Published results, by variant or variant group.
@@ -367,6 +396,11 @@ pub struct RawSession {
     /// Tracker settings of this session that differ from the study's `tracker`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tracker: Option<RawTrackerOverride>,
+    /// The session's optical recording (Vicon Nexus CSV or C3D, `.gz`/`.zst` read
+    /// transparently), relative to the study file; needs the study's `optical` block.
+    /// Only with `file`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optical: Option<String>,
 }
 
 /// Parameters of the stages, one key per stage.

@@ -99,6 +99,15 @@ pub struct Session {
     pub tracker: Tracker,
     /// Index of the `sessions` entry it comes from.
     pub entry: usize,
+    /// The session's optical recording, resolved, and as written relative to the study.
+    pub optical: Option<(PathBuf, String)>,
+}
+
+/// The object's optical markers (validated `optical` block).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpticalSetup {
+    pub markers: Vec<(String, crate::geometry::Vec3)>,
+    pub max_residual_mm: f64,
 }
 
 /// Validated ingest parameters.
@@ -368,6 +377,8 @@ pub struct Study {
     pub output_dir: PathBuf,
     /// The calibration object (absent in studies of measurement sessions only).
     pub object: Option<Object>,
+    /// The object's optical markers, for sessions with an optical recording.
+    pub optical: Option<OpticalSetup>,
     /// Sessions sorted by id.
     pub sessions: Vec<Session>,
     /// The stages as the study file writes them.
@@ -906,6 +917,21 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
                 }
             }
         };
+        if s.optical.is_some() && s.glob.is_some() {
+            f.errors.push(
+                Problem::error(sp.key("optical"), "an optical recording belongs to one session")
+                    .expected("`optical` with `file`, not with `glob`"),
+            );
+        }
+        if s.optical.is_some() && raw.optical.is_none() {
+            f.errors.push(
+                Problem::error(
+                    sp.key("optical"),
+                    "the study has no `optical` block naming the object's markers",
+                )
+                .expected("optical: {markers: [{label, position_mm}, …]} at the top level"),
+            );
+        }
         let mut files: Vec<(String, PathBuf, YamlPath)> = Vec::new();
         match (&s.file, &s.glob) {
             (Some(_), Some(_)) => f
@@ -992,6 +1018,17 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
                 }
             }
             if let Some(t) = &tracker {
+                let optical = s.optical.as_ref().map(|o| {
+                    let p = clean_path(&base_dir.join(o));
+                    if !p.is_file() {
+                        f.file_problems.push(
+                            Problem::error(sp.key("optical"), "optical recording not found")
+                                .found(p.to_string_lossy().to_string()),
+                        );
+                    }
+                    let shown = relative_display(&p, base_dir);
+                    (p, shown)
+                });
                 sessions.push(Session {
                     id,
                     role: s.role,
@@ -999,6 +1036,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
                     path,
                     tracker: t.clone(),
                     entry: i,
+                    optical,
                 });
             }
         }
@@ -1009,6 +1047,30 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         let mut seen = BTreeSet::new();
         list.retain(|p| seen.insert((p.path.clone(), p.message.clone())));
     }
+    let optical = raw.optical.as_ref().map(|o| {
+        let at = YamlPath::root().key("optical");
+        let markers: Vec<(String, crate::geometry::Vec3)> = o
+            .markers
+            .iter()
+            .map(|m| (m.label.clone(), crate::geometry::Vec3::from(m.position_mm)))
+            .collect();
+        let pts: Vec<crate::geometry::Vec3> = markers.iter().map(|m| m.1).collect();
+        if crate::rigid::kabsch(&pts, &pts).is_none() {
+            f.errors.push(
+                Problem::error(at.key("markers"), "the markers do not fix the object's pose")
+                    .expected("at least 3 markers, not collinear"),
+            );
+        }
+        if !(o.max_residual_mm.is_finite() && o.max_residual_mm > 0.0) {
+            f.errors.push(
+                Problem::error(at.key("max_residual_mm"), "must be positive").found(o.max_residual_mm.to_string()),
+            );
+        }
+        OpticalSetup {
+            markers,
+            max_residual_mm: o.max_residual_mm,
+        }
+    });
     let variants = super::variants::expand(raw, &stages, base_dir, &mut f);
     if !f.errors.is_empty() {
         return (None, f);
@@ -1023,6 +1085,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         base_dir: base_dir.to_path_buf(),
         output_dir: clean_path(&base_dir.join(&raw.output)),
         object,
+        optical,
         sessions,
         variants,
         stages,
