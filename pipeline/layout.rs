@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! OUT/sessions/ID/records.parquet, frames.parquet, diagnostics.parquet   ingest
-//! OUT/sessions/ID/optical-poses.parquet                                 ingest (sessions with an optical recording)
+//! OUT/sessions/ID/optical-poses.parquet, truth.json                      ingest (sessions with an optical recording)
 //! OUT/sessions/ID/aligned-MODE.parquet, pair-errors-MODE.parquet          pairs (MODE: interpolate | none)
 //! OUT/variants/V/sessions/ID/selection.parquet, filter.json               filter (with partition)
 //! OUT/variants/V/model.json                                               fit
@@ -72,4 +72,7 @@ pub fn figures_dir(dir: &Path) -> PathBuf {
 }
 pub fn optical_poses(out: &Path, id: &str) -> PathBuf {
     session_dir(out, id).join("optical-poses.parquet")
+}
+pub fn truth(out: &Path, id: &str) -> PathBuf {
+    session_dir(out, id).join("truth.json")
 }

@@ -389,12 +389,20 @@ fn task_line(r: &TaskReport) -> String {
             thousands(o.frames.frames),
             o.defective,
             optical.as_ref().map_or(String::new(), |x| format!(
-                "; optical: {} frames at {} Hz, {} markers, dropped {} (too few markers) + {} (residual)",
+                "; optical: {} frames at {} Hz, {} markers, dropped {} (too few markers) + {} (residual){}",
                 thousands(x.frames as u64),
                 x.rate_hz,
                 x.markers,
                 thousands(x.too_few_markers as u64),
-                thousands(x.residual as u64)
+                thousands(x.residual as u64),
+                match (&x.truth, &x.truth_problem) {
+                    (Some(t), _) => format!(
+                        "; clock offset {:.4} ± {:.4} s; registration residual {:.2} mm over {} frames",
+                        t.offset_s, t.offset_uncertainty_s, t.registration_residual_mm, t.registration_frames
+                    ),
+                    (None, Some(p)) => format!("; no clock or registration: {p}"),
+                    (None, None) => String::new(),
+                }
             ))
         ),
         Ok(TaskOutput::Pairs(o)) => format!("{head} ok  {} frames, {} aligned  {secs:.2} s", o.frames, o.aligned),

@@ -264,7 +264,7 @@ pub fn plan(study: &Study) -> Plan {
 #[derive(Clone, Debug, PartialEq)]
 pub enum TaskOutput {
     /// The records, frames and diagnostics, and the optical poses if there is a recording.
-    Ingest(IngestOutcome, Option<tasks::OpticalOutcome>),
+    Ingest(IngestOutcome, Option<Box<tasks::OpticalOutcome>>),
     Pairs(PairsOutcome),
     Filter(FilterReport),
     Fit(FitOutcome),
@@ -422,7 +422,7 @@ fn run_task(
                         // the optical recording, if any, is part of the session's ingest: if
                         // it cannot be read, the session fails and leaves no output
                         match tasks::optical_task(study, session, out) {
-                            Ok(optical) => Ok(TaskOutput::Ingest(o, optical)),
+                            Ok(optical) => Ok(TaskOutput::Ingest(o, optical.map(Box::new))),
                             Err(e) => {
                                 for p in &o.outputs {
                                     let _ = std::fs::remove_file(p);

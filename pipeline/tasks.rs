@@ -706,6 +706,28 @@ pub struct OpticalOutcome {
     pub rate_hz: f64,
     pub too_few_markers: usize,
     pub residual: usize,
+    /// The clock and the registration (`truth.json`), when the study has an object.
+    pub truth: Option<Truth>,
+    /// Why there is no clock or registration (too few optical poses, no overlap, …): the
+    /// session's tracker data is kept, the truth is not.
+    pub truth_problem: Option<String>,
+}
+
+/// The clock offset and the registration of the lab frame onto the transmitter frame.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Truth {
+    /// optical time = tracker time + offset, s.
+    pub offset_s: f64,
+    pub offset_uncertainty_s: f64,
+    pub offset_correlation: f64,
+    /// `x_transmitter = r x_lab + t`.
+    pub rotation_wxyz: [f64; 4],
+    pub translation_mm: [f64; 3],
+    /// RMS distance between the registered optical object origins and the tracker's.
+    pub registration_residual_mm: f64,
+    pub registration_frames: usize,
+    pub registration_within_mm: f64,
+    pub note: String,
 }
 
 /// A session's optical recording → the object's pose per optical frame
@@ -751,11 +773,112 @@ pub fn optical_task(study: &Study, session: &Session, out: &Path) -> Result<Opti
         crate::rigid::poses_table(&session.id, &optical, &poses.poses, &poses.reasons),
         &meta,
     )?;
+    let (mut truth, mut truth_problem) = (None, None);
+    if let Some(object) = &study.object {
+        match clock_and_registration(study, session, object, setup, &optical, &poses, out) {
+            Ok(t) => {
+                write_json(&layout::truth(out, &session.id), &t)?;
+                truth = Some(t);
+            }
+            Err(StageError::Input(m)) => truth_problem = Some(m),
+            Err(e) => return Err(e),
+        }
+    }
     Ok(Some(OpticalOutcome {
         frames: optical.n_frames(),
         markers: optical.markers.len(),
         rate_hz: optical.rate_hz,
         too_few_markers: poses.too_few_markers,
         residual: poses.residual,
+        truth,
+        truth_problem,
     }))
+}
+
+/// The clock offset (from the object's speed in both recordings) and the rigid transform
+/// from the lab frame to the transmitter frame (from the object's origin in the frames
+/// within `register_within_mm` of the transmitter, measured poses: distortion there is
+/// smallest, not zero — the refinement with corrected poses is issue 5's next step).
+fn clock_and_registration(
+    _study: &Study,
+    session: &Session,
+    object: &Object,
+    setup: &crate::config::study::OpticalSetup,
+    optical: &crate::formats::optical::Optical,
+    poses: &crate::rigid::ObjectPoses,
+    out: &Path,
+) -> Result<Truth, StageError> {
+    use crate::geometry::Vec3;
+    let frames_path = layout::frames(out, &session.id);
+    let ft = read_table(&frames_path)?;
+    let frames = FrameSet::from_table(&ft, &session.tracker.stations).map_err(|m| file_err(&frames_path, m))?;
+    let map = pairs::station_map(object, &frames).map_err(StageError::Input)?;
+    // the object's origin as each sensor sees it, averaged
+    let origin = |f: usize| -> Vec3 {
+        let mut c = Vec3::zeros();
+        for (st, &i) in object.stations.iter().zip(&map) {
+            let w = frames.q[i][f] * st.r.inverse();
+            c += frames.p[i][f] - w * st.t;
+        }
+        c / map.len() as f64
+    };
+    let tt: Vec<f64> = frames.time_s.clone();
+    let tc: Vec<[f64; 3]> = (0..frames.len()).map(|f| origin(f).into()).collect();
+    let valid: Vec<usize> = (0..poses.poses.len()).filter(|&k| poses.poses[k].is_some()).collect();
+    let ot: Vec<f64> = valid
+        .iter()
+        .map(|&k| optical.frames[k] as f64 / optical.rate_hz)
+        .collect();
+    let oc: Vec<[f64; 3]> = valid.iter().map(|&k| poses.poses[k].expect("valid").t.into()).collect();
+    if ot.len() < 10 {
+        return Err(StageError::Input(format!(
+            "session {}: only {} optical frames have an object pose; the clock cannot be estimated",
+            session.id,
+            ot.len()
+        )));
+    }
+    let off = crate::clock::estimate(
+        &tt,
+        &crate::clock::speeds(&tt, &tc),
+        &ot,
+        &crate::clock::speeds(&ot, &oc),
+        setup.max_lag_s,
+        4,
+    )
+    .map_err(|m| StageError::Input(format!("session {}: {m}", session.id)))?;
+    let (mut lab, mut trk) = (Vec::new(), Vec::new());
+    for (f, &t) in tt.iter().enumerate() {
+        let p = Vec3::from(tc[f]);
+        if p.norm() > setup.register_within_mm {
+            continue;
+        }
+        let s = t + off.offset_s;
+        let j = ot.partition_point(|&x| x <= s);
+        // interpolate only between neighbouring optical frames (no bridging of gaps)
+        if j == 0 || j >= ot.len() || ot[j] - ot[j - 1] > 1.5 / optical.rate_hz {
+            continue;
+        }
+        let w = (s - ot[j - 1]) / (ot[j] - ot[j - 1]);
+        lab.push(Vec3::from(oc[j - 1]) * (1.0 - w) + Vec3::from(oc[j]) * w);
+        trk.push(p);
+    }
+    let reg = crate::rigid::kabsch(&lab, &trk).ok_or_else(|| {
+        StageError::Input(format!(
+            "session {}: {} frames within {} mm of the transmitter with an optical pose: too few to register the lab frame (raise optical.register_within_mm)",
+            session.id,
+            lab.len(),
+            setup.register_within_mm
+        ))
+    })?;
+    Ok(Truth {
+        offset_s: off.offset_s,
+        offset_uncertainty_s: off.uncertainty_s,
+        offset_correlation: off.correlation,
+        rotation_wxyz: [reg.r.w, reg.r.i, reg.r.j, reg.r.k],
+        translation_mm: reg.t.into(),
+        registration_residual_mm: reg.rms_mm,
+        registration_frames: lab.len(),
+        registration_within_mm: setup.register_within_mm,
+        note: "registration from measured (uncorrected) tracker poses near the transmitter".into(),
+    })
 }

@@ -116,3 +116,39 @@ fn a_swapped_marker_is_caught_and_bad_setups_are_refused() {
     );
     assert!(!d.join("out/sessions/cal/records.parquet").exists());
 }
+
+#[test]
+fn the_clock_offset_is_recovered_and_the_lab_frame_registered() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, &MARKERS, true);
+    let r = pipeline(d, &["run", "opt.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/sessions/cal/truth.json")).unwrap()).unwrap();
+    // the simulator's clock offset (OpticalSpec::default_for): 0.3712 s
+    let spec = pipeline::simulate::optical::OpticalSpec::default_for(31);
+    let offset = t["offset_s"].as_f64().unwrap();
+    assert!((offset - spec.offset_s).abs() < 2e-3, "{t}");
+    assert!(t["offset_uncertainty_s"].as_f64().unwrap() < 2e-3, "{t}");
+    // the registration is the inverse of the simulated lab transform, up to what the
+    // distortion near the transmitter leaves (raw poses: a few mm and about a degree)
+    let w: Vec<f64> = t["rotation_wxyz"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w[0], w[1], w[2], w[3]));
+    let tr: Vec<f64> = t["translation_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let (r_true, t_true) = (spec.lab_r.inverse(), -(spec.lab_r.inverse() * spec.lab_t));
+    let angle = r.angle_to(&r_true).to_degrees();
+    let shift = (nalgebra::Vector3::new(tr[0], tr[1], tr[2]) - t_true).norm();
+    eprintln!("registration off by {angle:.3} deg and {shift:.2} mm (raw tracker poses)");
+    assert!(angle < 2.0 && shift < 40.0, "{angle} deg, {shift} mm: {t}");
+}

@@ -62,6 +62,21 @@ pub struct RawOpticalSetup {
     /// mislabelled or swapped marker), mm.
     #[serde(default = "two_mm")]
     pub max_residual_mm: f64,
+    /// The clock offset (optical time = tracker time + offset) is searched within ±this, s.
+    #[serde(default = "two_s")]
+    pub max_lag_s: f64,
+    /// The lab frame is registered onto the transmitter frame from the frames whose object
+    /// lies within this distance of the transmitter (where distortion is smallest), mm.
+    #[serde(default = "register_within")]
+    pub register_within_mm: f64,
+}
+
+fn two_s() -> f64 {
+    2.0
+}
+
+fn register_within() -> f64 {
+    450.0
 }
 
 fn two_mm() -> f64 {

@@ -108,6 +108,8 @@ pub struct Session {
 pub struct OpticalSetup {
     pub markers: Vec<(String, crate::geometry::Vec3)>,
     pub max_residual_mm: f64,
+    pub max_lag_s: f64,
+    pub register_within_mm: f64,
 }
 
 /// Validated ingest parameters.
@@ -1066,9 +1068,17 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
                 Problem::error(at.key("max_residual_mm"), "must be positive").found(o.max_residual_mm.to_string()),
             );
         }
+        for (v, k) in [(o.max_lag_s, "max_lag_s"), (o.register_within_mm, "register_within_mm")] {
+            if !(v.is_finite() && v > 0.0) {
+                f.errors
+                    .push(Problem::error(at.key(k), "must be positive").found(v.to_string()));
+            }
+        }
         OpticalSetup {
             markers,
             max_residual_mm: o.max_residual_mm,
+            max_lag_s: o.max_lag_s,
+            register_within_mm: o.register_within_mm,
         }
     });
     let variants = super::variants::expand(raw, &stages, base_dir, &mut f);
