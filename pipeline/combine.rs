@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use crate::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
 use crate::config::{Study, study::Variant};
 use crate::io::parquet::read_table;
-use crate::summarize::{POOLED, Stats};
+use crate::summarize::{POOLED, Stats, tex_escape};
 
 /// One overall row of a variant's summary.
 #[derive(Clone, Debug, PartialEq)]
@@ -207,14 +207,8 @@ fn variants_table(rows: &[VariantRow]) -> Table {
 
 /// Mean and sample SD (NaN for one value).
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        f64::NAN
-    };
-    (m, sd)
+    let s = crate::summarize::stats(v);
+    (s.mean, s.sd)
 }
 
 /// The repeats of one variant group, for one session, scope and metric.
@@ -571,22 +565,6 @@ fn tex_pm(m: f64, sd: f64) -> String {
     } else {
         format!("${m:.2} \\pm {sd:.2}$")
     }
-}
-
-/// Escapes LaTeX's special characters in a name.
-pub fn tex_escape(s: &str) -> String {
-    let mut out = String::new();
-    for c in s.chars() {
-        match c {
-            '_' | '%' | '&' | '#' | '$' | '{' | '}' => {
-                out.push('\\');
-                out.push(c);
-            }
-            '=' => out.push('='),
-            c => out.push(c),
-        }
-    }
-    out
 }
 
 /// What the combine step wrote.

@@ -94,12 +94,16 @@ pub fn run(args: &InspectArgs) -> Result<String, InspectError> {
 /// C3D (key byte 0x50 at offset 1 of a 512-byte header) or a Nexus CSV (`Trajectories`
 /// in its first lines).
 fn looks_optical(path: &std::path::Path) -> bool {
-    let Ok((data, _)) = read_all(path) else { return false };
+    let Ok(src) = Source::open(path) else { return false };
+    let mut data = Vec::with_capacity(4096);
+    if std::io::Read::read_to_end(&mut std::io::Read::take(src, 4096), &mut data).is_err() {
+        return false;
+    }
     if data.len() >= 512 && data[1] == 0x50 {
         return true;
     }
-    let head = String::from_utf8_lossy(&data[..data.len().min(4096)]).to_string();
-    head.lines()
+    String::from_utf8_lossy(&data)
+        .lines()
         .take(8)
         .any(|l| l.trim_start_matches([',', '\t']).starts_with("Trajectories"))
 }

@@ -213,35 +213,14 @@ pub fn select(
 mod tests {
     use super::*;
     use crate::basis::BasisKind;
-    use crate::fit::tests::{measure, model_of, poses, tetra};
-    use crate::model::{Field3, ModelZone};
+    use crate::fit::tests::{poses, synthetic, tetra};
 
     #[test]
     fn cross_validation_finds_the_degree_of_a_polynomial_field() {
         // a degree-2 field with noise-free data: degree 1 cannot follow it, degree 2 and
         // above can; the first candidate at the minimum score is degree 2
-        let b = crate::basis::Basis::new(BasisKind::Legendre, 2);
-        let mut zone = ModelZone {
-            index: 0,
-            r_min_mm: 0.0,
-            r_max_mm: None,
-            centre_mm: [0.0, 450.0, 0.0],
-            scale_mm: [500.0, 300.0, 400.0],
-            box_min_mm: [-1e4; 3],
-            box_max_mm: [1e4; 3],
-            frames: 0,
-            position: Field3::zeros(b.len()),
-            orientation: Field3::zeros(b.len()),
-        };
-        for t in 1..b.len() {
-            for c in 0..3 {
-                zone.position.component_mut(c)[t] = 3.0 * ((t * 3 + c) as f64).sin();
-                zone.orientation.component_mut(c)[t] = 0.01 * ((t * 5 + c) as f64).cos();
-            }
-        }
-        let truth = model_of(BasisKind::Legendre, 2, vec![zone], vec![]).compile();
+        let (_, data) = synthetic(BasisKind::Legendre, 2, vec![], &poses(400, 7, 250.0, 700.0), 11);
         let object = tetra();
-        let data = measure(&truth, &object, &poses(400, 7, 250.0, 700.0));
         let sp = SelectParams {
             degrees: vec![1, 2, 3],
             ridges: vec![None],

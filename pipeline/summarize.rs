@@ -382,12 +382,20 @@ pub fn markdown(title: &str, rows: &[SummaryRow]) -> String {
     out
 }
 
-fn tex_escape(s: &str) -> String {
-    s.replace('\\', "\\textbackslash{}")
-        .replace('_', "\\_")
-        .replace('%', "\\%")
-        .replace('&', "\\&")
-        .replace('#', "\\#")
+/// Escapes LaTeX's special characters in text (names, captions).
+pub fn tex_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '\\' => out.push_str("\\textbackslash{}"),
+            '_' | '%' | '&' | '#' | '$' | '{' | '}' => {
+                out.push('\\');
+                out.push(c);
+            }
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 /// LaTeX (booktabs): the thesis' layout — a column pair (mean, SD) per session, rows for

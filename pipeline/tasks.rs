@@ -16,9 +16,7 @@ use crate::fit::{self, FitData, FitError};
 use crate::frameset::FrameSet;
 use crate::io::atomic::write_atomic;
 use crate::io::parquet::{ParquetError, read_metadata, read_table, write_table};
-use crate::model::{
-    ABOUT, Constants, FitReport, MODEL_FORMAT, MODEL_VERSION, Model, ModelError, Provenance, RidgeReport, SourceSession,
-};
+use crate::model::{Constants, FitReport, Model, ModelError, Provenance, RidgeReport, SourceSession};
 use crate::object::Object;
 use crate::pairs::{self, PairErrorTable, PairRows};
 use crate::partition;
@@ -352,7 +350,6 @@ pub fn fit_task(
         "object": study.raw.object,
         "sessions": provenance.iter().map(|p| (&p.id, &p.blake3)).collect::<Vec<_>>(),
     });
-    let basis = crate::basis::Basis::new(params.basis, params.degree);
     let zero_note = match params.basis {
         crate::basis::BasisKind::Monomial => "the constant term is dropped",
         crate::basis::BasisKind::Legendre => {
@@ -360,17 +357,7 @@ pub fn fit_task(
         }
     };
     let model = Model {
-        format: MODEL_FORMAT.into(),
-        version: MODEL_VERSION,
-        about: ABOUT.into(),
-        basis: params.basis,
-        degree: params.degree,
-        exponents: basis.terms.clone(),
-        terms: (0..basis.len()).map(|t| basis.term_name(t)).collect(),
-        boundaries_mm: params.zones.boundaries_mm.clone(),
-        straddling: params.straddling,
         blend_mm: variant.stages.apply.blend_mm,
-        zones: fitted.zones.clone(),
         constants: Constants {
             method: "zero_at_centre".into(),
             detail: format!(
@@ -410,6 +397,7 @@ pub fn fit_task(
             tool_version: env!("CARGO_PKG_VERSION").into(),
             calibration_sessions: provenance,
         },
+        ..Model::bare(params, fitted.zones.clone())
     };
     write_json(&layout::model(out, &variant.name), &model)?;
     Ok(FitOutcome {
@@ -743,6 +731,8 @@ pub fn optical_task(study: &Study, session: &Session, out: &Path) -> Result<Opti
     let mut bytes = Vec::new();
     let mut src = crate::formats::source::Source::open(path).map_err(|e| file_err(path, e.to_string()))?;
     std::io::Read::read_to_end(&mut src, &mut bytes).map_err(|e| file_err(path, e.to_string()))?;
+    // the blake3 of the bytes on disk, hashed while they were read
+    let digest = src.finish().map_err(|e| file_err(path, e.to_string()))?;
     let optical = crate::formats::optical::read(&bytes).map_err(|e| file_err(path, e.to_string()))?;
     let poses =
         crate::rigid::object_poses(&optical, &setup.markers, setup.max_residual_mm).map_err(|m| file_err(path, m))?;
@@ -755,12 +745,7 @@ pub fn optical_task(study: &Study, session: &Session, out: &Path) -> Result<Opti
         ),
         ("pipeline.session".to_string(), session.id.clone()),
         ("pipeline.source.path".to_string(), shown.clone()),
-        (
-            "pipeline.source.blake3".to_string(),
-            blake3::hash(&std::fs::read(path).map_err(|e| file_err(path, e.to_string()))?)
-                .to_hex()
-                .to_string(),
-        ),
+        ("pipeline.source.blake3".to_string(), digest.blake3),
         (
             "pipeline.config_hash".to_string(),
             blake3::hash(text.as_bytes()).to_hex().to_string(),

@@ -149,6 +149,6 @@ fn the_clock_offset_is_recovered_and_the_lab_frame_registered() {
     let (r_true, t_true) = (spec.lab_r.inverse(), -(spec.lab_r.inverse() * spec.lab_t));
     let angle = r.angle_to(&r_true).to_degrees();
     let shift = (nalgebra::Vector3::new(tr[0], tr[1], tr[2]) - t_true).norm();
-    eprintln!("registration off by {angle:.3} deg and {shift:.2} mm (raw tracker poses)");
+    eprintln!("clock offset {offset:.5} s; registration off by {angle:.3} deg and {shift:.2} mm (raw tracker poses)");
     assert!(angle < 2.0 && shift < 40.0, "{angle} deg, {shift} mm: {t}");
 }
