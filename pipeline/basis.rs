@@ -187,8 +187,12 @@ impl Basis {
     /// The same arithmetic as [`Basis::eval`] followed by a running sum over the terms, lane
     /// by lane: laid out so the compiler keeps the lanes in vector registers, with no
     /// per-point table of basis values to stream from memory.
+    ///
+    /// `FUSED`: the running sums by fused multiply–adds (one rounding each; pass `true` only
+    /// where the processor has them and the caller is compiled for them, as under a `pulp`
+    /// dispatch that chose them: elsewhere `mul_add` is a slow library call).
     #[inline(always)]
-    pub fn field_lanes(&self, u: &[[f64; LANES]; 3], coefs: &[[f64; 3]]) -> [[f64; LANES]; 3] {
+    pub fn field_lanes<const FUSED: bool>(&self, u: &[[f64; LANES]; 3], coefs: &[[f64; 3]]) -> [[f64; LANES]; 3] {
         let ax = self.axes_lanes(u);
         let mut out = [[0.0; LANES]; 3];
         for (e, c) in self.terms.iter().zip(coefs) {
@@ -199,7 +203,11 @@ impl Basis {
             }
             for comp in 0..3 {
                 for l in 0..LANES {
-                    out[comp][l] += c[comp] * phi[l];
+                    out[comp][l] = if FUSED {
+                        c[comp].mul_add(phi[l], out[comp][l])
+                    } else {
+                        out[comp][l] + c[comp] * phi[l]
+                    };
                 }
             }
         }
@@ -311,7 +319,7 @@ mod tests {
                 [0.33, -0.25, 0.8],
             ];
             let u: [[f64; LANES]; 3] = std::array::from_fn(|a| std::array::from_fn(|l| pts[l % pts.len()][a]));
-            let got = b.field_lanes(&u, &coefs);
+            let got = b.field_lanes::<false>(&u, &coefs);
             let mut each = vec![[0.0; LANES]; b.len()];
             b.eval_lanes(&u, &mut each);
             let mut phi = vec![0.0; b.len()];

@@ -30,7 +30,8 @@
 //! the ridge. With `straddling: drop` each zone is solved alone, its constants zero at its
 //! own centre.
 //!
-//! **Numerics.** Householder QR (faer) or SVD of the design, never the normal equations;
+//! **Numerics.** Householder QR ([`crate::qr`], row chunk by row chunk) or SVD (faer) of the
+//! design, never the normal equations;
 //! the singular values and rank are reported. Optional ridge on the non-constant
 //! coefficients (`λ Σ c_t²`, or `λ Σ (deg_t² c_t)²` degree-weighted) as extra rows;
 //! optional Huber loss by iteratively reweighted least squares (threshold `k` times the
@@ -46,6 +47,7 @@ use crate::geometry::{Quat, Vec3, angle_deg, canonical};
 use crate::model::{Field3, ModelZone, StageReport};
 use crate::object::{Object, Pair};
 use crate::partition::{Straddling, Zones};
+use crate::qr::TallQr;
 
 /// Which rows the fit uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -203,8 +205,9 @@ struct Prepared {
     basis: Basis,
     r: usize,
     pairs: Vec<Pair>,
-    /// `R_sᵀ` of each station.
-    rho_inv: Vec<Quat>,
+    /// `q R_sᵀ` of every sensor (frame-major): its measured rotation times its station's
+    /// inverse, the object's rotation as the uncorrected sensor sees it.
+    q_obj: Vec<Quat>,
     /// `t_j − t_i` of each pair, object frame.
     d_obj: Vec<Vec3>,
     zone: Vec<usize>,
@@ -272,7 +275,8 @@ fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Result<Prepar
         by_zone[zone[i]].push(i);
     }
     let pairs = object.pairs();
-    let rho_inv = object.stations.iter().map(|st| st.r.inverse()).collect();
+    let rho_inv: Vec<Quat> = object.stations.iter().map(|st| st.r.inverse()).collect();
+    let q_obj = data.q.iter().enumerate().map(|(i, q)| q * rho_inv[i % k]).collect();
     let d_obj = pairs
         .iter()
         .map(|pr| object.stations[pr.j].t - object.stations[pr.i].t)
@@ -282,7 +286,7 @@ fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Result<Prepar
         basis,
         r,
         pairs,
-        rho_inv,
+        q_obj,
         d_obj,
         zone,
         lanes: by_zone
@@ -346,7 +350,7 @@ struct Design {
 }
 
 enum Factor {
-    /// TSQR: Householder QR of row blocks, then of their stacked R factors.
+    /// Householder QR, row chunk by row chunk.
     Qr(TallQr),
     Svd {
         u: Mat<f64>,
@@ -355,114 +359,8 @@ enum Factor {
     },
 }
 
-/// Rows per block of [`TallQr`]: a block (with 34 columns, 2 MiB) stays in cache while it is
-/// built and factored, where one Householder QR of a 300 000-row matrix streams it from
-/// memory once per column panel.
-const TSQR_BLOCK: usize = 8192;
-
-/// Householder reflections applied together (faer's block size) in [`TallQr`] blocks: for
-/// these narrow matrices 8, without recursive sub-blocking, is about 25% faster than faer's
-/// default (measured on 300 000 × 34 designs).
-const HOUSEHOLDER_BLOCK: usize = 8;
-
-/// A QR factorisation of a tall matrix by row blocks (TSQR): `A = [Q_1 R_1; …; Q_b R_b]`,
-/// then `[R_1; …; R_b] = Q_t R`. It is the same kind of factorisation (Householder
-/// reflections, never the normal equations), computed block by block in cache, and the
-/// whole matrix never exists at once; `Qᵀ b` is applied block by block.
-struct TallQr {
-    /// Per block: its first row, the factored block (`R` above the diagonal, the Householder
-    /// vectors below) and the block reflectors' factors.
-    blocks: Vec<(usize, Mat<f64>, Mat<f64>)>,
-    top: Option<faer::linalg::solvers::Qr<f64>>,
-    ncols: usize,
-    rows: usize,
-}
-
-impl TallQr {
-    fn new(ncols: usize) -> TallQr {
-        TallQr {
-            blocks: Vec::new(),
-            top: None,
-            ncols,
-            rows: 0,
-        }
-    }
-
-    /// Factors the next rows (row-major, `ncols` per row).
-    fn push(&mut self, rows: &[f64]) {
-        use faer::dyn_stack::{MemBuffer, MemStack};
-        use faer::linalg::qr::no_pivoting::factor as qr;
-        let (m, n) = (rows.len() / self.ncols, self.ncols);
-        if m == 0 {
-            return;
-        }
-        let mut block = faer::MatRef::from_row_major_slice(rows, m, n).to_owned();
-        let bs = HOUSEHOLDER_BLOCK.min(m.min(n)).max(1);
-        let mut h = Mat::<f64>::zeros(bs, m.min(n));
-        let mut params = <qr::QrParams as faer::Auto<f64>>::auto();
-        params.blocking_threshold = usize::MAX;
-        let scratch = qr::qr_in_place_scratch::<f64>(m, n, bs, faer::Par::Seq, params.into());
-        qr::qr_in_place(
-            block.as_mut(),
-            h.as_mut(),
-            faer::Par::Seq,
-            MemStack::new(&mut MemBuffer::new(scratch)),
-            params.into(),
-        );
-        self.blocks.push((self.rows, block, h));
-        self.rows += m;
-    }
-
-    /// Factors the stacked `R` of the blocks.
-    fn finish(&mut self) {
-        let n = self.ncols;
-        let heights: Vec<usize> = self.blocks.iter().map(|(_, b, _)| b.nrows().min(n)).collect();
-        let mut stacked = Mat::<f64>::zeros(heights.iter().sum(), n);
-        let mut row = 0;
-        for ((_, b, _), &h) in self.blocks.iter().zip(&heights) {
-            for j in 0..n {
-                for i in 0..h.min(j + 1) {
-                    stacked[(row + i, j)] = b[(i, j)];
-                }
-            }
-            row += h;
-        }
-        self.top = Some(stacked.qr());
-    }
-
-    fn r(&self) -> faer::MatRef<'_, f64> {
-        self.top.as_ref().expect("finished").thin_R()
-    }
-
-    fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
-        use faer::dyn_stack::{MemBuffer, MemStack};
-        use faer::linalg::householder as hh;
-        let (n, k) = (self.ncols, b.ncols());
-        let heights: Vec<usize> = self.blocks.iter().map(|(_, blk, _)| blk.nrows().min(n)).collect();
-        let mut c = Mat::<f64>::zeros(heights.iter().sum(), k);
-        let mut row = 0;
-        for ((start, blk, h), &height) in self.blocks.iter().zip(&heights) {
-            let len = blk.nrows();
-            let mut part = b.subrows(*start, len).to_owned();
-            let basis = blk.subcols(0, height);
-            let scratch =
-                hh::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<f64>(len, h.nrows(), k);
-            hh::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-                basis,
-                h.as_ref(),
-                faer::Conj::No,
-                part.as_mut(),
-                faer::Par::Seq,
-                MemStack::new(&mut MemBuffer::new(scratch)),
-            );
-            c.subrows_mut(row, height).copy_from(part.subrows(0, height));
-            row += height;
-        }
-        let mut x = self.top.as_ref().expect("finished").solve_lstsq(&c);
-        x.truncate(n, k);
-        x
-    }
-}
+/// Rows of the design built (and factored) at a time: the whole matrix never exists at once.
+const DESIGN_BLOCK: usize = 8192;
 
 impl Prepared {
     fn npairs(&self) -> usize {
@@ -614,10 +512,10 @@ impl Prepared {
         let numerical = |e: &dyn std::fmt::Debug| FitError::Numerical(format!("{e:?}"));
         let (factor, singular_values, rows) = match solver {
             Solver::Qr => {
-                let mut qr = TallQr::new(ncols);
-                let mut buf = Vec::with_capacity(TSQR_BLOCK * ncols);
+                let mut qr = TallQr::new(ncols, block.frames.len() * per_frame + ridge_rows.len() / ncols);
+                let mut buf = Vec::with_capacity(DESIGN_BLOCK * ncols);
                 let mut phi = Vec::new();
-                for chunk in block.frames.chunks(TSQR_BLOCK.div_ceil(per_frame)) {
+                for chunk in block.frames.chunks(DESIGN_BLOCK.div_ceil(per_frame)) {
                     buf.clear();
                     if reduced {
                         self.basis_of_frames(chunk, &mut phi);
@@ -633,9 +531,8 @@ impl Prepared {
                     qr.push(&buf);
                 }
                 qr.push(&ridge_rows);
-                qr.finish();
-                let sv = qr.r().to_owned().singular_values().map_err(|e| numerical(&e))?;
-                let rows = qr.rows;
+                let sv = qr.r().singular_values().map_err(|e| numerical(&e))?;
+                let rows = qr.rows();
                 (Factor::Qr(qr), sv, rows)
             }
             Solver::Svd => {
@@ -796,10 +693,17 @@ fn field_values(prep: &Prepared, coefs: &Coefs, out: &mut Vec<Vec3>) {
     if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
         return;
     }
-    pulp::Arch::new().dispatch(FieldValues { prep, coefs, out })
+    pulp::Arch::new().dispatch(FieldValues {
+        fused: fused_multiply_add(),
+        prep,
+        coefs,
+        out,
+    })
 }
 
 struct FieldValues<'a> {
+    /// Fused multiply–adds: what `pulp` dispatches to has them.
+    fused: bool,
     prep: &'a Prepared,
     coefs: &'a Coefs,
     out: &'a mut [Vec3],
@@ -813,12 +717,33 @@ impl pulp::WithSimd for FieldValues<'_> {
         let (prep, out) = (self.prep, self.out);
         for (z, sensors) in prep.by_zone.iter().enumerate() {
             for (chunk, u) in sensors.chunks(LANES).zip(&prep.lanes[z]) {
-                let v = prep.basis.field_lanes(u, &self.coefs[z]);
+                let v = if self.fused {
+                    prep.basis.field_lanes::<true>(u, &self.coefs[z])
+                } else {
+                    prep.basis.field_lanes::<false>(u, &self.coefs[z])
+                };
                 for (l, &i) in chunk.iter().enumerate() {
                     out[i] = Vec3::new(v[0][l], v[1][l], v[2][l]);
                 }
             }
         }
+    }
+}
+
+/// Whether the processor has fused multiply–adds where `pulp` dispatches (x86-64-v3, which
+/// `pulp` chooses whenever the processor has AVX2 and FMA; every AArch64 processor).
+fn fused_multiply_add() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        pulp::x86::V3::try_new().is_some()
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        true
+    }
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+    {
+        false
     }
 }
 
@@ -851,7 +776,7 @@ fn targets(
     for f in 0..n {
         for s in 0..k {
             let i = f * k + s;
-            w[s] = error_rotation(&vq[i])? * data.q[i] * prep.rho_inv[s];
+            w[s] = error_rotation(&vq[i])? * prep.q_obj[i];
             if which == Target::Position {
                 // residual targets at the current coefficients: with corrected positions
                 // the difference rows' residual is exactly y₀ − A c, so both methods

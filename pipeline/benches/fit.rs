@@ -1,7 +1,8 @@
 //! The fit and apply, one thread (faer sequential), on frames of the 200 mm object measured
 //! through the default simulated field: issue 3's targets are a degree-4 fit of 10,000
 //! frames in under 50 ms, of 100,000 in under 0.5 s, and apply at 5 million records per
-//! second or more.
+//! second or more. The `qr` group times the factorisation alone, ours against faer's
+//! (throughput in flops: `2mn²` to factor, `4mn` per right-hand side to solve).
 //!
 //! `cargo bench --bench fit`
 
@@ -9,6 +10,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use nalgebra::UnitQuaternion;
 use pipeline::fit::{FitData, FitParams, Method, fit};
 use pipeline::geometry::Vec3;
+use pipeline::qr::TallQr;
 use pipeline::random::Rng;
 use pipeline::records::{Record, RecordBuf};
 use pipeline::simulate::{Scene, tetrahedron};
@@ -68,6 +70,32 @@ fn bench(c: &mut Criterion) {
     g.bench_with_input(BenchmarkId::new("degree4/difference+huber", 10_000), &data, |b, d| {
         b.iter(|| fit(&object, d, &huber).unwrap())
     });
+    g.finish();
+
+    // the factorisation alone, ours against faer's, on the shape of the 100,000-frame design
+    let (m, n) = (300_000usize, 34usize);
+    let mut rng = Rng::new(2);
+    let a: Vec<f64> = (0..m * n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let b = faer::Mat::from_fn(m, 3, |i, j| a[i * n + j]);
+    let mut g = c.benchmark_group("qr");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements((2 * m * n * n) as u64));
+    g.bench_function("300000x34/factor/ours", |bch| {
+        bch.iter(|| {
+            let mut qr = TallQr::new(n, m);
+            for part in a.chunks(8192 * n) {
+                qr.push(part);
+            }
+            qr
+        })
+    });
+    g.bench_function("300000x34/factor/faer", |bch| {
+        bch.iter(|| faer::MatRef::from_row_major_slice(&a, m, n).qr())
+    });
+    let mut qr = TallQr::new(n, m);
+    qr.push(&a);
+    g.throughput(Throughput::Elements((4 * m * n * 3) as u64));
+    g.bench_function("300000x34/solve3/ours", |bch| bch.iter(|| qr.solve(&b)));
     g.finish();
 
     // apply: one model, a million records
