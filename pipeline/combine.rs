@@ -36,6 +36,8 @@ pub struct VariantRow {
     pub metric: String,
     /// Calibration frames the fit used (0 with a given model).
     pub frames: usize,
+    /// The fit's method (`difference`, `gradient`, `direct`; empty with a given model).
+    pub method: String,
     pub before: Stats,
     pub after: Stats,
 }
@@ -89,11 +91,18 @@ pub fn read_rows(out: &Path, variants: &[&Variant]) -> Result<Vec<VariantRow>, C
         };
         let (b, a) = (stat("before")?, stat("after")?);
         let model_path = crate::layout::model(out, &v.name);
-        let frames = std::fs::read_to_string(&model_path)
+        let model = std::fs::read_to_string(&model_path)
             .ok()
-            .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+            .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok());
+        let frames = model
+            .as_ref()
             .and_then(|m| m.pointer("/fit/frames").and_then(serde_json::Value::as_u64))
             .unwrap_or(0) as usize;
+        let method = model
+            .as_ref()
+            .and_then(|m| m.pointer("/fit/method").and_then(serde_json::Value::as_str))
+            .unwrap_or("")
+            .to_string();
         let params = serde_json::to_string(&serde_json::Map::from_iter(
             v.params.iter().map(|(k, val)| (k.clone(), val.clone())),
         ))
@@ -122,6 +131,7 @@ pub fn read_rows(out: &Path, variants: &[&Variant]) -> Result<Vec<VariantRow>, C
                 scope: scope[i].clone(),
                 metric: metric[i].clone(),
                 frames,
+                method: method.clone(),
                 before: mk(&b),
                 after: mk(&a),
             });
@@ -556,7 +566,82 @@ pub fn headline_tables(
         }
         tex.push_str("\\bottomrule\n\\end{tabular}\n\\end{table}\n");
     }
+    absolute_tables(study, rows, &mut md, &mut tex);
     (md, tex)
+}
+
+/// The absolute errors against the optical truth by variant (validation sessions pooled,
+/// or the first session that has them), when any variant has them: the object-only and
+/// `direct` fits side by side.
+fn absolute_tables(study: &str, rows: &[VariantRow], md: &mut String, tex: &mut String) {
+    let [pos, ori] = crate::summarize::ABSOLUTE_METRICS;
+    let abs: Vec<&VariantRow> = rows.iter().filter(|r| r.metric == pos || r.metric == ori).collect();
+    let Some(session) = abs
+        .iter()
+        .find(|r| r.session == POOLED)
+        .or(abs.first())
+        .map(|r| r.session.clone())
+    else {
+        return;
+    };
+    let scope = if abs.iter().any(|r| r.scope == "filtered" && r.session == session) {
+        "filtered"
+    } else {
+        "all"
+    };
+    let what = if session == POOLED {
+        "validation sensors pooled".to_string()
+    } else {
+        format!("session {session}")
+    };
+    let _ = write!(
+        md,
+        "\n## Absolute errors against the optical truth\n\n{what}, {scope} frames; mean ± SD over sensors and frames (mm, °), reduction of the mean.\n\n| variant | method | position before | after | red. | orientation before | after | red. |\n|---|---|---:|---:|---:|---:|---:|---:|\n"
+    );
+    let _ = write!(
+        tex,
+        "\n\\begin{{table}}[htbp]\n\\centering\n\\caption{{Absolute errors against the optical truth by variant ({what}, {scope} frames), mean $\\pm$ SD}}\n\\label{{tab:{}-absolute}}\n\\begin{{tabular}}{{llrrrrrr}}\n\\toprule\nVariant & Method & \\multicolumn{{3}}{{c}}{{Position error (mm)}} & \\multicolumn{{3}}{{c}}{{Orientation error ($^\\circ$)}} \\\\\n\\cmidrule(lr){{3-5}} \\cmidrule(lr){{6-8}}\n & & before & after & red. & before & after & red. \\\\\n\\midrule\n",
+        tex_escape(study)
+    );
+    let mut seen = Vec::new();
+    for r in &abs {
+        if seen.contains(&r.variant) {
+            continue;
+        }
+        seen.push(r.variant.clone());
+        let find = |m: &str| {
+            abs.iter()
+                .find(|x| x.variant == r.variant && x.session == session && x.scope == scope && x.metric == m)
+        };
+        let (Some(p), Some(o)) = (find(pos), find(ori)) else {
+            continue;
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {:.0}% | {} | {} | {:.0}% |",
+            r.variant,
+            r.method,
+            pm(p.before.mean, p.before.sd),
+            pm(p.after.mean, p.after.sd),
+            p.reduction_pct(),
+            pm(o.before.mean, o.before.sd),
+            pm(o.after.mean, o.after.sd),
+            o.reduction_pct()
+        );
+        let _ = writeln!(
+            tex,
+            "{} & {} & {} & {} & {:.0}\\% & {} & {} & {:.0}\\% \\\\",
+            tex_escape(&r.variant),
+            tex_escape(&r.method),
+            tex_pm(p.before.mean, p.before.sd),
+            tex_pm(p.after.mean, p.after.sd),
+            p.reduction_pct(),
+            tex_pm(o.before.mean, o.before.sd),
+            tex_pm(o.after.mean, o.after.sd),
+            o.reduction_pct()
+        );
+    }
+    tex.push_str("\\bottomrule\n\\end{tabular}\n\\end{table}\n");
 }
 
 fn tex_pm(m: f64, sd: f64) -> String {
@@ -651,6 +736,7 @@ mod tests {
             scope: "filtered".into(),
             metric: "distance".into(),
             frames: 5,
+            method: "difference".into(),
             before: st(4.0),
             after: st(after),
         }

@@ -57,6 +57,10 @@ pub enum Method {
     Difference,
     /// The thesis' midpoint gradients `∇φ(u_m) · (u_j − u_i)`, iterated.
     Gradient,
+    /// The prior work's fit of the errors against an optical truth, sensor by sensor
+    /// (Ikits et al. 2001, METHOD.md section 8): needs calibration sessions with an
+    /// optical recording; for comparison with the object-only methods.
+    Direct,
 }
 
 impl Method {
@@ -64,6 +68,7 @@ impl Method {
         match self {
             Method::Difference => "difference",
             Method::Gradient => "gradient",
+            Method::Direct => "direct",
         }
     }
 }
@@ -175,6 +180,8 @@ pub enum FitError {
     },
     #[error("the fit failed numerically: {0}")]
     Numerical(String),
+    #[error("{0}")]
+    Unsupported(String),
 }
 
 /// The fitted zones and the fit's diagnostics.
@@ -1057,6 +1064,11 @@ fn merge(reports: Vec<StageReport>) -> StageReport {
 
 /// Fits the model's zones from calibration frames.
 pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted, FitError> {
+    if params.method == Method::Direct {
+        return Err(FitError::Unsupported(
+            "fit.method: direct fits against an optical truth: it needs calibration sessions with `optical` recordings (and cannot be used by fit.select)".into(),
+        ));
+    }
     let n = data.frames();
     if n == 0 {
         return Err(FitError::NoFrames);
@@ -1193,7 +1205,7 @@ pub fn fit_direct(
     truth_p: &[Vec3],
     truth_q: &[Quat],
     params: &FitParams,
-) -> Result<Vec<ModelZone>, FitError> {
+) -> Result<Fitted, FitError> {
     if truth_p.len() != data.p.len() || truth_q.len() != data.q.len() {
         return Err(FitError::Numerical(format!(
             "{} true poses for {} measured ones",
@@ -1201,10 +1213,21 @@ pub fn fit_direct(
             data.p.len()
         )));
     }
+    if params.ridge.is_some() || params.huber_k.is_some() {
+        return Err(FitError::Unsupported(
+            "fit.method: direct is plain least squares, as in Ikits et al.: remove fit.ridge and fit.huber_k".into(),
+        ));
+    }
+    if data.frames() == 0 {
+        return Err(FitError::NoFrames);
+    }
     let prep = prepare(object, data, params)?;
     let r = prep.r;
     let mut zones = prep.zones.clone();
     let mut phi = vec![0.0; r];
+    let (mut sv_min, mut sv_max) = (f64::INFINITY, 0.0f64);
+    // squared residuals before (the raw errors) and after, position and orientation
+    let (mut before, mut after) = ([0.0; 2], [0.0; 2]);
     for (z, sensors) in prep.by_zone.iter().enumerate() {
         let n = sensors.len();
         if n < r {
@@ -1232,6 +1255,8 @@ pub fn fit_direct(
             b[(row, 3)] = e.i;
             b[(row, 4)] = e.j;
             b[(row, 5)] = e.k;
+            before[0] += dp.norm_squared();
+            before[1] += angle_deg(&e).powi(2);
         }
         let sv = a.singular_values().map_err(|e| FitError::Numerical(format!("{e:?}")))?;
         let smax = sv.iter().cloned().fold(0.0, f64::max);
@@ -1245,17 +1270,43 @@ pub fn fit_direct(
                 hint: format!(" (zone {z})"),
             });
         }
+        sv_min = sv.iter().cloned().fold(sv_min, f64::min);
+        sv_max = sv_max.max(smax);
         let x = a.qr().solve_lstsq(&b);
         for c in 0..3 {
             *zones[z].position.component_mut(c) = (0..r).map(|t| x[(t, c)]).collect();
             *zones[z].orientation.component_mut(c) = (0..r).map(|t| x[(t, 3 + c)]).collect();
         }
+        let fitted = &a * &x;
+        for row in 0..n {
+            let dp = Vec3::new(b[(row, 0)] - fitted[(row, 0)], b[(row, 1)] - fitted[(row, 1)], b[(row, 2)] - fitted[(row, 2)]);
+            let dq = Vec3::new(b[(row, 3)] - fitted[(row, 3)], b[(row, 4)] - fitted[(row, 4)], b[(row, 5)] - fitted[(row, 5)]);
+            after[0] += dp.norm_squared();
+            // the vector part's residual, as an angle (2 asin |v|)
+            after[1] += (2.0 * dq.norm().min(1.0).asin()).to_degrees().powi(2);
+        }
     }
-    Ok(zones)
+    let m = data.p.len() as f64;
+    let report = |which: usize| StageReport {
+        iterations: 1,
+        stop: "linear least squares against the truth (one exact solve)".into(),
+        rms_before: (before[which] / m).sqrt(),
+        rms_after: (after[which] / m).sqrt(),
+        columns: r * zones.len(),
+        rank: r * zones.len(),
+        smallest_singular_value: sv_min,
+        largest_singular_value: sv_max,
+    };
+    Ok(Fitted {
+        orientation: report(1),
+        position: report(0),
+        zones,
+        frames: data.frames(),
+        pairs: 0,
+        warnings: Vec::new(),
+    })
 }
 
-/// The largest rotation difference between two models' orientation corrections at some
-/// points, in degrees (for tests and reports).
 pub fn max_rotation_difference(
     a: &crate::model::CompiledModel,
     b: &crate::model::CompiledModel,
@@ -1448,8 +1499,9 @@ pub(crate) mod tests {
                 (c.p, c.q)
             })
             .unzip();
-        let zones = fit_direct(&tetra(), &data, &tp, &tq, &params).unwrap();
-        let fitted = model_of(BasisKind::Legendre, 3, zones, vec![]).compile();
+        let direct = fit_direct(&tetra(), &data, &tp, &tq, &params).unwrap();
+        assert!(direct.position.rms_after < 1e-6 * direct.position.rms_before, "{:?}", direct.position);
+        let fitted = model_of(BasisKind::Legendre, 3, direct.zones, vec![]).compile();
         let (ep, eq) = field_error(&truth, &fitted, &data.p);
         assert!(ep < 1e-6 && eq < 1e-6, "{ep} {eq}");
         // too few sensors for the terms

@@ -76,3 +76,15 @@ pub fn optical_poses(out: &Path, id: &str) -> PathBuf {
 pub fn truth(out: &Path, id: &str) -> PathBuf {
     session_dir(out, id).join("truth.json")
 }
+/// A variant's absolute errors of a session against its optical truth.
+pub fn absolute(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("absolute.parquet")
+}
+/// What the truth said of a session for a variant (registrations, means).
+pub fn truth_report(out: &Path, variant: &str, id: &str) -> PathBuf {
+    variant_session_dir(out, variant, id).join("truth.json")
+}
+/// A variant's summary of the absolute errors (`parquet`, `csv`, `md`, `tex`).
+pub fn absolute_summary(out: &Path, variant: &str, ext: &str) -> PathBuf {
+    variant_dir(out, variant).join(format!("absolute.{ext}"))
+}

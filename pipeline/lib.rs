@@ -49,3 +49,4 @@ pub mod select;
 pub mod simulate;
 pub mod summarize;
 pub mod tasks;
+pub mod truth;

@@ -39,6 +39,7 @@ pub fn all() -> Vec<(String, String)> {
         ("corrected.columns.json".into(), pretty(&crate::apply::spec())),
         ("summary.columns.json".into(), pretty(&crate::summarize::spec())),
         ("optical_poses.columns.json".into(), pretty(&crate::rigid::poses_spec())),
+        ("absolute.columns.json".into(), pretty(&crate::truth::spec())),
         (
             "study-variants.columns.json".into(),
             pretty(&crate::combine::variants_spec()),

@@ -83,6 +83,10 @@ pub const METRICS: [(&str, &str); 3] = [
     ("rotation", "rotation error (°)"),
 ];
 
+/// The absolute errors against an optical truth, per sensor (`pipeline::truth`), as named in
+/// tables.
+pub const ABSOLUTE_METRICS: [&str; 2] = ["absolute_position", "absolute_orientation"];
+
 /// One pair observation for the summaries.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PairObs {
@@ -124,6 +128,20 @@ pub fn session_rows(
     bin_mm: f64,
     zone_labels: &[String],
 ) -> Vec<SummaryRow> {
+    let names = METRICS.map(|(n, _)| n);
+    grouped_rows(session, role, obs, bin_mm, zone_labels, &names)
+}
+
+/// The summary rows of one session's observations, for the first `metrics.len()` values of
+/// each observation, named `metrics` (the absolute errors use two).
+pub fn grouped_rows(
+    session: &str,
+    role: &str,
+    obs: &[PairObs],
+    bin_mm: f64,
+    zone_labels: &[String],
+    metrics: &[&str],
+) -> Vec<SummaryRow> {
     let mut rows = Vec::new();
     for (scope, keep) in [("all", false), ("filtered", true)] {
         let sel: Vec<&PairObs> = obs.iter().filter(|o| !keep || o.kept).collect();
@@ -155,7 +173,7 @@ pub fn session_rows(
             }
         }
         for (group, value, v) in groups {
-            for (m, (name, _)) in METRICS.iter().enumerate() {
+            for (m, name) in metrics.iter().enumerate() {
                 let before: Vec<f64> = v.iter().map(|o| o.before[m]).collect();
                 let after: Vec<f64> = v.iter().map(|o| o.after[m]).collect();
                 rows.push(SummaryRow {
@@ -220,9 +238,9 @@ pub fn spec() -> TableSpec {
             "metric",
             T::Utf8,
             None,
-            "`distance`, `vector` (mm) or `rotation` (degrees) error.",
+            "`distance`, `vector` (mm) or `rotation` (degrees) pair error; with an optical truth also `absolute_position` (mm) and `absolute_orientation` (degrees) per sensor.",
         ),
-        col("n", T::U64, None, "Pairs."),
+        col("n", T::U64, None, "Pairs (sensor-frames for the absolute errors)."),
     ];
     columns.extend(stat_columns());
     TableSpec {
@@ -425,15 +443,21 @@ pub fn latex(caption: &str, label: &str, rows: &[SummaryRow], scope: &str) -> St
         .collect();
     let _ = writeln!(out, "{}", rules.join(""));
     let _ = writeln!(out, " & {} \\\\\n\\midrule", vec!["Mean & SD"; ss.len()].join(" & "));
-    for (metric, label) in [("distance", "Distance error"), ("rotation", "Rotation error")] {
-        let unit = if metric == "rotation" { "($^\\circ$)" } else { "(mm)" };
+    let mut metrics = vec![("distance", "Distance error"), ("rotation", "Rotation error")];
+    if rows.iter().any(|r| r.metric == ABSOLUTE_METRICS[0]) {
+        metrics.push((ABSOLUTE_METRICS[0], "Absolute position error"));
+        metrics.push((ABSOLUTE_METRICS[1], "Absolute orientation error"));
+    }
+    for (i, &(metric, label)) in metrics.iter().enumerate() {
+        let angular = metric == "rotation" || metric == ABSOLUTE_METRICS[1];
+        let unit = if angular { "($^\\circ$)" } else { "(mm)" };
         for (when, w) in [(0, "before"), (1, "after")] {
             let mut cells = Vec::new();
             for (id, _) in &ss {
                 match find(rows, id, scope, metric) {
                     Some(r) => {
                         let s = if when == 0 { r.before } else { r.after };
-                        let d = if metric == "rotation" { 2 } else { 1 };
+                        let d = if angular { 2 } else { 1 };
                         cells.push(format!("{:.*} & {:.*}", d, s.mean, d, s.sd));
                     }
                     None => cells.push("-- & --".into()),
@@ -441,7 +465,7 @@ pub fn latex(caption: &str, label: &str, rows: &[SummaryRow], scope: &str) -> St
             }
             let _ = writeln!(out, "{label} {w} correction {unit} & {} \\\\", cells.join(" & "));
         }
-        if metric == "distance" {
+        if i + 1 < metrics.len() {
             out.push_str("\\addlinespace\n");
         }
     }

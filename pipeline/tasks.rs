@@ -300,12 +300,41 @@ pub fn fit_task(
         q: Vec::new(),
     };
     let mut provenance = Vec::new();
+    let direct = variant.stages.fit.method == fit::Method::Direct;
+    // the direct fit's truth per sensor, transmitter frame (registered by the ingest's
+    // transform: the fit's constants absorb what that registration misses)
+    let (mut truth_p, mut truth_q) = (Vec::new(), Vec::new());
     for s in sessions {
         let aligned = load_aligned(out, s, variant.stages.align)?;
         let frames = &aligned.0;
         let fates = load_selection(out, &variant.name, s)?;
         let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
-        let kept: Vec<usize> = (0..frames.len()).filter(|&f| fates[f].is_none()).collect();
+        let mut kept: Vec<usize> = (0..frames.len()).filter(|&f| fates[f].is_none()).collect();
+        if direct {
+            let path = layout::truth(out, &s.id);
+            if s.optical.is_none() || !path.exists() {
+                return Err(StageError::Input(format!(
+                    "fit.method: direct needs an optical truth for every calibration session; {} has {}",
+                    s.id,
+                    if s.optical.is_none() {
+                        "no `optical` recording"
+                    } else {
+                        "an optical recording whose clock or registration could not be estimated (see its ingest)"
+                    }
+                )));
+            }
+            let ingest: Truth = read_json(&path)?;
+            let reg = crate::truth::Registration::from_ingest(&ingest);
+            let truth = crate::truth::sensor_truth(object, &load_track(out, s)?, &frames.time_s, ingest.offset_s);
+            kept.retain(|&f| truth[f].is_some());
+            for &f in &kept {
+                for (p, q) in truth[f].as_ref().expect("kept") {
+                    let (p, q) = reg.map(p, q);
+                    truth_p.push(p);
+                    truth_q.push(q);
+                }
+            }
+        }
         for &f in &kept {
             for &i in &map {
                 data.p.push(frames.p[i][f]);
@@ -332,7 +361,11 @@ pub fn fit_task(
         None => (variant.stages.fit.clone(), None),
     };
     let params = &chosen;
-    let fitted = fit::fit(object, &data, params)?;
+    let fitted = if direct {
+        fit::fit_direct(object, &data, &truth_p, &truth_q, params)?
+    } else {
+        fit::fit(object, &data, params)?
+    };
     let mut warnings = fitted.warnings.clone();
     for m in missing {
         warnings.push(format!(
@@ -356,9 +389,13 @@ pub fn fit_task(
             "the constant coefficient is set to -sum_t c_t phi_t(0), as even Legendre products are not zero there"
         }
     };
-    let model = Model {
-        blend_mm: variant.stages.apply.blend_mm,
-        constants: Constants {
+    let constants = if direct {
+        Constants {
+            method: "direct".into(),
+            detail: "Fitted with the other coefficients against the optical truth, registered onto the transmitter frame from measured poses near the transmitter (the ingest's truth.json): a misregistration is absorbed by the constants and linear terms.".into(),
+        }
+    } else {
+        Constants {
             method: "zero_at_centre".into(),
             detail: format!(
                 "Pair data cannot see a global rigid motion of the corrected data (METHOD.md 5.4). Both fields are zero at the normalisation centre of {} ({zero_note}){}; relative metrics do not depend on this choice.",
@@ -369,7 +406,11 @@ pub fn fit_task(
                 },
                 ", fixed before the position stage"
             ),
-        },
+        }
+    };
+    let model = Model {
+        blend_mm: variant.stages.apply.blend_mm,
+        constants,
         fit: FitReport {
             method: params.method.name().into(),
             solver: format!("{:?}", params.solver).to_lowercase(),
@@ -426,6 +467,8 @@ pub struct ApplyOutcome {
     /// Mean distance and rotation errors before and after, over the frames (calibration and
     /// validation sessions).
     pub means: Option<([f64; 2], [f64; 2])>,
+    /// The absolute errors' report, for sessions with an optical truth.
+    pub truth: Option<crate::truth::TruthReport>,
 }
 
 /// Corrects a session with its variant's model.
@@ -469,7 +512,7 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
             &meta,
         )?;
     }
-    let mut means = None;
+    let (mut means, mut truth) = (None, None);
     if session.role != RawRole::Measurement {
         let object = object(study)?;
         let mode = variant.stages.align;
@@ -515,9 +558,163 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
             [mean(&before, |e| e.distance_mm), mean(&before, |e| e.rotation_deg)],
             [mean(&after, |e| e.distance_mm), mean(&after, |e| e.rotation_deg)],
         ));
+        if session.optical.is_some() && layout::truth(out, &session.id).exists() {
+            let kept: Vec<bool> = fates.iter().map(|f| f.is_none()).collect();
+            let report = absolute_errors(variant, session, object, frames, (&corrected, &ok), &kept, &meta, out)?;
+            truth = Some(report);
+        }
     }
     write_json(&layout::apply_report(out, &variant.name, &session.id), &stats)?;
-    Ok(ApplyOutcome { stats, means })
+    Ok(ApplyOutcome { stats, means, truth })
+}
+
+/// A session's optical poses as a [`crate::truth::Track`] (`optical-poses.parquet`).
+fn load_track(out: &Path, session: &Session) -> Result<crate::truth::Track, StageError> {
+    use crate::columns::ColumnData;
+    let path = layout::optical_poses(out, &session.id);
+    let t = crate::io::parquet::read_columns(&path, &["time_s", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz"])?;
+    let f = |name: &str| match t.column(name) {
+        Some(ColumnData::F64(v)) => Ok(v.clone()),
+        _ => Err(file_err(&path, format!("column {name} is missing"))),
+    };
+    let (time_s, x, y, z) = (f("time_s")?, f("x_mm")?, f("y_mm")?, f("z_mm")?);
+    let (qw, qx, qy, qz) = (f("qw")?, f("qx")?, f("qy")?, f("qz")?);
+    let poses = (0..time_s.len())
+        .map(|i| {
+            let q = crate::geometry::quat_wxyz(qw[i], qx[i], qy[i], qz[i])?;
+            (!x[i].is_nan()).then(|| (crate::geometry::Vec3::new(x[i], y[i], z[i]), q))
+        })
+        .collect();
+    // the recording's period: the smallest step between frames (gaps only lengthen some)
+    let step = time_s
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if !step.is_finite() {
+        return Err(file_err(&path, "fewer than two optical frames"));
+    }
+    Ok(crate::truth::Track {
+        time_s,
+        poses,
+        rate_hz: 1.0 / step,
+    })
+}
+
+/// The absolute errors of a session against its optical truth, before and after
+/// correction (`absolute.parquet`, `truth.json` of the variant's session): see
+/// [`crate::truth`] for the registrations.
+#[allow(clippy::too_many_arguments)]
+fn absolute_errors(
+    variant: &Variant,
+    session: &Session,
+    object: &Object,
+    frames: &FrameSet,
+    (corrected, ok): (&FrameSet, &[bool]),
+    kept: &[bool],
+    meta: &[(String, String)],
+    out: &Path,
+) -> Result<crate::truth::TruthReport, StageError> {
+    use crate::geometry::angle_deg;
+    use crate::truth::{Registration, TruthReport, absolute_errors, register, sensor_truth};
+    let ingest: Truth = read_json(&layout::truth(out, &session.id))?;
+    let track = load_track(out, session)?;
+    let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
+    let truth = sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
+    let reg_before = Registration::from_ingest(&ingest);
+    let (mut lab, mut trk) = (Vec::new(), Vec::new());
+    for (f, t) in truth.iter().enumerate() {
+        if let (Some(t), true) = (t, ok[f]) {
+            for (s, &i) in map.iter().enumerate() {
+                lab.push(t[s].0);
+                trk.push(corrected.p[i][f]);
+            }
+        }
+    }
+    let reg_after = register(&lab, &trk).ok_or_else(|| {
+        StageError::Input(format!(
+            "session {}: {} corrected frames have an optical truth: too few to register it",
+            session.id,
+            lab.len() / map.len().max(1)
+        ))
+    })?;
+    let errors = absolute_errors(
+        &truth,
+        &|f, s| (frames.p[map[s]][f], frames.q[map[s]][f]),
+        &|f, s| ok[f].then(|| (corrected.p[map[s]][f], corrected.q[map[s]][f])),
+        &reg_before,
+        &reg_after,
+    );
+    let stations: Vec<u8> = map.iter().map(|&i| frames.stations[i]).collect();
+    write_table(
+        &layout::absolute(out, &variant.name, &session.id),
+        &crate::truth::spec(),
+        crate::truth::to_table(&session.id, &errors, &frames.frame, &stations, kept),
+        meta,
+    )?;
+    let mean = |g: &dyn Fn(&crate::truth::AbsoluteError) -> f64| {
+        let v: Vec<f64> = errors.iter().map(g).filter(|x| !x.is_nan()).collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    // where the two registrations put the transmitter's origin, and their angle
+    let origin = |r: &Registration| r.rotation().inverse() * -crate::geometry::Vec3::from(r.translation_mm);
+    let report = TruthReport {
+        offset_s: ingest.offset_s,
+        offset_uncertainty_s: ingest.offset_uncertainty_s,
+        refinement_deg: angle_deg(&(reg_after.rotation() * reg_before.rotation().inverse())),
+        refinement_mm: (origin(&reg_after) - origin(&reg_before)).norm(),
+        registration_before: reg_before,
+        registration_after: reg_after,
+        frames: frames.len(),
+        frames_with_truth: truth.iter().filter(|t| t.is_some()).count(),
+        mean_position_mm: [mean(&|e| e.position_mm[0]), mean(&|e| e.position_mm[1])],
+        mean_orientation_deg: [mean(&|e| e.orientation_deg[0]), mean(&|e| e.orientation_deg[1])],
+        note: "before: the truth registered by the ingest's transform (measured poses near the transmitter); after: registered onto the corrected poses, which fixes the model's constants from the truth (METHOD.md 5.4, 8)".into(),
+    };
+    write_json(&layout::truth_report(out, &variant.name, &session.id), &report)?;
+    Ok(report)
+}
+
+/// A session's absolute errors (`absolute.parquet`) as observations for the summaries:
+/// position and orientation, by the sensor's distance from the transmitter.
+fn absolute_obs(path: &Path) -> Result<Vec<PairObs>, StageError> {
+    use crate::columns::ColumnData;
+    let t = crate::io::parquet::read_columns(
+        path,
+        &[
+            "r_mm",
+            "position_error_mm",
+            "orientation_error_deg",
+            "position_error_after_mm",
+            "orientation_error_after_deg",
+            "kept",
+        ],
+    )?;
+    let f = |name: &str| match t.column(name) {
+        Some(ColumnData::F64(v)) => Ok(v.clone()),
+        _ => Err(file_err(path, format!("column {name} is missing"))),
+    };
+    let kept = match t.column("kept") {
+        Some(ColumnData::Bool(v)) => v.clone(),
+        _ => return Err(file_err(path, "column kept is missing")),
+    };
+    let (r, pb, ob, pa, oa) = (
+        f("r_mm")?,
+        f("position_error_mm")?,
+        f("orientation_error_deg")?,
+        f("position_error_after_mm")?,
+        f("orientation_error_after_deg")?,
+    );
+    Ok((0..r.len())
+        .filter(|&i| !pa[i].is_nan())
+        .map(|i| PairObs {
+            mid_r_mm: r[i],
+            zone: None,
+            before: [pb[i], ob[i], f64::NAN],
+            after: [pa[i], oa[i], f64::NAN],
+            kept: kept[i],
+        })
+        .collect())
 }
 
 /// The summary of a variant: its tables, and the headline text.
@@ -533,6 +730,7 @@ pub fn summarize_task(
     let mut rows: Vec<SummaryRow> = Vec::new();
     // every validation session's pairs together: the study tables' headline figures
     let mut pooled: Vec<PairObs> = Vec::new();
+    let mut pooled_absolute: Vec<PairObs> = Vec::new();
     let mut calibration_frames: Vec<(String, Vec<crate::plots::FramePoint>)> = Vec::new();
     for s in sessions {
         let path = layout::pairs(out, &variant.name, &s.id);
@@ -586,6 +784,21 @@ pub fn summarize_task(
             variant.stages.bin_mm,
             &labels,
         ));
+        let absolute = layout::absolute(out, &variant.name, &s.id);
+        if absolute.exists() {
+            let obs = absolute_obs(&absolute)?;
+            rows.extend(summarize::grouped_rows(
+                &s.id,
+                s.role.name(),
+                &obs,
+                variant.stages.bin_mm,
+                &[],
+                &summarize::ABSOLUTE_METRICS,
+            ));
+            if s.role == RawRole::Validation {
+                pooled_absolute.extend(obs);
+            }
+        }
         if s.role == RawRole::Validation {
             pooled.extend(obs);
         } else if s.role == RawRole::Calibration && variant.stages.figures {
@@ -607,6 +820,16 @@ pub fn summarize_task(
             &pooled,
             variant.stages.bin_mm,
             &labels,
+        ));
+    }
+    if !pooled_absolute.is_empty() {
+        rows.extend(summarize::grouped_rows(
+            summarize::POOLED,
+            RawRole::Validation.name(),
+            &pooled_absolute,
+            variant.stages.bin_mm,
+            &[],
+            &summarize::ABSOLUTE_METRICS,
         ));
     }
     let table = summarize::to_table(&variant.name, &rows);

@@ -17,3 +17,4 @@ sim --id val150 --protocol validation  --seed 12 --seconds 60 --output-list 2,4,
 # A calibration session with its optical recording (issue 5): markers on the object, 100 Hz,
 # 0.1 mm noise, a lab frame and a clock offset (pipeline::simulate::optical).
 sim --id cal_optical --protocol calibration --seed 31 --dwell 2 --transition 1 --output-list 2,4,1 --units in --optical csv
+sim --id val_optical --protocol validation --seed 32 --seconds 60 --output-list 2,4,1 --units in --optical c3d

@@ -108,6 +108,29 @@ fn sample_specs() -> Vec<(SessionSpec, f64)> {
         ),
         150.0,
     ));
+    v.push((
+        spec(
+            "cal_optical",
+            31,
+            Protocol::Calibration {
+                dwell_s: 2.0,
+                transition_s: 1.0,
+            },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        200.0,
+    ));
+    v.push((
+        spec(
+            "val_optical",
+            32,
+            Protocol::Validation { seconds: 60.0 },
+            &[2, 4, 1],
+            RawLengthUnit::Inch,
+        ),
+        200.0,
+    ));
     v
 }
 
@@ -132,18 +155,23 @@ fn committed_sample_sessions_are_what_the_simulator_writes() {
             "sample_sessions/{} is not what the simulator writes: run sample_sessions/generate.sh",
             simulate::log_name(&spec)
         );
-        let optical = repo().join(format!("sample_sessions/{}.optical.csv.zst", spec.id));
-        if optical.exists() {
-            let o = simulate::optical::simulate(
-                &simulate::trajectory(&scene, &spec),
-                &simulate::optical::OpticalSpec::default_for(spec.seed),
-            );
-            let committed = zstd::decode_all(&std::fs::read(&optical).unwrap()[..]).unwrap();
-            assert!(
-                committed == pipeline::formats::optical::vicon_csv::write(&o).into_bytes(),
-                "{} is not what the simulator writes: run sample_sessions/generate.sh",
-                optical.display()
-            );
+        for (ext, write) in [
+            ("csv", (|o| pipeline::formats::optical::vicon_csv::write(o).into_bytes()) as fn(&_) -> Vec<u8>),
+            ("c3d", pipeline::formats::optical::c3d::write),
+        ] {
+            let optical = repo().join(format!("sample_sessions/{}.optical.{ext}.zst", spec.id));
+            if optical.exists() {
+                let o = simulate::optical::simulate(
+                    &simulate::trajectory(&scene, &spec),
+                    &simulate::optical::OpticalSpec::default_for(spec.seed),
+                );
+                let committed = zstd::decode_all(&std::fs::read(&optical).unwrap()[..]).unwrap();
+                assert!(
+                    committed == write(&o),
+                    "{} is not what the simulator writes: run sample_sessions/generate.sh",
+                    optical.display()
+                );
+            }
         }
     }
 }
