@@ -51,7 +51,7 @@ optical:
     - {label: "obj:m5", position_mm: [110.0, 70.0, 95.0]}
   max_residual_mm: 2
   max_lag_s: 2
-  register_within_mm: 450
+  register_within_mm: 200     # the sensors of the registration dwell (5 s at 0.19 m)
 
 sessions:
   - id: cal_optical

@@ -367,6 +367,9 @@ impl Observer for Bars {
     }
 }
 
+/// A clock offset less certain than this gets a warning at ingest, s.
+const CLOCK_WARNING_S: f64 = 5e-3;
+
 fn thousands(n: u64) -> String {
     let s = n.to_string();
     let mut out = String::new();
@@ -397,8 +400,16 @@ fn task_line(r: &TaskReport) -> String {
                 thousands(x.residual as u64),
                 match (&x.truth, &x.truth_problem) {
                     (Some(t), _) => format!(
-                        "; clock offset {:.4} ± {:.4} s; registration residual {:.2} mm over {} frames",
-                        t.offset_s, t.offset_uncertainty_s, t.registration_residual_mm, t.registration_frames
+                        "; clock offset {:.4} ± {:.4} s{}; registration residual {:.2} mm over {} sensor positions",
+                        t.offset_s,
+                        t.offset_uncertainty_s,
+                        if t.offset_uncertainty_s > CLOCK_WARNING_S {
+                            " (the recording's parts disagree by more than 5 ms: do the clocks drift? check them, or set optical.offset_s)"
+                        } else {
+                            ""
+                        },
+                        t.registration_residual_mm,
+                        t.registration_sensors
                     ),
                     (None, Some(p)) => format!("; no clock or registration: {p}"),
                     (None, None) => String::new(),

@@ -84,10 +84,41 @@ pub struct ModelZone {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Constants {
-    /// `zero_at_centre` (the default), or the reference that fixed them.
+    /// `zero_at_centre` (the default), `truth`, `reference_pose` or `direct`.
     pub method: String,
     /// In words.
     pub detail: String,
+    /// With `truth` or `reference_pose`: the global rigid motion the reference fixed
+    /// (METHOD.md 5.4), applied after the polynomials: `p'' = r p' + t`, `q'' = r ⊗ q'`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<RigidMotion>,
+}
+
+/// A rigid motion `x ↦ r x + t` (transmitter frame).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RigidMotion {
+    /// Rotation, unit quaternion `[w, x, y, z]`.
+    pub rotation_wxyz: [f64; 4],
+    pub translation_mm: [f64; 3],
+}
+
+impl RigidMotion {
+    pub fn new(r: &Quat, t: &Vec3) -> RigidMotion {
+        RigidMotion {
+            rotation_wxyz: crate::geometry::wxyz(r),
+            translation_mm: (*t).into(),
+        }
+    }
+
+    /// The rotation and translation (an invalid quaternion is the identity).
+    pub fn parts(&self) -> (Quat, Vec3) {
+        let [w, x, y, z] = self.rotation_wxyz;
+        (
+            crate::geometry::quat_wxyz(w, x, y, z).unwrap_or_else(Quat::identity),
+            Vec3::from(self.translation_mm),
+        )
+    }
 }
 
 /// Diagnostics of one stage of the fit (orientation or position).
@@ -209,7 +240,7 @@ pub struct Model {
 }
 
 /// What the `about` field says.
-pub const ABOUT: &str = "Distortion model of an electromagnetic tracker. For a measured position p (mm, transmitter frame) in zone z (by |p|): u = (p - centre_mm) / scale_mm per axis; f_p(p) = sum_t position.c[t] * phi_t(u) (mm) and v = f_q(p) = sum_t orientation.c[t] * phi_t(u), with phi_t the basis term of exponents[t] (monomials u^a, or Legendre products P_a). Corrected pose: p' = p + f_p(p); q' = q_e * q (Hamilton, w first, error applied on the left in the transmitter frame) with q_e = (sqrt(1 - |v|^2), v); records with |v| >= 1 are refused.";
+pub const ABOUT: &str = "Distortion model of an electromagnetic tracker. For a measured position p (mm, transmitter frame) in zone z (by |p|): u = (p - centre_mm) / scale_mm per axis; f_p(p) = sum_t position.c[t] * phi_t(u) (mm) and v = f_q(p) = sum_t orientation.c[t] * phi_t(u), with phi_t the basis term of exponents[t] (monomials u^a, or Legendre products P_a). Corrected pose: p' = p + f_p(p); q' = q_e * q (Hamilton, w first, error applied on the left in the transmitter frame) with q_e = (sqrt(1 - |v|^2), v); records with |v| >= 1 are refused. When constants.frame is given (constants fixed by a reference), the corrected pose is then moved by it: p'' = r p' + t, q'' = r * q'.";
 
 /// Why a model file cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -257,6 +288,7 @@ impl Model {
             constants: Constants {
                 method: "zero_at_centre".into(),
                 detail: String::new(),
+                frame: None,
             },
             fit: FitReport {
                 method: params.method.name().into(),
@@ -355,6 +387,7 @@ impl Model {
     pub fn compile(&self) -> CompiledModel {
         CompiledModel {
             basis: Basis::new(self.basis, self.degree),
+            frame: self.constants.frame.as_ref().map(RigidMotion::parts),
             model: self.clone(),
         }
     }
@@ -376,6 +409,8 @@ pub struct Corrected {
 #[derive(Clone, Debug, PartialEq)]
 pub struct CompiledModel {
     pub basis: Basis,
+    /// `constants.frame`, parsed.
+    pub frame: Option<(Quat, Vec3)>,
     pub model: Model,
 }
 
@@ -444,9 +479,13 @@ impl CompiledModel {
             };
         }
         let qe = nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new((1.0 - n2).sqrt(), v.x, v.y, v.z));
+        let (p, q) = match &self.frame {
+            None => (p + fp, qe * q),
+            Some((r, t)) => (r * (p + fp) + t, r * qe * q),
+        };
         Corrected {
-            p: p + fp,
-            q: canonical(qe * q),
+            p,
+            q: canonical(q),
             zone,
             outside_box,
             ok: true,

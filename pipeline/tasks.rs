@@ -323,9 +323,7 @@ pub fn fit_task(
                     }
                 )));
             }
-            let ingest: Truth = read_json(&path)?;
-            let reg = crate::truth::Registration::from_ingest(&ingest);
-            let truth = crate::truth::sensor_truth(object, &load_track(out, s)?, &frames.time_s, ingest.offset_s);
+            let (reg, truth) = session_truth(out, s, object, frames)?;
             kept.retain(|&f| truth[f].is_some());
             for &f in &kept {
                 for (p, q) in truth[f].as_ref().expect("kept") {
@@ -393,6 +391,7 @@ pub fn fit_task(
         Constants {
             method: "direct".into(),
             detail: "Fitted with the other coefficients against the optical truth, registered onto the transmitter frame from measured poses near the transmitter (the ingest's truth.json): a misregistration is absorbed by the constants and linear terms.".into(),
+            frame: None,
         }
     } else {
         Constants {
@@ -406,6 +405,7 @@ pub fn fit_task(
                 },
                 ", fixed before the position stage"
             ),
+            frame: None,
         }
     };
     let model = Model {
@@ -440,6 +440,22 @@ pub fn fit_task(
         },
         ..Model::bare(params, fitted.zones.clone())
     };
+    let mut model = model;
+    if !direct && all_have_truth(out, sessions) {
+        let g = constants_from_truth(out, variant, sessions, object, &model)?;
+        let (r, t) = (g.rotation(), crate::geometry::Vec3::from(g.translation_mm));
+        model.constants = Constants {
+            method: "truth".into(),
+            detail: format!(
+                "Fixed from the optical truth of the calibration sessions: the fit's constants (fields zero at the normalisation centre) were followed by the rigid motion that takes the corrected poses of the {} calibration sensor positions onto their truth, registered from measured poses near the transmitter ({} left out by the trimming; residual {:.2} mm RMS); it rotates by {:.3} deg.",
+                g.used + g.trimmed,
+                g.trimmed,
+                g.residual_mm,
+                crate::geometry::angle_deg(&r)
+            ),
+            frame: Some(crate::model::RigidMotion::new(&r, &t)),
+        };
+    }
     write_json(&layout::model(out, &variant.name), &model)?;
     Ok(FitOutcome {
         frames: fitted.frames,
@@ -568,6 +584,60 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
     Ok(ApplyOutcome { stats, means, truth })
 }
 
+/// A session's registration (the ingest's `truth.json`) and its sensors' true poses in the
+/// lab frame at each of `frames`' times.
+type SessionTruth = (crate::truth::Registration, Vec<Option<Vec<(crate::geometry::Vec3, crate::geometry::Quat)>>>);
+
+fn session_truth(out: &Path, session: &Session, object: &Object, frames: &FrameSet) -> Result<SessionTruth, StageError> {
+    let ingest: Truth = read_json(&layout::truth(out, &session.id))?;
+    let track = load_track(out, session)?;
+    Ok((
+        crate::truth::Registration::from_ingest(&ingest),
+        crate::truth::sensor_truth(object, &track, &frames.time_s, ingest.offset_s),
+    ))
+}
+
+/// Whether every one of `sessions` has an optical truth (a recording whose clock and
+/// registration the ingest could estimate).
+fn all_have_truth(out: &Path, sessions: &[&Session]) -> bool {
+    !sessions.is_empty() && sessions.iter().all(|s| s.optical.is_some() && layout::truth(out, &s.id).exists())
+}
+
+/// The global rigid motion that takes a model's corrected calibration poses onto their
+/// registered truth (constants from the truth, METHOD.md 5.4): positions of every sensor of
+/// the fitted frames, trimmed.
+fn constants_from_truth(
+    out: &Path,
+    variant: &Variant,
+    sessions: &[&Session],
+    object: &Object,
+    model: &Model,
+) -> Result<crate::truth::Registration, StageError> {
+    let compiled = model.compile();
+    let (mut from, mut to) = (Vec::new(), Vec::new());
+    for s in sessions {
+        let aligned = load_aligned(out, s, variant.stages.align)?;
+        let frames = &aligned.0;
+        let fates = load_selection(out, &variant.name, s)?;
+        let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
+        let (reg, truth) = session_truth(out, s, object, frames)?;
+        let (corrected, ok) = apply::correct_frames(&compiled, frames);
+        for f in (0..frames.len()).filter(|&f| fates[f].is_none() && ok[f]) {
+            let Some(t) = &truth[f] else { continue };
+            for (st, &i) in map.iter().enumerate() {
+                from.push(corrected.p[i][f]);
+                to.push(reg.map(&t[st].0, &t[st].1).0);
+            }
+        }
+    }
+    crate::truth::register(&from, &to).ok_or_else(|| {
+        StageError::Input(format!(
+            "{} corrected calibration sensor positions have an optical truth: too few to fix the constants from it",
+            from.len()
+        ))
+    })
+}
+
 /// A session's optical poses as a [`crate::truth::Track`] (`optical-poses.parquet`).
 fn load_track(out: &Path, session: &Session) -> Result<crate::truth::Track, StageError> {
     use crate::columns::ColumnData;
@@ -615,13 +685,11 @@ fn absolute_errors(
     meta: &[(String, String)],
     out: &Path,
 ) -> Result<crate::truth::TruthReport, StageError> {
-    use crate::geometry::angle_deg;
-    use crate::truth::{Registration, TruthReport, absolute_errors, register, sensor_truth};
+    use crate::geometry::{Quat, angle_deg};
+    use crate::truth::{TruthReport, absolute_errors, register};
     let ingest: Truth = read_json(&layout::truth(out, &session.id))?;
-    let track = load_track(out, session)?;
     let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
-    let truth = sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
-    let reg_before = Registration::from_ingest(&ingest);
+    let (reg_before, truth) = session_truth(out, session, object, frames)?;
     let (mut lab, mut trk) = (Vec::new(), Vec::new());
     for (f, t) in truth.iter().enumerate() {
         if let (Some(t), true) = (t, ok[f]) {
@@ -656,20 +724,18 @@ fn absolute_errors(
         let v: Vec<f64> = errors.iter().map(g).filter(|x| !x.is_nan()).collect();
         v.iter().sum::<f64>() / v.len().max(1) as f64
     };
-    // where the two registrations put the transmitter's origin, and their angle
-    let origin = |r: &Registration| r.rotation().inverse() * -crate::geometry::Vec3::from(r.translation_mm);
+    let centroid = lab.iter().sum::<crate::geometry::Vec3>() / lab.len() as f64;
     let report = TruthReport {
         offset_s: ingest.offset_s,
         offset_uncertainty_s: ingest.offset_uncertainty_s,
         refinement_deg: angle_deg(&(reg_after.rotation() * reg_before.rotation().inverse())),
-        refinement_mm: (origin(&reg_after) - origin(&reg_before)).norm(),
-        registration_before: reg_before,
-        registration_after: reg_after,
+        refinement_mm: (reg_after.map(&centroid, &Quat::identity()).0 - reg_before.map(&centroid, &Quat::identity()).0).norm(),
+        registration: reg_before,
+        refined: reg_after,
         frames: frames.len(),
         frames_with_truth: truth.iter().filter(|t| t.is_some()).count(),
         mean_position_mm: [mean(&|e| e.position_mm[0]), mean(&|e| e.position_mm[1])],
         mean_orientation_deg: [mean(&|e| e.orientation_deg[0]), mean(&|e| e.orientation_deg[1])],
-        note: "before: the truth registered by the ingest's transform (measured poses near the transmitter); after: registered onto the corrected poses, which fixes the model's constants from the truth (METHOD.md 5.4, 8)".into(),
     };
     write_json(&layout::truth_report(out, &variant.name, &session.id), &report)?;
     Ok(report)
@@ -930,13 +996,16 @@ pub struct Truth {
     /// optical time = tracker time + offset, s.
     pub offset_s: f64,
     pub offset_uncertainty_s: f64,
+    /// The speed profiles' correlation at the offset (0 when the offset is configured).
     pub offset_correlation: f64,
     /// `x_transmitter = r x_lab + t`.
     pub rotation_wxyz: [f64; 4],
     pub translation_mm: [f64; 3],
-    /// RMS distance between the registered optical object origins and the tracker's.
+    /// RMS distance between the registered optical sensor positions and the tracker's
+    /// (those kept by the trimming), mm.
     pub registration_residual_mm: f64,
-    pub registration_frames: usize,
+    /// Sensor positions used (within `registration_within_mm`, kept by the trimming).
+    pub registration_sensors: usize,
     pub registration_within_mm: f64,
     pub note: String,
 }
@@ -1045,34 +1114,46 @@ fn clock_and_registration(
             ot.len()
         )));
     }
-    let off = crate::clock::estimate(
-        &tt,
-        &crate::clock::speeds(&tt, &tc),
-        &ot,
-        &crate::clock::speeds(&ot, &oc),
-        setup.max_lag_s,
-        4,
-    )
-    .map_err(|m| StageError::Input(format!("session {}: {m}", session.id)))?;
+    let off = match setup.offset_s {
+        Some(offset_s) => crate::clock::Offset {
+            offset_s,
+            uncertainty_s: 0.0,
+            correlation: 0.0,
+        },
+        None => crate::clock::estimate(
+            &tt,
+            &crate::clock::speeds(&tt, &tc),
+            &ot,
+            &crate::clock::speeds(&ot, &oc),
+            setup.max_lag_s,
+            4,
+        )
+        .map_err(|m| StageError::Input(format!("session {}: {m}", session.id)))?,
+    };
+    // every sensor within register_within_mm of the transmitter, at its own record time
+    let track = crate::truth::Track {
+        time_s: (0..poses.poses.len())
+            .map(|k| optical.frames[k] as f64 / optical.rate_hz)
+            .collect(),
+        poses: poses.poses.iter().map(|p| p.as_ref().map(|p| (p.t, p.r))).collect(),
+        rate_hz: optical.rate_hz,
+    };
     let (mut lab, mut trk) = (Vec::new(), Vec::new());
-    for (f, &t) in tt.iter().enumerate() {
-        let p = Vec3::from(tc[f]);
-        if p.norm() > setup.register_within_mm {
-            continue;
+    for f in 0..frames.len() {
+        for (st, &i) in object.stations.iter().zip(&map) {
+            let p = frames.p[i][f];
+            if p.norm() > setup.register_within_mm {
+                continue;
+            }
+            if let Some((c, r)) = track.at(frames.record_time[i][f] + off.offset_s) {
+                lab.push(c + r * st.t);
+                trk.push(p);
+            }
         }
-        let s = t + off.offset_s;
-        let j = ot.partition_point(|&x| x <= s);
-        // interpolate only between neighbouring optical frames (no bridging of gaps)
-        if j == 0 || j >= ot.len() || ot[j] - ot[j - 1] > 1.5 / optical.rate_hz {
-            continue;
-        }
-        let w = (s - ot[j - 1]) / (ot[j] - ot[j - 1]);
-        lab.push(Vec3::from(oc[j - 1]) * (1.0 - w) + Vec3::from(oc[j]) * w);
-        trk.push(p);
     }
-    let reg = crate::rigid::kabsch(&lab, &trk).ok_or_else(|| {
+    let reg = crate::truth::register(&lab, &trk).ok_or_else(|| {
         StageError::Input(format!(
-            "session {}: {} frames within {} mm of the transmitter with an optical pose: too few to register the lab frame (raise optical.register_within_mm)",
+            "session {}: {} sensor positions within {} mm of the transmitter with an optical pose: too few to register the lab frame (raise optical.register_within_mm, or record a registration dwell near the transmitter)",
             session.id,
             lab.len(),
             setup.register_within_mm
@@ -1082,11 +1163,16 @@ fn clock_and_registration(
         offset_s: off.offset_s,
         offset_uncertainty_s: off.uncertainty_s,
         offset_correlation: off.correlation,
-        rotation_wxyz: [reg.r.w, reg.r.i, reg.r.j, reg.r.k],
-        translation_mm: reg.t.into(),
-        registration_residual_mm: reg.rms_mm,
-        registration_frames: lab.len(),
+        rotation_wxyz: reg.rotation_wxyz,
+        translation_mm: reg.translation_mm,
+        registration_residual_mm: reg.residual_mm,
+        registration_sensors: reg.used,
         registration_within_mm: setup.register_within_mm,
-        note: "registration from measured (uncorrected) tracker poses near the transmitter".into(),
+        note: format!(
+            "registration from the measured (uncorrected) positions of the {} sensor records within {} mm of the transmitter ({} left out by the trimming), where distortion is smallest",
+            reg.used + reg.trimmed,
+            setup.register_within_mm,
+            reg.trimmed
+        ),
     })
 }

@@ -94,7 +94,7 @@ impl Registration {
             rotation_wxyz: t.rotation_wxyz,
             translation_mm: t.translation_mm,
             residual_mm: t.registration_residual_mm,
-            used: t.registration_frames,
+            used: t.registration_sensors,
             trimmed: 0,
         }
     }
@@ -248,12 +248,16 @@ pub fn to_table(
 pub struct TruthReport {
     pub offset_s: f64,
     pub offset_uncertainty_s: f64,
-    /// The ingest's registration, from measured poses near the transmitter.
-    pub registration_before: Registration,
-    /// Refined onto the corrected poses of every frame: it also fixes the constants.
-    pub registration_after: Registration,
-    /// Between the two registrations: rotation (°) and translation of the transmitter
-    /// origin (mm).
+    /// The ingest's registration, from measured poses near the transmitter: the truth
+    /// before correction is registered by it.
+    pub registration: Registration,
+    /// The registration refined onto the corrected poses of every frame: the truth after
+    /// correction is registered by it. It differs from `registration` by what the model's
+    /// constants leave (nearly nothing when they were fixed from the truth, `constants.method:
+    /// truth`; the unobservable rigid motion of METHOD.md 5.4 otherwise).
+    pub refined: Registration,
+    /// Between the two: rotation (°) and displacement at the centroid of the session's
+    /// true sensor positions (mm).
     pub refinement_deg: f64,
     pub refinement_mm: f64,
     pub frames: usize,
@@ -262,7 +266,6 @@ pub struct TruthReport {
     /// and orientation (°), before and after.
     pub mean_position_mm: [f64; 2],
     pub mean_orientation_deg: [f64; 2],
-    pub note: String,
 }
 
 #[cfg(test)]

@@ -16,5 +16,5 @@ sim --id cal150 --protocol calibration --seed 11 --output-list 2,4,1 --units in 
 sim --id val150 --protocol validation  --seed 12 --seconds 60 --output-list 2,4,1 --units in --edge-mm 150
 # A calibration session with its optical recording (issue 5): markers on the object, 100 Hz,
 # 0.1 mm noise, a lab frame and a clock offset (pipeline::simulate::optical).
-sim --id cal_optical --protocol calibration --seed 31 --dwell 2 --transition 1 --output-list 2,4,1 --units in --optical csv
-sim --id val_optical --protocol validation --seed 32 --seconds 60 --output-list 2,4,1 --units in --optical c3d
+sim --id cal_optical --protocol calibration --seed 31 --dwell 2 --transition 1 --output-list 2,4,1 --units in --optical csv --register-dwell 5
+sim --id val_optical --protocol validation --seed 32 --seconds 60 --output-list 2,4,1 --units in --optical c3d --register-dwell 5

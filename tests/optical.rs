@@ -42,12 +42,12 @@ fn the_object_pose_is_fitted_in_every_optical_frame() {
     assert_eq!(r.code, 0, "{}", r.all());
     assert!(
         r.stderr
-            .contains("optical: 14,300 frames at 100 Hz, 5 markers, dropped 0"),
+            .contains("optical: 15,050 frames at 100 Hz, 5 markers, dropped 0"),
         "{}",
         r.stderr
     );
     let t = read_table(&d.join("out/sessions/cal/optical-poses.parquet")).unwrap();
-    assert_eq!(t.table.rows(), 14_300);
+    assert_eq!(t.table.rows(), 15_050);
     let Some(ColumnData::Str(status)) = t.column("status") else {
         panic!()
     };
@@ -71,7 +71,7 @@ fn a_swapped_marker_is_caught_and_bad_setups_are_refused() {
     let r = pipeline(d, &["run", "opt.yaml", "--progress", "lines"]);
     assert_eq!(r.code, 0, "{}", r.all());
     assert!(
-        r.stderr.contains("dropped 0 (too few markers) + 14,300 (residual)"),
+        r.stderr.contains("dropped 0 (too few markers) + 15,050 (residual)"),
         "{}",
         r.stderr
     );
@@ -151,4 +151,157 @@ fn the_clock_offset_is_recovered_and_the_lab_frame_registered() {
     let shift = (nalgebra::Vector3::new(tr[0], tr[1], tr[2]) - t_true).norm();
     eprintln!("clock offset {offset:.5} s; registration off by {angle:.3} deg and {shift:.2} mm (raw tracker poses)");
     assert!(angle < 2.0 && shift < 40.0, "{angle} deg, {shift} mm: {t}");
+}
+
+/// The two sample sessions with an optical recording, through `configs/optical-truth.yaml`:
+/// the clock, the registration, the constants from the truth, and the object-only fit's
+/// absolute errors against the direct fit's.
+#[test]
+fn absolute_errors_against_the_truth_object_only_and_direct() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let study = repo().join("configs/optical-truth.yaml");
+    let r = pipeline(d, &["run", study.to_str().unwrap(), "--out", "out"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let json = |p: &str| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(d.join(p)).unwrap()).unwrap() };
+    let num = |v: &serde_json::Value| v.as_f64().unwrap();
+    let arr = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(num).collect() };
+    for (session, seed) in [("cal_optical", 31), ("val_optical", 32)] {
+        let spec = pipeline::simulate::optical::OpticalSpec::default_for(seed);
+        let t = json(&format!("out/sessions/{session}/truth.json"));
+        // the clock, within 2 ms
+        assert!((num(&t["offset_s"]) - spec.offset_s).abs() < 2e-3, "{session}: {t}");
+        // the registration from the registration dwell, within 0.1° and, at the middle of
+        // the calibration volume, 0.5 mm of the simulated lab frame (x_lab = R x + t)
+        let w = arr(&t["rotation_wxyz"]);
+        let rot = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w[0], w[1], w[2], w[3]));
+        let tr = arr(&t["translation_mm"]);
+        let tr = nalgebra::Vector3::new(tr[0], tr[1], tr[2]);
+        let (r_true, t_true) = (spec.lab_r.inverse(), -(spec.lab_r.inverse() * spec.lab_t));
+        let angle = rot.angle_to(&r_true).to_degrees();
+        let middle = nalgebra::Vector3::new(0.0, 400.0, 100.0);
+        let x_lab = spec.lab_r * middle + spec.lab_t;
+        let shift = ((rot * x_lab + tr) - (r_true * x_lab + t_true)).norm();
+        eprintln!("{session}: clock {:.5} s, registration {angle:.3} deg, {shift:.2} mm", num(&t["offset_s"]));
+        assert!(angle < 0.1 && shift < 0.5, "{session}: {angle} deg, {shift} mm");
+        // with the constants fixed from the truth, the registration onto the corrected
+        // poses hardly moves
+        let v = json(&format!("out/variants/object_only/sessions/{session}/truth.json"));
+        assert!(num(&v["refinement_deg"]) < 0.1 && num(&v["refinement_mm"]) < 0.5, "{v}");
+    }
+    let model = json("out/variants/object_only/model.json");
+    assert_eq!(model["constants"]["method"], "truth", "{}", model["constants"]);
+    assert!(model["constants"]["frame"]["rotation_wxyz"].is_array());
+    assert_eq!(json("out/variants/direct/model.json")["constants"]["method"], "direct");
+    // the absolute errors, pooled validation sensors: corrected far below measured, and
+    // the object-only fit within 20% of the direct fit (issue 5)
+    let rows = pipeline::io::parquet::read_table(&d.join("out/study/variants.parquet")).unwrap();
+    let s = |n: &str| match rows.column(n) {
+        Some(ColumnData::Str(v)) => v.clone(),
+        Some(ColumnData::ConstStr(v, k)) => vec![v.clone(); *k],
+        _ => panic!("{n}"),
+    };
+    let f = |n: &str| match rows.column(n) {
+        Some(ColumnData::F64(v)) => v.clone(),
+        _ => panic!("{n}"),
+    };
+    let (variant, session, scope, metric) = (s("variant"), s("session"), s("scope"), s("metric"));
+    let (before, after) = (f("before_mean"), f("after_mean"));
+    let get = |v: &str, sc: &str, m: &str| {
+        let i = (0..variant.len())
+            .find(|&i| variant[i] == v && session[i] == "pooled" && scope[i] == sc && metric[i] == m)
+            .unwrap_or_else(|| panic!("{v} {sc} {m}"));
+        (before[i], after[i])
+    };
+    for scope in ["all", "filtered"] {
+        for m in ["absolute_position", "absolute_orientation"] {
+            let (b, object) = get("object_only", scope, m);
+            let (_, direct) = get("direct", scope, m);
+            eprintln!("{scope} {m}: before {b:.3}, object-only {object:.3}, direct {direct:.3} ({:+.1}%)", 100.0 * (object / direct - 1.0));
+            assert!(object < 0.25 * b, "{scope} {m}: {object} after, {b} before");
+            assert!(object < 1.2 * direct, "{scope} {m}: object-only {object}, direct {direct}");
+        }
+    }
+    let md = std::fs::read_to_string(d.join("out/study/study.md")).unwrap();
+    assert!(md.contains("## Absolute errors against the optical truth") && md.contains("| direct | direct |"), "{md}");
+    assert!(std::fs::read_to_string(d.join("out/variants/direct/summary.tex")).unwrap().contains("Absolute position error"));
+}
+
+/// Writes `session`'s optical recording as the simulator would, with `change` applied to
+/// its spec, as a Vicon CSV in `dir`.
+fn optical_variant(dir: &std::path::Path, seed: u64, change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec)) -> std::path::PathBuf {
+    use pipeline::simulate::{Defects, Output, Protocol, Scene, SessionSpec, optical, trajectory};
+    let spec = SessionSpec {
+        id: "cal_optical".into(),
+        seed,
+        protocol: Protocol::Calibration {
+            dwell_s: 2.0,
+            transition_s: 1.0,
+        },
+        output: Output {
+            format: pipeline::config::raw::RawFormat::FastrakAscii,
+            output_list: vec![2, 4, 1],
+            units: pipeline::config::raw::RawLengthUnit::Inch,
+            compression: Some("zst"),
+        },
+        defects: Defects::realistic(),
+        rate_hz: 120.0,
+        register_s: 5.0,
+    };
+    let mut o = optical::OpticalSpec::default_for(seed);
+    change(&mut o);
+    let rec = optical::simulate(&trajectory(&Scene::default_scene(), &spec), &o);
+    let path = dir.join("cal.optical.csv");
+    std::fs::write(&path, pipeline::formats::optical::vicon_csv::write(&rec)).unwrap();
+    path
+}
+
+/// The study of `configs/optical-truth.yaml` with the calibration session's optical
+/// recording replaced by `optical`.
+fn truth_study_with(dir: &std::path::Path, optical: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(repo().join("configs/optical-truth.yaml")).unwrap();
+    let samples = repo().join("sample_sessions");
+    let text = text
+        .replace("../sample_sessions/cal_optical.optical.csv.zst", optical.to_str().unwrap())
+        .replace("../sample_sessions", samples.to_str().unwrap())
+        .replace("output: ../out/optical-truth", "output: out");
+    let path = dir.join("truth.yaml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_drifting_optical_clock_shows_in_the_offset_uncertainty() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let optical = optical_variant(d, 31, |o| o.drift = 1e-3);
+    let study = truth_study_with(d, &optical);
+    let r = pipeline(d, &["run", study.to_str().unwrap(), "--variant", "object_only"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/sessions/cal_optical/truth.json")).unwrap()).unwrap();
+    // 1 ms/s over a 150 s recording: no single offset fits, and the segments say so
+    let u = t["offset_uncertainty_s"].as_f64().unwrap();
+    assert!(u > 0.01, "uncertainty {u} s: {t}");
+    assert!(r.all().contains("clock offset") && r.all().contains("drift"), "{}", r.all());
+}
+
+#[test]
+fn an_optical_recording_that_does_not_overlap_is_reported_and_the_direct_fit_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // the optical clock 1000 s away from the tracker's
+    let optical = optical_variant(d, 31, |o| o.offset_s = 1000.0);
+    let study = truth_study_with(d, &optical);
+    let r = pipeline(d, &["run", study.to_str().unwrap()]);
+    assert_eq!(r.code, 4, "{}", r.all());
+    let all = r.all();
+    // the session keeps its tracker data; the truth is refused with the reason
+    assert!(all.contains("no clock or registration: session cal_optical: the recordings do not overlap in time"), "{all}");
+    assert!(d.join("out/sessions/cal_optical/records.parquet").exists());
+    assert!(!d.join("out/sessions/cal_optical/truth.json").exists());
+    // the object-only variant still fits and corrects (its constants zero at the centre),
+    // the direct fit says what it needs
+    assert!(d.join("out/variants/object_only/model.json").exists(), "{all}");
+    assert!(all.contains("fit.method: direct needs an optical truth for every calibration session; cal_optical has an optical recording whose clock or registration could not be estimated"), "{all}");
 }

@@ -48,6 +48,7 @@ fn sample_specs() -> Vec<(SessionSpec, f64)> {
         },
         defects: Defects::realistic(),
         rate_hz: 120.0,
+        register_s: 0.0,
     };
     let mut v: Vec<(SessionSpec, f64)> = vec![
         spec(
@@ -108,8 +109,10 @@ fn sample_specs() -> Vec<(SessionSpec, f64)> {
         ),
         150.0,
     ));
+    // the sessions with an optical recording start with a 5 s registration dwell
+    let dwell = |s: SessionSpec| SessionSpec { register_s: 5.0, ..s };
     v.push((
-        spec(
+        dwell(spec(
             "cal_optical",
             31,
             Protocol::Calibration {
@@ -118,17 +121,17 @@ fn sample_specs() -> Vec<(SessionSpec, f64)> {
             },
             &[2, 4, 1],
             RawLengthUnit::Inch,
-        ),
+        )),
         200.0,
     ));
     v.push((
-        spec(
+        dwell(spec(
             "val_optical",
             32,
             Protocol::Validation { seconds: 60.0 },
             &[2, 4, 1],
             RawLengthUnit::Inch,
-        ),
+        )),
         200.0,
     ));
     v

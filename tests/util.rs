@@ -84,6 +84,7 @@ pub fn sim_session(
         output,
         defects,
         rate_hz: 120.0,
+        register_s: 0.0,
     };
     let paths = simulate::write_session(&Scene::default_scene(), &spec, dir).expect("simulate");
     paths[0].clone()

@@ -40,6 +40,7 @@ fn make_log(path: &Path, seed: u64) {
             ..Defects::realistic()
         },
         rate_hz: 120.0,
+        register_s: 0.0,
     };
     let records = simulate::simulate_records(&Scene::default_scene(), &spec);
     let (one, _) = simulate::write_log(&records, &spec).unwrap();

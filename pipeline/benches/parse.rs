@@ -32,6 +32,7 @@ fn log(list: &[u16], format: RawFormat, mb: usize) -> Vec<u8> {
             ..Defects::realistic()
         },
         rate_hz: 120.0,
+        register_s: 0.0,
     };
     let records = simulate::simulate_records(&Scene::default_scene(), &spec);
     let (one, _) = simulate::write_log(&records, &spec).unwrap();

@@ -65,10 +65,15 @@ pub struct RawOpticalSetup {
     /// The clock offset (optical time = tracker time + offset) is searched within ±this, s.
     #[serde(default = "two_s")]
     pub max_lag_s: f64,
-    /// The lab frame is registered onto the transmitter frame from the frames whose object
-    /// lies within this distance of the transmitter (where distortion is smallest), mm.
+    /// The lab frame is registered onto the transmitter frame from the measured positions
+    /// of the sensors within this distance of the transmitter (where distortion is
+    /// smallest; a few seconds held close to it, a registration dwell, do best), mm.
     #[serde(default = "register_within")]
     pub register_within_mm: f64,
+    /// A known clock offset (optical time = tracker time + offset), s: used instead of the
+    /// one estimated by matching the two recordings' speed profiles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_s: Option<f64>,
 }
 
 fn two_s() -> f64 {

@@ -110,6 +110,8 @@ pub struct OpticalSetup {
     pub max_residual_mm: f64,
     pub max_lag_s: f64,
     pub register_within_mm: f64,
+    /// A configured clock offset, s (none: estimated).
+    pub offset_s: Option<f64>,
 }
 
 /// Validated ingest parameters.
@@ -1079,6 +1081,13 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
             max_residual_mm: o.max_residual_mm,
             max_lag_s: o.max_lag_s,
             register_within_mm: o.register_within_mm,
+            offset_s: o.offset_s.filter(|v| {
+                let ok = v.is_finite();
+                if !ok {
+                    f.errors.push(Problem::error(at.key("offset_s"), "must be a number of seconds").found(v.to_string()));
+                }
+                ok
+            }),
         }
     });
     let variants = super::variants::expand(raw, &stages, base_dir, &mut f);

@@ -123,6 +123,10 @@ pub struct SimulateArgs {
     /// (`ID.optical.csv`) or a C3D file (`ID.optical.c3d`).
     #[arg(long, value_enum)]
     pub optical: Option<OpticalFormat>,
+    /// Seconds the object is first held near the transmitter (0.19 m, where distortion is
+    /// smallest) before the protocol: a registration dwell for the optical truth.
+    #[arg(long, default_value_t = 0.0)]
+    pub register_dwell: f64,
 }
 
 /// The optical recording's file format.
@@ -164,6 +168,7 @@ impl SimulateArgs {
         SessionSpec {
             id: self.id.clone(),
             seed: self.seed,
+            register_s: self.register_dwell,
             protocol: match self.protocol {
                 ProtocolArg::Calibration => Protocol::Calibration {
                     dwell_s: self.dwell,

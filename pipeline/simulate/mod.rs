@@ -294,6 +294,9 @@ pub struct SessionSpec {
     pub output: Output,
     pub defects: Defects,
     pub rate_hz: f64,
+    /// Seconds of a registration dwell near the transmitter before the protocol (0: none):
+    /// see [`motion::with_registration_dwell`].
+    pub register_s: f64,
 }
 
 /// One simulated record.
@@ -339,11 +342,16 @@ impl Fate {
 /// The object's trajectory for a protocol.
 pub fn trajectory(scene: &Scene, spec: &SessionSpec) -> Trajectory {
     let mut rng = Rng::derived(spec.seed, "motion");
-    match spec.protocol {
+    let traj = match spec.protocol {
         Protocol::Calibration { dwell_s, transition_s } => {
             motion::calibration(&mut rng, &scene.volume, dwell_s, transition_s)
         }
         Protocol::Validation { seconds } => motion::validation(&mut rng, &scene.volume, seconds),
+    };
+    if spec.register_s > 0.0 {
+        motion::with_registration_dwell(&mut Rng::derived(spec.seed, "register"), traj, spec.register_s)
+    } else {
+        traj
     }
 }
 

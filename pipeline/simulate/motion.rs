@@ -265,6 +265,37 @@ pub fn validation(rng: &mut Rng, v: &Volume, seconds: f64) -> Trajectory {
     traj
 }
 
+/// Where the operator holds the object for a registration dwell: as close to the
+/// transmitter as the tracker's hemisphere allows (the object's sensors stay 80 mm or more
+/// on its +Y side), where distortion is smallest.
+pub const REGISTRATION_CENTRE_MM: [f64; 3] = [0.0, 190.0, 0.0];
+
+/// `traj` after a registration dwell of `seconds`: the object held near the transmitter
+/// ([`REGISTRATION_CENTRE_MM`]) with small wrist rotations, then carried to where `traj`
+/// starts (2.5 s, minimum jerk). What a lab records so that the optical frame can be
+/// registered where the distortion is smallest (METHOD.md section 8).
+pub fn with_registration_dwell(rng: &mut Rng, traj: Trajectory, seconds: f64) -> Trajectory {
+    let (_, d0, first) = traj.segments.first().expect("non-empty");
+    let start = first.at(0.0, *d0);
+    let dwell = Segment::Sweep {
+        centre: Vec3::from(REGISTRATION_CENTRE_MM),
+        base: start.q,
+        pos: [0, 1, 2].map(|_| waves(rng, 1, 12.0, 0.2, 0.4)),
+        rot: wrist(rng, 25.0, 0.15, 0.35),
+    };
+    let held = dwell.at(seconds, seconds);
+    let mut out = Trajectory {
+        segments: Vec::new(),
+        wobble: traj.wobble.clone(),
+    };
+    out.push(seconds, dwell);
+    out.push(2.5, Segment::Move { from: held, to: start });
+    let shift = out.duration();
+    out.segments
+        .extend(traj.segments.into_iter().map(|(s, d, seg)| (s + shift, d, seg)));
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

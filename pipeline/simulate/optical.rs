@@ -111,6 +111,7 @@ mod tests {
             },
             defects: Defects::none(),
             rate_hz: 120.0,
+            register_s: 0.0,
         };
         (Scene::default_scene(), spec)
     }
