@@ -1279,8 +1279,16 @@ pub fn fit_direct(
         }
         let fitted = &a * &x;
         for row in 0..n {
-            let dp = Vec3::new(b[(row, 0)] - fitted[(row, 0)], b[(row, 1)] - fitted[(row, 1)], b[(row, 2)] - fitted[(row, 2)]);
-            let dq = Vec3::new(b[(row, 3)] - fitted[(row, 3)], b[(row, 4)] - fitted[(row, 4)], b[(row, 5)] - fitted[(row, 5)]);
+            let dp = Vec3::new(
+                b[(row, 0)] - fitted[(row, 0)],
+                b[(row, 1)] - fitted[(row, 1)],
+                b[(row, 2)] - fitted[(row, 2)],
+            );
+            let dq = Vec3::new(
+                b[(row, 3)] - fitted[(row, 3)],
+                b[(row, 4)] - fitted[(row, 4)],
+                b[(row, 5)] - fitted[(row, 5)],
+            );
             after[0] += dp.norm_squared();
             // the vector part's residual, as an angle (2 asin |v|)
             after[1] += (2.0 * dq.norm().min(1.0).asin()).to_degrees().powi(2);
@@ -1500,7 +1508,11 @@ pub(crate) mod tests {
             })
             .unzip();
         let direct = fit_direct(&tetra(), &data, &tp, &tq, &params).unwrap();
-        assert!(direct.position.rms_after < 1e-6 * direct.position.rms_before, "{:?}", direct.position);
+        assert!(
+            direct.position.rms_after < 1e-6 * direct.position.rms_before,
+            "{:?}",
+            direct.position
+        );
         let fitted = model_of(BasisKind::Legendre, 3, direct.zones, vec![]).compile();
         let (ep, eq) = field_error(&truth, &fitted, &data.p);
         assert!(ep < 1e-6 && eq < 1e-6, "{ep} {eq}");

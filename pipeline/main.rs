@@ -433,17 +433,23 @@ fn task_line(r: &TaskReport) -> String {
                 .map(|w| format!("\n{:34}     warning: {w}", ""))
                 .collect();
             format!(
-                "{head} ok  {} frames; pair residuals: rotation {:.3} -> {:.3} deg, position {:.3} -> {:.3} mm (RMS)  {secs:.2} s{warnings}",
-                o.frames, o.orientation_rms.0, o.orientation_rms.1, o.position_rms.0, o.position_rms.1
+                "{head} ok  {} frames; {} residuals: rotation {:.3} -> {:.3} deg, position {:.3} -> {:.3} mm (RMS)  {secs:.2} s{warnings}",
+                o.frames, o.residuals, o.orientation_rms.0, o.orientation_rms.1, o.position_rms.0, o.position_rms.1
             )
         }
         Ok(TaskOutput::Apply(o)) => {
-            let m = o.means.map_or(String::new(), |(b, a)| {
+            let mut m = o.means.map_or(String::new(), |(b, a)| {
                 format!(
                     "; mean distance {:.2} -> {:.2} mm, rotation {:.2} -> {:.2} deg",
                     b[0], a[0], b[1], a[1]
                 )
             });
+            if let Some(t) = &o.truth {
+                m.push_str(&format!(
+                    "; against the optical truth: position {:.2} -> {:.2} mm, orientation {:.2} -> {:.2} deg",
+                    t.mean_position_mm[0], t.mean_position_mm[1], t.mean_orientation_deg[0], t.mean_orientation_deg[1]
+                ));
+            }
             format!(
                 "{head} ok  {} records corrected, {} refused, {:.1}% outside the calibration box{m}  {secs:.2} s",
                 thousands(o.stats.corrected),

@@ -132,8 +132,9 @@ pub fn frame_points(frame: &[u64], mid: [&[f64]; 3], distance: &[f64]) -> Vec<Fr
     out
 }
 
-/// The calibration frames on the frontal and lateral planes, outliers ringed.
-pub fn frames_figure(title: &str, frames: &[FramePoint]) -> Option<Canvas> {
+/// The calibration frames on the frontal and lateral planes, coloured by `what` (a mean
+/// error before correction, mm), outliers (above mean + 1 SD, annex VI) ringed.
+pub fn frames_figure(title: &str, what: &str, frames: &[FramePoint]) -> Option<Canvas> {
     if frames.is_empty() {
         return None;
     }
@@ -155,7 +156,7 @@ pub fn frames_figure(title: &str, frames: &[FramePoint]) -> Option<Canvas> {
     };
     Some(scatter_chart(
         title,
-        "mean distance error before correction (mm)",
+        what,
         &[panel("frontal plane", 0, "x (mm)"), panel("lateral plane", 1, "y (mm)")],
         vmax,
         &format!(

@@ -278,6 +278,8 @@ pub fn filter_task(
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitOutcome {
+    /// What the residuals below are of: `pair` (object-only fits) or `truth` (direct).
+    pub residuals: &'static str,
     pub frames: usize,
     pub orientation_rms: (f64, f64),
     pub position_rms: (f64, f64),
@@ -441,7 +443,9 @@ pub fn fit_task(
         ..Model::bare(params, fitted.zones.clone())
     };
     let mut model = model;
-    if !direct && all_have_truth(out, sessions) {
+    if let (false, Some(rp)) = (direct, &variant.stages.reference_pose) {
+        model.constants = constants_from_reference(study, out, &model, rp)?;
+    } else if !direct && all_have_truth(out, sessions) {
         let g = constants_from_truth(out, variant, sessions, object, &model)?;
         let (r, t) = (g.rotation(), crate::geometry::Vec3::from(g.translation_mm));
         model.constants = Constants {
@@ -458,6 +462,7 @@ pub fn fit_task(
     }
     write_json(&layout::model(out, &variant.name), &model)?;
     Ok(FitOutcome {
+        residuals: if direct { "truth" } else { "pair" },
         frames: fitted.frames,
         orientation_rms: (fitted.orientation.rms_before, fitted.orientation.rms_after),
         position_rms: (fitted.position.rms_before, fitted.position.rms_after),
@@ -586,9 +591,17 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
 
 /// A session's registration (the ingest's `truth.json`) and its sensors' true poses in the
 /// lab frame at each of `frames`' times.
-type SessionTruth = (crate::truth::Registration, Vec<Option<Vec<(crate::geometry::Vec3, crate::geometry::Quat)>>>);
+type SessionTruth = (
+    crate::truth::Registration,
+    Vec<Option<Vec<(crate::geometry::Vec3, crate::geometry::Quat)>>>,
+);
 
-fn session_truth(out: &Path, session: &Session, object: &Object, frames: &FrameSet) -> Result<SessionTruth, StageError> {
+fn session_truth(
+    out: &Path,
+    session: &Session,
+    object: &Object,
+    frames: &FrameSet,
+) -> Result<SessionTruth, StageError> {
     let ingest: Truth = read_json(&layout::truth(out, &session.id))?;
     let track = load_track(out, session)?;
     Ok((
@@ -600,7 +613,10 @@ fn session_truth(out: &Path, session: &Session, object: &Object, frames: &FrameS
 /// Whether every one of `sessions` has an optical truth (a recording whose clock and
 /// registration the ingest could estimate).
 fn all_have_truth(out: &Path, sessions: &[&Session]) -> bool {
-    !sessions.is_empty() && sessions.iter().all(|s| s.optical.is_some() && layout::truth(out, &s.id).exists())
+    !sessions.is_empty()
+        && sessions
+            .iter()
+            .all(|s| s.optical.is_some() && layout::truth(out, &s.id).exists())
 }
 
 /// The global rigid motion that takes a model's corrected calibration poses onto their
@@ -635,6 +651,86 @@ fn constants_from_truth(
             "{} corrected calibration sensor positions have an optical truth: too few to fix the constants from it",
             from.len()
         ))
+    })
+}
+
+/// Constants from a station's known pose over a time window (`fit.reference_pose`): the
+/// rigid motion taking the station's mean corrected pose in the window onto the known one.
+fn constants_from_reference(
+    study: &Study,
+    out: &Path,
+    model: &Model,
+    rp: &crate::config::raw::RawReferencePose,
+) -> Result<Constants, StageError> {
+    use crate::geometry::{Vec3, canonical};
+    let session = study.sessions.iter().find(|s| s.id == rp.session).ok_or_else(|| {
+        StageError::Input(format!(
+            "stages.fit.reference_pose.session: the study has no session `{}`",
+            rp.session
+        ))
+    })?;
+    let path = layout::frames(out, &session.id);
+    let ft = read_table(&path)?;
+    let frames = FrameSet::from_table(&ft, &session.tracker.stations).map_err(|m| file_err(&path, m))?;
+    let k = frames.stations.iter().position(|&s| s == rp.station).ok_or_else(|| {
+        StageError::Input(format!(
+            "stages.fit.reference_pose.station: session {} has no station {} (it has {:?})",
+            session.id, rp.station, frames.stations
+        ))
+    })?;
+    let compiled = model.compile();
+    let mut phi = vec![0.0; compiled.basis.len()];
+    let (mut ps, mut qs) = (Vec::new(), Vec::new());
+    for f in 0..frames.len() {
+        let t = frames.record_time[k][f];
+        if t < rp.from_s || t > rp.to_s {
+            continue;
+        }
+        let c = compiled.correct(&frames.p[k][f], &frames.q[k][f], &mut phi);
+        if c.ok {
+            ps.push(c.p);
+            qs.push(c.q);
+        }
+    }
+    if ps.is_empty() {
+        let (a, b) = (
+            frames.record_time[k].first().copied().unwrap_or(f64::NAN),
+            frames.record_time[k].last().copied().unwrap_or(f64::NAN),
+        );
+        return Err(StageError::Input(format!(
+            "stages.fit.reference_pose: no corrected record of station {} in [{}, {}] s of session {} (its records span {a:.2} to {b:.2} s)",
+            rp.station, rp.from_s, rp.to_s, session.id
+        )));
+    }
+    let n = ps.len() as f64;
+    let mean_p = ps.iter().sum::<Vec3>() / n;
+    let spread = (ps.iter().map(|p| (p - mean_p).norm_squared()).sum::<f64>() / n).sqrt();
+    // the chordal mean of the orientations (signs aligned with the first)
+    let mut acc = nalgebra::Vector4::zeros();
+    for q in &qs {
+        let c = if q.coords.dot(&qs[0].coords) < 0.0 {
+            -q.coords
+        } else {
+            q.coords
+        };
+        acc += c;
+    }
+    let mean_q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(acc));
+    let known_q = crate::geometry::quat_from_fastrak_euler_deg(rp.euler_deg[0], rp.euler_deg[1], rp.euler_deg[2]);
+    let r = canonical(known_q * mean_q.inverse());
+    let t = Vec3::from(rp.position_mm) - r * mean_p;
+    Ok(Constants {
+        method: "reference_pose".into(),
+        detail: format!(
+            "Fixed from the known pose of station {} of session {} over {}–{} s ({} records, positions within {spread:.2} mm RMS of their mean): after the polynomials (fields zero at the normalisation centre), the rigid motion taking that station's mean corrected pose onto the known one (rotation {:.3} deg).",
+            rp.station,
+            session.id,
+            rp.from_s,
+            rp.to_s,
+            ps.len(),
+            crate::geometry::angle_deg(&r)
+        ),
+        frame: Some(crate::model::RigidMotion::new(&r, &t)),
     })
 }
 
@@ -729,7 +825,8 @@ fn absolute_errors(
         offset_s: ingest.offset_s,
         offset_uncertainty_s: ingest.offset_uncertainty_s,
         refinement_deg: angle_deg(&(reg_after.rotation() * reg_before.rotation().inverse())),
-        refinement_mm: (reg_after.map(&centroid, &Quat::identity()).0 - reg_before.map(&centroid, &Quat::identity()).0).norm(),
+        refinement_mm: (reg_after.map(&centroid, &Quat::identity()).0 - reg_before.map(&centroid, &Quat::identity()).0)
+            .norm(),
         registration: reg_before,
         refined: reg_after,
         frames: frames.len(),
@@ -954,9 +1051,37 @@ pub fn summarize_task(
         for (id, frames) in &calibration_frames {
             if let Some(c) = crate::plots::frames_figure(
                 &format!("{}, calibration session {id}: frames coloured by error", study.name),
+                "mean distance error before correction (mm)",
                 frames,
             ) {
                 draw(c, &format!("frames-{id}"))?;
+            }
+        }
+        // annex VI's map on the absolute error, for calibration sessions with a truth
+        for s in sessions.iter().filter(|s| s.role == RawRole::Calibration) {
+            let path = layout::absolute(out, &variant.name, &s.id);
+            if !path.exists() {
+                continue;
+            }
+            let t = crate::io::parquet::read_columns(&path, &["frame", "x_mm", "y_mm", "z_mm", "position_error_mm"])?;
+            let f = |name: &str| match t.column(name) {
+                Some(ColumnData::F64(v)) => Ok(v.clone()),
+                _ => Err(file_err(&path, format!("column {name} is missing"))),
+            };
+            let frame = match t.column("frame") {
+                Some(ColumnData::U64(v)) => v.clone(),
+                _ => return Err(file_err(&path, "column frame is missing")),
+            };
+            let (x, y, z, e) = (f("x_mm")?, f("y_mm")?, f("z_mm")?, f("position_error_mm")?);
+            if let Some(c) = crate::plots::frames_figure(
+                &format!(
+                    "{}, calibration session {}: frames coloured by absolute error",
+                    study.name, s.id
+                ),
+                "mean absolute position error before correction (mm)",
+                &crate::plots::frame_points(&frame, [&x, &y, &z], &e),
+            ) {
+                draw(c, &format!("absolute-frames-{}", s.id))?;
             }
         }
     }

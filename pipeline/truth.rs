@@ -1,26 +1,34 @@
 //! Absolute errors against an optical ground truth (METHOD.md section 8): the object's
 //! optical pose interpolated to each tracker frame, each sensor's true pose from it and the
-//! study's geometry, the registration of the lab frame onto the transmitter frame refined
-//! with the corrected poses, and per sensor and frame the position and orientation errors
-//! before and after correction.
+//! study's geometry, the registration of the lab frame onto the transmitter frame, and per
+//! sensor and frame the position and orientation errors before and after correction.
 //!
-//! **Registrations and constants.** The object-only fit cannot see a global rigid motion of
-//! the corrected data (METHOD.md 5.4), and a registration of the lab frame onto the
-//! transmitter frame is a rigid motion too: from corrected poses and the truth only their
-//! composition can be known. So:
+//! **Registration, then constants.** The object-only fit cannot see a global rigid motion
+//! of the corrected data (METHOD.md 5.4), and the registration of the lab frame onto the
+//! transmitter frame is a rigid motion too: from corrected poses and the truth alone only
+//! their composition can be known. So the two are fixed in order:
 //!
-//! - *before* correction the truth is registered by the ingest's transform (`truth.json`,
-//!   from the measured poses of the frames closest to the transmitter, where distortion is
-//!   smallest);
-//! - *after* correction it is registered again, onto the corrected poses of every frame
-//!   (positions of every sensor, trimmed: pairs farther than three times the median
-//!   residual are left out, twice). This refined registration is what fixes the constants
-//!   from the truth: it absorbs the model's unobservable rigid motion, whatever the
-//!   convention the fit used (the model file's `constants`), so the absolute errors after
-//!   correction do not depend on it.
+//! 1. *Registration* at ingest (`sessions/ID/truth.json`), from the *measured* positions of
+//!    the sensors within `optical.register_within_mm` of the transmitter, where distortion
+//!    is smallest (errors grow with the fourth power of the distance): rigid fit of every
+//!    such sensor position, trimmed ([`register`]). A few seconds with the object held
+//!    close to the transmitter (a registration dwell) make it good to about 0.05° on the
+//!    simulated sessions.
+//! 2. *Constants from the truth* at the fit (`constants.method: truth` in the model, when
+//!    every calibration session has a truth): the rigid motion taking the corrected
+//!    calibration poses onto their registered truth is stored in the model
+//!    (`constants.frame`) and applied after the polynomials, so corrected poses are in the
+//!    transmitter frame the registration defines — also for `pipeline apply` later.
+//! 3. *Refinement* here, after apply: the truth is registered again onto the corrected
+//!    poses of every frame ([`register`]), and the absolute errors after correction use
+//!    it; the refinement (angle and displacement between the two registrations, in the
+//!    variant's `truth.json`) is what the model's constants left — nearly nothing with
+//!    constants from the truth or a reference pose, the unobservable motion otherwise.
+//!    Before correction the truth is registered by the ingest's transform.
 //!
 //! The interpolation never bridges a gap in the optical poses: a frame whose time falls
-//! between two optical frames more than 1.5 periods apart has no truth.
+//! between two optical frames more than 1.5 periods apart, or next to a dropped pose, has
+//! no truth.
 
 use crate::geometry::{Quat, Vec3, angle_deg, slerp};
 use crate::object::Object;
@@ -135,6 +143,8 @@ pub fn register(lab: &[Vec3], tracker: &[Vec3]) -> Option<Registration> {
 pub struct AbsoluteError {
     pub frame: usize,
     pub sensor: usize,
+    /// Measured position, transmitter frame.
+    pub p: Vec3,
     pub r_mm: f64,
     pub position_mm: [f64; 2],
     pub orientation_deg: [f64; 2],
@@ -165,6 +175,7 @@ pub fn absolute_errors(
             out.push(AbsoluteError {
                 frame: f,
                 sensor: s,
+                p: bp,
                 r_mm: bp.norm(),
                 position_mm: [(bp - rp).norm(), pa],
                 orientation_deg: [angle_deg(&(bq * rq.inverse())), qa],
@@ -185,6 +196,9 @@ pub fn spec() -> crate::columns::TableSpec {
             col("session", T::Utf8, None, "Session id."),
             col("frame", T::U64, None, "Frame id, as in frames.parquet."),
             col("station", T::U8, None, "Station number."),
+            col("x_mm", T::F64, Some("mm"), "Measured position, x (transmitter frame)."),
+            col("y_mm", T::F64, Some("mm"), "Measured position, y."),
+            col("z_mm", T::F64, Some("mm"), "Measured position, z."),
             col("r_mm", T::F64, Some("mm"), "Measured distance of the sensor from the transmitter."),
             col(
                 "position_error_mm",
@@ -233,6 +247,9 @@ pub fn to_table(
             C::ConstStr(session.to_string(), errors.len()),
             C::U64(errors.iter().map(|e| frame_ids[e.frame]).collect()),
             C::U8(errors.iter().map(|e| stations[e.sensor]).collect()),
+            f(&|e| e.p.x),
+            f(&|e| e.p.y),
+            f(&|e| e.p.z),
             f(&|e| e.r_mm),
             f(&|e| e.position_mm[0]),
             f(&|e| e.orientation_deg[0]),
@@ -292,7 +309,10 @@ mod tests {
         assert!((q.angle() - 0.05).abs() < 1e-12);
         assert!(track.at(0.015).is_none(), "a dropped pose");
         assert!(track.at(0.03).is_none(), "a gap of three periods");
-        assert!(track.at(-0.001).is_none() && track.at(0.06).is_none(), "outside the recording");
+        assert!(
+            track.at(-0.001).is_none() && track.at(0.06).is_none(),
+            "outside the recording"
+        );
     }
 
     #[test]

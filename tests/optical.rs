@@ -163,7 +163,8 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
     let study = repo().join("configs/optical-truth.yaml");
     let r = pipeline(d, &["run", study.to_str().unwrap(), "--out", "out"]);
     assert_eq!(r.code, 0, "{}", r.all());
-    let json = |p: &str| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(d.join(p)).unwrap()).unwrap() };
+    let json =
+        |p: &str| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(d.join(p)).unwrap()).unwrap() };
     let num = |v: &serde_json::Value| v.as_f64().unwrap();
     let arr = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().map(num).collect() };
     for (session, seed) in [("cal_optical", 31), ("val_optical", 32)] {
@@ -182,7 +183,10 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
         let middle = nalgebra::Vector3::new(0.0, 400.0, 100.0);
         let x_lab = spec.lab_r * middle + spec.lab_t;
         let shift = ((rot * x_lab + tr) - (r_true * x_lab + t_true)).norm();
-        eprintln!("{session}: clock {:.5} s, registration {angle:.3} deg, {shift:.2} mm", num(&t["offset_s"]));
+        eprintln!(
+            "{session}: clock {:.5} s, registration {angle:.3} deg, {shift:.2} mm",
+            num(&t["offset_s"])
+        );
         assert!(angle < 0.1 && shift < 0.5, "{session}: {angle} deg, {shift} mm");
         // with the constants fixed from the truth, the registration onto the corrected
         // poses hardly moves
@@ -217,19 +221,36 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
         for m in ["absolute_position", "absolute_orientation"] {
             let (b, object) = get("object_only", scope, m);
             let (_, direct) = get("direct", scope, m);
-            eprintln!("{scope} {m}: before {b:.3}, object-only {object:.3}, direct {direct:.3} ({:+.1}%)", 100.0 * (object / direct - 1.0));
+            eprintln!(
+                "{scope} {m}: before {b:.3}, object-only {object:.3}, direct {direct:.3} ({:+.1}%)",
+                100.0 * (object / direct - 1.0)
+            );
             assert!(object < 0.25 * b, "{scope} {m}: {object} after, {b} before");
-            assert!(object < 1.2 * direct, "{scope} {m}: object-only {object}, direct {direct}");
+            assert!(
+                object < 1.2 * direct,
+                "{scope} {m}: object-only {object}, direct {direct}"
+            );
         }
     }
     let md = std::fs::read_to_string(d.join("out/study/study.md")).unwrap();
-    assert!(md.contains("## Absolute errors against the optical truth") && md.contains("| direct | direct |"), "{md}");
-    assert!(std::fs::read_to_string(d.join("out/variants/direct/summary.tex")).unwrap().contains("Absolute position error"));
+    assert!(
+        md.contains("## Absolute errors against the optical truth") && md.contains("| direct | direct |"),
+        "{md}"
+    );
+    assert!(
+        std::fs::read_to_string(d.join("out/variants/direct/summary.tex"))
+            .unwrap()
+            .contains("Absolute position error")
+    );
 }
 
 /// Writes `session`'s optical recording as the simulator would, with `change` applied to
 /// its spec, as a Vicon CSV in `dir`.
-fn optical_variant(dir: &std::path::Path, seed: u64, change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec)) -> std::path::PathBuf {
+fn optical_variant(
+    dir: &std::path::Path,
+    seed: u64,
+    change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec),
+) -> std::path::PathBuf {
     use pipeline::simulate::{Defects, Output, Protocol, Scene, SessionSpec, optical, trajectory};
     let spec = SessionSpec {
         id: "cal_optical".into(),
@@ -262,7 +283,10 @@ fn truth_study_with(dir: &std::path::Path, optical: &std::path::Path) -> std::pa
     let text = std::fs::read_to_string(repo().join("configs/optical-truth.yaml")).unwrap();
     let samples = repo().join("sample_sessions");
     let text = text
-        .replace("../sample_sessions/cal_optical.optical.csv.zst", optical.to_str().unwrap())
+        .replace(
+            "../sample_sessions/cal_optical.optical.csv.zst",
+            optical.to_str().unwrap(),
+        )
         .replace("../sample_sessions", samples.to_str().unwrap())
         .replace("output: ../out/optical-truth", "output: out");
     let path = dir.join("truth.yaml");
@@ -283,7 +307,11 @@ fn a_drifting_optical_clock_shows_in_the_offset_uncertainty() {
     // 1 ms/s over a 150 s recording: no single offset fits, and the segments say so
     let u = t["offset_uncertainty_s"].as_f64().unwrap();
     assert!(u > 0.01, "uncertainty {u} s: {t}");
-    assert!(r.all().contains("clock offset") && r.all().contains("drift"), "{}", r.all());
+    assert!(
+        r.all().contains("clock offset") && r.all().contains("drift"),
+        "{}",
+        r.all()
+    );
 }
 
 #[test]
@@ -297,11 +325,105 @@ fn an_optical_recording_that_does_not_overlap_is_reported_and_the_direct_fit_ref
     assert_eq!(r.code, 4, "{}", r.all());
     let all = r.all();
     // the session keeps its tracker data; the truth is refused with the reason
-    assert!(all.contains("no clock or registration: session cal_optical: the recordings do not overlap in time"), "{all}");
+    assert!(
+        all.contains("no clock or registration: session cal_optical: the recordings do not overlap in time"),
+        "{all}"
+    );
     assert!(d.join("out/sessions/cal_optical/records.parquet").exists());
     assert!(!d.join("out/sessions/cal_optical/truth.json").exists());
     // the object-only variant still fits and corrects (its constants zero at the centre),
     // the direct fit says what it needs
     assert!(d.join("out/variants/object_only/model.json").exists(), "{all}");
     assert!(all.contains("fit.method: direct needs an optical truth for every calibration session; cal_optical has an optical recording whose clock or registration could not be estimated"), "{all}");
+}
+
+/// Constants from a known pose of a station over a time window (`fit.reference_pose`):
+/// station 1's true pose, averaged over a third of a second of the calibration session's
+/// registration dwell, fixes the same global rigid motion as the optical truth does.
+#[test]
+fn constants_from_a_reference_pose_agree_with_the_truth() {
+    use pipeline::simulate::{Defects, Output, Protocol, Scene, SessionSpec, simulate_records};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let spec = SessionSpec {
+        id: "cal_optical".into(),
+        seed: 31,
+        protocol: Protocol::Calibration {
+            dwell_s: 2.0,
+            transition_s: 1.0,
+        },
+        output: Output {
+            format: pipeline::config::raw::RawFormat::FastrakAscii,
+            output_list: vec![2, 4, 1],
+            units: pipeline::config::raw::RawLengthUnit::Inch,
+            compression: Some("zst"),
+        },
+        defects: Defects::realistic(),
+        rate_hz: 120.0,
+        register_s: 5.0,
+    };
+    let (from, to) = (2.0, 2.34);
+    let recs: Vec<_> = simulate_records(&Scene::default_scene(), &spec)
+        .into_iter()
+        .filter(|r| r.station == 1 && r.time_s >= from && r.time_s <= to)
+        .collect();
+    assert!(recs.len() >= 8, "{} records", recs.len());
+    let p = recs.iter().map(|r| r.p_true).sum::<nalgebra::Vector3<f64>>() / recs.len() as f64;
+    let mut acc = nalgebra::Vector4::zeros();
+    for r in &recs {
+        acc += if r.q_true.coords.dot(&recs[0].q_true.coords) < 0.0 {
+            -r.q_true.coords
+        } else {
+            r.q_true.coords
+        };
+    }
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(acc));
+    let e = pipeline::geometry::fastrak_euler_deg(&q);
+    let text = std::fs::read_to_string(repo().join("configs/optical-truth.yaml"))
+        .unwrap()
+        .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap())
+        .replace("output: ../out/optical-truth", "output: out")
+        + &format!(
+            "  - name: reference\n    set:\n      fit.reference_pose: {{session: cal_optical, station: 1, from_s: {from}, to_s: {to}, position_mm: [{}, {}, {}], euler_deg: [{}, {}, {}]}}\n",
+            p.x, p.y, p.z, e[0], e[1], e[2]
+        );
+    std::fs::write(d.join("truth.yaml"), text).unwrap();
+    let r = pipeline(
+        d,
+        &[
+            "run",
+            "truth.yaml",
+            "--variant",
+            "object_only",
+            "--variant",
+            "reference",
+        ],
+    );
+    assert_eq!(r.code, 0, "{}", r.all());
+    let json =
+        |p: &str| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(d.join(p)).unwrap()).unwrap() };
+    let frame = |v: &str| {
+        let m = json(&format!("out/variants/{v}/model.json"));
+        let w: Vec<f64> = m["constants"]["frame"]["rotation_wxyz"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        (
+            m["constants"]["method"].as_str().unwrap().to_string(),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w[0], w[1], w[2], w[3])),
+        )
+    };
+    let ((m_ref, r_ref), (m_truth, r_truth)) = (frame("reference"), frame("object_only"));
+    assert_eq!((m_ref.as_str(), m_truth.as_str()), ("reference_pose", "truth"));
+    let angle = r_ref.angle_to(&r_truth).to_degrees();
+    eprintln!(
+        "reference-pose constants vs truth constants: {angle:.3} deg apart ({} records)",
+        recs.len()
+    );
+    assert!(angle < 0.15, "{angle} deg");
+    // and the truth, registered onto the reference variant's corrected poses, hardly moves
+    let t = json("out/variants/reference/sessions/val_optical/truth.json");
+    assert!(t["refinement_deg"].as_f64().unwrap() < 0.15, "{t}");
 }

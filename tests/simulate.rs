@@ -159,7 +159,10 @@ fn committed_sample_sessions_are_what_the_simulator_writes() {
             simulate::log_name(&spec)
         );
         for (ext, write) in [
-            ("csv", (|o| pipeline::formats::optical::vicon_csv::write(o).into_bytes()) as fn(&_) -> Vec<u8>),
+            (
+                "csv",
+                (|o| pipeline::formats::optical::vicon_csv::write(o).into_bytes()) as fn(&_) -> Vec<u8>,
+            ),
             ("c3d", pipeline::formats::optical::c3d::write),
         ] {
             let optical = repo().join(format!("sample_sessions/{}.optical.{ext}.zst", spec.id));

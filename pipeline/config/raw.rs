@@ -636,6 +636,30 @@ pub struct RawFit {
     /// (contiguous blocks in recording order); `degree` and `ridge` above are then ignored.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub select: Option<RawSelect>,
+    /// Fix the constants (METHOD.md 5.4) from a known pose of one station over a time
+    /// window (the object or a sensor held in a fixture): the corrected poses are moved by
+    /// the rigid motion that takes that station's mean corrected pose onto the known one.
+    /// Without it, constants come from the optical truth when every calibration session
+    /// has one, else both fields are zero at the normalisation centre.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_pose: Option<RawReferencePose>,
+}
+
+/// A station's known pose over a time window of a session.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawReferencePose {
+    /// The session's id.
+    pub session: String,
+    /// The station's number.
+    pub station: u8,
+    /// The window, tracker time (the records' time), s.
+    pub from_s: f64,
+    pub to_s: f64,
+    /// The known position, transmitter frame, mm.
+    pub position_mm: [f64; 3],
+    /// The known orientation, FASTRAK Euler angles (azimuth, elevation, roll), degrees.
+    pub euler_deg: [f64; 3],
 }
 
 /// Model selection by cross-validation.
@@ -713,6 +737,7 @@ impl Default for RawFit {
             huber_k: default_huber_k(),
             max_iterations: default_iterations(),
             tolerance: default_tolerance(),
+            reference_pose: None,
             select: None,
         }
     }

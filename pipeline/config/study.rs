@@ -144,6 +144,9 @@ pub struct Stages {
     pub fit: crate::fit::FitParams,
     /// Model selection by cross-validation, if asked for.
     pub select: Option<crate::select::SelectParams>,
+    /// Constants from a known pose of a station, if given (validated numbers; the session
+    /// and station are checked when the fit runs).
+    pub reference_pose: Option<super::raw::RawReferencePose>,
     pub apply: ApplyParams,
     pub bin_mm: f64,
     /// Draw the variant's figures.
@@ -299,6 +302,18 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
             folds: sel.folds,
         }
     });
+    if let Some(rp) = &rf.reference_pose {
+        let at = fi.key("reference_pose");
+        if !(rp.from_s.is_finite() && rp.to_s.is_finite() && rp.from_s < rp.to_s) {
+            f.errors.push(
+                Problem::error(at.key("to_s"), "the window must end after it starts")
+                    .found(format!("{} to {} s", rp.from_s, rp.to_s)),
+            );
+        }
+        if rp.position_mm.iter().chain(&rp.euler_deg).any(|v| !v.is_finite()) {
+            f.errors.push(Problem::error(at, "the pose must be finite numbers"));
+        }
+    }
     let ap = &raw.apply;
     let min_gap = b
         .windows(2)
@@ -340,6 +355,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
         align: raw.pairs.align,
         filter_calibration,
         filter_validation,
+        reference_pose: rf.reference_pose.clone(),
         fit: crate::fit::FitParams {
             basis: rf.basis,
             degree: rf.degree.clamp(1, 6),
@@ -1084,7 +1100,8 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
             offset_s: o.offset_s.filter(|v| {
                 let ok = v.is_finite();
                 if !ok {
-                    f.errors.push(Problem::error(at.key("offset_s"), "must be a number of seconds").found(v.to_string()));
+                    f.errors
+                        .push(Problem::error(at.key("offset_s"), "must be a number of seconds").found(v.to_string()));
                 }
                 ok
             }),
