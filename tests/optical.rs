@@ -251,6 +251,16 @@ fn optical_variant(
     seed: u64,
     change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec),
 ) -> std::path::PathBuf {
+    optical_edited(dir, seed, change, |_| {})
+}
+
+/// As [`optical_variant`], with `edit` applied to the recording before it is written.
+fn optical_edited(
+    dir: &std::path::Path,
+    seed: u64,
+    change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec),
+    edit: impl Fn(&mut pipeline::formats::optical::Optical),
+) -> std::path::PathBuf {
     use pipeline::simulate::{Defects, Output, Protocol, Scene, SessionSpec, optical, trajectory};
     let spec = SessionSpec {
         id: "cal_optical".into(),
@@ -271,7 +281,8 @@ fn optical_variant(
     };
     let mut o = optical::OpticalSpec::default_for(seed);
     change(&mut o);
-    let rec = optical::simulate(&trajectory(&Scene::default_scene(), &spec), &o);
+    let mut rec = optical::simulate(&trajectory(&Scene::default_scene(), &spec), &o);
+    edit(&mut rec);
     let path = dir.join("cal.optical.csv");
     std::fs::write(&path, pipeline::formats::optical::vicon_csv::write(&rec)).unwrap();
     path
@@ -426,4 +437,44 @@ fn constants_from_a_reference_pose_agree_with_the_truth() {
     // and the truth, registered onto the reference variant's corrected poses, hardly moves
     let t = json("out/variants/reference/sessions/val_optical/truth.json");
     assert!(t["refinement_deg"].as_f64().unwrap() < 0.15, "{t}");
+}
+
+/// Gaps in the optical recording: frames missing altogether, and frames with too few
+/// markers. Tracker frames inside them get no truth (never interpolated across), the
+/// others keep theirs.
+#[test]
+fn gaps_in_the_optical_recording_leave_those_frames_without_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let optical = optical_edited(
+        d,
+        31,
+        |_| {},
+        |o| {
+            let m = o.markers.len();
+            // optical frames 3000–3099 (1 s) lose three of their five markers
+            for f in 3000..3100 {
+                for k in 0..3 {
+                    o.positions[f * m + k] = None;
+                }
+            }
+            // and 6000–6199 (2 s) are not in the file at all
+            let keep: Vec<usize> = (0..o.frames.len()).filter(|f| !(6000..6200).contains(f)).collect();
+            o.frames = keep.iter().map(|&f| o.frames[f]).collect();
+            o.positions = keep.iter().flat_map(|&f| o.positions[f * m..(f + 1) * m].to_vec()).collect();
+        },
+    );
+    let study = truth_study_with(d, &optical);
+    let r = pipeline(d, &["run", study.to_str().unwrap(), "--variant", "object_only"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(r.all().contains("dropped 100 (too few markers) + 0 (residual)"), "{}", r.all());
+    let t: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.join("out/variants/object_only/sessions/cal_optical/truth.json")).unwrap(),
+    )
+    .unwrap();
+    let (all, with) = (t["frames"].as_u64().unwrap(), t["frames_with_truth"].as_u64().unwrap());
+    let missing = all - with;
+    eprintln!("{missing} of {all} frames without truth");
+    // 3 s of 30 Hz frames, give or take the frames at the gaps' edges
+    assert!((86..=96).contains(&missing), "{missing} frames without truth of {all}: {t}");
 }
