@@ -1540,6 +1540,24 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn constants_frame_moves_every_corrected_pose_rigidly() {
+        let (truth, data) = synthetic(BasisKind::Legendre, 3, vec![], &poses(20, 5, 300.0, 600.0), 9);
+        let r = UnitQuaternion::from_euler_angles(0.01, -0.02, 0.005);
+        let t = Vec3::new(1.5, -2.0, 0.7);
+        let mut moved = truth.model.clone();
+        moved.constants.frame = Some(crate::model::RigidMotion::new(&r, &t));
+        // through the model file, as `pipeline apply` reads it
+        let moved: crate::model::Model = serde_json::from_str(&serde_json::to_string(&moved).unwrap()).unwrap();
+        let moved = moved.compile();
+        let mut phi = vec![0.0; truth.basis.len()];
+        for (p, q) in data.p.iter().zip(&data.q) {
+            let (a, b) = (truth.correct(p, q, &mut phi), moved.correct(p, q, &mut phi));
+            assert!((b.p - (r * a.p + t)).norm() < 1e-9);
+            assert!(angle_deg(&(b.q * (r * a.q).inverse())) < 1e-9);
+        }
+    }
+
+    #[test]
     fn polynomial_field_is_recovered_exactly_by_both_methods() {
         let poses = poses(600, 1, 250.0, 700.0);
         for (kind, degree) in [

@@ -461,13 +461,20 @@ fn gaps_in_the_optical_recording_leave_those_frames_without_truth() {
             // and 6000–6199 (2 s) are not in the file at all
             let keep: Vec<usize> = (0..o.frames.len()).filter(|f| !(6000..6200).contains(f)).collect();
             o.frames = keep.iter().map(|&f| o.frames[f]).collect();
-            o.positions = keep.iter().flat_map(|&f| o.positions[f * m..(f + 1) * m].to_vec()).collect();
+            o.positions = keep
+                .iter()
+                .flat_map(|&f| o.positions[f * m..(f + 1) * m].to_vec())
+                .collect();
         },
     );
     let study = truth_study_with(d, &optical);
     let r = pipeline(d, &["run", study.to_str().unwrap(), "--variant", "object_only"]);
     assert_eq!(r.code, 0, "{}", r.all());
-    assert!(r.all().contains("dropped 100 (too few markers) + 0 (residual)"), "{}", r.all());
+    assert!(
+        r.all().contains("dropped 100 (too few markers) + 0 (residual)"),
+        "{}",
+        r.all()
+    );
     let t: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(d.join("out/variants/object_only/sessions/cal_optical/truth.json")).unwrap(),
     )
@@ -476,5 +483,8 @@ fn gaps_in_the_optical_recording_leave_those_frames_without_truth() {
     let missing = all - with;
     eprintln!("{missing} of {all} frames without truth");
     // 3 s of 30 Hz frames, give or take the frames at the gaps' edges
-    assert!((86..=96).contains(&missing), "{missing} frames without truth of {all}: {t}");
+    assert!(
+        (86..=96).contains(&missing),
+        "{missing} frames without truth of {all}: {t}"
+    );
 }
