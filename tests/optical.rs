@@ -244,6 +244,28 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
     );
 }
 
+/// `sample_sessions/cal_optical`'s simulation parameters (`generate.sh`), with `seed`.
+fn cal_optical_spec(seed: u64) -> pipeline::simulate::SessionSpec {
+    use pipeline::simulate::{Defects, Output, Protocol, SessionSpec};
+    SessionSpec {
+        id: "cal_optical".into(),
+        seed,
+        protocol: Protocol::Calibration {
+            dwell_s: 2.0,
+            transition_s: 1.0,
+        },
+        output: Output {
+            format: pipeline::config::raw::RawFormat::FastrakAscii,
+            output_list: vec![2, 4, 1],
+            units: pipeline::config::raw::RawLengthUnit::Inch,
+            compression: Some("zst"),
+        },
+        defects: Defects::realistic(),
+        rate_hz: 120.0,
+        register_s: 5.0,
+    }
+}
+
 /// Writes `session`'s optical recording as the simulator would, with `change` applied to
 /// its spec, as a Vicon CSV in `dir`.
 fn optical_variant(
@@ -261,24 +283,8 @@ fn optical_edited(
     change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec),
     edit: impl Fn(&mut pipeline::formats::optical::Optical),
 ) -> std::path::PathBuf {
-    use pipeline::simulate::{Defects, Output, Protocol, Scene, SessionSpec, optical, trajectory};
-    let spec = SessionSpec {
-        id: "cal_optical".into(),
-        seed,
-        protocol: Protocol::Calibration {
-            dwell_s: 2.0,
-            transition_s: 1.0,
-        },
-        output: Output {
-            format: pipeline::config::raw::RawFormat::FastrakAscii,
-            output_list: vec![2, 4, 1],
-            units: pipeline::config::raw::RawLengthUnit::Inch,
-            compression: Some("zst"),
-        },
-        defects: Defects::realistic(),
-        rate_hz: 120.0,
-        register_s: 5.0,
-    };
+    use pipeline::simulate::{Scene, optical, trajectory};
+    let spec = cal_optical_spec(seed);
     let mut o = optical::OpticalSpec::default_for(seed);
     change(&mut o);
     let mut rec = optical::simulate(&trajectory(&Scene::default_scene(), &spec), &o);
@@ -353,26 +359,10 @@ fn an_optical_recording_that_does_not_overlap_is_reported_and_the_direct_fit_ref
 /// registration dwell, fixes the same global rigid motion as the optical truth does.
 #[test]
 fn constants_from_a_reference_pose_agree_with_the_truth() {
-    use pipeline::simulate::{Defects, Output, Protocol, Scene, SessionSpec, simulate_records};
+    use pipeline::simulate::{Scene, simulate_records};
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let spec = SessionSpec {
-        id: "cal_optical".into(),
-        seed: 31,
-        protocol: Protocol::Calibration {
-            dwell_s: 2.0,
-            transition_s: 1.0,
-        },
-        output: Output {
-            format: pipeline::config::raw::RawFormat::FastrakAscii,
-            output_list: vec![2, 4, 1],
-            units: pipeline::config::raw::RawLengthUnit::Inch,
-            compression: Some("zst"),
-        },
-        defects: Defects::realistic(),
-        rate_hz: 120.0,
-        register_s: 5.0,
-    };
+    let spec = cal_optical_spec(31);
     let (from, to) = (2.0, 2.34);
     let recs: Vec<_> = simulate_records(&Scene::default_scene(), &spec)
         .into_iter()
