@@ -54,6 +54,17 @@ enum Command {
         /// sweep's name); repeatable. `pipeline check` lists them.
         #[arg(long = "variant", value_name = "NAME")]
         variants: Vec<String>,
+        /// List what would run and why (new session, a changed parameter, a changed
+        /// input), run nothing.
+        #[arg(long)]
+        dry_run: bool,
+        /// Run every task, whatever its stamp says.
+        #[arg(long)]
+        force: bool,
+        /// Run every task of this stage (ingest, pairs, filter, fit, apply, summarize);
+        /// repeatable.
+        #[arg(long = "force-stage", value_name = "STAGE")]
+        force_stage: Vec<StageArg>,
     },
     /// What the latest run of a study did (its manifest): tasks ok, failed, skipped.
     Status {
@@ -103,7 +114,19 @@ fn main() -> ExitCode {
             out,
             progress,
             variants,
-        } => cmd_run(study.as_deref(), jobs, out, progress, &variants),
+            dry_run,
+            force,
+            force_stage,
+        } => {
+            let force = if force {
+                run::Force::All
+            } else if !force_stage.is_empty() {
+                run::Force::Stages(force_stage.iter().map(|s| s.stage()).collect())
+            } else {
+                run::Force::Stale
+            };
+            cmd_run(study.as_deref(), jobs, out, progress, &variants, dry_run, &force)
+        }
         Command::Check { study } => cmd_check(study.as_deref()),
         Command::Status { study, out } => cmd_status(study.as_deref(), out),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
@@ -385,7 +408,8 @@ fn thousands(n: u64) -> String {
 fn task_line(r: &TaskReport) -> String {
     let head = format!("{:<34}", r.label);
     let secs = r.duration.as_secs_f64();
-    match &r.result {
+    let line = match &r.result {
+        Ok(TaskOutput::Reused(_)) => return format!("{head} reused (unchanged)"),
         Ok(TaskOutput::Ingest(o, optical)) => format!(
             "{head} ok  {:>9} records {:>8} frames {:>5} defective lines{}  {secs:.2} s",
             thousands(o.records),
@@ -462,6 +486,11 @@ fn task_line(r: &TaskReport) -> String {
         Err(e) if e.is_interruption() => format!("{head} interrupted"),
         Err(e @ run::TaskError::Skipped(_)) => format!("{head} {e}"),
         Err(e) => format!("{head} FAILED  {e}"),
+    };
+    // why it ran, when a previous run had left it otherwise
+    match &r.why {
+        Some(why) if r.result.is_ok() && why != "new" => format!("{line}  [{why}]"),
+        _ => line,
     }
 }
 
@@ -480,12 +509,38 @@ fn selected(v: &pipeline::config::study::Variant, names: &[String]) -> bool {
         .any(|n| *n == v.name || *n == v.group || v.sweep.as_deref() == Some(n.as_str()))
 }
 
+/// A stage, as `--force-stage` names it.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum StageArg {
+    Ingest,
+    Pairs,
+    Filter,
+    Fit,
+    Apply,
+    Summarize,
+}
+
+impl StageArg {
+    fn stage(self) -> run::Stage {
+        match self {
+            StageArg::Ingest => run::Stage::Ingest,
+            StageArg::Pairs => run::Stage::Pairs,
+            StageArg::Filter => run::Stage::Filter,
+            StageArg::Fit => run::Stage::Fit,
+            StageArg::Apply => run::Stage::Apply,
+            StageArg::Summarize => run::Stage::Summarize,
+        }
+    }
+}
+
 fn cmd_run(
     study: Option<&Path>,
     jobs: Option<usize>,
     out: Option<PathBuf>,
     progress: ProgressMode,
     only: &[String],
+    dry_run: bool,
+    force: &run::Force,
 ) -> ExitCode {
     let mut loaded = match load(study) {
         Ok(l) => l,
@@ -515,6 +570,23 @@ fn cmd_run(
     if let Err(e) = std::fs::create_dir_all(&out_dir) {
         eprintln!("error: cannot create the output folder {}: {e}", out_dir.display());
         return ExitCode::from(EXIT_FAILURE);
+    }
+    if dry_run {
+        let plan = run::plan(s);
+        let lines = run::dry_run(s, &plan, &out_dir, force);
+        let runs = lines.iter().filter(|l| l.1.is_some()).count();
+        for (label, why) in &lines {
+            match why {
+                Some(w) => println!("run    {label:<34} {w}"),
+                None => println!("reuse  {label}"),
+            }
+        }
+        println!(
+            "\n{runs} task(s) would run, {} would be reused; outputs in {}",
+            lines.len() - runs,
+            out_dir.display()
+        );
+        return ExitCode::SUCCESS;
     }
     let _lock = match pipeline::manifest::lock(&out_dir) {
         Ok(l) => {
@@ -550,13 +622,13 @@ fn cmd_run(
     let started = pipeline::manifest::now_unix();
     let report = if bars {
         let obs = Bars::new(total);
-        let r = run::execute(s, &plan, &out_dir, jobs, &cancel, &obs);
+        let r = run::execute_with(s, &plan, &out_dir, jobs, force, &cancel, &obs);
         obs.overall.finish_and_clear();
         r
     } else if progress == ProgressMode::None {
-        run::execute(s, &plan, &out_dir, jobs, &cancel, &run::Silent)
+        run::execute_with(s, &plan, &out_dir, jobs, force, &cancel, &run::Silent)
     } else {
-        run::execute(s, &plan, &out_dir, jobs, &cancel, &Lines)
+        run::execute_with(s, &plan, &out_dir, jobs, force, &cancel, &Lines)
     };
     let manifest = pipeline::manifest::of_run(s, &report, started, jobs);
     if let Err(e) = pipeline::manifest::write(&out_dir, &manifest) {
@@ -564,16 +636,29 @@ fn cmd_run(
     }
     let many = s.variants.len() > 3;
     for t in &report.tasks {
-        if let Ok(TaskOutput::Combine(c)) = &t.result
+        let (combined, headline) = match &t.result {
+            Ok(TaskOutput::Combine(c)) => (Some(c.markdown.as_str()), None),
+            Ok(TaskOutput::Summarize(h)) => (None, Some(h.as_str())),
+            // a reused summary prints what it printed when it ran
+            Ok(TaskOutput::Reused(note)) if t.task.stage == run::Stage::Summarize => {
+                if t.task.variant.is_none() {
+                    (Some(note.as_str()), None)
+                } else {
+                    (None, Some(note.as_str()))
+                }
+            }
+            _ => (None, None),
+        };
+        if let Some(markdown) = combined
             && many
         {
             println!(
                 "\n{}\n(tables: {}/variants.*, study.md, study.tex)",
-                c.markdown.trim_end(),
+                markdown.trim_end(),
                 pipeline::layout::study_dir(&report.out_dir).display()
             );
         }
-        if let Ok(TaskOutput::Summarize(headline)) = &t.result
+        if let Some(headline) = headline
             && !many
         {
             let v = t.task.variant.map(|v| s.variants[v].name.as_str()).unwrap_or("");
@@ -595,7 +680,12 @@ fn cmd_run(
         .filter(|t| !matches!(t.result, Err(run::TaskError::Skipped(_))))
         .collect();
     println!(
-        "\n{ok} task(s) ok, {} failed{}{} in {:.2} s; outputs in {}",
+        "\n{ok} task(s) ok ({} reused), {} failed{}{} in {:.2} s; outputs in {}",
+        report
+            .tasks
+            .iter()
+            .filter(|t| matches!(t.result, Ok(TaskOutput::Reused(_))))
+            .count(),
         failed.len(),
         if skipped > 0 {
             format!(", {skipped} skipped after a failure")

@@ -26,11 +26,25 @@ pub struct TaskEntry {
     pub session: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub variant: Option<String>,
-    /// `ok`, `failed`, `skipped` or `interrupted`.
+    /// `ran`, `reused` (its stamp held: `crate::stamps`), `failed`, `skipped` or
+    /// `interrupted`.
     pub status: String,
+    /// Why it ran (`new`, `fit.degree changed`, `input changed: …`, `forced`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub why: Option<String>,
     pub duration_s: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// Its key, its source files and the upstream keys it was made from, and what it
+    /// wrote (from its stamp).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub key: Option<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sources: Vec<crate::stamps::Source>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub upstream: Vec<(String, String)>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outputs: Vec<crate::stamps::Written>,
 }
 
 /// A run's manifest.
@@ -73,8 +87,15 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
         .tasks
         .iter()
         .map(|t| {
+            // what the task was made from and wrote, if it succeeded
+            let stamp = t
+                .result
+                .is_ok()
+                .then(|| crate::stamps::load(&report.out_dir, &t.label))
+                .flatten();
             let (status, error) = match &t.result {
-                Ok(_) => ("ok", None),
+                Ok(crate::run::TaskOutput::Reused(_)) => ("reused", None),
+                Ok(_) => ("ran", None),
                 Err(e) if e.is_interruption() => ("interrupted", None),
                 Err(e @ TaskError::Skipped(_)) => ("skipped", Some(e.to_string())),
                 Err(e) => ("failed", Some(e.to_string())),
@@ -85,8 +106,13 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
                 session: t.task.session.map(|s| study.sessions[s].id.clone()),
                 variant: t.task.variant.map(|v| study.variants[v].name.clone()),
                 status: status.to_string(),
+                why: t.why.clone(),
                 duration_s: (t.duration.as_secs_f64() * 1e4).round() / 1e4,
                 error,
+                key: t.key.clone(),
+                sources: stamp.as_ref().map(|s| s.sources.clone()).unwrap_or_default(),
+                upstream: stamp.as_ref().map(|s| s.upstream.clone()).unwrap_or_default(),
+                outputs: stamp.map(|s| s.outputs).unwrap_or_default(),
             }
         })
         .collect();
@@ -131,7 +157,7 @@ pub fn status_text(m: &Manifest) -> String {
     use std::fmt::Write as _;
     let count = |s: &str| m.tasks.iter().filter(|t| t.status == s).count();
     let mut out = format!(
-        "study {:?} ({}), hash {}\nlast run: pipeline {} on {} (pid {}), {:.1} s, {} thread(s){}\ntasks: {} ok, {} failed, {} skipped, {} interrupted\n",
+        "study {:?} ({}), hash {}\nlast run: pipeline {} on {} (pid {}), {:.1} s, {} thread(s){}\ntasks: {} ran, {} reused, {} failed, {} skipped, {} interrupted\n",
         m.study,
         m.study_file,
         &m.study_hash[..m.study_hash.len().min(12)],
@@ -141,7 +167,8 @@ pub fn status_text(m: &Manifest) -> String {
         m.ended_unix_s - m.started_unix_s,
         m.jobs,
         if m.interrupted { ", interrupted" } else { "" },
-        count("ok"),
+        count("ran"),
+        count("reused"),
         count("failed"),
         count("skipped"),
         count("interrupted"),

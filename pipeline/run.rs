@@ -273,6 +273,8 @@ pub enum TaskOutput {
     Summarize(String),
     /// The study tables.
     Combine(crate::combine::Combined),
+    /// Not run: its stamp still holds (`crate::stamps`); what it printed last time.
+    Reused(String),
 }
 
 /// How a task ended.
@@ -283,6 +285,10 @@ pub struct TaskReport {
     pub label: String,
     pub result: Result<TaskOutput, TaskError>,
     pub duration: Duration,
+    /// Its key (`crate::stamps`), when it could be computed.
+    pub key: Option<String>,
+    /// Why it ran (`new`, `fit.degree changed`, …); `None` when reused or not started.
+    pub why: Option<String>,
 }
 
 /// Why a task failed.
@@ -339,12 +345,176 @@ impl RunReport {
     }
 }
 
+/// Which tasks run whatever their stamps say.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Force {
+    /// Only stale tasks run.
+    #[default]
+    Stale,
+    /// Every task (`--force`).
+    All,
+    /// Every task of these stages (`--force-stage`).
+    Stages(Vec<Stage>),
+}
+
+impl Force {
+    fn forces(&self, stage: Stage) -> bool {
+        match self {
+            Force::Stale => false,
+            Force::All => true,
+            Force::Stages(s) => s.contains(&stage),
+        }
+    }
+}
+
+/// The configuration subtree and source files that decide a task's outputs
+/// (`crate::stamps`): coarse on purpose, so that nothing that matters is left out.
+fn task_inputs(study: &Study, task: &Task) -> (serde_json::Value, Vec<(PathBuf, String)>) {
+    use serde_json::json;
+    let raw = &study.raw;
+    let session = task.session.map(|s| &study.sessions[s]);
+    let variant = task.variant.map(|v| &study.variants[v]);
+    let session_json = session.map(
+        |s| json!({"id": s.id, "role": s.role.name(), "file": s.file, "optical": s.optical.as_ref().map(|o| &o.1)}),
+    );
+    let mut sources = Vec::new();
+    let config = match task.stage {
+        Stage::Ingest => {
+            let s = session.expect("session task");
+            sources.push((s.path.clone(), s.file.clone()));
+            if let Some((p, shown)) = &s.optical {
+                sources.push((p.clone(), shown.clone()));
+            }
+            json!({
+                "ingest": ingest::config_of(s, &study.stages.ingest),
+                "optical": raw.optical,
+                "object": raw.object,
+                "session": session_json,
+            })
+        }
+        Stage::Pairs => json!({
+            "align": task.align.map(|a| a.name()),
+            "object": raw.object,
+            "session": session_json,
+        }),
+        Stage::Summarize if variant.is_none() => json!({
+            "study": study.name,
+            "reference": raw.reference,
+        }),
+        _ => {
+            let v = variant.expect("variant task");
+            if task.stage == Stage::Apply
+                && let Some(m) = &v.stages.apply.model
+            {
+                sources.push((m.clone(), m.display().to_string()));
+            }
+            json!({
+                "study": study.name,
+                "variant": v.name,
+                "stages": v.raw,
+                "object": raw.object,
+                "optical": raw.optical,
+                "session": session_json,
+            })
+        }
+    };
+    (config, sources)
+}
+
+/// A task's stamp before it runs: `upstream` are the tasks whose outputs it reads.
+fn stamp_of(
+    study: &Study,
+    task: &Task,
+    label: &str,
+    upstream: Vec<(String, String)>,
+    out: &Path,
+) -> Option<crate::stamps::Stamp> {
+    let (config, files) = task_inputs(study, task);
+    let previous = crate::stamps::load(out, label);
+    let mut sources = Vec::new();
+    for (path, shown) in &files {
+        // a source that cannot be read: no stamp, the task runs and says what is wrong
+        sources.push(crate::stamps::source(path, shown, previous.as_ref()).ok()?);
+    }
+    let version = match task.stage {
+        Stage::Ingest => INGEST_VERSION,
+        Stage::Pairs => PAIRS_VERSION,
+        Stage::Filter => FILTER_VERSION,
+        Stage::Fit => FIT_VERSION,
+        Stage::Apply => APPLY_VERSION,
+        Stage::Summarize => SUMMARIZE_VERSION,
+    };
+    Some(crate::stamps::Stamp::new(label, version, config, sources, upstream))
+}
+
+/// Per-stage versions: bumped when a stage's outputs change for the same inputs and
+/// configuration (a rerun then redoes that stage everywhere).
+pub const INGEST_VERSION: u32 = 1;
+pub const PAIRS_VERSION: u32 = 1;
+pub const FILTER_VERSION: u32 = 1;
+pub const FIT_VERSION: u32 = 1;
+pub const APPLY_VERSION: u32 = 1;
+pub const SUMMARIZE_VERSION: u32 = 1;
+
+/// The label every report and stamp uses for task `i`.
+fn label_of(study: &Study, plan: &Plan, i: usize) -> String {
+    let task = &plan.tasks[i];
+    format!("{} {}", task.stage.name(), task.label(study))
+}
+
+/// What a run would do (`pipeline run --dry-run`): every task's label and why it would
+/// run, or `None` when its stamp holds (every task is assumed to succeed).
+pub fn dry_run(study: &Study, plan: &Plan, out: &Path, force: &Force) -> Vec<(String, Option<String>)> {
+    let mut keys: Vec<Option<String>> = vec![None; plan.tasks.len()];
+    let mut lines = Vec::new();
+    for level in &plan.levels {
+        for &i in level {
+            let task = &plan.tasks[i];
+            let label = label_of(study, plan, i);
+            let upstream = task
+                .requires
+                .iter()
+                .chain(&task.uses)
+                .filter_map(|&j| keys[j].clone().map(|k| (label_of(study, plan, j), k)))
+                .collect();
+            let why = match stamp_of(study, task, &label, upstream, out) {
+                Some(st) => {
+                    let previous = crate::stamps::load(out, &label);
+                    let why = if force.forces(task.stage) {
+                        Some("forced".to_string())
+                    } else {
+                        crate::stamps::stale(previous.as_ref(), &st, out)
+                    };
+                    keys[i] = Some(st.key);
+                    why
+                }
+                None => Some("a source cannot be read".to_string()),
+            };
+            lines.push((label, why));
+        }
+    }
+    lines
+}
+
 /// Runs `plan` with `jobs` threads, writing under `out`.
 pub fn execute(
     study: &Study,
     plan: &Plan,
     out: &Path,
     jobs: usize,
+    cancel: &AtomicBool,
+    observer: &dyn Observer,
+) -> RunReport {
+    execute_with(study, plan, out, jobs, &Force::Stale, cancel, observer)
+}
+
+/// [`execute`], with some tasks forced to run.
+pub fn execute_with(
+    study: &Study,
+    plan: &Plan,
+    out: &Path,
+    jobs: usize,
+    force: &Force,
     cancel: &AtomicBool,
     observer: &dyn Observer,
 ) -> RunReport {
@@ -361,7 +531,12 @@ pub fn execute(
         let results: Vec<(usize, TaskReport)> = pool.install(|| {
             level
                 .par_iter()
-                .map(|&i| (i, run_task(study, plan, i, &done, &reports, out, cancel, observer)))
+                .map(|&i| {
+                    (
+                        i,
+                        run_task(study, plan, i, &done, &reports, out, force, cancel, observer),
+                    )
+                })
                 .collect()
         });
         for (i, r) in results {
@@ -385,12 +560,14 @@ fn run_task(
     done: &[Option<bool>],
     reports: &[Option<TaskReport>],
     out: &Path,
+    force: &Force,
     cancel: &AtomicBool,
     observer: &dyn Observer,
 ) -> TaskReport {
     let task = &plan.tasks[i];
-    let label = format!("{} {}", task.stage.name(), task.label(study));
+    let label = label_of(study, plan, i);
     let t0 = Instant::now();
+    let (mut key, mut why) = (None, None);
     let name = |j: usize| reports[j].as_ref().map_or_else(String::new, |r| r.label.clone());
     let failed_required = task.requires.iter().find(|&&j| done[j] != Some(true));
     let used: Vec<usize> = task.uses.iter().copied().filter(|&j| done[j] == Some(true)).collect();
@@ -403,7 +580,80 @@ fn run_task(
             task.uses.iter().map(|&j| name(j)).collect::<Vec<_>>().join(", "),
         ))
     } else {
+        // the tasks whose outputs this one reads, with their keys
+        let upstream: Vec<(String, String)> = task
+            .requires
+            .iter()
+            .chain(&used)
+            .filter_map(|&j| {
+                reports[j]
+                    .as_ref()
+                    .and_then(|r| r.key.clone().map(|k| (r.label.clone(), k)))
+            })
+            .collect();
+        let stamp = stamp_of(study, task, &label, upstream, out);
+        let previous = crate::stamps::load(out, &label);
+        key = stamp.as_ref().map(|s| s.key.clone());
+        why = match &stamp {
+            _ if force.forces(task.stage) => Some("forced".to_string()),
+            Some(st) => crate::stamps::stale(previous.as_ref(), st, out),
+            None => Some("a source cannot be read".to_string()),
+        };
+        if why.is_none() {
+            let note = previous.map(|p| p.note).unwrap_or_default();
+            let report = TaskReport {
+                task: task.clone(),
+                label,
+                result: Ok(TaskOutput::Reused(note)),
+                duration: t0.elapsed(),
+                key,
+                why,
+            };
+            observer.finished(study, &report);
+            return report;
+        }
+        crate::stamps::remove(out, &label);
         observer.started(study, task);
+        let (result, written) =
+            crate::io::atomic::record(|| run_stage(study, plan, task, done, &used, out, cancel, observer));
+        if let (Ok(output), Some(mut st)) = (&result, stamp) {
+            st.note = match output {
+                TaskOutput::Summarize(headline) => headline.clone(),
+                TaskOutput::Combine(c) => c.markdown.clone(),
+                _ => String::new(),
+            };
+            if let Err(e) = crate::stamps::write(out, st, written) {
+                // the outputs are fine; the next run redoes the task
+                eprintln!("warning: {label}: the stamp could not be written: {e}");
+            }
+        }
+        result
+    };
+    let report = TaskReport {
+        task: task.clone(),
+        label,
+        result,
+        duration: t0.elapsed(),
+        key,
+        why,
+    };
+    observer.finished(study, &report);
+    report
+}
+
+/// Runs one task's stage.
+#[allow(clippy::too_many_arguments)]
+fn run_stage(
+    study: &Study,
+    plan: &Plan,
+    task: &Task,
+    done: &[Option<bool>],
+    used: &[usize],
+    out: &Path,
+    cancel: &AtomicBool,
+    observer: &dyn Observer,
+) -> Result<TaskOutput, TaskError> {
+    {
         let session = task.session.map(|s| &study.sessions[s]);
         let variant = task.variant.map(|v| &study.variants[v]);
         let sessions_of = |js: &[usize]| -> Vec<&crate::config::Session> {
@@ -446,7 +696,7 @@ fn run_task(
                     .filter_map(|&j| plan.tasks[j].session)
                     .map(|s| study.sessions[s].id.clone())
                     .collect();
-                tasks::fit_task(study, variant.expect("variant"), &sessions_of(&used), &missing, out)
+                tasks::fit_task(study, variant.expect("variant"), &sessions_of(used), &missing, out)
                     .map(TaskOutput::Fit)
                     .map_err(TaskError::from)
             }
@@ -454,7 +704,7 @@ fn run_task(
                 .map(TaskOutput::Apply)
                 .map_err(TaskError::from),
             Stage::Summarize => match variant {
-                Some(v) => tasks::summarize_task(study, v, &sessions_of(&used), out)
+                Some(v) => tasks::summarize_task(study, v, &sessions_of(used), out)
                     .map(TaskOutput::Summarize)
                     .map_err(TaskError::from),
                 None => {
@@ -469,13 +719,5 @@ fn run_task(
                 }
             },
         }
-    };
-    let report = TaskReport {
-        task: task.clone(),
-        label,
-        result,
-        duration: t0.elapsed(),
-    };
-    observer.finished(study, &report);
-    report
+    }
 }

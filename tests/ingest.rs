@@ -73,7 +73,7 @@ fn default_study_runs_on_the_sample_sessions() {
         assert!(out.path().join("study").join(f).is_file(), "{f}");
     }
     // 4 ingest, 4 pairs, 4 filter, 1 fit, 4 apply, 1 summarize, 1 study tables
-    assert!(r.stdout.contains("19 task(s) ok, 0 failed"), "{}", r.stdout);
+    assert!(r.stdout.contains("19 task(s) ok (0 reused), 0 failed"), "{}", r.stdout);
     let frames = read_table(&out.path().join("sessions/cal/frames.parquet")).unwrap();
     assert!(frames.table.rows() > 23_000, "{}", frames.table.rows());
 }
@@ -192,7 +192,7 @@ fn bad_inputs_fail_alone_with_clear_errors_and_leave_nothing_behind() {
         );
         assert!(out.contains(msg), "missing {msg:?} in:\n{out}");
     }
-    assert!(out.contains("1 task(s) ok, 5 failed"), "{out}");
+    assert!(out.contains("1 task(s) ok (0 reused), 5 failed"), "{out}");
     let files = tree(&d.join("out"));
     let sessions: std::collections::BTreeSet<&str> = files.keys().map(|k| k.split('/').nth(1).unwrap()).collect();
     assert_eq!(

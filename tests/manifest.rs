@@ -20,7 +20,7 @@ fn every_run_writes_a_manifest_that_status_reads() {
     assert_eq!(m["study"], "m");
     let tasks = m["tasks"].as_array().unwrap();
     let status = |label: &str| tasks.iter().find(|t| t["label"] == label).map(|t| t["status"].clone());
-    assert_eq!(status("ingest good"), Some("ok".into()));
+    assert_eq!(status("ingest good"), Some("ran".into()));
     assert_eq!(status("ingest bad"), Some("failed".into()));
     let bad = tasks.iter().find(|t| t["label"] == "ingest bad").unwrap();
     assert!(bad["error"].as_str().unwrap().contains("bad.log"), "{bad}");
@@ -29,7 +29,7 @@ fn every_run_writes_a_manifest_that_status_reads() {
     let s = pipeline(d, &["status", "m.yaml"]);
     assert_eq!(s.code, 4, "{}", s.all());
     assert!(
-        s.stdout.contains("1 ok, 1 failed") && s.stdout.contains("FAILED ingest bad:"),
+        s.stdout.contains("1 ran, 0 reused, 1 failed") && s.stdout.contains("FAILED ingest bad:"),
         "{}",
         s.stdout
     );

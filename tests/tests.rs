@@ -3,6 +3,7 @@
 mod check;
 mod configs;
 mod correction;
+mod incremental;
 mod ingest;
 mod inspect;
 mod interop;

@@ -120,7 +120,7 @@ pub fn study(dir: &Path, name: &str, sessions: &str) -> PathBuf {
 /// `runs/`), the one place that records times and the host.
 pub fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut t = all_files(dir);
-    t.retain(|k, _| k != "manifest.json" && !k.starts_with("runs/"));
+    t.retain(|k, _| k != "manifest.json" && !k.starts_with("runs/") && !k.starts_with("stamps/"));
     t
 }
 

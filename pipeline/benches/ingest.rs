@@ -78,6 +78,8 @@ fn run(study: &Path, jobs: usize, reps: usize) -> (f64, f64) {
                 &jobs.to_string(),
                 "--progress",
                 "none",
+                // every repetition does the work (the stamps would reuse it)
+                "--force",
             ])
             .output()
             .unwrap();

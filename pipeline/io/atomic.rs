@@ -16,6 +16,32 @@ pub struct AtomicFile {
     target: PathBuf,
     tmp: PathBuf,
     file: Option<BufWriter<File>>,
+    /// The bytes written so far, hashed (for [`record`]).
+    hasher: blake3::Hasher,
+    bytes: u64,
+}
+
+/// A committed output, as [`record`] reports it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Committed {
+    pub path: PathBuf,
+    pub bytes: u64,
+    pub blake3: String,
+}
+
+thread_local! {
+    static RECORDER: std::cell::RefCell<Option<Vec<Committed>>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f`, returning what it returned and every file committed on this thread meanwhile
+/// (a task's outputs, for its stamp: tasks do their work on one thread).
+pub fn record<T>(f: impl FnOnce() -> T) -> (T, Vec<Committed>) {
+    let outer = RECORDER.with(|r| r.borrow_mut().replace(Vec::new()));
+    let value = f();
+    let written = RECORDER
+        .with(|r| std::mem::replace(&mut *r.borrow_mut(), outer))
+        .unwrap_or_default();
+    (value, written)
 }
 
 impl AtomicFile {
@@ -35,6 +61,8 @@ impl AtomicFile {
             target: target.to_path_buf(),
             tmp,
             file: Some(BufWriter::with_capacity(1 << 20, file)),
+            hasher: blake3::Hasher::new(),
+            bytes: 0,
         })
     }
 
@@ -50,6 +78,16 @@ impl AtomicFile {
         f.sync_all()?;
         drop(f);
         fs::rename(&self.tmp, &self.target)?;
+        let (target, bytes, hash) = (self.target.clone(), self.bytes, self.hasher.finalize());
+        RECORDER.with(|r| {
+            if let Some(v) = r.borrow_mut().as_mut() {
+                v.push(Committed {
+                    path: target,
+                    bytes,
+                    blake3: hash.to_hex().to_string(),
+                });
+            }
+        });
         if let Some(dir) = self.target.parent().filter(|d| !d.as_os_str().is_empty())
             && let Ok(d) = File::open(dir)
         {
@@ -62,7 +100,10 @@ impl AtomicFile {
 
 impl Write for AtomicFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        self.file.as_mut().expect("open").write(buf)
+        let n = self.file.as_mut().expect("open").write(buf)?;
+        self.hasher.update(&buf[..n]);
+        self.bytes += n as u64;
+        Ok(n)
     }
     fn flush(&mut self) -> io::Result<()> {
         self.file.as_mut().expect("open").flush()
@@ -82,6 +123,12 @@ pub fn write_atomic(target: &Path, bytes: &[u8]) -> io::Result<()> {
     let mut f = AtomicFile::create(target)?;
     f.write_all(bytes)?;
     f.commit()
+}
+
+/// [`write_atomic`], not reported to [`record`] (a task's stamp is not its output).
+pub fn write_atomic_unrecorded(target: &Path, bytes: &[u8]) -> io::Result<()> {
+    let (result, _) = record(|| write_atomic(target, bytes));
+    result
 }
 
 /// Removes temporaries left by processes that were killed, under `dir` (recursively).

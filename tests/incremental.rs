@@ -1,0 +1,206 @@
+//! Incremental runs (issue 6): stamps by content hash, reasons for what runs, reuse of
+//! what does not, `--dry-run`, `--force`, `--force-stage`.
+
+use crate::util::{pipeline, repo, tree};
+
+/// The default study with `sessions` (the default's session list replaced) in `dir`,
+/// writing to `dir/out`.
+fn study(dir: &std::path::Path, sessions: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(repo().join("configs/default.yaml")).unwrap();
+    let start = text.find("\nsessions:").unwrap();
+    let end = text.find("\nstages:").unwrap();
+    let text = format!("{}\nsessions:\n{sessions}{}", &text[..start], &text[end..])
+        .replace("output: ../out", "output: out")
+        .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap());
+    let path = dir.join("study.yaml");
+    std::fs::write(&path, edit(text)).unwrap();
+    path
+}
+
+const CAL_VAL_A: &str = "  - {id: cal, role: calibration, file: ../sample_sessions/cal.log.zst}\n  - {id: val_a, role: validation, file: ../sample_sessions/val_a.log.zst}\n";
+
+/// `(label, reason)` of every task `--dry-run` would run.
+fn would_run(d: &std::path::Path) -> Vec<(String, String)> {
+    let r = pipeline(d, &["run", "study.yaml", "--dry-run"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    r.stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("run    "))
+        .map(|l| {
+            let (label, why) = l.split_at(34.min(l.len()));
+            (label.trim().to_string(), why.trim().to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn a_rerun_with_nothing_changed_reuses_every_task_and_changes_no_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    let r = pipeline(d, &["run", "study.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let before = tree(&d.join("out"));
+    assert!(would_run(d).is_empty());
+    let r = pipeline(d, &["run", "study.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(r.stdout.contains("11 task(s) ok (11 reused), 0 failed"), "{}", r.stdout);
+    // the headline table is printed again, from the stamp
+    assert!(r.stdout.contains("pair errors, variant default"), "{}", r.stdout);
+    assert_eq!(before, tree(&d.join("out")));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/manifest.json")).unwrap()).unwrap();
+    let tasks = m["tasks"].as_array().unwrap();
+    assert!(tasks.iter().all(|t| t["status"] == "reused"), "{m}");
+    // each entry says what the task was made from and what it wrote
+    let ingest = tasks.iter().find(|t| t["label"] == "ingest cal").unwrap();
+    assert!(ingest["sources"][0]["blake3"].as_str().unwrap().len() == 64, "{ingest}");
+    assert!(
+        ingest["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|o| o["path"] == "sessions/cal/records.parquet"),
+        "{ingest}"
+    );
+}
+
+#[test]
+fn a_changed_parameter_reruns_what_it_feeds_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
+    study(d, CAL_VAL_A, |t| t.replace("max_radius_mm: 750", "max_radius_mm: 700"));
+    let runs = would_run(d);
+    let labels: Vec<&str> = runs.iter().map(|r| r.0.as_str()).collect();
+    // the variant's tasks, not the sessions' ingest or pairs
+    assert_eq!(
+        labels,
+        [
+            "filter default/cal",
+            "filter default/val_a",
+            "fit default",
+            "apply default/cal",
+            "apply default/val_a",
+            "summarize default",
+            "summarize (study)"
+        ],
+        "{runs:?}"
+    );
+    assert!(
+        runs[0].1.starts_with("stages.filter.") && runs[0].1.ends_with(".max_radius_mm changed"),
+        "{runs:?}"
+    );
+    let r = pipeline(d, &["run", "study.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(
+        r.stderr.contains("ingest cal                         reused"),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains("max_radius_mm changed]"), "{}", r.stderr);
+    assert!(would_run(d).is_empty());
+}
+
+#[test]
+fn adding_a_validation_session_reruns_only_its_tasks_and_the_summaries() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
+    let more = format!("{CAL_VAL_A}  - {{id: val_b, role: validation, file: ../sample_sessions/val_b.log.zst}}\n");
+    study(d, &more, |t| t);
+    let runs = would_run(d);
+    let labels: Vec<&str> = runs.iter().map(|r| r.0.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "ingest val_b",
+            "pairs val_b",
+            "filter default/val_b",
+            "apply default/val_b",
+            "summarize default",
+            "summarize (study)"
+        ],
+        "{runs:?}"
+    );
+    assert_eq!(runs[0].1, "new");
+    let r = pipeline(d, &["run", "study.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(
+        r.stderr.contains("fit default                        reused"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn inputs_are_compared_by_content_not_by_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let samples = repo().join("sample_sessions");
+    std::fs::copy(samples.join("val_a.log.zst"), d.join("val.log.zst")).unwrap();
+    let sessions = format!(
+        "  - {{id: cal, role: calibration, file: ../sample_sessions/cal.log.zst}}\n  - {{id: val, role: validation, file: {}}}\n",
+        d.join("val.log.zst").display()
+    );
+    study(d, &sessions, |t| t);
+    assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
+    // the same bytes written again (a new modification time): nothing to do
+    std::fs::write(
+        d.join("val.log.zst"),
+        std::fs::read(samples.join("val_a.log.zst")).unwrap(),
+    )
+    .unwrap();
+    assert!(would_run(d).is_empty(), "{:?}", would_run(d));
+    // other bytes: the session's tasks and the summaries
+    std::fs::copy(samples.join("val_b.log.zst"), d.join("val.log.zst")).unwrap();
+    let runs = would_run(d);
+    assert_eq!(
+        runs[0],
+        (
+            "ingest val".to_string(),
+            format!("input changed: {}", d.join("val.log.zst").display())
+        ),
+        "{runs:?}"
+    );
+    assert!(!runs.iter().any(|r| r.0 == "fit default"), "{runs:?}");
+}
+
+#[test]
+fn force_and_force_stage_rerun_and_give_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
+    let before = tree(&d.join("out"));
+    let r = pipeline(d, &["run", "study.yaml", "--force-stage", "fit", "--progress", "lines"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(r.stderr.contains("[forced]"), "{}", r.stderr);
+    // the refit has the same key: what it feeds is still fresh
+    assert!(r.stdout.contains("11 task(s) ok (10 reused)"), "{}", r.stdout);
+    let r = pipeline(d, &["run", "study.yaml", "--force"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(r.stdout.contains("11 task(s) ok (0 reused)"), "{}", r.stdout);
+    assert_eq!(before, tree(&d.join("out")));
+}
+
+#[test]
+fn a_task_whose_output_was_removed_runs_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
+    std::fs::remove_file(d.join("out/variants/default/model.json")).unwrap();
+    let runs = would_run(d);
+    assert_eq!(
+        runs,
+        [(
+            "fit default".to_string(),
+            "output missing: variants/default/model.json".to_string()
+        )]
+    );
+    assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
+    assert!(d.join("out/variants/default/model.json").exists());
+}
