@@ -600,6 +600,12 @@ fn cmd_run(
             return ExitCode::from(EXIT_FAILURE);
         }
     };
+    // the lock is ours: temporaries in the folder are a killed run's, never a live one's
+    match pipeline::io::atomic::remove_stale_temporaries(&out_dir) {
+        Ok(0) => {}
+        Ok(n) => eprintln!("note: removed {n} temporary file(s) a killed run left behind"),
+        Err(e) => eprintln!("warning: could not sweep temporary files in {}: {e}", out_dir.display()),
+    }
     let cancel = Arc::new(AtomicBool::new(false));
     if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGINT, cancel.clone()) {
         eprintln!("warning: Ctrl-C will not stop the run cleanly: {e}");

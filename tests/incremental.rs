@@ -204,3 +204,40 @@ fn a_task_whose_output_was_removed_runs_again() {
     assert_eq!(pipeline(d, &["run", "study.yaml"]).code, 0);
     assert!(d.join("out/variants/default/model.json").exists());
 }
+
+/// Crash safety: a run killed (SIGKILL) at various moments, then run again, ends with
+/// exactly the outputs of a run that was never interrupted, and no temporary file.
+#[test]
+fn a_run_killed_at_any_moment_finishes_byte_identical_when_run_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    let r = pipeline(d, &["run", "study.yaml", "--out", "clean"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let clean = tree(&d.join("clean"));
+    // delays spread over a run of about half a second, and one kill per delay
+    for (k, delay_ms) in [5u64, 40, 90, 150, 220, 300, 420].into_iter().enumerate() {
+        let out = format!("killed{k}");
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+            .args(["run", "study.yaml", "--out", &out, "--progress", "none"])
+            .current_dir(d)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        let r = pipeline(d, &["run", "study.yaml", "--out", &out, "--progress", "lines"]);
+        assert_eq!(r.code, 0, "after a kill at {delay_ms} ms: {}", r.all());
+        let reused = r
+            .stdout
+            .split(" task(s) ok (")
+            .nth(1)
+            .and_then(|s| s.split(' ').next())
+            .unwrap_or("?")
+            .to_string();
+        eprintln!("killed at {delay_ms} ms: {reused} of 11 tasks reused on the rerun");
+        assert_eq!(tree(&d.join(&out)), clean, "after a kill at {delay_ms} ms");
+    }
+}
