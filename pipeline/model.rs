@@ -431,15 +431,18 @@ impl CompiledModel {
             (p.z - zone.centre_mm[2]) / zone.scale_mm[2],
         ];
         self.basis.eval(u, phi);
-        let dot = |c: &[f64]| c.iter().zip(phi.iter()).map(|(a, b)| a * b).sum::<f64>();
-        (
-            Vec3::new(dot(&zone.position.x), dot(&zone.position.y), dot(&zone.position.z)),
-            Vec3::new(
-                dot(&zone.orientation.x),
-                dot(&zone.orientation.y),
-                dot(&zone.orientation.z),
-            ),
-        )
+        // the six sums in one pass over the basis values, each in term order (as `Sum`,
+        // from −0.0)
+        let (p, o) = (&zone.position, &zone.orientation);
+        let n = phi.len();
+        let cols = [&p.x[..n], &p.y[..n], &p.z[..n], &o.x[..n], &o.y[..n], &o.z[..n]];
+        let mut acc = [-0.0f64; 6];
+        for (t, f) in phi.iter().enumerate() {
+            for k in 0..6 {
+                acc[k] += cols[k][t] * f;
+            }
+        }
+        (Vec3::new(acc[0], acc[1], acc[2]), Vec3::new(acc[3], acc[4], acc[5]))
     }
 
     /// `(f_p, f_q)` at `p`, blended near boundaries; and the zone.
