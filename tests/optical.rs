@@ -478,3 +478,22 @@ fn gaps_in_the_optical_recording_leave_those_frames_without_truth() {
         "{missing} frames without truth of {all}: {t}"
     );
 }
+
+#[test]
+fn the_direct_fit_without_a_truth_is_refused_when_the_study_is_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let text = std::fs::read_to_string(repo().join("configs/optical-truth.yaml"))
+        .unwrap()
+        .replace("    optical: ../sample_sessions/cal_optical.optical.csv.zst\n", "")
+        .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap());
+    std::fs::write(d.join("truth.yaml"), text).unwrap();
+    let r = pipeline(d, &["check", "truth.yaml"]);
+    assert_eq!(r.code, 3, "{}", r.all());
+    assert!(
+        r.all().contains("sessions[0]")
+            && r.all().contains("variant direct fits with `fit.method: direct`, which needs an optical truth for every calibration session; session cal_optical has no `optical` recording"),
+        "{}",
+        r.all()
+    );
+}

@@ -1108,6 +1108,26 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
         }
     });
     let variants = super::variants::expand(raw, &stages, base_dir, &mut f);
+    // the direct fit needs an optical truth for every calibration session: say so now,
+    // not after the ingest
+    if let Some(v) = variants
+        .iter()
+        .find(|v| v.stages.fit.method == crate::fit::Method::Direct)
+        && let Some(s) = sessions
+            .iter()
+            .find(|s| s.role == RawRole::Calibration && s.optical.is_none())
+    {
+        f.errors.push(
+            Problem::error(
+                YamlPath::root().key("sessions").index(s.entry),
+                format!(
+                    "variant {} fits with `fit.method: direct`, which needs an optical truth for every calibration session; session {} has no `optical` recording",
+                    v.name, s.id
+                ),
+            )
+            .expected("an `optical: FILE` for each calibration session, or another fit.method"),
+        );
+    }
     if !f.errors.is_empty() {
         return (None, f);
     }
