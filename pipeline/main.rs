@@ -65,6 +65,15 @@ enum Command {
         /// repeatable.
         #[arg(long = "force-stage", value_name = "STAGE")]
         force_stage: Vec<StageArg>,
+        /// Run only the tasks of these stages (the others are reused when fresh, else left
+        /// for another run); repeatable.
+        #[arg(long = "stage", value_name = "STAGE")]
+        stages: Vec<StageArg>,
+        /// Run only the I-th of N shards of the per-session tasks (0 ≤ I < N; sessions in
+        /// study order, session k in shard k mod N); the fit and the summaries are left
+        /// for a run without `--shard`, after all shards. For cluster job arrays.
+        #[arg(long, value_name = "I/N", value_parser = parse_shard)]
+        shard: Option<(usize, usize)>,
     },
     /// What the latest run of a study did (its manifest): tasks ok, failed, skipped.
     Status {
@@ -117,7 +126,13 @@ fn main() -> ExitCode {
             dry_run,
             force,
             force_stage,
+            stages,
+            shard,
         } => {
+            let select = run::Selection {
+                stages: stages.iter().map(|s| s.stage()).collect(),
+                shard,
+            };
             let force = if force {
                 run::Force::All
             } else if !force_stage.is_empty() {
@@ -125,7 +140,15 @@ fn main() -> ExitCode {
             } else {
                 run::Force::Stale
             };
-            cmd_run(study.as_deref(), jobs, out, progress, &variants, dry_run, &force)
+            cmd_run(
+                study.as_deref(),
+                jobs,
+                out,
+                progress,
+                &variants,
+                dry_run,
+                (&force, &select),
+            )
         }
         Command::Check { study } => cmd_check(study.as_deref()),
         Command::Status { study, out } => cmd_status(study.as_deref(), out),
@@ -484,7 +507,7 @@ fn task_line(r: &TaskReport) -> String {
         Ok(TaskOutput::Summarize(_)) => format!("{head} ok  {secs:.2} s"),
         Ok(TaskOutput::Combine(c)) => format!("{head} ok  {} variant(s)  {secs:.2} s", c.variants),
         Err(e) if e.is_interruption() => format!("{head} interrupted"),
-        Err(e @ run::TaskError::Skipped(_)) => format!("{head} {e}"),
+        Err(e @ (run::TaskError::Skipped(_) | run::TaskError::NotSelected(_))) => format!("{head} {e}"),
         Err(e) => format!("{head} FAILED  {e}"),
     };
     // why it ran, when a previous run had left it otherwise
@@ -509,7 +532,22 @@ fn selected(v: &pipeline::config::study::Variant, names: &[String]) -> bool {
         .any(|n| *n == v.name || *n == v.group || v.sweep.as_deref() == Some(n.as_str()))
 }
 
-/// A stage, as `--force-stage` names it.
+/// `I/N` with `0 ≤ I < N`.
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or("expected I/N, as 0/4")?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| format!("{i:?} is not a shard number"))?,
+        n.trim()
+            .parse()
+            .map_err(|_| format!("{n:?} is not a number of shards"))?,
+    );
+    if n == 0 || i >= n {
+        return Err(format!("shard {i} of {n}: expected 0 ≤ I < N"));
+    }
+    Ok((i, n))
+}
+
+/// A stage, as `--force-stage` and `--stage` name it.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum StageArg {
     Ingest,
@@ -540,7 +578,7 @@ fn cmd_run(
     progress: ProgressMode,
     only: &[String],
     dry_run: bool,
-    force: &run::Force,
+    (force, select): (&run::Force, &run::Selection),
 ) -> ExitCode {
     let mut loaded = match load(study) {
         Ok(l) => l,
@@ -588,7 +626,12 @@ fn cmd_run(
         );
         return ExitCode::SUCCESS;
     }
-    let _lock = match pipeline::manifest::lock(&out_dir) {
+    // shards of one study run at once: each holds its own lock and latest manifest
+    let shard_name = select.shard.map(|(i, n)| format!("shard-{i}-of-{n}"));
+    let lock_name = shard_name
+        .as_ref()
+        .map_or("run.lock".to_string(), |s| format!("run.{s}.lock"));
+    let _lock = match pipeline::manifest::lock_as(&out_dir, &lock_name) {
         Ok(l) => {
             if let Some(owner) = &l.took_over {
                 eprintln!("note: took over the lock of a run that is gone ({owner})");
@@ -601,10 +644,13 @@ fn cmd_run(
         }
     };
     // the lock is ours: temporaries in the folder are a killed run's, never a live one's
-    match pipeline::io::atomic::remove_stale_temporaries(&out_dir) {
-        Ok(0) => {}
-        Ok(n) => eprintln!("note: removed {n} temporary file(s) a killed run left behind"),
-        Err(e) => eprintln!("warning: could not sweep temporary files in {}: {e}", out_dir.display()),
+    // (not so with shards, which may be writing next to us)
+    if shard_name.is_none() {
+        match pipeline::io::atomic::remove_stale_temporaries(&out_dir) {
+            Ok(0) => {}
+            Ok(n) => eprintln!("note: removed {n} temporary file(s) a killed run left behind"),
+            Err(e) => eprintln!("warning: could not sweep temporary files in {}: {e}", out_dir.display()),
+        }
     }
     let cancel = Arc::new(AtomicBool::new(false));
     if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGINT, cancel.clone()) {
@@ -628,16 +674,19 @@ fn cmd_run(
     let started = pipeline::manifest::now_unix();
     let report = if bars {
         let obs = Bars::new(total);
-        let r = run::execute_with(s, &plan, &out_dir, jobs, force, &cancel, &obs);
+        let r = run::execute_with(s, &plan, &out_dir, jobs, force, select, &cancel, &obs);
         obs.overall.finish_and_clear();
         r
     } else if progress == ProgressMode::None {
-        run::execute_with(s, &plan, &out_dir, jobs, force, &cancel, &run::Silent)
+        run::execute_with(s, &plan, &out_dir, jobs, force, select, &cancel, &run::Silent)
     } else {
-        run::execute_with(s, &plan, &out_dir, jobs, force, &cancel, &Lines)
+        run::execute_with(s, &plan, &out_dir, jobs, force, select, &cancel, &Lines)
     };
     let manifest = pipeline::manifest::of_run(s, &report, started, jobs);
-    if let Err(e) = pipeline::manifest::write(&out_dir, &manifest) {
+    let latest = shard_name
+        .as_ref()
+        .map_or("manifest.json".to_string(), |s| format!("manifest.{s}.json"));
+    if let Err(e) = pipeline::manifest::write_as(&out_dir, &manifest, &latest) {
         eprintln!("warning: the run manifest could not be written: {e}");
     }
     let many = s.variants.len() > 3;

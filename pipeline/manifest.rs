@@ -26,8 +26,8 @@ pub struct TaskEntry {
     pub session: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub variant: Option<String>,
-    /// `ran`, `reused` (its stamp held: `crate::stamps`), `failed`, `skipped` or
-    /// `interrupted`.
+    /// `ran`, `reused` (its stamp held: `crate::stamps`), `failed`, `skipped`,
+    /// `interrupted` or `not_selected` (left by `--stage`/`--shard` for another run).
     pub status: String,
     /// Why it ran (`new`, `fit.degree changed`, `input changed: …`, `forced`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -98,6 +98,7 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
                 Ok(_) => ("ran", None),
                 Err(e) if e.is_interruption() => ("interrupted", None),
                 Err(e @ TaskError::Skipped(_)) => ("skipped", Some(e.to_string())),
+                Err(e @ TaskError::NotSelected(_)) => ("not_selected", Some(e.to_string())),
                 Err(e) => ("failed", Some(e.to_string())),
             };
             TaskEntry {
@@ -134,13 +135,19 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
 
 /// Writes the manifest (atomically) as the latest and under `runs/`; returns its path.
 pub fn write(out: &Path, m: &Manifest) -> std::io::Result<PathBuf> {
+    write_as(out, m, "manifest.json")
+}
+
+/// [`write`], the latest under `latest` (a shard's runs keep their own latest manifest:
+/// shards of one study run at once).
+pub fn write_as(out: &Path, m: &Manifest, latest: &str) -> std::io::Result<PathBuf> {
     let mut text = serde_json::to_string_pretty(m).expect("serialisable");
     text.push('\n');
     let run = out
         .join("runs")
         .join(format!("{:.0}-{}.json", m.started_unix_s * 1000.0, m.pid));
     crate::io::atomic::write_atomic(&run, text.as_bytes())?;
-    crate::io::atomic::write_atomic(&out.join("manifest.json"), text.as_bytes())?;
+    crate::io::atomic::write_atomic(&out.join(latest), text.as_bytes())?;
     Ok(run)
 }
 
@@ -200,7 +207,12 @@ fn alive(pid: u32) -> bool {
 
 /// Takes `OUT/run.lock`, or says who holds it.
 pub fn lock(out: &Path) -> Result<RunLock, String> {
-    let path = out.join("run.lock");
+    lock_as(out, "run.lock")
+}
+
+/// [`lock`] under another name (each shard of a study takes its own).
+pub fn lock_as(out: &Path, name: &str) -> Result<RunLock, String> {
+    let path = out.join(name);
     let me = format!("pid {} host {} since {:.0}\n", std::process::id(), host(), now_unix());
     let mut took_over = None;
     for _ in 0..2 {

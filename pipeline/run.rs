@@ -304,9 +304,16 @@ pub enum TaskError {
     Skipped(String),
     #[error("interrupted before it started")]
     NotStarted,
+    #[error("not in this run ({0})")]
+    NotSelected(String),
 }
 
 impl TaskError {
+    /// Left out by the run's selection (`--stages`, `--shard`) and not fresh.
+    pub fn is_not_selected(&self) -> bool {
+        matches!(self, TaskError::NotSelected(_))
+    }
+
     pub fn is_interruption(&self) -> bool {
         matches!(
             self,
@@ -339,9 +346,11 @@ pub struct RunReport {
 impl RunReport {
     /// Tasks that failed (not those skipped because of a failure, nor interrupted ones).
     pub fn failed(&self) -> impl Iterator<Item = &TaskReport> {
-        self.tasks
-            .iter()
-            .filter(|t| t.result.as_ref().is_err_and(|e| !e.is_interruption()))
+        self.tasks.iter().filter(|t| {
+            t.result
+                .as_ref()
+                .is_err_and(|e| !e.is_interruption() && !e.is_not_selected())
+        })
     }
 }
 
@@ -355,6 +364,26 @@ pub enum Force {
     All,
     /// Every task of these stages (`--force-stage`).
     Stages(Vec<Stage>),
+}
+
+/// Which tasks a run does (the others are reused if fresh, else left for another run).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Selection {
+    /// Only these stages (empty: all).
+    pub stages: Vec<Stage>,
+    /// `(i, n)`: only the session tasks of sessions `s` with `s mod n = i` (the study's
+    /// order), and no variant-level task (fit, summaries): those run once, after all shards.
+    pub shard: Option<(usize, usize)>,
+}
+
+impl Selection {
+    pub fn selects(&self, task: &Task) -> bool {
+        (self.stages.is_empty() || self.stages.contains(&task.stage))
+            && match self.shard {
+                None => true,
+                Some((i, n)) => task.session.is_some_and(|s| s % n == i),
+            }
+    }
 }
 
 impl Force {
@@ -505,16 +534,27 @@ pub fn execute(
     cancel: &AtomicBool,
     observer: &dyn Observer,
 ) -> RunReport {
-    execute_with(study, plan, out, jobs, &Force::Stale, cancel, observer)
+    execute_with(
+        study,
+        plan,
+        out,
+        jobs,
+        &Force::Stale,
+        &Selection::default(),
+        cancel,
+        observer,
+    )
 }
 
 /// [`execute`], with some tasks forced to run.
+#[allow(clippy::too_many_arguments)]
 pub fn execute_with(
     study: &Study,
     plan: &Plan,
     out: &Path,
     jobs: usize,
     force: &Force,
+    select: &Selection,
     cancel: &AtomicBool,
     observer: &dyn Observer,
 ) -> RunReport {
@@ -534,7 +574,7 @@ pub fn execute_with(
                 .map(|&i| {
                     (
                         i,
-                        run_task(study, plan, i, &done, &reports, out, force, cancel, observer),
+                        run_task(study, plan, i, &done, &reports, out, (force, select), cancel, observer),
                     )
                 })
                 .collect()
@@ -560,7 +600,7 @@ fn run_task(
     done: &[Option<bool>],
     reports: &[Option<TaskReport>],
     out: &Path,
-    force: &Force,
+    (force, select): (&Force, &Selection),
     cancel: &AtomicBool,
     observer: &dyn Observer,
 ) -> TaskReport {
@@ -568,6 +608,38 @@ fn run_task(
     let label = label_of(study, plan, i);
     let t0 = Instant::now();
     let (mut key, mut why) = (None, None);
+    if !select.selects(task) {
+        // another run's task: reused if fresh, else left for that run
+        let upstream: Vec<(String, String)> = task
+            .requires
+            .iter()
+            .chain(&task.uses)
+            .filter_map(|&j| {
+                reports[j]
+                    .as_ref()
+                    .and_then(|r| r.key.clone().map(|k| (r.label.clone(), k)))
+            })
+            .collect();
+        let stamp = stamp_of(study, task, &label, upstream, out);
+        let previous = crate::stamps::load(out, &label);
+        let stale = match &stamp {
+            Some(st) => crate::stamps::stale(previous.as_ref(), st, out),
+            None => Some("a source cannot be read".into()),
+        };
+        let report = TaskReport {
+            task: task.clone(),
+            result: match stale {
+                None => Ok(TaskOutput::Reused(previous.map(|p| p.note).unwrap_or_default())),
+                Some(w) => Err(TaskError::NotSelected(w)),
+            },
+            label,
+            duration: t0.elapsed(),
+            key: stamp.map(|s| s.key),
+            why: None,
+        };
+        observer.finished(study, &report);
+        return report;
+    }
     let name = |j: usize| reports[j].as_ref().map_or_else(String::new, |r| r.label.clone());
     let failed_required = task.requires.iter().find(|&&j| done[j] != Some(true));
     let used: Vec<usize> = task.uses.iter().copied().filter(|&j| done[j] == Some(true)).collect();

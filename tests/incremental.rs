@@ -241,3 +241,69 @@ fn a_run_killed_at_any_moment_finishes_byte_identical_when_run_again() {
         assert_eq!(tree(&d.join(&out)), clean, "after a kill at {delay_ms} ms");
     }
 }
+
+/// The cluster's order of work, on one machine: the per-session tasks in shards running at
+/// once, the fit once, the applies in shards, the summaries once. The outputs are those
+/// of a plain run.
+#[test]
+fn shards_then_the_fit_then_shards_then_the_summaries_equal_a_plain_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let four = format!(
+        "{CAL_VAL_A}  - {{id: val_b, role: validation, file: ../sample_sessions/val_b.log.zst}}\n  - {{id: val_cm, role: validation, file: ../sample_sessions/val_cm.log.zst, tracker: {{output_list: [0, 2, 0, 0, 11, 1], units: cm}}}}\n"
+    );
+    study(d, &four, |t| t);
+    let r = pipeline(d, &["run", "study.yaml", "--out", "plain"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let shards = |stages: &[&str]| {
+        let children: Vec<_> = (0..3)
+            .map(|i| {
+                let mut args = vec!["run".to_string(), "study.yaml".into(), "--out".into(), "sharded".into()];
+                args.extend(["--shard".into(), format!("{i}/3")]);
+                for s in stages {
+                    args.extend(["--stage".into(), s.to_string()]);
+                }
+                std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+                    .args(&args)
+                    .current_dir(d)
+                    .output()
+            })
+            .collect();
+        for c in children {
+            let c = c.unwrap();
+            assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+        }
+    };
+    shards(&["ingest", "pairs", "filter"]);
+    let r = pipeline(d, &["run", "study.yaml", "--out", "sharded", "--stage", "fit"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    shards(&["apply"]);
+    let r = pipeline(d, &["run", "study.yaml", "--out", "sharded", "--stage", "summarize"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    // every task was done once: the last run reused all but the two summaries
+    assert!(r.stdout.contains("19 task(s) ok (17 reused)"), "{}", r.stdout);
+    let mut sharded = tree(&d.join("sharded"));
+    sharded.retain(|k, _| !k.starts_with("manifest."));
+    assert_eq!(sharded, tree(&d.join("plain")));
+    // a stage whose inputs are not there yet is left, and says why
+    let r = pipeline(
+        d,
+        &[
+            "run",
+            "study.yaml",
+            "--out",
+            "other",
+            "--stage",
+            "apply",
+            "--progress",
+            "lines",
+        ],
+    );
+    assert_eq!(r.code, 4, "{}", r.all());
+    assert!(
+        r.stderr
+            .contains("fit default                        not in this run (new)"),
+        "{}",
+        r.stderr
+    );
+}
