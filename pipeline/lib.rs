@@ -47,6 +47,7 @@ pub mod run;
 pub mod schemas;
 pub mod select;
 pub mod simulate;
+pub mod slurm;
 pub mod stamps;
 pub mod summarize;
 pub mod tasks;

@@ -75,6 +75,32 @@ enum Command {
         #[arg(long, value_name = "I/N", value_parser = parse_shard)]
         shard: Option<(usize, usize)>,
     },
+    /// Write a Slurm submission script for a study: job arrays (one task per shard of
+    /// sessions) for the per-session work and the corrections, single jobs for the fits
+    /// and the summaries, each after the previous (`afterok`).
+    Slurm {
+        /// The study file.
+        study: PathBuf,
+        /// Output folder the jobs write to (default: the study's `output`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Largest job array (Slurm's default MaxArraySize allows 1,000 tasks).
+        #[arg(long, default_value_t = 1000)]
+        max_array: usize,
+        /// CPUs per job (`--cpus-per-task`; the jobs' `--jobs` follows it).
+        #[arg(long, default_value_t = 2)]
+        cpus_per_task: usize,
+        /// An extra sbatch option for every job (`--partition=short`, `--time=1:00:00`);
+        /// repeatable.
+        #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+        sbatch_args: Vec<String>,
+        /// The `pipeline` binary the jobs run (default: this one).
+        #[arg(long)]
+        pipeline: Option<PathBuf>,
+        /// Write the script here (default: standard output).
+        #[arg(long)]
+        script: Option<PathBuf>,
+    },
     /// What the latest run of a study did (its manifest): tasks ok, failed, skipped.
     Status {
         /// The study file (without it: the embedded default study).
@@ -152,6 +178,15 @@ fn main() -> ExitCode {
         }
         Command::Check { study } => cmd_check(study.as_deref()),
         Command::Status { study, out } => cmd_status(study.as_deref(), out),
+        Command::Slurm {
+            study,
+            out,
+            max_array,
+            cpus_per_task,
+            sbatch_args,
+            pipeline,
+            script,
+        } => cmd_slurm(&study, out, max_array, cpus_per_task, sbatch_args, pipeline, script),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
         Command::Inspect(args) => report(pipeline::inspect::run(&args).map(|text| print!("{text}"))),
         Command::Apply(args) => match pipeline::apply_command::run(&args) {
@@ -192,6 +227,55 @@ fn report<E: std::error::Error>(r: Result<(), E>) -> ExitCode {
             print_error(&e);
             ExitCode::from(EXIT_FAILURE)
         }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cmd_slurm(
+    study: &Path,
+    out: Option<PathBuf>,
+    max_array: usize,
+    cpus_per_task: usize,
+    sbatch_args: Vec<String>,
+    pipeline: Option<PathBuf>,
+    script: Option<PathBuf>,
+) -> ExitCode {
+    let loaded = match load(Some(study)) {
+        Ok(l) => l,
+        Err(e) => return print_study_error(&e),
+    };
+    let s = &loaded.study;
+    let absolute = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let exe = pipeline.map_or_else(
+        || std::env::current_exe().unwrap_or_else(|_| "pipeline".into()),
+        |p| absolute(&p),
+    );
+    let text = pipeline::slurm::script(&pipeline::slurm::SlurmParams {
+        pipeline: exe.display().to_string(),
+        study: absolute(study).display().to_string(),
+        out: absolute(&out.unwrap_or_else(|| s.output_dir.clone()))
+            .display()
+            .to_string(),
+        sessions: s.sessions.len(),
+        max_array,
+        cpus_per_task: cpus_per_task.max(1),
+        sbatch_args,
+    });
+    match script {
+        None => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        Some(p) => match pipeline::io::atomic::write_atomic(&p, text.as_bytes()) {
+            Ok(()) => {
+                eprintln!("wrote {} (submit with: bash {})", p.display(), p.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {}: {e}", p.display());
+                ExitCode::from(EXIT_FAILURE)
+            }
+        },
     }
 }
 

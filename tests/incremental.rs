@@ -307,3 +307,87 @@ fn shards_then_the_fit_then_shards_then_the_summaries_equal_a_plain_run() {
         r.stderr
     );
 }
+
+/// `pipeline slurm`'s script, submitted to a stand-in for `sbatch` that runs each job at
+/// once (so `afterok` holds) and an array's tasks side by side: the outputs are those of a
+/// plain run. (Slurm itself is not installed here: see ARCHITECTURE.md.)
+#[test]
+fn the_slurm_script_run_by_a_stand_in_sbatch_gives_the_plain_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let four = format!("{CAL_VAL_A}  - {{id: val_b, role: validation, file: ../sample_sessions/val_b.log.zst}}\n");
+    let file = study(d, &four, |t| t);
+    // the jobs name the study by its absolute path, and provenance records the name
+    let r = pipeline(d, &["run", file.to_str().unwrap(), "--out", "plain"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let r = pipeline(
+        d,
+        &[
+            "slurm",
+            "study.yaml",
+            "--out",
+            "cluster",
+            "--max-array",
+            "2",
+            "--script",
+            "submit.sh",
+            "--sbatch-arg=--time=0:10:00",
+        ],
+    );
+    assert_eq!(r.code, 0, "{}", r.all());
+    let bin = d.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let fake = r#"#!/usr/bin/env bash
+set -u
+wrap=""; array=""
+for a in "$@"; do case "$a" in --wrap=*) wrap="${a#--wrap=}";; --array=*) array="${a#--array=}";; esac; done
+echo "$*" >> "$SBATCH_LOG"
+if [ -n "$array" ]; then
+  pids=()
+  for i in $(seq "${array%-*}" "${array#*-}"); do
+    SLURM_ARRAY_TASK_ID=$i SLURM_CPUS_PER_TASK=1 sh -c "$wrap" >> "$SBATCH_LOG.out" 2>&1 & pids+=($!)
+  done
+  for p in "${pids[@]}"; do wait "$p" || exit 1; done
+else
+  SLURM_CPUS_PER_TASK=1 sh -c "$wrap" >> "$SBATCH_LOG.out" 2>&1 || exit 1
+fi
+n=$(wc -l < "$SBATCH_LOG"); echo "100$n"
+"#;
+    std::fs::write(bin.join("sbatch"), fake).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(bin.join("sbatch"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let o = std::process::Command::new("bash")
+        .arg("submit.sh")
+        .current_dir(d)
+        .env("PATH", path)
+        .env("SBATCH_LOG", d.join("sbatch.log"))
+        .output()
+        .unwrap();
+    let log = std::fs::read_to_string(d.join("sbatch.log")).unwrap_or_default();
+    let out = std::fs::read_to_string(d.join("sbatch.log.out")).unwrap_or_default();
+    assert!(
+        o.status.success(),
+        "{}\n{log}\n{out}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("submitted: prep 1001, fit 1002, apply 1003, summary 1004"));
+    // two arrays of two shards (three sessions, arrays capped at 2), each job after the last
+    assert_eq!(log.matches("--array=0-1").count(), 2, "{log}");
+    for dep in ["afterok:1001", "afterok:1002", "afterok:1003"] {
+        assert!(log.contains(dep), "{log}");
+    }
+    assert!(
+        log.contains("--time=0:10:00") && log.contains("--cpus-per-task=2"),
+        "{log}"
+    );
+    let mut cluster = tree(&d.join("cluster"));
+    cluster.retain(|k, _| !k.starts_with("manifest."));
+    let plain = tree(&d.join("plain"));
+    let differ: Vec<&String> = cluster
+        .keys()
+        .chain(plain.keys())
+        .filter(|k| cluster.get(*k) != plain.get(*k))
+        .collect();
+    assert!(differ.is_empty(), "{differ:?}\n{out}");
+}
