@@ -610,17 +610,13 @@ fn run_task(
     let (mut key, mut why) = (None, None);
     if !select.selects(task) {
         // another run's task: reused if fresh, else left for that run
-        let upstream: Vec<(String, String)> = task
-            .requires
-            .iter()
-            .chain(&task.uses)
-            .filter_map(|&j| {
-                reports[j]
-                    .as_ref()
-                    .and_then(|r| r.key.clone().map(|k| (r.label.clone(), k)))
-            })
-            .collect();
-        let stamp = stamp_of(study, task, &label, upstream, out);
+        let stamp = stamp_of(
+            study,
+            task,
+            &label,
+            upstream_keys(reports, task.requires.iter().chain(&task.uses)),
+            out,
+        );
         let previous = crate::stamps::load(out, &label);
         let stale = match &stamp {
             Some(st) => crate::stamps::stale(previous.as_ref(), st, out),
@@ -653,17 +649,13 @@ fn run_task(
         ))
     } else {
         // the tasks whose outputs this one reads, with their keys
-        let upstream: Vec<(String, String)> = task
-            .requires
-            .iter()
-            .chain(&used)
-            .filter_map(|&j| {
-                reports[j]
-                    .as_ref()
-                    .and_then(|r| r.key.clone().map(|k| (r.label.clone(), k)))
-            })
-            .collect();
-        let stamp = stamp_of(study, task, &label, upstream, out);
+        let stamp = stamp_of(
+            study,
+            task,
+            &label,
+            upstream_keys(reports, task.requires.iter().chain(&used)),
+            out,
+        );
         let previous = crate::stamps::load(out, &label);
         key = stamp.as_ref().map(|s| s.key.clone());
         why = match &stamp {
@@ -711,6 +703,16 @@ fn run_task(
     };
     observer.finished(study, &report);
     report
+}
+
+/// The labels and keys of tasks `js` (those that have a key).
+fn upstream_keys<'a>(reports: &[Option<TaskReport>], js: impl Iterator<Item = &'a usize>) -> Vec<(String, String)> {
+    js.filter_map(|&j| {
+        reports[j]
+            .as_ref()
+            .and_then(|r| r.key.clone().map(|k| (r.label.clone(), k)))
+    })
+    .collect()
 }
 
 /// Runs one task's stage.
