@@ -64,11 +64,11 @@ enum Command {
         /// Run every task of this stage (ingest, pairs, filter, fit, apply, summarize);
         /// repeatable.
         #[arg(long = "force-stage", value_name = "STAGE")]
-        force_stage: Vec<StageArg>,
+        force_stage: Vec<run::Stage>,
         /// Run only the tasks of these stages (the others are reused when fresh, else left
         /// for another run); repeatable.
         #[arg(long = "stage", value_name = "STAGE")]
-        stages: Vec<StageArg>,
+        stages: Vec<run::Stage>,
         /// Run only the I-th of N shards of the per-session tasks (0 ≤ I < N; sessions in
         /// study order, session k in shard k mod N); the fit and the summaries are left
         /// for a run without `--shard`, after all shards. For cluster job arrays.
@@ -155,14 +155,11 @@ fn main() -> ExitCode {
             stages,
             shard,
         } => {
-            let select = run::Selection {
-                stages: stages.iter().map(|s| s.stage()).collect(),
-                shard,
-            };
+            let select = run::Selection { stages, shard };
             let force = if force {
                 run::Force::All
             } else if !force_stage.is_empty() {
-                run::Force::Stages(force_stage.iter().map(|s| s.stage()).collect())
+                run::Force::Stages(force_stage)
             } else {
                 run::Force::Stale
             };
@@ -629,30 +626,6 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
         return Err(format!("shard {i} of {n}: expected 0 ≤ I < N"));
     }
     Ok((i, n))
-}
-
-/// A stage, as `--force-stage` and `--stage` name it.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum StageArg {
-    Ingest,
-    Pairs,
-    Filter,
-    Fit,
-    Apply,
-    Summarize,
-}
-
-impl StageArg {
-    fn stage(self) -> run::Stage {
-        match self {
-            StageArg::Ingest => run::Stage::Ingest,
-            StageArg::Pairs => run::Stage::Pairs,
-            StageArg::Filter => run::Stage::Filter,
-            StageArg::Fit => run::Stage::Fit,
-            StageArg::Apply => run::Stage::Apply,
-            StageArg::Summarize => run::Stage::Summarize,
-        }
-    }
 }
 
 fn cmd_run(

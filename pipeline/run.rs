@@ -33,8 +33,9 @@ use crate::filter::FilterReport;
 use crate::ingest::{self, IngestError, IngestOutcome};
 use crate::tasks::{self, ApplyOutcome, FitOutcome, PairsOutcome, StageError};
 
-/// The stages, in the order data flows through them.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+/// The stages, in the order data flows through them (as `--stage` and `--force-stage`
+/// name them).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, clap::ValueEnum)]
 pub enum Stage {
     /// Raw file → records, frames, diagnostics.
     Ingest,
@@ -450,21 +451,32 @@ fn task_inputs(study: &Study, task: &Task) -> (serde_json::Value, Vec<(PathBuf, 
     (config, sources)
 }
 
-/// A task's stamp before it runs: `upstream` are the tasks whose outputs it reads.
-fn stamp_of(
+/// A task checked against the stamp its last successful run left.
+struct Checked {
+    /// Its stamp before it runs (`None` when a source cannot be read).
+    stamp: Option<crate::stamps::Stamp>,
+    previous: Option<crate::stamps::Stamp>,
+    /// Why it must run (`None`: its stamp holds).
+    why: Option<String>,
+}
+
+/// Checks a task: `upstream` are the tasks whose outputs it reads, `forced` says it runs
+/// whatever its stamp says.
+fn check(
     study: &Study,
     task: &Task,
     label: &str,
     upstream: Vec<(String, String)>,
     out: &Path,
-) -> Option<crate::stamps::Stamp> {
+    forced: bool,
+) -> Checked {
     let (config, files) = task_inputs(study, task);
     let previous = crate::stamps::load(out, label);
-    let mut sources = Vec::new();
-    for (path, shown) in &files {
-        // a source that cannot be read: no stamp, the task runs and says what is wrong
-        sources.push(crate::stamps::source(path, shown, previous.as_ref()).ok()?);
-    }
+    // a source that cannot be read: no stamp, the task runs and says what is wrong
+    let sources: Option<Vec<_>> = files
+        .iter()
+        .map(|(path, shown)| crate::stamps::source(path, shown, previous.as_ref()).ok())
+        .collect();
     let version = match task.stage {
         Stage::Ingest => INGEST_VERSION,
         Stage::Pairs => PAIRS_VERSION,
@@ -473,7 +485,13 @@ fn stamp_of(
         Stage::Apply => APPLY_VERSION,
         Stage::Summarize => SUMMARIZE_VERSION,
     };
-    Some(crate::stamps::Stamp::new(label, version, config, sources, upstream))
+    let stamp = sources.map(|sources| crate::stamps::Stamp::new(label, version, config, sources, upstream));
+    let why = match &stamp {
+        _ if forced => Some("forced".to_string()),
+        Some(st) => crate::stamps::stale(previous.as_ref(), st, out),
+        None => Some("a source cannot be read".to_string()),
+    };
+    Checked { stamp, previous, why }
 }
 
 /// Per-stage versions: bumped when a stage's outputs change for the same inputs and
@@ -506,20 +524,9 @@ pub fn dry_run(study: &Study, plan: &Plan, out: &Path, force: &Force) -> Vec<(St
                 .chain(&task.uses)
                 .filter_map(|&j| keys[j].clone().map(|k| (label_of(study, plan, j), k)))
                 .collect();
-            let why = match stamp_of(study, task, &label, upstream, out) {
-                Some(st) => {
-                    let previous = crate::stamps::load(out, &label);
-                    let why = if force.forces(task.stage) {
-                        Some("forced".to_string())
-                    } else {
-                        crate::stamps::stale(previous.as_ref(), &st, out)
-                    };
-                    keys[i] = Some(st.key);
-                    why
-                }
-                None => Some("a source cannot be read".to_string()),
-            };
-            lines.push((label, why));
+            let c = check(study, task, &label, upstream, out, force.forces(task.stage));
+            keys[i] = c.stamp.map(|st| st.key);
+            lines.push((label, c.why));
         }
     }
     lines
@@ -610,18 +617,12 @@ fn run_task(
     let (mut key, mut why) = (None, None);
     if !select.selects(task) {
         // another run's task: reused if fresh, else left for that run
-        let stamp = stamp_of(
-            study,
-            task,
-            &label,
-            upstream_keys(reports, task.requires.iter().chain(&task.uses)),
-            out,
-        );
-        let previous = crate::stamps::load(out, &label);
-        let stale = match &stamp {
-            Some(st) => crate::stamps::stale(previous.as_ref(), st, out),
-            None => Some("a source cannot be read".into()),
-        };
+        let upstream = upstream_keys(reports, task.requires.iter().chain(&task.uses));
+        let Checked {
+            stamp,
+            previous,
+            why: stale,
+        } = check(study, task, &label, upstream, out, false);
         let report = TaskReport {
             task: task.clone(),
             result: match stale {
@@ -649,20 +650,11 @@ fn run_task(
         ))
     } else {
         // the tasks whose outputs this one reads, with their keys
-        let stamp = stamp_of(
-            study,
-            task,
-            &label,
-            upstream_keys(reports, task.requires.iter().chain(&used)),
-            out,
-        );
-        let previous = crate::stamps::load(out, &label);
+        let upstream = upstream_keys(reports, task.requires.iter().chain(&used));
+        let c = check(study, task, &label, upstream, out, force.forces(task.stage));
+        let (stamp, previous) = (c.stamp, c.previous);
         key = stamp.as_ref().map(|s| s.key.clone());
-        why = match &stamp {
-            _ if force.forces(task.stage) => Some("forced".to_string()),
-            Some(st) => crate::stamps::stale(previous.as_ref(), st, out),
-            None => Some("a source cannot be read".to_string()),
-        };
+        why = c.why;
         if why.is_none() {
             let note = previous.map(|p| p.note).unwrap_or_default();
             let report = TaskReport {

@@ -325,7 +325,8 @@ pub fn fit_task(
                     }
                 )));
             }
-            let (reg, truth) = session_truth(out, s, object, frames)?;
+            let (ingest, truth) = session_truth(out, s, object, frames)?;
+            let reg = crate::truth::Registration::from_ingest(&ingest);
             kept.retain(|&f| truth[f].is_some());
             for &f in &kept {
                 for (p, q) in truth[f].as_ref().expect("kept") {
@@ -589,12 +590,9 @@ pub fn apply_task(study: &Study, variant: &Variant, session: &Session, out: &Pat
     Ok(ApplyOutcome { stats, means, truth })
 }
 
-/// A session's registration (the ingest's `truth.json`) and its sensors' true poses in the
-/// lab frame at each of `frames`' times.
-type SessionTruth = (
-    crate::truth::Registration,
-    Vec<Option<Vec<(crate::geometry::Vec3, crate::geometry::Quat)>>>,
-);
+/// A session's clock and registration (the ingest's `truth.json`) and its sensors' true
+/// poses in the lab frame at each of `frames`' times.
+type SessionTruth = (Truth, Vec<Option<Vec<(crate::geometry::Vec3, crate::geometry::Quat)>>>);
 
 fn session_truth(
     out: &Path,
@@ -604,10 +602,8 @@ fn session_truth(
 ) -> Result<SessionTruth, StageError> {
     let ingest: Truth = read_json(&layout::truth(out, &session.id))?;
     let track = load_track(out, session)?;
-    Ok((
-        crate::truth::Registration::from_ingest(&ingest),
-        crate::truth::sensor_truth(object, &track, &frames.time_s, ingest.offset_s),
-    ))
+    let truth = crate::truth::sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
+    Ok((ingest, truth))
 }
 
 /// Whether every one of `sessions` has an optical truth (a recording whose clock and
@@ -636,7 +632,8 @@ fn constants_from_truth(
         let frames = &aligned.0;
         let fates = load_selection(out, &variant.name, s)?;
         let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
-        let (reg, truth) = session_truth(out, s, object, frames)?;
+        let (ingest, truth) = session_truth(out, s, object, frames)?;
+        let reg = crate::truth::Registration::from_ingest(&ingest);
         let (corrected, ok) = apply::correct_frames(&compiled, frames);
         for f in (0..frames.len()).filter(|&f| fates[f].is_none() && ok[f]) {
             let Some(t) = &truth[f] else { continue };
@@ -783,9 +780,9 @@ fn absolute_errors(
 ) -> Result<crate::truth::TruthReport, StageError> {
     use crate::geometry::{Quat, angle_deg};
     use crate::truth::{TruthReport, absolute_errors, register};
-    let ingest: Truth = read_json(&layout::truth(out, &session.id))?;
     let map = pairs::station_map(object, frames).map_err(StageError::Input)?;
-    let (reg_before, truth) = session_truth(out, session, object, frames)?;
+    let (ingest, truth) = session_truth(out, session, object, frames)?;
+    let reg_before = crate::truth::Registration::from_ingest(&ingest);
     let (mut lab, mut trk) = (Vec::new(), Vec::new());
     for (f, t) in truth.iter().enumerate() {
         if let (Some(t), true) = (t, ok[f]) {
