@@ -39,6 +39,7 @@ pub mod object;
 pub mod pairs;
 pub mod partition;
 pub mod plots;
+pub mod pooled;
 pub mod qr;
 pub mod random;
 pub mod records;

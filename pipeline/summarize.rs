@@ -132,6 +132,71 @@ pub fn session_rows(
     grouped_rows(session, role, obs, bin_mm, zone_labels, &names)
 }
 
+/// The scopes of the rows: every frame, or those the role's filters keep.
+pub const SCOPES: [(&str, bool); 2] = [("all", false), ("filtered", true)];
+
+/// A group of rows within a scope, in the order tables list them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Group {
+    Overall,
+    /// Distance-from-transmitter bin of the pair midpoint, `⌊r / bin⌋`.
+    Bin(i64),
+    Zone(usize),
+    /// Pairs whose sensors are in different zones.
+    Straddling,
+}
+
+impl Group {
+    /// The `group` and `group_value` columns.
+    pub fn name(self, bin_mm: f64, zone_labels: &[String]) -> (String, String) {
+        match self {
+            Group::Overall => ("overall".into(), String::new()),
+            Group::Bin(b) => (
+                "distance_bin".into(),
+                format!("{:.0}-{:.0} mm", b as f64 * bin_mm, (b + 1) as f64 * bin_mm),
+            ),
+            Group::Zone(z) => ("zone".into(), zone_labels[z].clone()),
+            Group::Straddling => ("zone".into(), "straddling".into()),
+        }
+    }
+}
+
+/// The observations (indices, in order) of each scope (index into [`SCOPES`]) and group,
+/// in the order of the rows; empty groups are left out. Zones are groups when there are
+/// more than one.
+pub fn groups(obs: &[PairObs], bin_mm: f64, zones: usize) -> Vec<(usize, Group, Vec<u32>)> {
+    let mut out = Vec::new();
+    for (scope, (_, keep)) in SCOPES.iter().enumerate() {
+        let sel: Vec<u32> = (0..obs.len() as u32)
+            .filter(|&i| !keep || obs[i as usize].kept)
+            .collect();
+        if sel.is_empty() {
+            continue;
+        }
+        let mut bins: BTreeMap<i64, Vec<u32>> = BTreeMap::new();
+        let mut by_zone: Vec<Vec<u32>> = vec![Vec::new(); if zones > 1 { zones + 1 } else { 0 }];
+        for &i in &sel {
+            let o = &obs[i as usize];
+            bins.entry((o.mid_r_mm / bin_mm).floor() as i64).or_default().push(i);
+            if zones > 1 {
+                match o.zone {
+                    Some(z) if z < zones => by_zone[z].push(i),
+                    Some(_) => {}
+                    None => by_zone[zones].push(i),
+                }
+            }
+        }
+        out.push((scope, Group::Overall, sel));
+        out.extend(bins.into_iter().map(|(b, v)| (scope, Group::Bin(b), v)));
+        for (z, v) in by_zone.into_iter().enumerate() {
+            if !v.is_empty() {
+                out.push((scope, if z < zones { Group::Zone(z) } else { Group::Straddling }, v));
+            }
+        }
+    }
+    out
+}
+
 /// The summary rows of one session's observations, for the first `metrics.len()` values of
 /// each observation, named `metrics` (the absolute errors use two).
 pub fn grouped_rows(
@@ -143,50 +208,21 @@ pub fn grouped_rows(
     metrics: &[&str],
 ) -> Vec<SummaryRow> {
     let mut rows = Vec::new();
-    for (scope, keep) in [("all", false), ("filtered", true)] {
-        let sel: Vec<&PairObs> = obs.iter().filter(|o| !keep || o.kept).collect();
-        if sel.is_empty() {
-            continue;
-        }
-        let mut groups: Vec<(String, String, Vec<&PairObs>)> = vec![("overall".into(), String::new(), sel.clone())];
-        let mut bins: BTreeMap<i64, Vec<&PairObs>> = BTreeMap::new();
-        for o in &sel {
-            bins.entry((o.mid_r_mm / bin_mm).floor() as i64).or_default().push(o);
-        }
-        for (b, v) in bins {
-            groups.push((
-                "distance_bin".into(),
-                format!("{:.0}-{:.0} mm", b as f64 * bin_mm, (b + 1) as f64 * bin_mm),
-                v,
-            ));
-        }
-        if zone_labels.len() > 1 {
-            for (z, label) in zone_labels.iter().enumerate() {
-                let v: Vec<&PairObs> = sel.iter().copied().filter(|o| o.zone == Some(z)).collect();
-                if !v.is_empty() {
-                    groups.push(("zone".into(), label.clone(), v));
-                }
-            }
-            let v: Vec<&PairObs> = sel.iter().copied().filter(|o| o.zone.is_none()).collect();
-            if !v.is_empty() {
-                groups.push(("zone".into(), "straddling".into(), v));
-            }
-        }
-        for (group, value, v) in groups {
-            for (m, name) in metrics.iter().enumerate() {
-                let before: Vec<f64> = v.iter().map(|o| o.before[m]).collect();
-                let after: Vec<f64> = v.iter().map(|o| o.after[m]).collect();
-                rows.push(SummaryRow {
-                    session: session.into(),
-                    role: role.into(),
-                    scope: scope.into(),
-                    group: group.clone(),
-                    group_value: value.clone(),
-                    metric: (*name).into(),
-                    before: stats(&before),
-                    after: stats(&after),
-                });
-            }
+    for (scope, group, idx) in groups(obs, bin_mm, zone_labels.len()) {
+        let (group, value) = group.name(bin_mm, zone_labels);
+        for (m, name) in metrics.iter().enumerate() {
+            let before: Vec<f64> = idx.iter().map(|&i| obs[i as usize].before[m]).collect();
+            let after: Vec<f64> = idx.iter().map(|&i| obs[i as usize].after[m]).collect();
+            rows.push(SummaryRow {
+                session: session.into(),
+                role: role.into(),
+                scope: SCOPES[scope].0.into(),
+                group: group.clone(),
+                group_value: value.clone(),
+                metric: (*name).into(),
+                before: stats(&before),
+                after: stats(&after),
+            });
         }
     }
     rows

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use crate::align::{self, AlignMode};
+use crate::columns::ColumnData;
 use crate::config::raw::RawRole;
 use crate::config::study::Variant;
 use crate::config::{Session, Study};
@@ -733,7 +734,6 @@ fn constants_from_reference(
 
 /// A session's optical poses as a [`crate::truth::Track`] (`optical-poses.parquet`).
 fn load_track(out: &Path, session: &Session) -> Result<crate::truth::Track, StageError> {
-    use crate::columns::ColumnData;
     let path = layout::optical_poses(out, &session.id);
     let t = crate::io::parquet::read_columns(&path, &["time_s", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz"])?;
     let f = |name: &str| match t.column(name) {
@@ -838,7 +838,6 @@ fn absolute_errors(
 /// A session's absolute errors (`absolute.parquet`) as observations for the summaries:
 /// position and orientation, by the sensor's distance from the transmitter.
 fn absolute_obs(path: &Path) -> Result<Vec<PairObs>, StageError> {
-    use crate::columns::ColumnData;
     let t = crate::io::parquet::read_columns(
         path,
         &[
@@ -877,121 +876,183 @@ fn absolute_obs(path: &Path) -> Result<Vec<PairObs>, StageError> {
         .collect())
 }
 
+/// What the summaries read of one session of a variant.
+struct SessionObs {
+    pairs: Vec<PairObs>,
+    /// The absolute errors, with an optical truth.
+    absolute: Option<Vec<PairObs>>,
+    /// The frames, coloured by error (calibration sessions' figures).
+    frames: Option<Vec<crate::plots::FramePoint>>,
+}
+
+/// Reads a session's pairs (and absolute errors) for the summaries.
+fn session_obs(out: &Path, variant: &Variant, s: &Session, frames: bool) -> Result<SessionObs, StageError> {
+    let path = layout::pairs(out, &variant.name, &s.id);
+    let mut columns = vec![
+        "mid_r_mm",
+        "zone",
+        "status",
+        "distance_error_mm",
+        "vector_error_mm",
+        "rotation_error_deg",
+        "distance_error_after_mm",
+        "vector_error_after_mm",
+        "rotation_error_after_deg",
+    ];
+    if frames {
+        columns.extend(["frame", "mid_x_mm", "mid_y_mm", "mid_z_mm"]);
+    }
+    let t = crate::io::parquet::read_columns(&path, &columns)?;
+    let f = |name: &str| match t.column(name) {
+        Some(ColumnData::F64(v)) => Ok(v),
+        _ => Err(file_err(&path, format!("column {name} is missing"))),
+    };
+    let st = |name: &str| match t.column(name) {
+        Some(ColumnData::Str(v)) => Ok(v),
+        _ => Err(file_err(&path, format!("column {name} is missing"))),
+    };
+    let (r, zone, status) = (f("mid_r_mm")?, st("zone")?, st("status")?);
+    let before = [f("distance_error_mm")?, f("vector_error_mm")?, f("rotation_error_deg")?];
+    let after = [
+        f("distance_error_after_mm")?,
+        f("vector_error_after_mm")?,
+        f("rotation_error_after_deg")?,
+    ];
+    let pairs = (0..r.len())
+        .filter(|&i| status[i] != "alignment_gap" && !after[0][i].is_nan())
+        .map(|i| PairObs {
+            mid_r_mm: r[i],
+            zone: zone[i].parse().ok(),
+            before: [before[0][i], before[1][i], before[2][i]],
+            after: [after[0][i], after[1][i], after[2][i]],
+            kept: status[i] == "kept",
+        })
+        .collect();
+    let frames = if frames {
+        let frame = match t.column("frame") {
+            Some(ColumnData::U64(v)) => v,
+            _ => return Err(file_err(&path, "column frame is missing")),
+        };
+        let (x, y, z) = (f("mid_x_mm")?, f("mid_y_mm")?, f("mid_z_mm")?);
+        Some(crate::plots::frame_points(frame, [x, y, z], before[0]))
+    } else {
+        None
+    };
+    let absolute = layout::absolute(out, &variant.name, &s.id);
+    let absolute = if absolute.exists() {
+        Some(absolute_obs(&absolute)?)
+    } else {
+        None
+    };
+    Ok(SessionObs {
+        pairs,
+        absolute,
+        frames,
+    })
+}
+
+/// Reads `sessions` a few at a time (as many as there are threads, in parallel, with
+/// `prepare` of each) and hands each to `each` in order: memory bounded whatever the number
+/// of sessions.
+fn for_each_session_obs<T: Send>(
+    out: &Path,
+    variant: &Variant,
+    sessions: &[&Session],
+    frames: impl Fn(&Session) -> bool + Sync,
+    prepare: impl Fn(&Session, &SessionObs) -> T + Sync,
+    mut each: impl FnMut(&Session, SessionObs, T) -> Result<(), StageError>,
+) -> Result<(), StageError> {
+    use rayon::prelude::*;
+    for chunk in sessions.chunks(rayon::current_num_threads().max(1)) {
+        let read: Vec<Result<(SessionObs, T), StageError>> = chunk
+            .par_iter()
+            .map(|s| {
+                let o = session_obs(out, variant, s, frames(s))?;
+                let t = prepare(s, &o);
+                Ok((o, t))
+            })
+            .collect();
+        for (s, r) in chunk.iter().zip(read) {
+            let (o, t) = r?;
+            each(s, o, t)?;
+        }
+    }
+    Ok(())
+}
+
 /// The summary of a variant: its tables, and the headline text.
+///
+/// Each session's rows come from its observations in memory; the pooled rows (every
+/// validation session together, the study tables' headline figures) from
+/// [`crate::pooled::Pooled`], reading the validation sessions again for as many passes as
+/// its exact quantiles need, so the memory does not grow with the number of sessions.
 pub fn summarize_task(
     study: &Study,
     variant: &Variant,
     sessions: &[&Session],
     out: &Path,
 ) -> Result<String, StageError> {
-    use crate::columns::ColumnData;
     let zones = &variant.stages.fit.zones;
     let labels: Vec<String> = (0..zones.count()).map(|z| zones.label(z)).collect();
+    let bin_mm = variant.stages.bin_mm;
+    let pair_metrics = summarize::METRICS.map(|(n, _)| n);
+    let mut pooled = crate::pooled::Pooled::new(bin_mm, &labels, &pair_metrics, crate::pooled::CAP);
+    let mut pooled_absolute = crate::pooled::Pooled::new(bin_mm, &[], &summarize::ABSOLUTE_METRICS, crate::pooled::CAP);
     let mut rows: Vec<SummaryRow> = Vec::new();
-    // every validation session's pairs together: the study tables' headline figures
-    let mut pooled: Vec<PairObs> = Vec::new();
-    let mut pooled_absolute: Vec<PairObs> = Vec::new();
     let mut calibration_frames: Vec<(String, Vec<crate::plots::FramePoint>)> = Vec::new();
-    for s in sessions {
-        let path = layout::pairs(out, &variant.name, &s.id);
-        let t = crate::io::parquet::read_columns(
-            &path,
-            &[
-                "frame",
-                "mid_x_mm",
-                "mid_y_mm",
-                "mid_z_mm",
-                "mid_r_mm",
-                "zone",
-                "status",
-                "distance_error_mm",
-                "vector_error_mm",
-                "rotation_error_deg",
-                "distance_error_after_mm",
-                "vector_error_after_mm",
-                "rotation_error_after_deg",
-            ],
-        )?;
-        let f = |name: &str| match t.column(name) {
-            Some(ColumnData::F64(v)) => Ok(v.clone()),
-            _ => Err(file_err(&path, format!("column {name} is missing"))),
-        };
-        let st = |name: &str| match t.column(name) {
-            Some(ColumnData::Str(v)) => Ok(v.clone()),
-            _ => Err(file_err(&path, format!("column {name} is missing"))),
-        };
-        let (r, zone, status) = (f("mid_r_mm")?, st("zone")?, st("status")?);
-        let before = [f("distance_error_mm")?, f("vector_error_mm")?, f("rotation_error_deg")?];
-        let after = [
-            f("distance_error_after_mm")?,
-            f("vector_error_after_mm")?,
-            f("rotation_error_after_deg")?,
-        ];
-        let obs: Vec<PairObs> = (0..r.len())
-            .filter(|&i| status[i] != "alignment_gap" && !after[0][i].is_nan())
-            .map(|i| PairObs {
-                mid_r_mm: r[i],
-                zone: zone[i].parse().ok(),
-                before: [before[0][i], before[1][i], before[2][i]],
-                after: [after[0][i], after[1][i], after[2][i]],
-                kept: status[i] == "kept",
-            })
-            .collect();
-        rows.extend(summarize::session_rows(
-            &s.id,
-            s.role.name(),
-            &obs,
-            variant.stages.bin_mm,
-            &labels,
-        ));
-        let absolute = layout::absolute(out, &variant.name, &s.id);
-        if absolute.exists() {
-            let obs = absolute_obs(&absolute)?;
+    let figures = |s: &Session| s.role == RawRole::Calibration && variant.stages.figures;
+    // each session's rows, computed as its tables are read
+    let session_rows = |s: &Session, o: &SessionObs| {
+        let mut rows = summarize::session_rows(&s.id, s.role.name(), &o.pairs, bin_mm, &labels);
+        if let Some(absolute) = &o.absolute {
             rows.extend(summarize::grouped_rows(
                 &s.id,
                 s.role.name(),
-                &obs,
-                variant.stages.bin_mm,
+                absolute,
+                bin_mm,
                 &[],
                 &summarize::ABSOLUTE_METRICS,
             ));
-            if s.role == RawRole::Validation {
-                pooled_absolute.extend(obs);
+        }
+        rows
+    };
+    for_each_session_obs(out, variant, sessions, figures, session_rows, |s, o, session_rows| {
+        rows.extend(session_rows);
+        if s.role == RawRole::Validation {
+            pooled.feed(&o.pairs);
+            if let Some(absolute) = &o.absolute {
+                pooled_absolute.feed(absolute);
             }
         }
-        if s.role == RawRole::Validation {
-            pooled.extend(obs);
-        } else if s.role == RawRole::Calibration && variant.stages.figures {
-            let frame = match t.column("frame") {
-                Some(ColumnData::U64(v)) => v.clone(),
-                _ => return Err(file_err(&path, "column frame is missing")),
-            };
-            let (x, y, z) = (f("mid_x_mm")?, f("mid_y_mm")?, f("mid_z_mm")?);
-            calibration_frames.push((
-                s.id.clone(),
-                crate::plots::frame_points(&frame, [&x, &y, &z], &before[0]),
-            ));
+        if let Some(frames) = o.frames {
+            calibration_frames.push((s.id.clone(), frames));
         }
+        Ok(())
+    })?;
+    let validation: Vec<&Session> = sessions
+        .iter()
+        .copied()
+        .filter(|s| s.role == RawRole::Validation)
+        .collect();
+    while !(pooled.end_pass() & pooled_absolute.end_pass()) {
+        for_each_session_obs(
+            out,
+            variant,
+            &validation,
+            |_| false,
+            |_, _| (),
+            |_, o, ()| {
+                pooled.feed(&o.pairs);
+                if let Some(absolute) = &o.absolute {
+                    pooled_absolute.feed(absolute);
+                }
+                Ok(())
+            },
+        )?;
     }
-    if !pooled.is_empty() {
-        rows.extend(summarize::session_rows(
-            summarize::POOLED,
-            RawRole::Validation.name(),
-            &pooled,
-            variant.stages.bin_mm,
-            &labels,
-        ));
-    }
-    if !pooled_absolute.is_empty() {
-        rows.extend(summarize::grouped_rows(
-            summarize::POOLED,
-            RawRole::Validation.name(),
-            &pooled_absolute,
-            variant.stages.bin_mm,
-            &[],
-            &summarize::ABSOLUTE_METRICS,
-        ));
-    }
+    let role = RawRole::Validation.name();
+    rows.extend(pooled.rows(summarize::POOLED, role));
+    rows.extend(pooled_absolute.rows(summarize::POOLED, role));
     let table = summarize::to_table(&variant.name, &rows);
     let spec = summarize::spec();
     let csv = crate::io::csv::to_csv(&spec, &table);

@@ -92,6 +92,56 @@ fn sample_validation_errors_drop_by_half_and_more() {
     assert_eq!(model["constants"]["method"], "zero_at_centre");
     assert_eq!(model["zones"][0]["position"]["x"].as_array().unwrap().len(), 35);
     assert_eq!(model["provenance"]["calibration_sessions"][0]["id"], "cal");
+    pooled_rows_are_those_of_the_validation_pairs_together(out.path());
+}
+
+/// The pooled rows, computed by `pipeline::pooled` as it streams the sessions, are to the
+/// bit the statistics of every validation session's pairs held together in memory (here in
+/// one pass: fewer pairs than `pooled::CAP`; its unit tests and the scale benchmark take
+/// the several-pass path).
+fn pooled_rows_are_those_of_the_validation_pairs_together(out: &Path) {
+    let mut values: Vec<[f64; 2]> = Vec::new();
+    for s in ["val_a", "val_b", "val_cm"] {
+        let t = read_table(&out.join(format!("variants/default/sessions/{s}/pairs.parquet"))).unwrap();
+        let (Some(ColumnData::Str(status)), Some(ColumnData::F64(before)), Some(ColumnData::F64(after))) = (
+            t.column("status"),
+            t.column("distance_error_mm"),
+            t.column("distance_error_after_mm"),
+        ) else {
+            panic!("pairs columns")
+        };
+        for i in 0..status.len() {
+            if status[i] != "alignment_gap" && !after[i].is_nan() {
+                values.push([before[i], after[i]]);
+            }
+        }
+    }
+    let t = read_table(&out.join("variants/default/summary.parquet")).unwrap();
+    let s = |c: &str| match t.column(c) {
+        Some(ColumnData::Str(v)) => v.clone(),
+        _ => panic!("{c}"),
+    };
+    let (ss, sc, g, m) = (s("session"), s("scope"), s("group"), s("metric"));
+    let i = (0..ss.len())
+        .find(|&i| ss[i] == "pooled" && sc[i] == "all" && g[i] == "overall" && m[i] == "distance")
+        .expect("pooled row");
+    for (k, when) in ["before", "after"].iter().enumerate() {
+        let want = pipeline::summarize::stats(&values.iter().map(|v| v[k]).collect::<Vec<_>>());
+        let got = |stat: &str| match t.column(&format!("{when}_{stat}")) {
+            Some(ColumnData::F64(v)) => v[i],
+            _ => panic!("{stat}"),
+        };
+        for (stat, w) in [
+            ("mean", want.mean),
+            ("sd", want.sd),
+            ("rms", want.rms),
+            ("median", want.median),
+            ("p95", want.p95),
+            ("max", want.max),
+        ] {
+            assert_eq!(got(stat).to_bits(), w.to_bits(), "{when} {stat}: {} vs {w}", got(stat));
+        }
+    }
 }
 
 #[test]

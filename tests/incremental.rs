@@ -136,6 +136,50 @@ fn adding_a_validation_session_reruns_only_its_tasks_and_the_summaries() {
 }
 
 #[test]
+fn adding_a_calibration_session_refits_and_reapplies_only_what_the_model_feeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // two variants: each has its model, fed by every calibration session
+    let sweep = |t: String| {
+        t.replace(
+            "\nstages:",
+            "\nvariants:\n  - name: degree-3\n    set: {fit.degree: 3}\n  - name: degree-4\nstages:",
+        )
+    };
+    study(d, CAL_VAL_A, sweep);
+    let r = pipeline(d, &["run", "study.yaml"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let more =
+        format!("{CAL_VAL_A}  - {{id: cal2, role: calibration, file: ../sample_sessions/cal_optical.log.zst}}\n");
+    study(d, &more, sweep);
+    let runs = would_run(d);
+    let mut labels: Vec<&str> = runs.iter().map(|r| r.0.as_str()).collect();
+    labels.sort();
+    let mut want = vec!["ingest cal2", "pairs cal2", "summarize (study)"];
+    for v in ["degree-3", "degree-4"] {
+        for task in [
+            format!("filter {v}/cal2"),
+            format!("fit {v}"),
+            format!("apply {v}/cal"),
+            format!("apply {v}/cal2"),
+            format!("apply {v}/val_a"),
+            format!("summarize {v}"),
+        ] {
+            want.push(Box::leak(task.into_boxed_str()));
+        }
+    }
+    want.sort();
+    // not the other sessions' ingest, pairs or filters
+    assert_eq!(labels, want, "{runs:?}");
+    let why = |label: &str| runs.iter().find(|r| r.0 == label).unwrap().1.clone();
+    assert_eq!(why("ingest cal2"), "new");
+    assert_eq!(why("fit degree-4"), "filter degree-4/cal2 changed");
+    let r = pipeline(d, &["run", "study.yaml"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(would_run(d).is_empty());
+}
+
+#[test]
 fn inputs_are_compared_by_content_not_by_time() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

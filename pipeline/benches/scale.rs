@@ -1,7 +1,8 @@
 //! Scale figures (issue 6), printed (not a pass/fail test): a study of one calibration
 //! session (`sample_sessions/cal`) and `N` simulated ten-minute validation sessions, run
-//! with 2 threads: the first run's time and peak memory, a rerun with nothing changed, and
-//! a rerun after adding one session (which tasks ran).
+//! with 2 threads: the first run's time and peak memory, a rerun with nothing changed, a
+//! rerun after adding one validation session, and one after adding a calibration session
+//! (`sample_sessions/cal_optical`'s log), with the tasks each ran.
 //!
 //! `cargo bench --bench scale` (N = 50; `PIPELINE_SCALE_SESSIONS=500` for more). The
 //! sessions are simulated once into target/bench-data/scale (zstd logs, about 0.7 MB each).
@@ -45,7 +46,7 @@ fn session_log(i: usize) -> PathBuf {
     path
 }
 
-fn study(dir: &Path, n: usize) -> PathBuf {
+fn study(dir: &Path, n: usize, second_calibration: bool) -> PathBuf {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(repo.join("configs/default.yaml")).unwrap();
     let (a, b) = (text.find("\nsessions:").unwrap(), text.find("\nstages:").unwrap());
@@ -53,6 +54,12 @@ fn study(dir: &Path, n: usize) -> PathBuf {
         "\nsessions:\n  - {{id: cal, role: calibration, file: {}}}\n",
         repo.join("sample_sessions/cal.log.zst").display()
     );
+    if second_calibration {
+        sessions.push_str(&format!(
+            "  - {{id: cal2, role: calibration, file: {}}}\n",
+            repo.join("sample_sessions/cal_optical.log.zst").display()
+        ));
+    }
     for i in 0..n {
         sessions.push_str(&format!(
             "  - {{id: v{i:04}, role: validation, file: {}}}\n",
@@ -104,12 +111,15 @@ fn main() {
         t.elapsed().as_secs_f64()
     );
     let dir = tempfile::tempdir().unwrap();
-    let s = study(dir.path(), n);
+    let s = study(dir.path(), n, false);
     let (t1, m1, l1) = run(dir.path(), &s);
     println!("  first run: {t1:.1} s, peak memory {m1:.0} MiB  ({l1})");
     let (t2, m2, l2) = run(dir.path(), &s);
     println!("  no-change rerun: {t2:.2} s, peak memory {m2:.0} MiB  ({l2})");
-    let s = study(dir.path(), n + 1);
+    let s = study(dir.path(), n + 1, false);
     let (t3, m3, l3) = run(dir.path(), &s);
-    println!("  one session added: {t3:.2} s, peak memory {m3:.0} MiB  ({l3})");
+    println!("  one validation session added: {t3:.2} s, peak memory {m3:.0} MiB  ({l3})");
+    let s = study(dir.path(), n + 1, true);
+    let (t4, m4, l4) = run(dir.path(), &s);
+    println!("  one calibration session added: {t4:.2} s, peak memory {m4:.0} MiB  ({l4})");
 }
