@@ -34,7 +34,10 @@ thread_local! {
 }
 
 /// Runs `f`, returning what it returned and every file committed on this thread meanwhile
-/// (a task's outputs, for its stamp: tasks do their work on one thread).
+/// (a task's outputs, for its stamp: a task commits its outputs on its own thread, though
+/// it may read in parallel). Calls nest: a task that rayon runs on this thread while
+/// another waits in a parallel loop (the summaries read sessions so) records its own
+/// outputs, and the waiting task's record resumes after it.
 pub fn record<T>(f: impl FnOnce() -> T) -> (T, Vec<Committed>) {
     let outer = RECORDER.with(|r| r.borrow_mut().replace(Vec::new()));
     let value = f();
