@@ -160,6 +160,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn records_nest_as_tasks_run_inside_a_waiting_task() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = |n: &str| dir.path().join(n);
+        let ((), outer) = record(|| {
+            write_atomic(&p("a"), b"a").unwrap();
+            // another task, run on this thread meanwhile
+            let ((), inner) = record(|| write_atomic(&p("b"), b"bb").unwrap());
+            assert_eq!(inner.len(), 1);
+            assert_eq!((inner[0].path.clone(), inner[0].bytes), (p("b"), 2));
+            write_atomic(&p("c"), b"c").unwrap();
+        });
+        let paths: Vec<PathBuf> = outer.into_iter().map(|c| c.path).collect();
+        assert_eq!(paths, [p("a"), p("c")]);
+    }
+
+    #[test]
     fn commit_renames_and_drop_cleans_up() {
         let dir = tempfile::tempdir().unwrap();
         let target = dir.path().join("sub/out.txt");
