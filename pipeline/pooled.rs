@@ -44,6 +44,11 @@ fn value(k: u64) -> f64 {
     f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
 }
 
+/// The bits a histogram resolves below `level` known bits.
+fn next_bits(level: u32) -> u32 {
+    LEVEL_BITS.min(64 - level)
+}
+
 /// The bucket of `k` among those of `bits` bits below the `level` known bits.
 fn bucket(k: u64, level: u32, bits: u32) -> usize {
     ((k << level) >> (64 - bits)) as usize
@@ -70,7 +75,7 @@ impl Node {
         let work = if count as usize <= cap {
             Work::Collect(Vec::with_capacity(count as usize))
         } else {
-            Work::Histogram(vec![0; 1 << LEVEL_BITS.min(64 - level)])
+            Work::Histogram(vec![0; 1 << next_bits(level)])
         };
         Node { prefix, level, work }
     }
@@ -81,7 +86,7 @@ impl Node {
 
     fn push(&mut self, k: u64, x: f64) {
         match &mut self.work {
-            Work::Histogram(h) => h[bucket(k, self.level, LEVEL_BITS.min(64 - self.level))] += 1,
+            Work::Histogram(h) => h[bucket(k, self.level, next_bits(self.level))] += 1,
             Work::Collect(v) => v.push(x),
         }
     }
@@ -133,11 +138,6 @@ impl StreamStats {
             ranks: Vec::new(),
             targets: Vec::new(),
         }
-    }
-
-    /// Feeds one value of the current pass (NaN values are ignored, as by `stats`).
-    pub fn push(&mut self, x: f64) {
-        self.push_all(std::iter::once(x));
     }
 
     /// Feeds values of the current pass, in order (NaN values are ignored, as by `stats`).
@@ -291,7 +291,7 @@ fn descend(items: Vec<(u64, u32, &[u64], u64)>, cap: usize) -> (Vec<Node>, Vec<T
     let mut nodes: Vec<Node> = Vec::new();
     let mut targets = Vec::new();
     for (prefix, level, h, mut r) in items {
-        let bits = LEVEL_BITS.min(64 - level);
+        let bits = next_bits(level);
         let mut b = 0;
         while r >= h[b] {
             r -= h[b];
@@ -424,9 +424,7 @@ mod tests {
         let mut s = StreamStats::new(cap);
         let mut passes = 0;
         loop {
-            for &x in v {
-                s.push(x);
-            }
+            s.push_all(v.iter().copied());
             passes += 1;
             if s.end_pass() {
                 return (s.stats(), passes);
