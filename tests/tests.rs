@@ -3,6 +3,7 @@
 mod check;
 mod configs;
 mod correction;
+mod golden;
 mod incremental;
 mod ingest;
 mod inspect;
