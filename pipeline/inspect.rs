@@ -14,16 +14,16 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 
-use crate::columns::ColumnData;
+use crate::common::columns::ColumnData;
 use crate::config::raw::RawLengthUnit;
-use crate::diagnostics::Diagnostic;
+use crate::formats::diagnostics::Diagnostic;
 use crate::formats::fastrak::FastrakSettings;
 use crate::formats::fastrak_ascii::AsciiReader;
 use crate::formats::fastrak_binary::BinaryReader;
 use crate::formats::output_list::{COMMON_LISTS, Encoding, Layout};
+use crate::formats::records::RecordBuf;
 use crate::formats::source::{Source, for_each_chunk};
-use crate::frames::{FrameAssembler, FrameBuf};
-use crate::records::RecordBuf;
+use crate::ingest::frames::{FrameAssembler, FrameBuf};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum InspectFormat {

@@ -16,7 +16,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::align::AlignMode;
+use crate::pairs::align::AlignMode;
 
 pub fn session_dir(out: &Path, id: &str) -> PathBuf {
     out.join("sessions").join(id)

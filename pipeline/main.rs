@@ -19,7 +19,7 @@ use std::sync::atomic::AtomicBool;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use pipeline::config::{self, Loaded, StudyError};
-use pipeline::run::{self, Observer, TaskOutput, TaskReport};
+use pipeline::run::execute::{self as run, Observer, TaskOutput, TaskReport};
 
 const EXIT_FAILURE: u8 = 1;
 const EXIT_USAGE: u8 = 2;
@@ -117,7 +117,7 @@ enum Command {
     /// Write simulated sessions (a synthetic distortion field; see `simulate --help`).
     Simulate(Box<pipeline::simulate::cli::SimulateArgs>),
     /// Correct recordings with a model file (outside any study).
-    Apply(pipeline::apply_command::ApplyArgs),
+    Apply(pipeline::apply::command::ApplyArgs),
     /// Describe a raw log or one of the pipeline's Parquet files.
     Inspect(pipeline::inspect::InspectArgs),
     /// Write the JSON Schemas of the study file and of the tables into a folder.
@@ -186,7 +186,7 @@ fn main() -> ExitCode {
         } => cmd_slurm(&study, out, max_array, cpus_per_task, sbatch_args, pipeline, script),
         Command::Simulate(args) => report(pipeline::simulate::cli::run(&args)),
         Command::Inspect(args) => report(pipeline::inspect::run(&args).map(|text| print!("{text}"))),
-        Command::Apply(args) => match pipeline::apply_command::run(&args) {
+        Command::Apply(args) => match pipeline::apply::command::run(&args) {
             Ok(r) => {
                 for l in &r.lines {
                     println!("{l}");
@@ -247,7 +247,7 @@ fn cmd_slurm(
         || std::env::current_exe().unwrap_or_else(|_| "pipeline".into()),
         |p| absolute(&p),
     );
-    let text = pipeline::slurm::script(&pipeline::slurm::SlurmParams {
+    let text = pipeline::run::slurm::script(&pipeline::run::slurm::SlurmParams {
         pipeline: exe.display().to_string(),
         study: absolute(study).display().to_string(),
         out: absolute(&out.unwrap_or_else(|| s.output_dir.clone()))
@@ -305,9 +305,9 @@ fn cmd_status(study: Option<&Path>, out: Option<PathBuf>) -> ExitCode {
             Err(e) => return print_study_error(&e),
         },
     };
-    match pipeline::manifest::latest(&out_dir) {
+    match pipeline::run::manifest::latest(&out_dir) {
         Ok(m) => {
-            print!("{}", pipeline::manifest::status_text(&m));
+            print!("{}", pipeline::run::manifest::status_text(&m));
             if m.tasks.iter().any(|t| t.status == "failed" || t.status == "skipped") {
                 ExitCode::from(EXIT_SESSIONS_FAILED)
             } else {
@@ -418,7 +418,7 @@ type BarKey = (
     run::Stage,
     Option<usize>,
     Option<usize>,
-    Option<pipeline::align::AlignMode>,
+    Option<pipeline::pairs::align::AlignMode>,
 );
 
 fn bar_key(t: &run::Task) -> BarKey {
@@ -688,7 +688,7 @@ fn cmd_run(
     let lock_name = shard_name
         .as_ref()
         .map_or("run.lock".to_string(), |s| format!("run.{s}.lock"));
-    let _lock = match pipeline::manifest::lock_as(&out_dir, &lock_name) {
+    let _lock = match pipeline::run::manifest::lock_as(&out_dir, &lock_name) {
         Ok(l) => {
             if let Some(owner) = &l.took_over {
                 eprintln!("note: took over the lock of a run that is gone ({owner})");
@@ -728,7 +728,7 @@ fn cmd_run(
         s.variants.len(),
         total
     );
-    let started = pipeline::manifest::now_unix();
+    let started = pipeline::run::manifest::now_unix();
     let report = if bars {
         let obs = Bars::new(total);
         let r = run::execute_with(s, &plan, &out_dir, jobs, force, select, &cancel, &obs);
@@ -739,11 +739,11 @@ fn cmd_run(
     } else {
         run::execute_with(s, &plan, &out_dir, jobs, force, select, &cancel, &Lines)
     };
-    let manifest = pipeline::manifest::of_run(s, &report, started, jobs);
+    let manifest = pipeline::run::manifest::of_run(s, &report, started, jobs);
     let latest = shard_name
         .as_ref()
         .map_or("manifest.json".to_string(), |s| format!("manifest.{s}.json"));
-    if let Err(e) = pipeline::manifest::write_as(&out_dir, &manifest, &latest) {
+    if let Err(e) = pipeline::run::manifest::write_as(&out_dir, &manifest, &latest) {
         eprintln!("warning: the run manifest could not be written: {e}");
     }
     let many = s.variants.len() > 3;

@@ -2,7 +2,7 @@
 //! config types by schemars) and every table's column contract (from the [`TableSpec`]s).
 //! `pipeline schemas` writes them; a test fails when the committed copies drift.
 //!
-//! [`TableSpec`]: crate::columns::TableSpec
+//! [`TableSpec`]: crate::common::columns::TableSpec
 
 use serde::Serialize;
 
@@ -16,38 +16,44 @@ fn pretty<T: Serialize>(v: &T) -> String {
 pub fn all() -> Vec<(String, String)> {
     vec![
         ("study.schema.json".into(), pretty(&crate::config::raw::study_schema())),
-        ("records.columns.json".into(), pretty(&crate::records::spec())),
-        ("diagnostics.columns.json".into(), pretty(&crate::diagnostics::spec())),
+        ("records.columns.json".into(), pretty(&crate::formats::records::spec())),
+        (
+            "diagnostics.columns.json".into(),
+            pretty(&crate::formats::diagnostics::spec()),
+        ),
         (
             "frames.columns.json".into(),
-            pretty(&crate::frames::spec(&[1, 2, 3, 4])),
+            pretty(&crate::ingest::frames::spec(&[1, 2, 3, 4])),
         ),
         ("truth.columns.json".into(), pretty(&crate::simulate::truth_spec())),
         (
             "aligned.columns.json".into(),
-            pretty(&crate::pairs::aligned_spec(&[1, 2, 3, 4])),
+            pretty(&crate::pairs::tables::aligned_spec(&[1, 2, 3, 4])),
         ),
         (
             "pair_errors.columns.json".into(),
-            pretty(&crate::pairs::pair_errors_spec()),
+            pretty(&crate::pairs::tables::pair_errors_spec()),
         ),
         (
             "selection.columns.json".into(),
-            pretty(&crate::filter::selection_spec()),
+            pretty(&crate::filter::rules::selection_spec()),
         ),
-        ("pairs.columns.json".into(), pretty(&crate::pairs::spec())),
-        ("corrected.columns.json".into(), pretty(&crate::apply::spec())),
-        ("summary.columns.json".into(), pretty(&crate::summarize::spec())),
-        ("optical_poses.columns.json".into(), pretty(&crate::rigid::poses_spec())),
-        ("absolute.columns.json".into(), pretty(&crate::truth::spec())),
+        ("pairs.columns.json".into(), pretty(&crate::pairs::tables::spec())),
+        ("corrected.columns.json".into(), pretty(&crate::apply::correct::spec())),
+        ("summary.columns.json".into(), pretty(&crate::summarize::tables::spec())),
+        (
+            "optical_poses.columns.json".into(),
+            pretty(&crate::truth::rigid::poses_spec()),
+        ),
+        ("absolute.columns.json".into(), pretty(&crate::truth::absolute::spec())),
         (
             "study-variants.columns.json".into(),
-            pretty(&crate::combine::variants_spec()),
+            pretty(&crate::study_tables::combine::variants_spec()),
         ),
         (
             "study-repeats.columns.json".into(),
-            pretty(&crate::combine::repeats_spec()),
+            pretty(&crate::study_tables::combine::repeats_spec()),
         ),
-        ("model.schema.json".into(), pretty(&crate::model::model_schema())),
+        ("model.schema.json".into(), pretty(&crate::model::file::model_schema())),
     ]
 }

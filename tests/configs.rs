@@ -42,7 +42,7 @@ fn embedded_default_study_is_configs_default_yaml() {
     for (a, b) in object.stations.iter().zip(&sim.stations) {
         assert_eq!(a.station, b.station);
         assert!((a.t - b.t).norm() < 1e-5, "{a:?} {b:?}");
-        assert!(pipeline::geometry::angle_deg(&(a.r.inverse() * b.r)) < 1e-9);
+        assert!(pipeline::common::geometry::angle_deg(&(a.r.inverse() * b.r)) < 1e-9);
     }
 }
 

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use pipeline::columns::ColumnData;
+use pipeline::common::columns::ColumnData;
 use pipeline::io::parquet::read_table;
 
 use crate::util::{Run, pipeline, repo};
@@ -95,7 +95,7 @@ fn sample_validation_errors_drop_by_half_and_more() {
     pooled_rows_are_those_of_the_validation_pairs_together(out.path());
 }
 
-/// The pooled rows, computed by `pipeline::pooled` as it streams the sessions, are to the
+/// The pooled rows, computed by `pipeline::summarize::pooled` as it streams the sessions, are to the
 /// bit the statistics of every validation session's pairs held together in memory (here in
 /// one pass: fewer pairs than `pooled::CAP`; its unit tests and the scale benchmark take
 /// the several-pass path).
@@ -126,7 +126,7 @@ fn pooled_rows_are_those_of_the_validation_pairs_together(out: &Path) {
         .find(|&i| ss[i] == "pooled" && sc[i] == "all" && g[i] == "overall" && m[i] == "distance")
         .expect("pooled row");
     for (k, when) in ["before", "after"].iter().enumerate() {
-        let want = pipeline::summarize::stats(&values.iter().map(|v| v[k]).collect::<Vec<_>>());
+        let want = pipeline::summarize::tables::stats(&values.iter().map(|v| v[k]).collect::<Vec<_>>());
         let got = |stat: &str| match t.column(&format!("{when}_{stat}")) {
             Some(ColumnData::F64(v)) => v[i],
             _ => panic!("{stat}"),
@@ -213,14 +213,14 @@ fn within_the_model_class_the_noise_is_the_floor() {
 
 /// The largest and median jump of the correction across the zone boundary, in mm.
 fn boundary_jump(model_path: &Path, r: f64) -> (f64, f64) {
-    let m = pipeline::model::Model::load(model_path).unwrap().compile();
+    let m = pipeline::model::file::Model::load(model_path).unwrap().compile();
     let z0 = &m.model.zones[0];
     let mut phi = vec![0.0; m.basis.len()];
-    let mut rng = pipeline::random::Rng::new(5);
+    let mut rng = pipeline::common::random::Rng::new(5);
     let mut jumps = Vec::new();
     while jumps.len() < 200 {
         let u = rng.unit_vector();
-        let p = pipeline::geometry::Vec3::new(u[0], u[1].abs(), u[2]) * r;
+        let p = pipeline::common::geometry::Vec3::new(u[0], u[1].abs(), u[2]) * r;
         // only where both zones have calibration data
         if (0..3).any(|a| p[a] < z0.box_min_mm[a] || p[a] > z0.box_max_mm[a]) || p.z > 350.0 || p.y < 150.0 {
             continue;
@@ -368,19 +368,21 @@ fn relative_metrics_do_not_depend_on_the_constants() {
     let study = loaded.study;
     let object = study.object.clone().unwrap();
     let session = study.sessions.iter().find(|s| s.id == "val_a").unwrap();
-    let aligned = pipeline::tasks::load_aligned(out.path(), session, pipeline::align::AlignMode::Interpolate).unwrap();
+    let aligned =
+        pipeline::run::tasks::load_aligned(out.path(), session, pipeline::pairs::align::AlignMode::Interpolate)
+            .unwrap();
     let frames = &aligned.0;
-    let model = pipeline::model::Model::load(&out.path().join("variants/default/model.json")).unwrap();
+    let model = pipeline::model::file::Model::load(&out.path().join("variants/default/model.json")).unwrap();
     assert!(
         model.constants.detail.contains("relative metrics do not depend"),
         "{}",
         model.constants.detail
     );
-    let (corrected, _) = pipeline::apply::correct_frames(&model.compile(), frames);
+    let (corrected, _) = pipeline::apply::correct::correct_frames(&model.compile(), frames);
     // another choice of constants: a global rigid motion of every corrected pose
-    let omega = pipeline::geometry::quat_from_fastrak_euler_deg(3.0, -2.0, 1.5);
-    let b = pipeline::geometry::Vec3::new(12.0, -7.0, 30.0);
-    let moved = pipeline::apply::with_global_motion(&model, &omega, &b);
+    let omega = pipeline::common::geometry::quat_from_fastrak_euler_deg(3.0, -2.0, 1.5);
+    let b = pipeline::common::geometry::Vec3::new(12.0, -7.0, 30.0);
+    let moved = pipeline::apply::correct::with_global_motion(&model, &omega, &b);
     let mut other = frames.clone();
     let mut phi = vec![0.0; model.exponents.len()];
     for k in 0..frames.stations.len() {
@@ -390,8 +392,8 @@ fn relative_metrics_do_not_depend_on_the_constants() {
             other.q[k][f] = q;
         }
     }
-    let e1 = pipeline::pairs::pair_table(&object, &corrected).unwrap();
-    let e2 = pipeline::pairs::pair_table(&object, &other).unwrap();
+    let e1 = pipeline::pairs::tables::pair_table(&object, &corrected).unwrap();
+    let e2 = pipeline::pairs::tables::pair_table(&object, &other).unwrap();
     for (a, b) in e1.errors.iter().zip(&e2.errors) {
         assert!((a.distance_mm - b.distance_mm).abs() < 1e-9 && (a.vector_mm - b.vector_mm).abs() < 1e-9);
         assert!((a.rotation_deg - b.rotation_deg).abs() < 1e-9);

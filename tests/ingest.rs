@@ -6,9 +6,9 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use pipeline::columns::ColumnData;
+use pipeline::common::columns::ColumnData;
+use pipeline::common::geometry::{angle_deg, quat_wxyz};
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
-use pipeline::geometry::{angle_deg, quat_wxyz};
 use pipeline::io::parquet::read_table;
 use pipeline::simulate::{Defects, Protocol};
 

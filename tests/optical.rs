@@ -1,7 +1,7 @@
 //! Sessions with an optical recording (issue 5, ingest): the object's pose per optical
 //! frame, drops counted, bad setups refused.
 
-use pipeline::columns::ColumnData;
+use pipeline::common::columns::ColumnData;
 use pipeline::io::parquet::read_table;
 
 use crate::util::{pipeline, repo};
@@ -379,7 +379,7 @@ fn constants_from_a_reference_pose_agree_with_the_truth() {
         };
     }
     let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(acc));
-    let e = pipeline::geometry::fastrak_euler_deg(&q);
+    let e = pipeline::common::geometry::fastrak_euler_deg(&q);
     let text = std::fs::read_to_string(repo().join("configs/optical-truth.yaml"))
         .unwrap()
         .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap())

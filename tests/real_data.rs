@@ -1,7 +1,7 @@
 //! The real captures of `../shared/real_data/` (when present), through the study files
 //! shipped in `configs/`: the counts FORMATS.md and the issue give.
 
-use pipeline::columns::ColumnData;
+use pipeline::common::columns::ColumnData;
 use pipeline::io::parquet::read_table;
 
 use crate::util::{pipeline, real_data, repo};

@@ -205,10 +205,10 @@ fn errors_explode_near_the_slab() {
     let scene = Scene::default_scene();
     let err = |z: f64| {
         let (a, b) = (
-            pipeline::geometry::Vec3::new(-100.0, 400.0, z),
-            pipeline::geometry::Vec3::new(100.0, 400.0, z),
+            pipeline::common::geometry::Vec3::new(-100.0, 400.0, z),
+            pipeline::common::geometry::Vec3::new(100.0, 400.0, z),
         );
-        let q = pipeline::geometry::Quat::identity();
+        let q = pipeline::common::geometry::Quat::identity();
         let (ma, _) = scene.field.measure(&a, &q, None);
         let (mb, _) = scene.field.measure(&b, &q, None);
         ((mb - ma).norm() - 200.0).abs()

@@ -1,7 +1,7 @@
 //! Variants, sweeps and repeats (issue 4): shared work done once, the study tables, one
 //! variant's failure isolated, `--variant`.
 
-use pipeline::columns::ColumnData;
+use pipeline::common::columns::ColumnData;
 use pipeline::io::parquet::read_table;
 
 use crate::util::{pipeline, repo};

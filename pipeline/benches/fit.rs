@@ -8,11 +8,11 @@
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::UnitQuaternion;
-use pipeline::fit::{FitData, FitParams, Method, fit};
-use pipeline::geometry::Vec3;
-use pipeline::qr::TallQr;
-use pipeline::random::Rng;
-use pipeline::records::{Record, RecordBuf};
+use pipeline::common::geometry::Vec3;
+use pipeline::common::random::Rng;
+use pipeline::fit::qr::TallQr;
+use pipeline::fit::solve::{FitData, FitParams, Method, fit};
+use pipeline::formats::records::{Record, RecordBuf};
 use pipeline::simulate::{Scene, tetrahedron};
 
 /// `n` frames: random poses in the calibration volume, measured through the default field.
@@ -102,9 +102,9 @@ fn bench(c: &mut Criterion) {
     let params = FitParams::default_for(4);
     let fitted = fit(&object, &data, &params).unwrap();
     let model = {
-        let mut m: pipeline::model::Model = serde_json::from_value(serde_json::json!({
+        let mut m: pipeline::model::file::Model = serde_json::from_value(serde_json::json!({
             "format": "pipeline-distortion-model", "version": 1, "about": "", "basis": "legendre", "degree": 4,
-            "exponents": pipeline::basis::Basis::new(pipeline::basis::BasisKind::Legendre, 4).terms,
+            "exponents": pipeline::model::basis::Basis::new(pipeline::model::basis::BasisKind::Legendre, 4).terms,
             "terms": [], "boundaries_mm": [], "straddling": "joint", "blend_mm": 0.0, "zones": [],
             "constants": {"method": "", "detail": ""},
             "fit": {"method": "", "solver": "", "frames": 0, "pairs": 0, "orientation": fitted.orientation, "position": fitted.position},
@@ -127,14 +127,18 @@ fn bench(c: &mut Criterion) {
             cycle: 0,
             time_s: 0.0,
             p: p.into(),
-            q: pipeline::geometry::wxyz(&q),
+            q: pipeline::common::geometry::wxyz(&q),
         });
     }
     let mut g = c.benchmark_group("apply");
     g.sample_size(10);
     g.throughput(Throughput::Elements(recs.len() as u64));
     g.bench_function("degree4/records", |b| {
-        b.iter(|| pipeline::apply::correct_records(&model, "s", &recs).1.corrected)
+        b.iter(|| {
+            pipeline::apply::correct::correct_records(&model, "s", &recs)
+                .1
+                .corrected
+        })
     });
     g.finish();
 }

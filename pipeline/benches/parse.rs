@@ -11,8 +11,8 @@ use pipeline::formats::fastrak::FastrakSettings;
 use pipeline::formats::fastrak_ascii::AsciiReader;
 use pipeline::formats::fastrak_binary::BinaryReader;
 use pipeline::formats::output_list::{Encoding, Layout};
-use pipeline::frames::{FrameAssembler, FrameBuf};
-use pipeline::records::RecordBuf;
+use pipeline::formats::records::RecordBuf;
+use pipeline::ingest::frames::{FrameAssembler, FrameBuf};
 use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 /// About `mb` MB of log: a simulated 60 s sweep, repeated.

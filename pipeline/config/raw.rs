@@ -459,11 +459,11 @@ pub struct RawPairs {
     /// (cubic positions, spherical orientations; frames next to gaps dropped); `none`: the
     /// poses as sampled, 8.3 ms apart (the thesis).
     #[serde(default = "default_align")]
-    pub align: crate::align::AlignMode,
+    pub align: crate::pairs::align::AlignMode,
 }
 
-fn default_align() -> crate::align::AlignMode {
-    crate::align::AlignMode::Interpolate
+fn default_align() -> crate::pairs::align::AlignMode {
+    crate::pairs::align::AlignMode::Interpolate
 }
 
 impl Default for RawPairs {
@@ -497,7 +497,7 @@ pub struct RawFilter {
     pub max_rotation_error_deg: Option<f64>,
     /// How pair errors are reduced over a frame: `mean` (the thesis' "erreur moyenne") or `max`.
     #[serde(default = "default_reduce")]
-    pub reduce: crate::filter::Reduce,
+    pub reduce: crate::filter::rules::Reduce,
     /// Drop a frame when any pair exceeds mean + k·SD of the session's pairs, per metric.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sd_k: Option<f64>,
@@ -520,8 +520,8 @@ pub struct RawFilter {
     pub subsample: Option<RawSubsample>,
 }
 
-fn default_reduce() -> crate::filter::Reduce {
-    crate::filter::Reduce::Mean
+fn default_reduce() -> crate::filter::rules::Reduce {
+    crate::filter::rules::Reduce::Mean
 }
 
 impl Default for RawFilter {
@@ -575,11 +575,11 @@ pub struct RawPartition {
     /// Frames with sensors in different zones: `joint` (kept; zones fitted together, no
     /// jump at the boundary) or `drop` (the thesis).
     #[serde(default = "default_straddling")]
-    pub straddling: crate::partition::Straddling,
+    pub straddling: crate::filter::partition::Straddling,
 }
 
-fn default_straddling() -> crate::partition::Straddling {
-    crate::partition::Straddling::Joint
+fn default_straddling() -> crate::filter::partition::Straddling {
+    crate::filter::partition::Straddling::Joint
 }
 
 impl Default for RawPartition {
@@ -607,16 +607,16 @@ pub enum RawRobust {
 pub struct RawFit {
     /// `legendre` (products of Legendre polynomials, well conditioned) or `monomial`.
     #[serde(default = "default_basis")]
-    pub basis: crate::basis::BasisKind,
+    pub basis: crate::model::basis::BasisKind,
     /// Total degree of the polynomials, 1 to 6 (thesis: 4, 35 terms).
     #[serde(default = "default_degree")]
     pub degree: usize,
     /// `difference` (exact rows) or `gradient` (the thesis' midpoint form, iterated).
     #[serde(default = "default_method")]
-    pub method: crate::fit::Method,
+    pub method: crate::fit::solve::Method,
     /// `qr` or `svd`.
     #[serde(default = "default_solver")]
-    pub solver: crate::fit::Solver,
+    pub solver: crate::fit::solve::Solver,
     /// Ridge regularisation of the non-constant coefficients.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ridge: Option<RawRidge>,
@@ -700,17 +700,17 @@ fn five() -> usize {
     5
 }
 
-fn default_basis() -> crate::basis::BasisKind {
-    crate::basis::BasisKind::Legendre
+fn default_basis() -> crate::model::basis::BasisKind {
+    crate::model::basis::BasisKind::Legendre
 }
 fn default_degree() -> usize {
     4
 }
-fn default_method() -> crate::fit::Method {
-    crate::fit::Method::Difference
+fn default_method() -> crate::fit::solve::Method {
+    crate::fit::solve::Method::Difference
 }
-fn default_solver() -> crate::fit::Solver {
-    crate::fit::Solver::Qr
+fn default_solver() -> crate::fit::solve::Solver {
+    crate::fit::solve::Solver::Qr
 }
 fn default_robust() -> RawRobust {
     RawRobust::None

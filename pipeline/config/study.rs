@@ -15,10 +15,10 @@ use std::path::{Path, PathBuf};
 
 use super::problem::{Problem, YamlPath};
 use super::raw::*;
+use crate::common::geometry::{quat_from_fastrak_euler_deg, quat_wxyz};
+use crate::common::object::{Object, StationPose};
 use crate::formats::output_list::{Encoding, Layout};
 use crate::formats::table::{GroupSettings, TableOrientation, TableSettings, TimeUnit};
-use crate::geometry::{quat_from_fastrak_euler_deg, quat_wxyz};
-use crate::object::{Object, StationPose};
 
 impl RawLengthUnit {
     /// Millimetres per unit.
@@ -106,7 +106,7 @@ pub struct Session {
 /// The object's optical markers (validated `optical` block).
 #[derive(Clone, Debug, PartialEq)]
 pub struct OpticalSetup {
-    pub markers: Vec<(String, crate::geometry::Vec3)>,
+    pub markers: Vec<(String, crate::common::geometry::Vec3)>,
     pub max_residual_mm: f64,
     pub max_lag_s: f64,
     pub register_within_mm: f64,
@@ -137,13 +137,13 @@ pub struct ApplyParams {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stages {
     pub ingest: Ingest,
-    pub align: crate::align::AlignMode,
-    pub filter_calibration: crate::filter::FilterParams,
-    pub filter_validation: crate::filter::FilterParams,
+    pub align: crate::pairs::align::AlignMode,
+    pub filter_calibration: crate::filter::rules::FilterParams,
+    pub filter_validation: crate::filter::rules::FilterParams,
     /// Zones and straddling policy are also in `fit`.
-    pub fit: crate::fit::FitParams,
+    pub fit: crate::fit::solve::FitParams,
     /// Model selection by cross-validation, if asked for.
-    pub select: Option<crate::select::SelectParams>,
+    pub select: Option<crate::fit::select::SelectParams>,
     /// Constants from a known pose of a station, if given (validated numbers; the session
     /// and station are checked when the fit runs).
     pub reference_pose: Option<super::raw::RawReferencePose>,
@@ -155,7 +155,7 @@ pub struct Stages {
 
 pub use super::variants::Variant;
 
-fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::filter::FilterParams {
+fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::filter::rules::FilterParams {
     let positive = |v: Option<f64>, key: &str, f: &mut Findings| {
         if let Some(x) = v
             && !(x.is_finite() && x > 0.0)
@@ -169,7 +169,7 @@ fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::fil
     positive(r.sd_k, "sd_k", f);
     positive(r.max_radius_mm, "max_radius_mm", f);
     let half_space = r.half_space.as_ref().and_then(|h| {
-        let n = crate::geometry::Vec3::from(h.normal);
+        let n = crate::common::geometry::Vec3::from(h.normal);
         if n.norm() < 1e-12 {
             f.errors.push(
                 Problem::error(at.key("half_space").key("normal"), "the normal is zero")
@@ -178,7 +178,7 @@ fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::fil
             return None;
         }
         let u = n / n.norm();
-        Some(crate::filter::HalfSpace {
+        Some(crate::filter::rules::HalfSpace {
             normal: [u.x, u.y, u.z],
             offset_mm: h.offset_mm,
         })
@@ -188,13 +188,13 @@ fn validate_filter(r: &RawFilter, at: &YamlPath, f: &mut Findings) -> crate::fil
             f.errors
                 .push(Problem::error(at.key("subsample").key("frames"), "must be at least 1"));
         }
-        crate::filter::Subsample {
+        crate::filter::rules::Subsample {
             frames: s.frames,
             per_zone: s.per_zone,
             seed: s.seed,
         }
     });
-    crate::filter::FilterParams {
+    crate::filter::rules::FilterParams {
         max_distance_error_mm: r.max_distance_error_mm,
         max_rotation_error_deg: r.max_rotation_error_deg,
         reduce: r.reduce,
@@ -285,14 +285,14 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
                 "at least one candidate (`none` for no ridge)",
             ));
         }
-        crate::select::SelectParams {
+        crate::fit::select::SelectParams {
             degrees: sel.degrees.iter().map(|d| (*d).clamp(1, 6)).collect(),
             ridges: sel
                 .ridge
                 .iter()
                 .map(|r| match r {
                     super::raw::RawRidgeCandidate::None(_) => None,
-                    super::raw::RawRidgeCandidate::Ridge(r) => Some(crate::fit::Ridge {
+                    super::raw::RawRidgeCandidate::Ridge(r) => Some(crate::fit::solve::Ridge {
                         position: r.position,
                         orientation: r.orientation,
                         degree_weighted: r.degree_weighted,
@@ -344,7 +344,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
                 .found(raw.summarize.bin_mm.to_string()),
         );
     }
-    let zones = crate::partition::Zones {
+    let zones = crate::filter::partition::Zones {
         boundaries_mm: b.clone(),
     };
     Stages {
@@ -356,12 +356,12 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
         filter_calibration,
         filter_validation,
         reference_pose: rf.reference_pose.clone(),
-        fit: crate::fit::FitParams {
+        fit: crate::fit::solve::FitParams {
             basis: rf.basis,
             degree: rf.degree.clamp(1, 6),
             method: rf.method,
             solver: rf.solver,
-            ridge: rf.ridge.as_ref().map(|r| crate::fit::Ridge {
+            ridge: rf.ridge.as_ref().map(|r| crate::fit::solve::Ridge {
                 position: r.position,
                 orientation: r.orientation,
                 degree_weighted: r.degree_weighted,
@@ -756,7 +756,7 @@ fn validate_object(o: &RawObject, stations: &[u8], f: &mut Findings) -> Option<O
                 None
             }
         };
-        let t = crate::geometry::Vec3::from(s.position_mm);
+        let t = crate::common::geometry::Vec3::from(s.position_mm);
         if let Some(r) = r {
             out.push(StationPose {
                 station: s.station,
@@ -1069,13 +1069,13 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
     }
     let optical = raw.optical.as_ref().map(|o| {
         let at = YamlPath::root().key("optical");
-        let markers: Vec<(String, crate::geometry::Vec3)> = o
+        let markers: Vec<(String, crate::common::geometry::Vec3)> = o
             .markers
             .iter()
-            .map(|m| (m.label.clone(), crate::geometry::Vec3::from(m.position_mm)))
+            .map(|m| (m.label.clone(), crate::common::geometry::Vec3::from(m.position_mm)))
             .collect();
-        let pts: Vec<crate::geometry::Vec3> = markers.iter().map(|m| m.1).collect();
-        if crate::rigid::kabsch(&pts, &pts).is_none() {
+        let pts: Vec<crate::common::geometry::Vec3> = markers.iter().map(|m| m.1).collect();
+        if crate::truth::rigid::kabsch(&pts, &pts).is_none() {
             f.errors.push(
                 Problem::error(at.key("markers"), "the markers do not fix the object's pose")
                     .expected("at least 3 markers, not collinear"),
@@ -1112,7 +1112,7 @@ pub fn validate(raw: &RawStudy, file: &str, base_dir: &Path) -> (Option<Study>, 
     // not after the ingest
     if let Some(v) = variants
         .iter()
-        .find(|v| v.stages.fit.method == crate::fit::Method::Direct)
+        .find(|v| v.stages.fit.method == crate::fit::solve::Method::Direct)
         && let Some(s) = sessions
             .iter()
             .find(|s| s.role == RawRole::Calibration && s.optical.is_none())

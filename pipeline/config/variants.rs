@@ -405,7 +405,7 @@ mod tests {
         assert_eq!(v[11].name, "frames_frames=25_method=gradient_r3");
         assert_eq!(v[0].group, "frames_frames=5_method=difference");
         assert_eq!(v[0].stages.fit.degree, 2);
-        assert_eq!(v[3].stages.fit.method, crate::fit::Method::Gradient);
+        assert_eq!(v[3].stages.fit.method, crate::fit::solve::Method::Gradient);
         let seeds: Vec<u64> = v[..3]
             .iter()
             .map(|x| x.stages.filter_calibration.subsample.as_ref().unwrap().seed)

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 
 use super::fields::Scale;
 use super::output_list::{Field, Layout, OrientationSource, Precision};
-use crate::geometry::{Vec3, quat_from_axes, quat_from_fastrak_euler_deg, quat_wxyz, wxyz};
+use crate::common::geometry::{Vec3, quat_from_axes, quat_from_fastrak_euler_deg, quat_wxyz, wxyz};
 
 /// Settings a FASTRAK reader needs, resolved from the study.
 #[derive(Clone, Debug, PartialEq)]

@@ -16,8 +16,8 @@
 use super::fastrak::{AsciiNumbers, BodyError, CycleClock, FastrakSettings, decode_body, valid_header};
 use super::lines::LineSplitter;
 use super::output_list::{Layout, lists_with_line_len};
-use crate::diagnostics::{Diagnostic, Reason, excerpt};
-use crate::records::{Record, RecordBuf};
+use crate::formats::diagnostics::{Diagnostic, Reason, excerpt};
+use crate::formats::records::{Record, RecordBuf};
 
 /// Bytes of a rejected line kept in its diagnostic.
 const EXCERPT: usize = 120;

@@ -11,8 +11,8 @@
 
 use super::fastrak::{BinaryNumbers, CycleClock, FastrakSettings, decode_body, valid_header};
 use super::output_list::Layout;
-use crate::diagnostics::{Diagnostic, Reason, excerpt};
-use crate::records::{Record, RecordBuf};
+use crate::formats::diagnostics::{Diagnostic, Reason, excerpt};
+use crate::formats::records::{Record, RecordBuf};
 
 /// Largest |position| accepted, in raw units (inches or centimetres).
 const MAX_RAW_POSITION: f64 = 1000.0;

@@ -19,9 +19,9 @@ use std::collections::HashMap;
 
 use super::fastrak::CycleClock;
 use super::lines::LineSplitter;
-use crate::diagnostics::{Diagnostic, Reason, excerpt};
-use crate::geometry::{quat_from_fastrak_euler_deg, quat_wxyz, wxyz};
-use crate::records::{Record, RecordBuf};
+use crate::common::geometry::{quat_from_fastrak_euler_deg, quat_wxyz, wxyz};
+use crate::formats::diagnostics::{Diagnostic, Reason, excerpt};
+use crate::formats::records::{Record, RecordBuf};
 
 /// Unit of a time column.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -6,7 +6,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::columns::{ColumnData, Table, TableSpec};
+use crate::common::columns::{ColumnData, Table, TableSpec};
 
 fn decimals(unit: Option<&str>) -> usize {
     match unit {
@@ -72,7 +72,7 @@ pub fn write_csv(path: &Path, spec: &TableSpec, t: &Table) -> std::io::Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::columns::{ColumnType as T, col};
+    use crate::common::columns::{ColumnType as T, col};
 
     #[test]
     fn fixed_precision_and_nulls() {

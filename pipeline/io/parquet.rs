@@ -27,7 +27,7 @@ use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 
 use super::atomic::AtomicFile;
-use crate::columns::{ColumnData, ColumnSpec, ColumnType, Table, TableSpec};
+use crate::common::columns::{ColumnData, ColumnSpec, ColumnType, Table, TableSpec};
 
 /// zstd level of every file (1: fast; our floats compress little better at higher levels).
 const ZSTD_LEVEL: i32 = 1;
@@ -433,7 +433,7 @@ fn append(col: &mut ColumnData, arr: &dyn Array) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::columns::col;
+    use crate::common::columns::col;
 
     fn spec() -> TableSpec {
         TableSpec {

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use super::{Defects, Noise, Output, Protocol, SLAB_Z_MM, Scene, SessionSpec, SimRecord};
+use crate::common::metrics::pair_errors;
 use crate::config::raw::{RawFormat, RawLengthUnit};
-use crate::metrics::pair_errors;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ProtocolArg {
@@ -154,7 +154,7 @@ impl SimulateArgs {
         }
         if self.field == FieldArg::Model {
             let path = self.model.as_ref().expect("clap requires --model");
-            let m = crate::model::Model::load(path).map_err(|e| SimulateError(e.to_string()))?;
+            let m = crate::model::file::Model::load(path).map_err(|e| SimulateError(e.to_string()))?;
             s.polynomial = Some(Box::new(m.compile()));
         }
         if self.noise == OnOff::None {
@@ -232,7 +232,7 @@ pub fn error_report(scene: &Scene, records: &[SimRecord], kind: ReportKind) -> S
                 ReportKind::Measured => pair_errors(pr, &a.p_meas, &a.q_meas, &b.p_meas, &b.q_meas),
                 ReportKind::Distortion => {
                     let d = b.p_true - a.p_true;
-                    let truth = crate::object::Pair {
+                    let truth = crate::common::object::Pair {
                         i: pr.i,
                         j: pr.j,
                         t_ij: a.q_true.inverse() * d,

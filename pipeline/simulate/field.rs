@@ -38,7 +38,7 @@
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 
-use crate::geometry::{Quat, Vec3, canonical, nearest_rotation};
+use crate::common::geometry::{Quat, Vec3, canonical, nearest_rotation};
 
 /// A metal object, modelled as an induced dipole.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -205,7 +205,7 @@ pub fn solve_position(m: &Matrix3<f64>, hemisphere: &Vec3) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{angle_deg, quat_from_fastrak_euler_deg};
+    use crate::common::geometry::{angle_deg, quat_from_fastrak_euler_deg};
 
     #[test]
     fn free_space_is_inverted_exactly() {
@@ -225,7 +225,7 @@ mod tests {
     #[test]
     fn free_space_is_inverted_exactly_everywhere() {
         let f = Field::none();
-        let mut rng = crate::random::Rng::new(5);
+        let mut rng = crate::common::random::Rng::new(5);
         let mut worst = (0.0f64, 0.0f64);
         for _ in 0..2000 {
             let u = Vec3::from(rng.unit_vector());

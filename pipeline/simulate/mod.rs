@@ -26,12 +26,12 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, UnitQuaternion};
 
-use crate::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::geometry::{Quat, Vec3, quat_from_fastrak_euler_deg};
+use crate::common::object::{Object, StationPose};
+use crate::common::random::Rng;
 use crate::config::raw::{RawFormat, RawLengthUnit};
 use crate::formats::output_list::{Encoding, Layout};
-use crate::geometry::{Quat, Vec3, quat_from_fastrak_euler_deg};
-use crate::object::{Object, StationPose};
-use crate::random::Rng;
 use field::{Field, Metal, Receiver, Slab};
 use motion::{Trajectory, Volume};
 
@@ -115,13 +115,13 @@ pub struct Scene {
     pub receiver_seed: u64,
     /// When set, the distortion is exactly this model (METHOD.md's model class) instead of
     /// `field`: for tests with known coefficients.
-    pub polynomial: Option<Box<crate::model::CompiledModel>>,
+    pub polynomial: Option<Box<crate::model::file::CompiledModel>>,
 }
 
 /// What a tracker whose distortion is exactly `model` reports for the true pose `(p, q)`:
 /// the measured position solves `p_m + f_p(p_m) = p` (by fixed point, the field's gradient
 /// being small), and `q_m = q_e(f_q(p_m))⁻¹ ⊗ q`.
-pub fn measure_with_model(model: &crate::model::CompiledModel, p: &Vec3, q: &Quat) -> (Vec3, Quat) {
+pub fn measure_with_model(model: &crate::model::file::CompiledModel, p: &Vec3, q: &Quat) -> (Vec3, Quat) {
     let mut phi = vec![0.0; model.basis.len()];
     let mut pm = *p;
     for _ in 0..100 {
@@ -136,7 +136,7 @@ pub fn measure_with_model(model: &crate::model::CompiledModel, p: &Vec3, q: &Qua
     let (_, v, _) = model.fields_at(&pm, &mut phi);
     let w = (1.0 - v.norm_squared()).max(0.0).sqrt();
     let qe = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(w, v.x, v.y, v.z));
-    (pm, crate::geometry::canonical(qe.inverse() * q))
+    (pm, crate::common::geometry::canonical(qe.inverse() * q))
 }
 
 /// The default scene's distortion: metal a metre or more from the volume, a treadmill slab
@@ -395,7 +395,7 @@ pub fn simulate_records(scene: &Scene, spec: &SessionSpec) -> Vec<SimRecord> {
                 p_ideal,
                 q_ideal,
                 p_meas,
-                q_meas: crate::geometry::canonical(q_meas),
+                q_meas: crate::common::geometry::canonical(q_meas),
                 spike,
             });
         }

@@ -13,8 +13,8 @@
 
 use nalgebra::UnitQuaternion;
 
-use crate::geometry::{Quat, Vec3};
-use crate::random::Rng;
+use crate::common::geometry::{Quat, Vec3};
+use crate::common::random::Rng;
 
 /// The object's pose: the position of its frame's origin and its orientation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -299,7 +299,7 @@ pub fn with_registration_dwell(rng: &mut Rng, traj: Trajectory, seconds: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::angle_deg;
+    use crate::common::geometry::angle_deg;
 
     fn volume() -> Volume {
         Volume {

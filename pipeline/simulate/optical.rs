@@ -5,9 +5,9 @@
 
 use nalgebra::UnitQuaternion;
 
+use crate::common::geometry::{Quat, Vec3};
+use crate::common::random::Rng;
 use crate::formats::optical::Optical;
-use crate::geometry::{Quat, Vec3};
-use crate::random::Rng;
 
 use super::motion::Trajectory;
 
@@ -140,7 +140,7 @@ mod tests {
             }
         }
         // the object's pose per optical frame
-        let poses = crate::rigid::object_poses(&o, &ospec.markers, 1.0).unwrap();
+        let poses = crate::truth::rigid::object_poses(&o, &ospec.markers, 1.0).unwrap();
         assert_eq!((poses.too_few_markers, poses.residual), (0, 0));
         let ot: Vec<f64> = o.frames.iter().map(|&k| k as f64 / o.rate_hz).collect();
         let oc: Vec<[f64; 3]> = poses.poses.iter().map(|p| p.unwrap().t.into()).collect();
@@ -152,11 +152,11 @@ mod tests {
             tt.push(c.iter().map(|r| r.time_s).sum::<f64>() / k as f64);
             tc.push((c.iter().map(|r| r.p_meas).sum::<Vec3>() / k as f64).into());
         }
-        let off = crate::clock::estimate(
+        let off = crate::truth::clock::estimate(
             &tt,
-            &crate::clock::speeds(&tt, &tc),
+            &crate::truth::clock::speeds(&tt, &tc),
             &ot,
-            &crate::clock::speeds(&ot, &oc),
+            &crate::truth::clock::speeds(&ot, &oc),
             1.0,
             4,
         )
@@ -187,7 +187,7 @@ mod tests {
             observed.push(p);
         }
         assert!(model.len() > 200, "{}", model.len());
-        let reg = crate::rigid::kabsch(&model, &observed).unwrap();
+        let reg = crate::truth::rigid::kabsch(&model, &observed).unwrap();
         // reg maps lab → transmitter: the inverse of the simulated transform
         let (r_true, t_true) = (ospec.lab_r.inverse(), -(ospec.lab_r.inverse() * ospec.lab_t));
         let angle = reg.r.angle_to(&r_true).to_degrees();

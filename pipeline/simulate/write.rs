@@ -1,9 +1,9 @@
 //! Raw log writers for simulated records: FASTRAK ASCII (fixed-width fields exactly as
 //! FORMATS.md describes them), FASTRAK binary, and a one-row-per-station CSV table.
 
+use crate::common::geometry::{Quat, Vec3, fastrak_euler_deg};
 use crate::formats::fastrak_binary::encode_record;
 use crate::formats::output_list::{Encoding, Layout};
-use crate::geometry::{Quat, Vec3, fastrak_euler_deg};
 
 /// `Sxxx.xx` / `Sx.xxxx`: right-aligned in 7 bytes; `None` if it does not fit.
 pub fn fixed(v: f64, decimals: usize) -> Option<String> {

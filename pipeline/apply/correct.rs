@@ -1,0 +1,243 @@
+//! The `apply` stage: corrects every record of a session with a model (METHOD.md section
+//! 4), each sensor by the zone its measured position falls in. Records whose orientation
+//! correction is undefined (`|f_q| ≥ 1`) are refused (no corrected pose) and counted, as
+//! are records outside the calibration data's box of their zone. For calibration and
+//! validation sessions the frames are corrected too, for the pair errors after correction.
+//!
+//! A model records the tracker settings of its calibration sessions; applying it to a
+//! session recorded in other units or with another output list is refused unless
+//! `apply.allow_other_tracker_settings` is set, since a wrong declared unit or list is the
+//! commonest way to apply a correction to the wrong numbers.
+
+use std::collections::BTreeMap;
+
+use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::frameset::FrameSet;
+use crate::common::geometry::{Quat, Vec3, quat_wxyz, wxyz};
+use crate::formats::records::RecordBuf;
+use crate::model::file::{CompiledModel, Model, TrackerInfo};
+
+/// Version of the apply stage's output.
+pub const STAGE_VERSION: u32 = 1;
+
+/// Counts of a correction.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ApplyStats {
+    pub records: u64,
+    pub corrected: u64,
+    /// Records refused because `|f_q| >= 1`.
+    pub refused: u64,
+    /// Records outside the calibration data's box of their zone.
+    pub outside_box: u64,
+    /// Records per zone.
+    pub per_zone: BTreeMap<String, u64>,
+}
+
+impl ApplyStats {
+    /// Fraction of records outside the calibration box.
+    pub fn outside_fraction(&self) -> f64 {
+        self.outside_box as f64 / self.records.max(1) as f64
+    }
+}
+
+/// The tracker settings of a session, in the model's terms.
+pub fn tracker_info(t: &crate::config::study::Tracker) -> TrackerInfo {
+    TrackerInfo {
+        format: t.format.name().to_string(),
+        units: t.units.map(|u| u.name().to_string()),
+        output_lists: t.lists.iter().map(|(s, l)| (s.to_string(), l.clone())).collect(),
+        rate_hz: t.rate_hz,
+    }
+}
+
+/// Why a model does not fit a session's tracker settings, if it does not.
+pub fn incompatibility(model: &TrackerInfo, session: &TrackerInfo) -> Option<String> {
+    let fastrak = |f: &str| f.starts_with("fastrak");
+    if !(fastrak(&model.format) && fastrak(&session.format)) {
+        return None;
+    }
+    if model.units != session.units {
+        return Some(format!(
+            "the model's calibration sessions were declared with units `{}`, this session with `{}`",
+            model.units.as_deref().unwrap_or("?"),
+            session.units.as_deref().unwrap_or("?")
+        ));
+    }
+    for (s, list) in &session.output_lists {
+        if let Some(m) = model.output_lists.get(s)
+            && m != list
+        {
+            return Some(format!(
+                "station {s} has output list {list:?} here, {m:?} in the model's calibration sessions"
+            ));
+        }
+    }
+    None
+}
+
+/// Corrected records: the input columns needed to identify a record, the measured and the
+/// corrected pose.
+pub fn spec() -> TableSpec {
+    TableSpec {
+        name: "corrected",
+        version: 1,
+        description: "One row per record: the measured pose and the pose corrected by the model.",
+        columns: vec![
+            col("session", T::Utf8, None, "Session id."),
+            col("record", T::U64, None, "Index of the record in records.parquet."),
+            col("station", T::U8, None, "Station number."),
+            col("time_s", T::F64, Some("s"), "Record time."),
+            col("x_mm", T::F64, Some("mm"), "Measured position x."),
+            col("y_mm", T::F64, Some("mm"), "Measured position y."),
+            col("z_mm", T::F64, Some("mm"), "Measured position z."),
+            col("qw", T::F64, Some("1"), "Measured orientation w."),
+            col("qx", T::F64, Some("1"), "Measured orientation x."),
+            col("qy", T::F64, Some("1"), "Measured orientation y."),
+            col("qz", T::F64, Some("1"), "Measured orientation z."),
+            col(
+                "corrected_x_mm",
+                T::F64,
+                Some("mm"),
+                "Corrected position x (null when refused).",
+            )
+            .nullable(),
+            col("corrected_y_mm", T::F64, Some("mm"), "Corrected position y.").nullable(),
+            col("corrected_z_mm", T::F64, Some("mm"), "Corrected position z.").nullable(),
+            col("corrected_qw", T::F64, Some("1"), "Corrected orientation w (w >= 0).").nullable(),
+            col("corrected_qx", T::F64, Some("1"), "Corrected orientation x.").nullable(),
+            col("corrected_qy", T::F64, Some("1"), "Corrected orientation y.").nullable(),
+            col("corrected_qz", T::F64, Some("1"), "Corrected orientation z.").nullable(),
+            col("zone", T::U8, None, "Zone of the measured position."),
+            col(
+                "outside_box",
+                T::Bool,
+                None,
+                "Outside the calibration data's box of its zone (extrapolation).",
+            ),
+            col("corrected", T::Bool, None, "False when refused (|f_q| >= 1)."),
+        ],
+        per_station_pattern: None,
+    }
+}
+
+/// Corrects every record; returns the rows (matching [`spec`]) and the counts.
+pub fn correct_records(model: &CompiledModel, session: &str, recs: &RecordBuf) -> (Table, ApplyStats) {
+    let n = recs.len();
+    let mut phi = vec![0.0; model.basis.len()];
+    let mut out: [Vec<f64>; 7] = Default::default();
+    for v in out.iter_mut() {
+        v.reserve(n);
+    }
+    let (mut zone, mut outside, mut ok) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut stats = ApplyStats {
+        records: n as u64,
+        ..Default::default()
+    };
+    let mut per_zone = vec![0u64; model.model.zones.len()];
+    for i in 0..n {
+        let p = Vec3::new(recs.x[i], recs.y[i], recs.z[i]);
+        let q = quat_wxyz(recs.qw[i], recs.qx[i], recs.qy[i], recs.qz[i]).unwrap_or_else(Quat::identity);
+        let c = model.correct(&p, &q, &mut phi);
+        let w = wxyz(&c.q);
+        let vals = if c.ok {
+            [c.p.x, c.p.y, c.p.z, w[0], w[1], w[2], w[3]]
+        } else {
+            [f64::NAN; 7]
+        };
+        for (col, v) in out.iter_mut().zip(vals) {
+            col.push(v);
+        }
+        zone.push(c.zone as u8);
+        outside.push(c.outside_box);
+        ok.push(c.ok);
+        per_zone[c.zone] += 1;
+        stats.corrected += u64::from(c.ok);
+        stats.refused += u64::from(!c.ok);
+        stats.outside_box += u64::from(c.outside_box);
+    }
+    stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
+    let [cx, cy, cz, cw, cqx, cqy, cqz] = out;
+    let table = Table {
+        columns: vec![
+            ColumnData::ConstStr(session.to_string(), n),
+            ColumnData::U64((0..n as u64).collect()),
+            ColumnData::U8(recs.station.clone()),
+            ColumnData::F64(recs.time_s.clone()),
+            ColumnData::F64(recs.x.clone()),
+            ColumnData::F64(recs.y.clone()),
+            ColumnData::F64(recs.z.clone()),
+            ColumnData::F64(recs.qw.clone()),
+            ColumnData::F64(recs.qx.clone()),
+            ColumnData::F64(recs.qy.clone()),
+            ColumnData::F64(recs.qz.clone()),
+            ColumnData::F64(cx),
+            ColumnData::F64(cy),
+            ColumnData::F64(cz),
+            ColumnData::F64(cw),
+            ColumnData::F64(cqx),
+            ColumnData::F64(cqy),
+            ColumnData::F64(cqz),
+            ColumnData::U8(zone),
+            ColumnData::Bool(outside),
+            ColumnData::Bool(ok),
+        ],
+    };
+    (table, stats)
+}
+
+/// Corrects every pose of a frame set; per frame, whether all its poses could be.
+pub fn correct_frames(model: &CompiledModel, frames: &FrameSet) -> (FrameSet, Vec<bool>) {
+    let mut out = frames.clone();
+    let mut ok = vec![true; frames.len()];
+    let mut phi = vec![0.0; model.basis.len()];
+    for k in 0..frames.stations.len() {
+        for f in 0..frames.len() {
+            let c = model.correct(&frames.p[k][f], &frames.q[k][f], &mut phi);
+            out.p[k][f] = c.p;
+            out.q[k][f] = c.q;
+            ok[f] &= c.ok;
+        }
+    }
+    (out, ok)
+}
+
+/// Applies a global rigid transform to a model's correction: the corrected poses become
+/// `(Ω p' + b, q_Ω ⊗ q')` (METHOD.md 5.4: what the relative data cannot see). Used to test
+/// that relative metrics do not depend on the constants.
+pub fn with_global_motion(model: &Model, omega: &Quat, b: &Vec3) -> impl Fn(&Vec3, &Quat, &mut [f64]) -> (Vec3, Quat) {
+    let compiled = model.compile();
+    let (omega, b) = (*omega, *b);
+    move |p, q, phi| {
+        let c = compiled.correct(p, q, phi);
+        (omega * c.p + b, omega * c.q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn compatibility_of_tracker_settings() {
+        let info = |units: &str, list: &[u16]| TrackerInfo {
+            format: "fastrak_ascii".into(),
+            units: Some(units.into()),
+            output_lists: [("1".to_string(), list.to_vec())].into(),
+            rate_hz: 120.0,
+        };
+        assert_eq!(incompatibility(&info("in", &[2, 4, 1]), &info("in", &[2, 4, 1])), None);
+        assert!(
+            incompatibility(&info("in", &[2, 4, 1]), &info("cm", &[2, 4, 1]))
+                .unwrap()
+                .contains("this session with `cm`")
+        );
+        assert!(
+            incompatibility(&info("in", &[2, 4, 1]), &info("in", &[2, 11, 1]))
+                .unwrap()
+                .contains("output list [2, 11, 1]")
+        );
+        let mut table = info("in", &[2, 4, 1]);
+        table.format = "table".into();
+        assert_eq!(incompatibility(&info("in", &[2, 4, 1]), &table), None);
+    }
+}

@@ -1,0 +1,5 @@
+//! The `filter` stage (`stages.filter`, `stages.partition`): which frames are used, every
+//! drop counted by reason, and the zones.
+
+pub mod partition;
+pub mod rules;

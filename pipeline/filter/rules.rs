@@ -1,0 +1,536 @@
+//! The `filter` stage (METHOD.md section 6): which frames of a session are used. Each
+//! filter drops whole frames; every frame keeps the first reason that dropped it, and the
+//! report counts frames by reason.
+//!
+//! In order: frames that could not be aligned; data quality (tracker status flags, frames
+//! whose time does not increase, exact duplicates of the previous frame — a resting sensor);
+//! volume (a sensor farther than `max_radius_mm`, or beyond a half-space); pair-error
+//! thresholds, reduced over the frame's pairs by `max` (any pair) or `mean` (the frame's
+//! mean error, the thesis' "erreur moyenne"); the statistical filter (any pair above
+//! mean + k·SD of the pairs that survived so far, per metric — annex VI); frames straddling
+//! zones when `partition.straddling` is `drop`; and seeded random subsampling (N frames, or
+//! N per zone, a frame's zone being its centroid's).
+//!
+//! Pair-error filters select on the errors *before* correction: they bias the "before"
+//! statistics and remove the frames the correction is for. Validation is therefore
+//! reported both with and without its filters, and a robust fit is preferable for
+//! calibration.
+
+use std::collections::BTreeMap;
+
+use crate::common::frameset::FrameSet;
+use crate::common::random::Rng;
+use crate::filter::partition::{Straddling, Zones, frame_zone, straddles};
+use crate::pairs::tables::PairErrorTable;
+
+/// How pair errors are reduced over a frame's pairs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Reduce {
+    /// The frame's largest pair error.
+    Max,
+    /// The frame's mean pair error (the thesis' "erreur moyenne").
+    Mean,
+}
+
+/// Keep points with `normal · p <= offset_mm` (transmitter frame, mm).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HalfSpace {
+    pub normal: [f64; 3],
+    pub offset_mm: f64,
+}
+
+/// Random subsampling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Subsample {
+    pub frames: usize,
+    pub per_zone: bool,
+    pub seed: u64,
+}
+
+/// The filters of one role (calibration or validation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FilterParams {
+    pub max_distance_error_mm: Option<f64>,
+    pub max_rotation_error_deg: Option<f64>,
+    pub reduce: Reduce,
+    pub sd_k: Option<f64>,
+    pub max_radius_mm: Option<f64>,
+    pub half_space: Option<HalfSpace>,
+    pub drop_flagged: bool,
+    pub drop_duplicates: bool,
+    pub subsample: Option<Subsample>,
+}
+
+impl FilterParams {
+    /// Data quality only.
+    pub fn none() -> FilterParams {
+        FilterParams {
+            max_distance_error_mm: None,
+            max_rotation_error_deg: None,
+            reduce: Reduce::Mean,
+            sd_k: None,
+            max_radius_mm: None,
+            half_space: None,
+            drop_flagged: true,
+            drop_duplicates: true,
+            subsample: None,
+        }
+    }
+}
+
+/// Why a frame was dropped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum DropReason {
+    AlignmentGap,
+    Flagged,
+    OutOfOrder,
+    Duplicate,
+    Radius,
+    HalfSpace,
+    DistanceError,
+    RotationError,
+    Statistical,
+    Straddling,
+    Subsample,
+}
+
+impl DropReason {
+    pub const ALL: [DropReason; 11] = [
+        DropReason::AlignmentGap,
+        DropReason::Flagged,
+        DropReason::OutOfOrder,
+        DropReason::Duplicate,
+        DropReason::Radius,
+        DropReason::HalfSpace,
+        DropReason::DistanceError,
+        DropReason::RotationError,
+        DropReason::Statistical,
+        DropReason::Straddling,
+        DropReason::Subsample,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            DropReason::AlignmentGap => "alignment_gap",
+            DropReason::Flagged => "status_flag",
+            DropReason::OutOfOrder => "out_of_order",
+            DropReason::Duplicate => "duplicate",
+            DropReason::Radius => "radius",
+            DropReason::HalfSpace => "half_space",
+            DropReason::DistanceError => "distance_error",
+            DropReason::RotationError => "rotation_error",
+            DropReason::Statistical => "statistical",
+            DropReason::Straddling => "straddling",
+            DropReason::Subsample => "subsample",
+        }
+    }
+}
+
+/// A frame's fate: kept (`None`) or why it was dropped.
+pub type Fate = Option<DropReason>;
+
+/// The name of a fate for tables: `kept` or the reason.
+pub fn fate_name(f: Fate) -> &'static str {
+    f.map_or("kept", DropReason::name)
+}
+
+/// The contract of `selection.parquet`: each frame's fate in a variant's filters.
+pub fn selection_spec() -> crate::common::columns::TableSpec {
+    use crate::common::columns::{ColumnType as T, col};
+    crate::common::columns::TableSpec {
+        name: "selection",
+        version: 1,
+        description: "One row per frame: `kept`, or the filter that dropped it.",
+        columns: vec![
+            col("session", T::Utf8, None, "Session id."),
+            col("frame", T::U64, None, "Frame id."),
+            col(
+                "status",
+                T::Utf8,
+                None,
+                "kept, alignment_gap, status_flag, out_of_order, duplicate, radius, half_space, distance_error, rotation_error, statistical, straddling or subsample.",
+            ),
+        ],
+        per_station_pattern: None,
+    }
+}
+
+/// The fates as a table of [`selection_spec`].
+pub fn selection_table(session: &str, frames: &FrameSet, fates: &[Fate]) -> crate::common::columns::Table {
+    use crate::common::columns::ColumnData;
+    crate::common::columns::Table {
+        columns: vec![
+            ColumnData::ConstStr(session.to_string(), fates.len()),
+            ColumnData::U64(frames.frame.clone()),
+            ColumnData::Str(fates.iter().map(|f| fate_name(*f).to_string()).collect()),
+        ],
+    }
+}
+
+/// Reads fates back.
+pub fn selection_from(t: &crate::io::parquet::ReadTable) -> Result<Vec<Fate>, String> {
+    match t.column("status") {
+        Some(crate::common::columns::ColumnData::Str(v)) => v
+            .iter()
+            .map(|s| {
+                if s == "kept" {
+                    Ok(None)
+                } else {
+                    DropReason::ALL
+                        .into_iter()
+                        .find(|r| r.name() == s)
+                        .map(Some)
+                        .ok_or(format!("unknown status {s:?}"))
+                }
+            })
+            .collect(),
+        _ => Err("column status is missing".into()),
+    }
+}
+
+/// Frames by fate.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct FilterReport {
+    pub frames: usize,
+    pub kept: usize,
+    pub dropped: BTreeMap<String, usize>,
+}
+
+impl FilterReport {
+    pub fn of(fates: &[Fate]) -> FilterReport {
+        let mut dropped = BTreeMap::new();
+        for f in fates.iter().flatten() {
+            *dropped.entry(f.name().to_string()).or_insert(0) += 1;
+        }
+        FilterReport {
+            frames: fates.len(),
+            kept: fates.iter().filter(|f| f.is_none()).count(),
+            dropped,
+        }
+    }
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n.max(1.0);
+    let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    (m, sd)
+}
+
+/// Everything the filters look at.
+pub struct FilterInput<'a> {
+    pub frames: &'a FrameSet,
+    /// Per frame: could it be aligned.
+    pub aligned: &'a [bool],
+    /// Pair errors before correction.
+    pub errors: &'a PairErrorTable,
+    pub zones: &'a Zones,
+    /// `labels[k][f]`: zone of station `k` in frame `f`.
+    pub labels: &'a [Vec<usize>],
+    pub straddling: Straddling,
+    /// Label of the random stream (the session id), so sessions draw independently.
+    pub stream: &'a str,
+}
+
+/// Applies the filters; returns each frame's fate.
+pub fn filter(inp: &FilterInput, params: &FilterParams) -> Vec<Fate> {
+    let fs = inp.frames;
+    let n = fs.len();
+    let mut fate: Vec<Fate> = vec![None; n];
+    let mut prev: Option<usize> = None;
+    for f in 0..n {
+        let reason = if !inp.aligned[f] {
+            Some(DropReason::AlignmentGap)
+        } else if params.drop_flagged && fs.status.iter().any(|s| s[f] != b' ') {
+            Some(DropReason::Flagged)
+        } else if prev.is_some_and(|p| fs.time_s[f] <= fs.time_s[p]) {
+            Some(DropReason::OutOfOrder)
+        } else if params.drop_duplicates
+            && prev
+                .is_some_and(|p| (0..fs.stations.len()).all(|k| fs.p[k][f] == fs.p[k][p] && fs.q[k][f] == fs.q[k][p]))
+        {
+            Some(DropReason::Duplicate)
+        } else if params
+            .max_radius_mm
+            .is_some_and(|r| fs.p.iter().any(|ps| ps[f].norm() > r))
+        {
+            Some(DropReason::Radius)
+        } else if params.half_space.is_some_and(|h| {
+            let nrm = crate::common::geometry::Vec3::from(h.normal);
+            fs.p.iter().any(|ps| nrm.dot(&ps[f]) > h.offset_mm)
+        }) {
+            Some(DropReason::HalfSpace)
+        } else {
+            let e = inp.errors.frame(f);
+            let reduce = |g: fn(&crate::common::metrics::PairErrors) -> f64| match params.reduce {
+                Reduce::Max => e.iter().map(g).fold(0.0, f64::max),
+                Reduce::Mean => e.iter().map(g).sum::<f64>() / e.len() as f64,
+            };
+            if params
+                .max_distance_error_mm
+                .is_some_and(|m| reduce(|x| x.distance_mm) > m)
+            {
+                Some(DropReason::DistanceError)
+            } else if params
+                .max_rotation_error_deg
+                .is_some_and(|m| reduce(|x| x.rotation_deg) > m)
+            {
+                Some(DropReason::RotationError)
+            } else {
+                None
+            }
+        };
+        // time order and duplicates compare with the last frame that passed data quality
+        if !matches!(
+            reason,
+            Some(DropReason::AlignmentGap | DropReason::Flagged | DropReason::OutOfOrder | DropReason::Duplicate)
+        ) {
+            prev = Some(f);
+        }
+        fate[f] = reason;
+    }
+    if let Some(k) = params.sd_k {
+        let survivors: Vec<usize> = (0..n).filter(|&f| fate[f].is_none()).collect();
+        let collect = |g: fn(&crate::common::metrics::PairErrors) -> f64| {
+            let v: Vec<f64> = survivors
+                .iter()
+                .flat_map(|&f| inp.errors.frame(f).iter().map(g))
+                .collect();
+            mean_sd(&v)
+        };
+        let stats = [
+            collect(|e| e.distance_mm),
+            collect(|e| e.vector_mm),
+            collect(|e| e.rotation_deg),
+        ];
+        for &f in &survivors {
+            let e = inp.errors.frame(f);
+            let over = e.iter().any(|x| {
+                [x.distance_mm, x.vector_mm, x.rotation_deg]
+                    .iter()
+                    .zip(&stats)
+                    .any(|(v, (m, sd))| *v > m + k * sd)
+            });
+            if over {
+                fate[f] = Some(DropReason::Statistical);
+            }
+        }
+    }
+    if inp.straddling == Straddling::Drop {
+        for f in 0..n {
+            if fate[f].is_none() && straddles(inp.labels, f) {
+                fate[f] = Some(DropReason::Straddling);
+            }
+        }
+    }
+    if let Some(s) = params.subsample {
+        let mut rng = Rng::derived(s.seed, inp.stream);
+        let groups: Vec<Vec<usize>> = if s.per_zone {
+            let mut g = vec![Vec::new(); inp.zones.count()];
+            for f in (0..n).filter(|&f| fate[f].is_none()) {
+                g[frame_zone(fs, inp.zones, f)].push(f);
+            }
+            g
+        } else {
+            vec![(0..n).filter(|&f| fate[f].is_none()).collect()]
+        };
+        for g in groups {
+            let chosen: std::collections::BTreeSet<usize> = rng
+                .sample_indices(g.len(), s.frames)
+                .into_iter()
+                .map(|i| g[i])
+                .collect();
+            for f in g {
+                if !chosen.contains(&f) {
+                    fate[f] = Some(DropReason::Subsample);
+                }
+            }
+        }
+    }
+    fate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::common::geometry::{Quat, Vec3};
+    use crate::common::metrics::PairErrors;
+    use crate::common::object::Pair;
+
+    fn setup(n: usize) -> (FrameSet, PairErrorTable) {
+        let mut fs = FrameSet::empty(&[1, 2]);
+        for f in 0..n {
+            fs.frame.push(f as u64);
+            fs.time_s.push(f as f64);
+            for k in 0..2 {
+                fs.p[k].push(Vec3::new(100.0 * (f as f64 + 1.0), 10.0 * k as f64, f as f64));
+                fs.q[k].push(Quat::identity());
+                fs.status[k].push(b' ');
+                fs.record[k].push(0);
+                fs.record_time[k].push(f as f64);
+            }
+        }
+        let e = (0..n)
+            .map(|f| PairErrors {
+                distance_mm: f as f64,
+                vector_mm: f as f64,
+                rotation_deg: 0.1 * f as f64,
+            })
+            .collect();
+        let t = PairErrorTable {
+            pairs: vec![Pair {
+                i: 0,
+                j: 1,
+                t_ij: Vec3::zeros(),
+                r_ij: Quat::identity(),
+                l_ij: 10.0,
+            }],
+            station_index: vec![0, 1],
+            n_frames: n,
+            errors: e,
+            midpoint: vec![Vec3::zeros(); n],
+        };
+        (fs, t)
+    }
+
+    fn run(fs: &FrameSet, e: &PairErrorTable, p: &FilterParams, zones: &Zones, straddling: Straddling) -> Vec<Fate> {
+        let aligned = vec![true; fs.len()];
+        let labels = crate::filter::partition::labels(fs, zones);
+        filter(
+            &FilterInput {
+                frames: fs,
+                aligned: &aligned,
+                errors: e,
+                zones,
+                labels: &labels,
+                straddling,
+                stream: "s",
+            },
+            p,
+        )
+    }
+
+    #[test]
+    fn each_filter_has_its_reason_and_the_first_wins() {
+        let (mut fs, e) = setup(10);
+        fs.status[1][1] = b'D';
+        fs.p[0][3] = fs.p[0][2];
+        fs.p[1][3] = fs.p[1][2];
+        fs.time_s[4] = 1.5; // before frame 3's time
+        let p = FilterParams {
+            max_distance_error_mm: Some(7.5),
+            max_radius_mm: Some(900.0),
+            half_space: Some(HalfSpace {
+                normal: [0.0, 0.0, 1.0],
+                offset_mm: 6.5,
+            }),
+            ..FilterParams::none()
+        };
+        let fates = run(&fs, &e, &p, &Zones::one(), Straddling::Joint);
+        let names: Vec<&str> = fates.iter().map(|f| fate_name(*f)).collect();
+        assert_eq!(
+            names,
+            [
+                "kept",
+                "status_flag",
+                "kept",
+                "duplicate",
+                "out_of_order",
+                "kept",
+                "kept",
+                "half_space",
+                "radius",
+                "radius"
+            ]
+        );
+        let r = FilterReport::of(&fates);
+        assert_eq!((r.frames, r.kept, r.dropped["radius"]), (10, 4, 2));
+    }
+
+    #[test]
+    fn mean_and_max_reductions_differ() {
+        let (fs, mut e) = setup(3);
+        // two pairs per frame: errors (1, 9): mean 5, max 9
+        e.pairs.push(e.pairs[0].clone());
+        e.errors = (0..3)
+            .flat_map(|_| [1.0, 9.0])
+            .map(|d| PairErrors {
+                distance_mm: d,
+                vector_mm: 0.0,
+                rotation_deg: 0.0,
+            })
+            .collect();
+        let p = |reduce| FilterParams {
+            max_distance_error_mm: Some(6.0),
+            reduce,
+            ..FilterParams::none()
+        };
+        assert!(
+            run(&fs, &e, &p(Reduce::Mean), &Zones::one(), Straddling::Joint)
+                .iter()
+                .all(|f| f.is_none())
+        );
+        assert!(
+            run(&fs, &e, &p(Reduce::Max), &Zones::one(), Straddling::Joint)
+                .iter()
+                .all(|f| *f == Some(DropReason::DistanceError))
+        );
+    }
+
+    #[test]
+    fn statistical_straddling_and_seeded_subsampling() {
+        let (fs, mut e) = setup(50);
+        for (f, x) in e.errors.iter_mut().enumerate() {
+            x.distance_mm = if f == 20 { 100.0 } else { 1.0 + (f % 3) as f64 };
+            x.vector_mm = 0.0;
+            x.rotation_deg = 0.0;
+        }
+        let p = FilterParams {
+            sd_k: Some(3.0),
+            ..FilterParams::none()
+        };
+        let fates = run(&fs, &e, &p, &Zones::one(), Straddling::Joint);
+        assert_eq!(fates.iter().filter(|f| f.is_some()).count(), 1);
+        assert_eq!(fates[20], Some(DropReason::Statistical));
+        // frame 9: the stations are 1000.04 and 1000.09 mm from the transmitter
+        let zones = Zones {
+            boundaries_mm: vec![1000.06],
+        };
+        let fates = run(&fs, &e, &FilterParams::none(), &zones, Straddling::Drop);
+        let dropped: Vec<usize> = (0..50).filter(|&f| fates[f].is_some()).collect();
+        assert_eq!(dropped, vec![9]);
+        assert_eq!(fates[9], Some(DropReason::Straddling));
+        assert!(
+            run(&fs, &e, &FilterParams::none(), &zones, Straddling::Joint)
+                .iter()
+                .all(|f| f.is_none())
+        );
+        // subsampling: reproducible, N kept
+        let p = FilterParams {
+            subsample: Some(Subsample {
+                frames: 7,
+                per_zone: false,
+                seed: 42,
+            }),
+            ..FilterParams::none()
+        };
+        let a = run(&fs, &e, &p, &Zones::one(), Straddling::Joint);
+        let b = run(&fs, &e, &p, &Zones::one(), Straddling::Joint);
+        assert_eq!(a, b);
+        assert_eq!(a.iter().filter(|f| f.is_none()).count(), 7);
+        let p = FilterParams {
+            subsample: Some(Subsample {
+                frames: 3,
+                per_zone: true,
+                seed: 42,
+            }),
+            ..FilterParams::none()
+        };
+        let z = Zones {
+            boundaries_mm: vec![2500.0],
+        };
+        let c = run(&fs, &e, &p, &z, Straddling::Joint);
+        assert_eq!(c.iter().filter(|f| f.is_none()).count(), 6, "3 per zone, 2 zones");
+    }
+}

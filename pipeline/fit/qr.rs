@@ -1,0 +1,364 @@
+//! Householder QR of tall, narrow least-squares problems (the fit's designs: a few hundred
+//! thousand rows, at most a few hundred columns), factored a small chunk of rows at a time.
+//!
+//! The triangular factor `R` is updated with each chunk `C` by the Householder QR of the
+//! stacked `[R; C]` (LAPACK's `dtpqrt`): reflection `j` combines row `j` of `R` with the
+//! chunk's column `j`, zeroes that column, and is applied to the columns after it. Over all
+//! chunks this is one Householder QR of the whole matrix — the same arithmetic stability,
+//! the same `2mn²` operations, never the normal equations — but every step works on a chunk
+//! of [`CHUNK`] rows that stays in the level-1 cache. faer's general blocked QR, written
+//! for square-ish matrices, factors a 300 000 × 34 matrix (the design of a 100 000-frame fit)
+//! in about 230 ms on the development machine, this in about 95 ms (`cargo bench --bench fit
+//! -- qr`). The chunks' Householder vectors are kept, so `Qᵀb` for any right-hand side is
+//! applied chunk by chunk in the order they were made.
+//!
+//! The loops use the widest vector instructions the processor has (chosen at run time by
+//! `pulp`, with fused multiply–adds where there are some), as faer's own kernels do: the
+//! result is the same bit for bit on a given processor, whatever the number of threads, and
+//! may differ in the last bits between processors of different vector widths.
+
+/// Rows per chunk: 128 rows of 34 columns (35 KB) fit the level-1 data cache with room for
+/// `R`.
+pub const CHUNK: usize = 128;
+
+/// A QR factorisation built row chunk by row chunk. `push` rows, then read [`TallQr::r`] or
+/// [`TallQr::solve`].
+pub struct TallQr {
+    n: usize,
+    /// `R`, row-major `n × n` (the upper triangle is meaningful).
+    r: Vec<f64>,
+    /// Every chunk's Householder vectors, column-major within the chunk (`rows × n`).
+    v: Vec<f64>,
+    /// Every chunk's `n` reflection coefficients.
+    tau: Vec<f64>,
+    /// Rows of each chunk.
+    chunk_rows: Vec<usize>,
+    rows: usize,
+    /// A chunk, column-major, being filled.
+    buf: Vec<f64>,
+}
+
+impl TallQr {
+    /// A factorisation of `ncols` columns, with room for about `rows` rows.
+    pub fn new(ncols: usize, rows: usize) -> TallQr {
+        TallQr {
+            n: ncols,
+            r: vec![0.0; ncols * ncols],
+            v: Vec::with_capacity(rows * ncols),
+            tau: Vec::with_capacity(rows.div_ceil(CHUNK) * ncols),
+            chunk_rows: Vec::with_capacity(rows.div_ceil(CHUNK)),
+            rows: 0,
+            buf: Vec::with_capacity(CHUNK * ncols),
+        }
+    }
+
+    /// Rows factored so far.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Factors these rows (row-major, `ncols` values per row) after the earlier ones.
+    pub fn push(&mut self, rows: &[f64]) {
+        let n = self.n;
+        assert_eq!(rows.len() % n.max(1), 0, "rows of {n} values");
+        if n == 0 {
+            return;
+        }
+        for chunk in rows.chunks(CHUNK * n) {
+            let m = chunk.len() / n;
+            self.buf.clear();
+            self.buf.resize(m * n, 0.0);
+            for (i, row) in chunk.chunks_exact(n).enumerate() {
+                for (j, &x) in row.iter().enumerate() {
+                    self.buf[j * m + i] = x;
+                }
+            }
+            let t0 = self.tau.len();
+            self.tau.resize(t0 + n, 0.0);
+            pulp::Arch::new().dispatch(FactorChunk {
+                r: &mut self.r,
+                c: &mut self.buf,
+                tau: &mut self.tau[t0..],
+                m,
+                n,
+            });
+            self.v.extend_from_slice(&self.buf);
+            self.chunk_rows.push(m);
+            self.rows += m;
+        }
+    }
+
+    /// `R` (`n × n`, upper triangular).
+    pub fn r(&self) -> faer::Mat<f64> {
+        let n = self.n;
+        faer::Mat::from_fn(n, n, |i, j| if j >= i { self.r[i * n + j] } else { 0.0 })
+    }
+
+    /// The least-squares solution of `A x = b` for each column of `b` (`rows × k`). A zero
+    /// pivot (a column with no weight) gives a zero coefficient; rank is the caller's check.
+    pub fn solve(&self, b: &faer::Mat<f64>) -> faer::Mat<f64> {
+        assert_eq!(b.nrows(), self.rows, "one right-hand side value per factored row");
+        let (n, k) = (self.n, b.ncols());
+        let col = |c: usize| b.col(c).try_as_col_major().expect("contiguous column").as_slice();
+        // Qᵀb, three right-hand sides per pass over the Householder vectors
+        let mut z = vec![vec![0.0; n]; k];
+        let mut c = 0;
+        for zs in z.chunks_mut(3) {
+            match zs {
+                [z0, z1, z2] => pulp::Arch::new().dispatch(ApplyQt {
+                    qr: self,
+                    b: [col(c), col(c + 1), col(c + 2)],
+                    z: [z0, z1, z2],
+                }),
+                _ => {
+                    for (i, zi) in zs.iter_mut().enumerate() {
+                        pulp::Arch::new().dispatch(ApplyQt {
+                            qr: self,
+                            b: [col(c + i)],
+                            z: [zi],
+                        })
+                    }
+                }
+            }
+            c += zs.len();
+        }
+        let mut x = faer::Mat::<f64>::zeros(n, k);
+        for (c, zc) in z.iter().enumerate() {
+            for j in (0..n).rev() {
+                let mut s = zc[j];
+                for l in j + 1..n {
+                    s -= self.r[j * n + l] * x[(l, c)];
+                }
+                let d = self.r[j * n + j];
+                x[(j, c)] = if d == 0.0 { 0.0 } else { s / d };
+            }
+        }
+        x
+    }
+}
+
+struct FactorChunk<'a> {
+    r: &'a mut [f64],
+    c: &'a mut [f64],
+    tau: &'a mut [f64],
+    m: usize,
+    n: usize,
+}
+
+impl pulp::WithSimd for FactorChunk<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let FactorChunk { r, c, tau, m, n } = self;
+        for j in 0..n {
+            let (head, tail) = c.split_at_mut((j + 1) * m);
+            let v = &mut head[j * m..];
+            let alpha = r[j * n + j];
+            let [sigma] = dots(simd, [&*v], v);
+            if sigma == 0.0 {
+                // nothing to zero: the identity (LAPACK's dlarfg)
+                tau[j] = 0.0;
+                continue;
+            }
+            let norm = alpha.hypot(sigma.sqrt());
+            let beta = if alpha >= 0.0 { -norm } else { norm };
+            let t = (beta - alpha) / beta;
+            let scale = 1.0 / (alpha - beta);
+            for x in v.iter_mut() {
+                *x *= scale;
+            }
+            r[j * n + j] = beta;
+            tau[j] = t;
+            let v = &*v;
+            let r_row = &mut r[j * n + j + 1..(j + 1) * n];
+            // the later columns four at a time (one pass over `v` for four of them)
+            let mut groups = tail.chunks_exact_mut(4 * m);
+            let mut r_groups = r_row.chunks_exact_mut(4);
+            for (g, rg) in (&mut groups).zip(&mut r_groups) {
+                let (c0, rest) = g.split_at_mut(m);
+                let (c1, rest) = rest.split_at_mut(m);
+                let (c2, c3) = rest.split_at_mut(m);
+                let d = dots(simd, [&*c0, &*c1, &*c2, &*c3], v);
+                let w = [0, 1, 2, 3].map(|i| t * (rg[i] + d[i]));
+                for i in 0..4 {
+                    rg[i] -= w[i];
+                }
+                axpys(simd, w.map(|x| -x), v, [c0, c1, c2, c3]);
+            }
+            for (col, rl) in groups
+                .into_remainder()
+                .chunks_exact_mut(m)
+                .zip(r_groups.into_remainder())
+            {
+                let [d] = dots(simd, [&*col], v);
+                let w = t * (*rl + d);
+                *rl -= w;
+                axpys(simd, [-w], v, [col]);
+            }
+        }
+    }
+}
+
+struct ApplyQt<'a, const N: usize> {
+    qr: &'a TallQr,
+    b: [&'a [f64]; N],
+    z: [&'a mut [f64]; N],
+}
+
+impl<const N: usize> pulp::WithSimd for ApplyQt<'_, N> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let ApplyQt { qr, b, z } = self;
+        let n = qr.n;
+        let mut part = [[0.0; CHUNK]; N];
+        let (mut row, mut at) = (0, 0);
+        for (ci, &m) in qr.chunk_rows.iter().enumerate() {
+            for (p, col) in part.iter_mut().zip(&b) {
+                p[..m].copy_from_slice(&col[row..row + m]);
+            }
+            let tau = &qr.tau[ci * n..(ci + 1) * n];
+            for j in 0..n {
+                if tau[j] == 0.0 {
+                    continue;
+                }
+                let v = &qr.v[at + j * m..at + (j + 1) * m];
+                let d = dots(simd, part.each_ref().map(|p| &p[..m]), v);
+                let w: [f64; N] = std::array::from_fn(|c| tau[j] * (z[c][j] + d[c]));
+                for c in 0..N {
+                    z[c][j] -= w[c];
+                }
+                axpys(simd, w.map(|x| -x), v, part.each_mut().map(|p| &mut p[..m]));
+            }
+            row += m;
+            at += m * n;
+        }
+    }
+}
+
+/// `Σ_i a_c[i] v[i]` for each `a_c`, in vectors of the processor's width, two partial
+/// sums per column.
+#[inline(always)]
+fn dots<S: pulp::Simd, const N: usize>(simd: S, a: [&[f64]; N], v: &[f64]) -> [f64; N] {
+    let m = v.len();
+    let (vh, vt) = S::as_simd_f64s(v);
+    let a = a.map(|x| S::as_simd_f64s(&x[..m]));
+    let zero = simd.splat_f64s(0.0);
+    let (mut even, mut odd) = ([zero; N], [zero; N]);
+    let pairs = vh.len() / 2;
+    for i in 0..pairs {
+        let (v0, v1) = (vh[2 * i], vh[2 * i + 1]);
+        for c in 0..N {
+            even[c] = simd.mul_add_e_f64s(a[c].0[2 * i], v0, even[c]);
+            odd[c] = simd.mul_add_e_f64s(a[c].0[2 * i + 1], v1, odd[c]);
+        }
+    }
+    if vh.len() % 2 == 1 {
+        for c in 0..N {
+            even[c] = simd.mul_add_e_f64s(a[c].0[2 * pairs], vh[2 * pairs], even[c]);
+        }
+    }
+    std::array::from_fn(|c| {
+        let tail: f64 = a[c].1.iter().zip(vt).map(|(x, y)| x * y).sum();
+        simd.reduce_sum_f64s(simd.add_f64s(even[c], odd[c])) + tail
+    })
+}
+
+/// `y_c += w_c v` for each `y_c`.
+#[inline(always)]
+fn axpys<S: pulp::Simd, const N: usize>(simd: S, w: [f64; N], v: &[f64], y: [&mut [f64]; N]) {
+    let (vh, vt) = S::as_simd_f64s(v);
+    for (wc, yc) in w.into_iter().zip(y) {
+        let (yh, yt) = S::as_mut_simd_f64s(&mut yc[..v.len()]);
+        let ws = simd.splat_f64s(wc);
+        for (yi, vi) in yh.iter_mut().zip(vh) {
+            *yi = simd.mul_add_e_f64s(ws, *vi, *yi);
+        }
+        for (yi, vi) in yt.iter_mut().zip(vt) {
+            *yi += wc * vi;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::common::random::Rng;
+    use faer::linalg::solvers::SolveLstsq;
+
+    fn random(rows: usize, cols: usize, seed: u64) -> Vec<f64> {
+        let mut rng = Rng::new(seed);
+        (0..rows * cols).map(|_| rng.range(-1.0, 1.0)).collect()
+    }
+
+    fn factor(a: &[f64], n: usize, pushes: usize) -> TallQr {
+        let mut qr = TallQr::new(n, a.len() / n);
+        let m = a.len() / n;
+        let step = m.div_ceil(pushes);
+        for part in a.chunks(step * n) {
+            qr.push(part);
+        }
+        qr
+    }
+
+    #[test]
+    fn hand_solvable_least_squares() {
+        // the mean of 1, 2, 6 and a line through (0,1), (1,3), (2,5), (3,7) exactly
+        let qr = factor(&[1.0, 1.0, 1.0], 1, 1);
+        let x = qr.solve(&faer::Mat::from_fn(3, 1, |i, _| [1.0, 2.0, 6.0][i]));
+        assert!((x[(0, 0)] - 3.0).abs() < 1e-15);
+        let qr = factor(&[1.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1.0, 3.0], 2, 1);
+        let x = qr.solve(&faer::Mat::from_fn(4, 1, |i, _| 1.0 + 2.0 * i as f64));
+        assert!((x[(0, 0)] - 1.0).abs() < 1e-14 && (x[(1, 0)] - 2.0).abs() < 1e-14);
+        // |R| of a column is its norm
+        assert!((qr.r()[(0, 0)].abs() - 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn agrees_with_faer_whatever_the_chunks() {
+        let (m, n) = (1000, 34);
+        let a = random(m, n, 7);
+        let b = faer::Mat::from_fn(m, 3, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
+        let am = faer::Mat::from_fn(m, n, |i, j| a[i * n + j]);
+        let reference = am.qr().solve_lstsq(&b);
+        let rf = am.qr().thin_R().to_owned();
+        for pushes in [1, 3, 1000] {
+            let qr = factor(&a, n, pushes);
+            assert_eq!(qr.rows(), m);
+            let x = qr.solve(&b);
+            for i in 0..n {
+                for c in 0..3 {
+                    assert!(
+                        (x[(i, c)] - reference[(i, c)]).abs() < 1e-12,
+                        "{pushes} pushes, x[{i},{c}]"
+                    );
+                }
+                // R is unique up to the sign of each row
+                let r = qr.r();
+                let sign = (r[(i, i)] * rf[(i, i)]).signum();
+                for j in 0..n {
+                    assert!((r[(i, j)] - sign * rf[(i, j)]).abs() < 1e-11, "R[{i},{j}]");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_column_of_zeros_gives_a_zero_pivot_and_no_nan() {
+        let (m, n) = (300, 4);
+        let mut a = random(m, n, 3);
+        for i in 0..m {
+            a[i * n + 2] = 0.0;
+        }
+        let qr = factor(&a, n, 2);
+        assert_eq!(qr.r()[(2, 2)], 0.0);
+        let b = faer::Mat::from_fn(m, 1, |i, _| a[i * n] + 2.0 * a[i * n + 3]);
+        let x = qr.solve(&b);
+        let want = [1.0, 0.0, 0.0, 2.0];
+        for i in 0..n {
+            assert!((x[(i, 0)] - want[i]).abs() < 1e-12, "x[{i}] = {}", x[(i, 0)]);
+        }
+    }
+}

@@ -1,0 +1,269 @@
+//! Model selection: the degree and the ridge chosen by cross-validation on the calibration
+//! frames (`fit.select`).
+//!
+//! Neighbouring frames of a sweep are nearly identical, so random folds would score a
+//! model on frames it has practically seen. The folds are therefore **contiguous blocks**
+//! of the calibration frames in recording order (sessions one after the other). For each
+//! candidate (degree × ridge) and fold, the model is fitted on the other folds with the
+//! variant's other parameters, and the held-out frames are corrected with it; the fold's
+//! score is the mean of the two error ratios after/before correction of its pairs (mean
+//! distance error, mean rotation error), so that millimetres and degrees weigh alike and a
+//! score of 1 means "no better than no correction". The candidate's score is the mean over
+//! folds; the lowest wins (ties: the first listed). A candidate that some fold cannot fit
+//! (too few frames, rank-deficient) is refused with the reason, never chosen. Held-out
+//! sensors whose orientation correction is undefined (`|f_q| ≥ 1`) leave their frame out of
+//! the score, and are counted.
+
+use crate::common::geometry::{Quat, Vec3};
+use crate::common::object::Object;
+use crate::fit::solve::{FitData, FitError, FitParams, Ridge, fit};
+use crate::model::file::{Model, RidgeReport};
+
+/// What to choose from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SelectParams {
+    pub degrees: Vec<usize>,
+    /// `None`: no ridge.
+    pub ridges: Vec<Option<Ridge>>,
+    pub folds: usize,
+}
+
+/// One candidate's result.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct CandidateScore {
+    pub degree: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ridge: Option<RidgeReport>,
+    /// Mean over folds of (distance ratio + rotation ratio) / 2; absent when refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<f64>,
+    /// Mean over folds of the held-out mean distance error after / before correction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_ratio: Option<f64>,
+    /// The same for the rotation error.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_ratio: Option<f64>,
+    /// Per fold, the score.
+    #[serde(default)]
+    pub fold_scores: Vec<f64>,
+    /// Why a fold could not be fitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+    /// Held-out frames left out of the score (`|f_q| ≥ 1` at a sensor).
+    #[serde(default)]
+    pub frames_refused: usize,
+}
+
+/// The selection, as recorded in the model file.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct SelectionReport {
+    /// How the folds were made and what the score is.
+    pub method: String,
+    pub folds: usize,
+    pub candidates: Vec<CandidateScore>,
+    pub chosen_degree: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chosen_ridge: Option<RidgeReport>,
+}
+
+fn report(r: &Option<Ridge>) -> Option<RidgeReport> {
+    r.map(|r| RidgeReport {
+        position: r.position,
+        orientation: r.orientation,
+        degree_weighted: r.degree_weighted,
+    })
+}
+
+/// The frames `range` of `data`.
+fn frames_of(data: &FitData, frames: impl Iterator<Item = usize>) -> FitData {
+    let k = data.k;
+    let mut out = FitData {
+        k,
+        p: Vec::new(),
+        q: Vec::new(),
+    };
+    for f in frames {
+        out.p.extend_from_slice(&data.p[f * k..(f + 1) * k]);
+        out.q.extend_from_slice(&data.q[f * k..(f + 1) * k]);
+    }
+    out
+}
+
+/// (Σ distance after / Σ before, Σ rotation after / Σ before, frames refused) of `held`.
+fn held_out_ratios(object: &Object, model: &crate::model::file::CompiledModel, held: &FitData) -> (f64, f64, usize) {
+    let pairs = object.pairs();
+    let k = held.k;
+    let mut phi = vec![0.0; model.model.exponents.len()];
+    let (mut db, mut da, mut rb, mut ra, mut refused) = (0.0, 0.0, 0.0, 0.0, 0);
+    let mut cp = vec![Vec3::zeros(); k];
+    let mut cq = vec![Quat::identity(); k];
+    for f in 0..held.frames() {
+        let mut ok = true;
+        for s in 0..k {
+            let c = model.correct(&held.p[f * k + s], &held.q[f * k + s], &mut phi);
+            ok &= c.ok;
+            cp[s] = c.p;
+            cq[s] = c.q;
+        }
+        if !ok {
+            refused += 1;
+            continue;
+        }
+        for pr in &pairs {
+            let (i, j) = (f * k + pr.i, f * k + pr.j);
+            let before = crate::common::metrics::pair_errors(pr, &held.p[i], &held.q[i], &held.p[j], &held.q[j]);
+            let after = crate::common::metrics::pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
+            db += before.distance_mm;
+            da += after.distance_mm;
+            rb += before.rotation_deg;
+            ra += after.rotation_deg;
+        }
+    }
+    (da / db.max(1e-300), ra / rb.max(1e-300), refused)
+}
+
+/// Scores every candidate and returns the parameters of the best one and the report.
+pub fn select(
+    object: &Object,
+    data: &FitData,
+    base: &FitParams,
+    sp: &SelectParams,
+) -> Result<(FitParams, SelectionReport), FitError> {
+    let n = data.frames();
+    let folds = sp.folds.clamp(2, n.max(2));
+    let bounds: Vec<usize> = (0..=folds).map(|i| i * n / folds).collect();
+    let mut candidates = Vec::new();
+    for &degree in &sp.degrees {
+        for ridge in &sp.ridges {
+            let params = FitParams {
+                degree,
+                ridge: *ridge,
+                ..base.clone()
+            };
+            let mut c = CandidateScore {
+                degree,
+                ridge: report(ridge),
+                score: None,
+                distance_ratio: None,
+                rotation_ratio: None,
+                fold_scores: Vec::new(),
+                refused: None,
+                frames_refused: 0,
+            };
+            let (mut dsum, mut rsum) = (0.0, 0.0);
+            for i in 0..folds {
+                let (lo, hi) = (bounds[i], bounds[i + 1]);
+                let train = frames_of(data, (0..lo).chain(hi..n));
+                let held = frames_of(data, lo..hi);
+                match fit(object, &train, &params) {
+                    Ok(fitted) => {
+                        let model = Model::bare(&params, fitted.zones).compile();
+                        let (d, r, refused) = held_out_ratios(object, &model, &held);
+                        c.fold_scores.push((d + r) / 2.0);
+                        c.frames_refused += refused;
+                        dsum += d;
+                        rsum += r;
+                    }
+                    Err(e) => {
+                        c.refused = Some(format!("fold {} of {folds}: {e}", i + 1));
+                        break;
+                    }
+                }
+            }
+            if c.refused.is_none() {
+                let f = folds as f64;
+                c.distance_ratio = Some(dsum / f);
+                c.rotation_ratio = Some(rsum / f);
+                c.score = Some(c.fold_scores.iter().sum::<f64>() / f);
+            }
+            candidates.push((params, c));
+        }
+    }
+    let best = candidates
+        .iter()
+        .enumerate()
+        .filter_map(|(i, (_, c))| c.score.map(|s| (i, s)))
+        .fold(None, |acc: Option<(usize, f64)>, (i, s)| match acc {
+            Some((_, b)) if b <= s => acc,
+            _ => Some((i, s)),
+        });
+    let Some((best, _)) = best else {
+        let why = candidates
+            .first()
+            .and_then(|(_, c)| c.refused.clone())
+            .unwrap_or_else(|| "no candidate".into());
+        return Err(FitError::Numerical(format!(
+            "model selection: no candidate could be fitted on every fold (first: {why}); lower the degrees, add ridge candidates or record more frames"
+        )));
+    };
+    let chosen = candidates[best].0.clone();
+    let report = SelectionReport {
+        method: format!(
+            "{folds} contiguous blocks of the calibration frames in recording order; each candidate fitted on the other blocks, scored on the held-out block's pairs by (distance after/before + rotation after/before) / 2, averaged over blocks; lowest wins"
+        ),
+        folds,
+        chosen_degree: chosen.degree,
+        chosen_ridge: report(&chosen.ridge),
+        candidates: candidates.into_iter().map(|(_, c)| c).collect(),
+    };
+    Ok((chosen, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::solve::tests::{poses, synthetic, tetra};
+    use crate::model::basis::BasisKind;
+
+    #[test]
+    fn cross_validation_finds_the_degree_of_a_polynomial_field() {
+        // a degree-2 field with noise-free data: degree 1 cannot follow it, degree 2 and
+        // above can; the first candidate at the minimum score is degree 2
+        let (_, data) = synthetic(BasisKind::Legendre, 2, vec![], &poses(400, 7, 250.0, 700.0), 11);
+        let object = tetra();
+        let sp = SelectParams {
+            degrees: vec![1, 2, 3],
+            ridges: vec![None],
+            folds: 4,
+        };
+        let (chosen, rep) = select(&object, &data, &FitParams::default_for(4), &sp).unwrap();
+        let scores: Vec<f64> = rep.candidates.iter().map(|c| c.score.unwrap()).collect();
+        assert!(scores[0] > 10.0 * scores[1], "{scores:?}");
+        assert!(scores[1] < 1e-4, "{scores:?}");
+        assert_eq!(chosen.degree, rep.chosen_degree);
+        assert!(chosen.degree >= 2, "{rep:?}");
+        assert_eq!(rep.folds, 4);
+        assert_eq!(rep.candidates[0].fold_scores.len(), 4);
+    }
+
+    #[test]
+    fn candidates_that_cannot_be_fitted_are_refused_not_chosen() {
+        // 40 undistorted frames: too few for degree 6 in a fold of 20, enough for degree 1
+        let object = tetra();
+        let data = {
+            let mut d = FitData {
+                k: 4,
+                p: Vec::new(),
+                q: Vec::new(),
+            };
+            for (c, r) in poses(40, 3, 250.0, 700.0) {
+                for st in &object.stations {
+                    d.p.push(c + r * st.t);
+                    d.q.push(r * st.r);
+                }
+            }
+            d
+        };
+        let sp = SelectParams {
+            degrees: vec![6, 1],
+            ridges: vec![None],
+            folds: 2,
+        };
+        let (chosen, rep) = select(&object, &data, &FitParams::default_for(4), &sp).unwrap();
+        assert!(
+            rep.candidates[0].refused.as_deref().unwrap().contains("fold 1 of 2"),
+            "{rep:?}"
+        );
+        assert_eq!(chosen.degree, 1);
+    }
+}

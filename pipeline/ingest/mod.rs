@@ -1,0 +1,4 @@
+//! The `ingest` stage (`stages.ingest`): raw logs to records, frames and diagnostics.
+
+pub mod frames;
+pub mod task;

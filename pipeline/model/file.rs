@@ -1,0 +1,505 @@
+//! The distortion model: the artifact a lab keeps and reuses for months (`model.json`,
+//! schema `schemas/model.schema.json`), and its evaluation.
+//!
+//! For a measured pose `(p, q)` (METHOD.md section 4), in the zone `z` of `|p|`:
+//!
+//! * `u = (p − c_z) / s_z` (per axis), the zone's normalised coordinates;
+//! * `f_p(p) = Σ_t a_t φ_t(u)` (mm) and `f_q(p) = v = Σ_t b_t φ_t(u)` (three components each);
+//! * corrected pose: `p' = p + f_p(p)`, `q' = q_e ⊗ q` with `q_e = (√(1 − |v|²), v)`.
+//!
+//! Near a zone boundary, an optional blending band of width `blend_mm` mixes the two zones'
+//! fields linearly in `|p|`. `q_e` is undefined for `|v| ≥ 1` (far extrapolation): such a
+//! record is **refused** — left without a corrected pose and counted — never clipped.
+//! Every corrected record also says whether `p` lies outside the box of the calibration
+//! data of its zone.
+
+use std::collections::BTreeMap;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::common::geometry::{Quat, Vec3, canonical};
+use crate::filter::partition::Straddling;
+use crate::model::basis::{Basis, BasisKind};
+
+/// The value of `format` in every model file.
+pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
+/// The model file version this tool writes and reads.
+pub const MODEL_VERSION: u32 = 1;
+
+/// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Field3 {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+}
+
+impl Field3 {
+    pub fn zeros(n: usize) -> Field3 {
+        Field3 {
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            z: vec![0.0; n],
+        }
+    }
+    pub fn component(&self, c: usize) -> &Vec<f64> {
+        [&self.x, &self.y, &self.z][c]
+    }
+    pub fn component_mut(&mut self, c: usize) -> &mut Vec<f64> {
+        match c {
+            0 => &mut self.x,
+            1 => &mut self.y,
+            _ => &mut self.z,
+        }
+    }
+}
+
+/// One zone's polynomials and normalisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ModelZone {
+    pub index: usize,
+    /// Distance range from the transmitter, mm (`r_max_mm` absent: unbounded).
+    pub r_min_mm: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_max_mm: Option<f64>,
+    /// Normalisation: `u = (p − centre_mm) / scale_mm`, per axis (the centre and half-range
+    /// of the calibration data's box in this zone).
+    pub centre_mm: [f64; 3],
+    pub scale_mm: [f64; 3],
+    /// Box of the calibration data in this zone, mm.
+    pub box_min_mm: [f64; 3],
+    pub box_max_mm: [f64; 3],
+    /// Calibration frames with a sensor in this zone.
+    pub frames: usize,
+    /// Position error field `f_p`, mm.
+    pub position: Field3,
+    /// Orientation error field `f_q` (the error quaternion's vector part).
+    pub orientation: Field3,
+}
+
+/// How the unobservable constants (METHOD.md section 5.4) were fixed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Constants {
+    /// `zero_at_centre` (the default), `truth`, `reference_pose` or `direct`.
+    pub method: String,
+    /// In words.
+    pub detail: String,
+    /// With `truth` or `reference_pose`: the global rigid motion the reference fixed
+    /// (METHOD.md 5.4), applied after the polynomials: `p'' = r p' + t`, `q'' = r ⊗ q'`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<RigidMotion>,
+}
+
+/// A rigid motion `x ↦ r x + t` (transmitter frame).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RigidMotion {
+    /// Rotation, unit quaternion `[w, x, y, z]`.
+    pub rotation_wxyz: [f64; 4],
+    pub translation_mm: [f64; 3],
+}
+
+impl RigidMotion {
+    pub fn new(r: &Quat, t: &Vec3) -> RigidMotion {
+        RigidMotion {
+            rotation_wxyz: crate::common::geometry::wxyz(r),
+            translation_mm: (*t).into(),
+        }
+    }
+
+    /// The rotation and translation (an invalid quaternion is the identity).
+    pub fn parts(&self) -> (Quat, Vec3) {
+        let [w, x, y, z] = self.rotation_wxyz;
+        (
+            crate::common::geometry::quat_wxyz(w, x, y, z).unwrap_or_else(Quat::identity),
+            Vec3::from(self.translation_mm),
+        )
+    }
+}
+
+/// Diagnostics of one stage of the fit (orientation or position).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StageReport {
+    /// Iterations done (Gauss–Newton, gradient iterations or IRLS).
+    pub iterations: usize,
+    /// Why it stopped.
+    pub stop: String,
+    /// RMS of the pair residuals before and after (degrees for orientation, mm for position).
+    pub rms_before: f64,
+    pub rms_after: f64,
+    /// Columns of the design (unknowns per component) and its numerical rank.
+    pub columns: usize,
+    pub rank: usize,
+    /// Extreme singular values of the (normalised, weighted, regularised) design.
+    pub smallest_singular_value: f64,
+    pub largest_singular_value: f64,
+}
+
+/// Diagnostics of the whole fit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FitReport {
+    /// `difference` or `gradient`.
+    pub method: String,
+    /// `qr` or `svd`.
+    pub solver: String,
+    /// Ridge weights (position in mm², orientation in quaternion units²), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ridge: Option<RidgeReport>,
+    /// Huber threshold (in robust standard deviations), if a robust loss was used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub huber_k: Option<f64>,
+    /// Calibration frames and pairs used.
+    pub frames: usize,
+    pub pairs: usize,
+    pub orientation: StageReport,
+    pub position: StageReport,
+    /// Non-fatal remarks (few frames, extrapolation, …).
+    #[serde(default)]
+    pub warnings: Vec<String>,
+    /// How the degree and ridge were chosen by cross-validation (`fit.select`), if they were.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection: Option<crate::fit::select::SelectionReport>,
+}
+
+/// Ridge regularisation that was used.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RidgeReport {
+    pub position: f64,
+    pub orientation: f64,
+    pub degree_weighted: bool,
+}
+
+/// The tracker settings of the calibration sessions: applying the model to recordings made
+/// with other settings is refused unless explicitly allowed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrackerInfo {
+    pub format: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub units: Option<String>,
+    /// Output list of each station (key: station number).
+    pub output_lists: BTreeMap<String, Vec<u16>>,
+    pub rate_hz: f64,
+}
+
+/// A calibration session the model was fitted from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SourceSession {
+    pub id: String,
+    pub file: String,
+    pub blake3: String,
+    pub bytes: u64,
+    pub frames_used: usize,
+}
+
+/// Where the model comes from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    pub study: String,
+    /// Hash of the study subtree the fit depends on.
+    pub config_hash: String,
+    pub variant: String,
+    pub tool_version: String,
+    pub calibration_sessions: Vec<SourceSession>,
+}
+
+/// A fitted distortion model, as stored in `model.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// Always `pipeline-distortion-model`.
+    pub format: String,
+    /// Model file version (this tool: 1).
+    pub version: u32,
+    /// What the numbers mean.
+    pub about: String,
+    pub basis: BasisKind,
+    pub degree: usize,
+    /// Exponents `[a, b, c]` of each term, and their readable names.
+    pub exponents: Vec<[u8; 3]>,
+    pub terms: Vec<String>,
+    /// Zone boundaries (distance from the transmitter), mm.
+    pub boundaries_mm: Vec<f64>,
+    pub straddling: Straddling,
+    /// Width of the blending band around each boundary, mm (0: none).
+    pub blend_mm: f64,
+    pub zones: Vec<ModelZone>,
+    pub constants: Constants,
+    pub fit: FitReport,
+    pub tracker: TrackerInfo,
+    pub provenance: Provenance,
+}
+
+/// What the `about` field says.
+pub const ABOUT: &str = "Distortion model of an electromagnetic tracker. For a measured position p (mm, transmitter frame) in zone z (by |p|): u = (p - centre_mm) / scale_mm per axis; f_p(p) = sum_t position.c[t] * phi_t(u) (mm) and v = f_q(p) = sum_t orientation.c[t] * phi_t(u), with phi_t the basis term of exponents[t] (monomials u^a, or Legendre products P_a). Corrected pose: p' = p + f_p(p); q' = q_e * q (Hamilton, w first, error applied on the left in the transmitter frame) with q_e = (sqrt(1 - |v|^2), v); records with |v| >= 1 are refused. When constants.frame is given (constants fixed by a reference), the corrected pose is then moved by it: p'' = r p' + t, q'' = r * q'.";
+
+/// Why a model file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: cannot read the model: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{path}: not a model file: {message}")]
+    Parse { path: String, message: String },
+    #[error(
+        "{path}: model file version {found} is not supported by this tool (it reads version {MODEL_VERSION}); refit the model or use the tool version that wrote it ({tool})"
+    )]
+    Version { path: String, found: u32, tool: String },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+impl Model {
+    /// Reads and checks a model file.
+    /// A model of these fitted zones and nothing else (no diagnostics, no provenance): what
+    /// model selection evaluates on held-out frames.
+    pub fn bare(params: &crate::fit::solve::FitParams, zones: Vec<ModelZone>) -> Model {
+        let b = crate::model::basis::Basis::new(params.basis, params.degree);
+        let stage = StageReport {
+            iterations: 0,
+            stop: String::new(),
+            rms_before: 0.0,
+            rms_after: 0.0,
+            columns: 0,
+            rank: 0,
+            smallest_singular_value: 0.0,
+            largest_singular_value: 0.0,
+        };
+        Model {
+            format: MODEL_FORMAT.into(),
+            version: MODEL_VERSION,
+            about: ABOUT.into(),
+            basis: params.basis,
+            degree: params.degree,
+            exponents: b.terms.clone(),
+            terms: (0..b.len()).map(|t| b.term_name(t)).collect(),
+            boundaries_mm: params.zones.boundaries_mm.clone(),
+            straddling: params.straddling,
+            blend_mm: 0.0,
+            zones,
+            constants: Constants {
+                method: "zero_at_centre".into(),
+                detail: String::new(),
+                frame: None,
+            },
+            fit: FitReport {
+                method: params.method.name().into(),
+                solver: String::new(),
+                ridge: None,
+                huber_k: None,
+                frames: 0,
+                pairs: 0,
+                orientation: stage.clone(),
+                position: stage,
+                warnings: Vec::new(),
+                selection: None,
+            },
+            tracker: TrackerInfo::default(),
+            provenance: Provenance {
+                study: String::new(),
+                config_hash: String::new(),
+                variant: String::new(),
+                tool_version: env!("CARGO_PKG_VERSION").into(),
+                calibration_sessions: Vec::new(),
+            },
+        }
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Model, ModelError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
+            path: p.clone(),
+            source,
+        })?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| ModelError::Parse {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
+        if v.get("format").and_then(|f| f.as_str()) != Some(MODEL_FORMAT) {
+            return Err(ModelError::Parse {
+                path: p,
+                message: format!("its `format` is not {MODEL_FORMAT:?}"),
+            });
+        }
+        let found = v.get("version").and_then(|x| x.as_u64()).unwrap_or(0) as u32;
+        if found != MODEL_VERSION {
+            let tool = v
+                .pointer("/provenance/tool_version")
+                .and_then(|t| t.as_str())
+                .unwrap_or("unknown")
+                .to_string();
+            return Err(ModelError::Version { path: p, found, tool });
+        }
+        let m: Model = serde_json::from_value(v).map_err(|e| ModelError::Parse {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
+        m.check().map_err(|message| ModelError::Invalid { path: p, message })?;
+        Ok(m)
+    }
+
+    /// Structural consistency (lengths, zones, degree).
+    pub fn check(&self) -> Result<(), String> {
+        let basis = Basis::new(self.basis, self.degree);
+        if self.exponents != basis.terms {
+            return Err(format!(
+                "its {} exponents do not match a degree-{} basis",
+                self.exponents.len(),
+                self.degree
+            ));
+        }
+        if self.zones.len() != self.boundaries_mm.len() + 1 {
+            return Err(format!(
+                "{} zones for {} boundaries",
+                self.zones.len(),
+                self.boundaries_mm.len()
+            ));
+        }
+        for z in &self.zones {
+            for f in [&z.position, &z.orientation] {
+                for c in 0..3 {
+                    if f.component(c).len() != basis.len() {
+                        return Err(format!(
+                            "zone {}: {} coefficients, the basis has {}",
+                            z.index,
+                            f.component(c).len(),
+                            basis.len()
+                        ));
+                    }
+                }
+            }
+            if z.scale_mm.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                return Err(format!("zone {}: scale_mm must be positive", z.index));
+            }
+        }
+        Ok(())
+    }
+
+    /// A model ready to evaluate.
+    pub fn compile(&self) -> CompiledModel {
+        CompiledModel {
+            basis: Basis::new(self.basis, self.degree),
+            frame: self.constants.frame.as_ref().map(RigidMotion::parts),
+            model: self.clone(),
+        }
+    }
+}
+
+/// The result of correcting one pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Corrected {
+    pub p: Vec3,
+    pub q: Quat,
+    pub zone: usize,
+    /// Outside the calibration data's box of its zone.
+    pub outside_box: bool,
+    /// False when `|f_q| >= 1`: no corrected pose (`p`, `q` are the measured ones).
+    pub ok: bool,
+}
+
+/// A model with its basis, for fast evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CompiledModel {
+    pub basis: Basis,
+    /// `constants.frame`, parsed.
+    pub frame: Option<(Quat, Vec3)>,
+    pub model: Model,
+}
+
+impl CompiledModel {
+    /// Zone of a measured position.
+    pub fn zone(&self, p: &Vec3) -> usize {
+        let r = p.norm();
+        self.model.boundaries_mm.partition_point(|&b| b <= r)
+    }
+
+    /// `(f_p, f_q)` of zone `z` at `p`; `phi` is scratch of the basis' length.
+    #[inline]
+    pub fn fields(&self, z: usize, p: &Vec3, phi: &mut [f64]) -> (Vec3, Vec3) {
+        let zone = &self.model.zones[z];
+        let u = [
+            (p.x - zone.centre_mm[0]) / zone.scale_mm[0],
+            (p.y - zone.centre_mm[1]) / zone.scale_mm[1],
+            (p.z - zone.centre_mm[2]) / zone.scale_mm[2],
+        ];
+        self.basis.eval(u, phi);
+        // the six sums in one pass over the basis values, each in term order (as `Sum`,
+        // from −0.0)
+        let (p, o) = (&zone.position, &zone.orientation);
+        let n = phi.len();
+        let cols = [&p.x[..n], &p.y[..n], &p.z[..n], &o.x[..n], &o.y[..n], &o.z[..n]];
+        let mut acc = [-0.0f64; 6];
+        for (t, f) in phi.iter().enumerate() {
+            for k in 0..6 {
+                acc[k] += cols[k][t] * f;
+            }
+        }
+        (Vec3::new(acc[0], acc[1], acc[2]), Vec3::new(acc[3], acc[4], acc[5]))
+    }
+
+    /// `(f_p, f_q)` at `p`, blended near boundaries; and the zone.
+    pub fn fields_at(&self, p: &Vec3, phi: &mut [f64]) -> (Vec3, Vec3, usize) {
+        let z = self.zone(p);
+        let (fp, fq) = self.fields(z, p, phi);
+        let half = self.model.blend_mm / 2.0;
+        if half > 0.0 {
+            let r = p.norm();
+            // the nearest boundary, below (z - 1 | z) or above (z | z + 1)
+            for (k, &b) in self.model.boundaries_mm.iter().enumerate() {
+                if (r - b).abs() < half {
+                    let w = (r - (b - half)) / (2.0 * half); // 0 at the inner edge, 1 at the outer
+                    let (fpa, fqa) = self.fields(k, p, phi);
+                    let (fpb, fqb) = self.fields(k + 1, p, phi);
+                    return (fpa * (1.0 - w) + fpb * w, fqa * (1.0 - w) + fqb * w, z);
+                }
+            }
+        }
+        (fp, fq, z)
+    }
+
+    /// Corrects a measured pose.
+    #[inline]
+    pub fn correct(&self, p: &Vec3, q: &Quat, phi: &mut [f64]) -> Corrected {
+        let (fp, v, zone) = self.fields_at(p, phi);
+        let zb = &self.model.zones[zone];
+        let outside_box = (0..3).any(|a| p[a] < zb.box_min_mm[a] || p[a] > zb.box_max_mm[a]);
+        let n2 = v.norm_squared();
+        if n2.is_nan() || n2 >= 1.0 {
+            return Corrected {
+                p: *p,
+                q: *q,
+                zone,
+                outside_box,
+                ok: false,
+            };
+        }
+        let qe = nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new((1.0 - n2).sqrt(), v.x, v.y, v.z));
+        let (p, q) = match &self.frame {
+            None => (p + fp, qe * q),
+            Some((r, t)) => (r * (p + fp) + t, r * qe * q),
+        };
+        Corrected {
+            p,
+            q: canonical(q),
+            zone,
+            outside_box,
+            ok: true,
+        }
+    }
+}
+
+/// The JSON Schema of model files (draft 7).
+pub fn model_schema() -> serde_json::Value {
+    let schema = schemars::generate::SchemaSettings::draft07()
+        .into_generator()
+        .into_root_schema_for::<Model>();
+    serde_json::to_value(schema).expect("serialisable")
+}

@@ -1,0 +1,5 @@
+//! The `pairs` stage (`stages.pairs`): station time alignment and the pair errors
+//! before correction, once per session and alignment mode.
+
+pub mod align;
+pub mod tables;
