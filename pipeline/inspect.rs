@@ -12,8 +12,6 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use clap::{Args, ValueEnum};
-
 use crate::common::columns::ColumnData;
 use crate::config::raw::RawLengthUnit;
 use crate::formats::diagnostics::Diagnostic;
@@ -23,9 +21,10 @@ use crate::formats::fastrak_binary::BinaryReader;
 use crate::formats::output_list::{COMMON_LISTS, Encoding, Layout};
 use crate::formats::records::RecordBuf;
 use crate::formats::source::{Source, for_each_chunk};
-use crate::ingest::frames::{FrameAssembler, FrameBuf};
+use crate::ingest::frames::{FrameAssembler, FrameBatch};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+/// What the file is (`Auto`: look at it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InspectFormat {
     Auto,
     FastrakAscii,
@@ -35,28 +34,17 @@ pub enum InspectFormat {
     Optical,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum InspectUnit {
-    In,
-    Cm,
-}
-
-/// Describe a raw log or a Parquet file of the pipeline.
-#[derive(Clone, Debug, Args)]
-pub struct InspectArgs {
+/// What to describe (the CLI's `pipeline inspect` options).
+#[derive(Clone, Debug, PartialEq)]
+pub struct InspectRequest {
     /// The file (raw log, possibly .gz/.zst, or .parquet).
     pub file: PathBuf,
-    /// Format; `auto` looks at the file.
-    #[arg(long, value_enum, default_value_t = InspectFormat::Auto)]
     pub format: InspectFormat,
     /// FASTRAK output list (default: guessed from the record lengths).
-    #[arg(long, value_delimiter = ',')]
     pub output_list: Option<Vec<u16>>,
     /// Position unit of the log (default: inches, FASTRAK's default).
-    #[arg(long, value_enum)]
-    pub units: Option<InspectUnit>,
+    pub units: Option<RawLengthUnit>,
     /// Active stations (default: those seen in the headers).
-    #[arg(long, value_delimiter = ',')]
     pub stations: Option<Vec<u8>>,
 }
 
@@ -75,7 +63,7 @@ fn err(path: &std::path::Path, message: impl Into<String>) -> InspectError {
 }
 
 /// Runs the command; returns the report.
-pub fn run(args: &InspectArgs) -> Result<String, InspectError> {
+pub fn run(args: &InspectRequest) -> Result<String, InspectError> {
     let path = &args.file;
     let mut head = [0u8; 4];
     let is_parquet = std::fs::File::open(path)
@@ -175,7 +163,7 @@ fn read_all(path: &std::path::Path) -> Result<(Vec<u8>, &'static str), InspectEr
     Ok((data, c))
 }
 
-fn raw(args: &InspectArgs) -> Result<String, InspectError> {
+fn raw(args: &InspectRequest) -> Result<String, InspectError> {
     let path = &args.file;
     let (data, compression) = read_all(path)?;
     if data.is_empty() {
@@ -266,10 +254,7 @@ fn raw(args: &InspectArgs) -> Result<String, InspectError> {
     if stations.is_empty() {
         return Err(err(path, "no record header 0[1-4] found: is this a FASTRAK log?"));
     }
-    let unit = match args.units {
-        Some(InspectUnit::Cm) => RawLengthUnit::Centimetre,
-        _ => RawLengthUnit::Inch,
-    };
+    let unit = args.units.unwrap_or(RawLengthUnit::Inch);
     let _ = writeln!(
         out,
         "format: {}, stations {stations:?}, units {} {}",
@@ -301,7 +286,7 @@ fn raw(args: &InspectArgs) -> Result<String, InspectError> {
         r.finish(&mut recs, &mut diags);
         Some(r.stats.lines)
     };
-    let mut frames = FrameBuf::new(&stations);
+    let mut frames = FrameBatch::new(&stations);
     let mut asm = FrameAssembler::new(&stations);
     asm.push(&recs, 0, &mut frames, &mut diags);
     asm.finish(&mut frames, &mut diags);

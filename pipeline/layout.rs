@@ -33,6 +33,10 @@ pub fn aligned(out: &Path, id: &str, mode: AlignMode) -> PathBuf {
 pub fn pair_errors(out: &Path, id: &str, mode: AlignMode) -> PathBuf {
     session_dir(out, id).join(format!("pair-errors-{}.parquet", mode.name()))
 }
+/// `pipeline apply`'s corrected records of a file (`parquet` or `csv`), outside any study.
+pub fn session_corrected(out: &Path, id: &str, ext: &str) -> PathBuf {
+    session_dir(out, id).join(format!("corrected.{ext}"))
+}
 pub fn variant_dir(out: &Path, variant: &str) -> PathBuf {
     out.join("variants").join(variant)
 }
@@ -87,4 +91,47 @@ pub fn truth_report(out: &Path, variant: &str, id: &str) -> PathBuf {
 /// A variant's summary of the absolute errors (`parquet`, `csv`, `md`, `tex`).
 pub fn absolute_summary(out: &Path, variant: &str, ext: &str) -> PathBuf {
     variant_dir(out, variant).join(format!("absolute.{ext}"))
+}
+/// The run lock (`run.lock`, or a shard's `run.shard-I-of-N.lock`).
+pub fn lock(out: &Path, shard: Option<(usize, usize)>) -> PathBuf {
+    match shard {
+        None => out.join("run.lock"),
+        Some((i, n)) => out.join(format!("run.shard-{i}-of-{n}.lock")),
+    }
+}
+/// The latest run's manifest (`manifest.json`, or a shard's `manifest.shard-I-of-N.json`).
+pub fn manifest(out: &Path, shard: Option<(usize, usize)>) -> PathBuf {
+    match shard {
+        None => out.join("manifest.json"),
+        Some((i, n)) => out.join(format!("manifest.shard-{i}-of-{n}.json")),
+    }
+}
+/// A run's record under `runs/`: its start (ms since the epoch) and pid.
+pub fn run_record(out: &Path, started_unix_s: f64, pid: u32) -> PathBuf {
+    out.join("runs")
+        .join(format!("{:.0}-{pid}.json", started_unix_s * 1000.0))
+}
+/// A task's stamp (its label with characters other than letters, digits, `-` and `_`
+/// replaced by `.`).
+pub fn stamp(out: &Path, task: &str) -> PathBuf {
+    let name: String = task
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '.'
+            }
+        })
+        .collect();
+    out.join("stamps").join(format!("{name}.json"))
+}
+/// The study tables' folder files: `variants`, `repeats` (`parquet`, `csv`) and `study`
+/// (`md`, `tex`).
+pub fn study_table(out: &Path, name: &str, ext: &str) -> PathBuf {
+    study_dir(out).join(format!("{name}.{ext}"))
+}
+/// A figure's stem (`.svg` and `.png` are added) in a variant's or the study's folder.
+pub fn figure(dir: &Path, stem: &str) -> PathBuf {
+    figures_dir(dir).join(stem)
 }

@@ -31,3 +31,4 @@ pub mod simulate;
 pub mod study_tables;
 pub mod summarize;
 pub mod truth;
+pub mod workspace;

@@ -36,7 +36,7 @@ pub fn all() -> Vec<(String, String)> {
         ),
         (
             "selection.columns.json".into(),
-            pretty(&crate::filter::rules::selection_spec()),
+            pretty(&crate::filter::selection::spec()),
         ),
         ("pairs.columns.json".into(), pretty(&crate::pairs::tables::spec())),
         ("corrected.columns.json".into(), pretty(&crate::apply::correct::spec())),
@@ -48,11 +48,11 @@ pub fn all() -> Vec<(String, String)> {
         ("absolute.columns.json".into(), pretty(&crate::truth::absolute::spec())),
         (
             "study-variants.columns.json".into(),
-            pretty(&crate::study_tables::combine::variants_spec()),
+            pretty(&crate::study_tables::tables::variants_spec()),
         ),
         (
             "study-repeats.columns.json".into(),
-            pretty(&crate::study_tables::combine::repeats_spec()),
+            pretty(&crate::study_tables::tables::repeats_spec()),
         ),
         ("model.schema.json".into(), pretty(&crate::model::file::model_schema())),
     ]

@@ -213,7 +213,7 @@ fn within_the_model_class_the_noise_is_the_floor() {
 
 /// The largest and median jump of the correction across the zone boundary, in mm.
 fn boundary_jump(model_path: &Path, r: f64) -> (f64, f64) {
-    let m = pipeline::model::file::Model::load(model_path).unwrap().compile();
+    let m = pipeline::model::load::load(model_path).unwrap().compile();
     let z0 = &m.model.zones[0];
     let mut phi = vec![0.0; m.basis.len()];
     let mut rng = pipeline::common::random::Rng::new(5);
@@ -368,11 +368,11 @@ fn relative_metrics_do_not_depend_on_the_constants() {
     let study = loaded.study;
     let object = study.object.clone().unwrap();
     let session = study.sessions.iter().find(|s| s.id == "val_a").unwrap();
-    let aligned =
-        pipeline::run::tasks::load_aligned(out.path(), session, pipeline::pairs::align::AlignMode::Interpolate)
-            .unwrap();
+    let aligned = pipeline::workspace::Workspace::new(out.path())
+        .aligned(session, pipeline::pairs::align::AlignMode::Interpolate)
+        .unwrap();
     let frames = &aligned.0;
-    let model = pipeline::model::file::Model::load(&out.path().join("variants/default/model.json")).unwrap();
+    let model = pipeline::model::load::load(&out.path().join("variants/default/model.json")).unwrap();
     assert!(
         model.constants.detail.contains("relative metrics do not depend"),
         "{}",
@@ -392,8 +392,8 @@ fn relative_metrics_do_not_depend_on_the_constants() {
             other.q[k][f] = q;
         }
     }
-    let e1 = pipeline::pairs::tables::pair_table(&object, &corrected).unwrap();
-    let e2 = pipeline::pairs::tables::pair_table(&object, &other).unwrap();
+    let e1 = pipeline::pairs::errors::pair_table(&object, &corrected).unwrap();
+    let e2 = pipeline::pairs::errors::pair_table(&object, &other).unwrap();
     for (a, b) in e1.errors.iter().zip(&e2.errors) {
         assert!((a.distance_mm - b.distance_mm).abs() < 1e-9 && (a.vector_mm - b.vector_mm).abs() < 1e-9);
         assert!((a.rotation_deg - b.rotation_deg).abs() < 1e-9);

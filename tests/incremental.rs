@@ -84,7 +84,7 @@ fn a_changed_parameter_reruns_what_it_feeds_and_says_why() {
             "apply default/cal",
             "apply default/val_a",
             "summarize default",
-            "summarize (study)"
+            "study_tables"
         ],
         "{runs:?}"
     );
@@ -121,7 +121,7 @@ fn adding_a_validation_session_reruns_only_its_tasks_and_the_summaries() {
             "filter default/val_b",
             "apply default/val_b",
             "summarize default",
-            "summarize (study)"
+            "study_tables"
         ],
         "{runs:?}"
     );
@@ -155,7 +155,7 @@ fn adding_a_calibration_session_refits_and_reapplies_only_what_the_model_feeds()
     let runs = would_run(d);
     let mut labels: Vec<&str> = runs.iter().map(|r| r.0.as_str()).collect();
     labels.sort();
-    let mut want = vec!["ingest cal2", "pairs cal2", "summarize (study)"];
+    let mut want = vec!["ingest cal2", "pairs cal2", "study_tables"];
     for v in ["degree-3", "degree-4"] {
         for task in [
             format!("filter {v}/cal2"),
@@ -322,7 +322,19 @@ fn shards_then_the_fit_then_shards_then_the_summaries_equal_a_plain_run() {
     let r = pipeline(d, &["run", "study.yaml", "--out", "sharded", "--stage", "fit"]);
     assert_eq!(r.code, 0, "{}", r.all());
     shards(&["apply"]);
-    let r = pipeline(d, &["run", "study.yaml", "--out", "sharded", "--stage", "summarize"]);
+    let r = pipeline(
+        d,
+        &[
+            "run",
+            "study.yaml",
+            "--out",
+            "sharded",
+            "--stage",
+            "summarize",
+            "--stage",
+            "study_tables",
+        ],
+    );
     assert_eq!(r.code, 0, "{}", r.all());
     // every task was done once: the last run reused all but the two summaries
     assert!(r.stdout.contains("19 task(s) ok (17 reused)"), "{}", r.stdout);

@@ -14,14 +14,14 @@ use pipeline::simulate::{Defects, Protocol};
 
 use crate::util::{assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree};
 
-fn f64s(t: &pipeline::io::parquet::ReadTable, c: &str) -> Vec<f64> {
+fn f64s(t: &pipeline::common::columns::NamedTable, c: &str) -> Vec<f64> {
     match t.column(c) {
         Some(ColumnData::F64(v)) => v.clone(),
         other => panic!("{c}: {other:?}"),
     }
 }
 
-fn u64s(t: &pipeline::io::parquet::ReadTable, c: &str) -> Vec<u64> {
+fn u64s(t: &pipeline::common::columns::NamedTable, c: &str) -> Vec<u64> {
     match t.column(c) {
         Some(ColumnData::U64(v)) => v.clone(),
         other => panic!("{c}: {other:?}"),
@@ -240,7 +240,7 @@ fn two_ways(
     list_a: (&[u16], RawFormat),
     list_b: (&[u16], RawFormat),
     units: RawLengthUnit,
-) -> (tempfile::TempDir, [pipeline::io::parquet::ReadTable; 2]) {
+) -> (tempfile::TempDir, [pipeline::common::columns::NamedTable; 2]) {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let proto = Protocol::Validation { seconds: 6.0 };
@@ -283,8 +283,8 @@ fn two_ways(
     (dir, t)
 }
 
-fn max_angle(a: &pipeline::io::parquet::ReadTable, b: &pipeline::io::parquet::ReadTable) -> f64 {
-    let q = |t: &pipeline::io::parquet::ReadTable| [f64s(t, "qw"), f64s(t, "qx"), f64s(t, "qy"), f64s(t, "qz")];
+fn max_angle(a: &pipeline::common::columns::NamedTable, b: &pipeline::common::columns::NamedTable) -> f64 {
+    let q = |t: &pipeline::common::columns::NamedTable| [f64s(t, "qw"), f64s(t, "qx"), f64s(t, "qy"), f64s(t, "qz")];
     let (qa, qb) = (q(a), q(b));
     (0..qa[0].len())
         .map(|i| {

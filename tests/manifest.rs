@@ -36,7 +36,7 @@ fn every_run_writes_a_manifest_that_status_reads() {
     // a second run adds a manifest; a held lock refuses a third
     assert_eq!(pipeline(d, &["run", "m.yaml", "--progress", "none"]).code, 4);
     assert_eq!(std::fs::read_dir(d.join("out/runs")).unwrap().count(), 2);
-    let held = pipeline::run::manifest::lock(&d.join("out")).unwrap();
+    let held = pipeline::run::lock::lock(&d.join("out"), None).unwrap();
     let r = pipeline(d, &["run", "m.yaml", "--progress", "none"]);
     assert_eq!(r.code, 1, "{}", r.all());
     assert!(

@@ -2,7 +2,7 @@
 //! scene has the magnitudes the issue asks for.
 
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
-use pipeline::simulate::cli::{ReportKind, error_report};
+use pipeline::simulate::report::{ReportKind, error_report};
 use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 use crate::util::{pipeline, repo, tree};

@@ -16,14 +16,14 @@ fn study(dir: &std::path::Path, extra: &str) {
     std::fs::write(dir.join("sweep.yaml"), text).unwrap();
 }
 
-fn strs(t: &pipeline::io::parquet::ReadTable, c: &str) -> Vec<String> {
+fn strs(t: &pipeline::common::columns::NamedTable, c: &str) -> Vec<String> {
     match t.column(c) {
         Some(ColumnData::Str(v)) => v.clone(),
         _ => panic!("{c}"),
     }
 }
 
-fn f64s(t: &pipeline::io::parquet::ReadTable, c: &str) -> Vec<f64> {
+fn f64s(t: &pipeline::common::columns::NamedTable, c: &str) -> Vec<f64> {
     match t.column(c) {
         Some(ColumnData::F64(v)) => v.clone(),
         _ => panic!("{c}"),

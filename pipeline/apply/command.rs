@@ -10,50 +10,55 @@
 
 use std::path::PathBuf;
 
-use clap::Args;
-
 use crate::apply::correct as apply;
+use crate::common::provenance::Provenance;
 use crate::config::Session;
 use crate::config::raw::RawRole;
 use crate::config::raw::{RawFormat, RawLengthUnit, RawStationList, RawTracker};
 use crate::config::study::{Ingest, stem, tracker_from_raw, valid_id};
-use crate::formats::records::RecordBuf;
+use crate::ingest::task::IngestError;
+use crate::io::error::IoError;
+use crate::io::parquet::ParquetError;
 use crate::layout;
 use crate::model::file::Model;
-use crate::simulate::cli::{FormatArg, UnitArg};
 
-/// Correct recordings with a model file.
-#[derive(Clone, Debug, Args)]
-pub struct ApplyArgs {
+/// What to correct, and how (the CLI's `pipeline apply` options).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ApplyRequest {
     /// The model (model.json from a study's fit).
     pub model: PathBuf,
     /// Raw recordings (FASTRAK ASCII or binary; .gz and .zst read transparently).
-    #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Output folder.
-    #[arg(long, default_value = "corrected")]
     pub out: PathBuf,
     /// Raw format (default: the model's calibration sessions').
-    #[arg(long, value_enum)]
-    pub format: Option<FormatArg>,
+    pub format: Option<RawFormat>,
     /// Output list of every station (default: the model's).
-    #[arg(long, value_delimiter = ',')]
     pub output_list: Option<Vec<u16>>,
     /// Position unit (default: the model's).
-    #[arg(long, value_enum)]
-    pub units: Option<UnitArg>,
+    pub units: Option<RawLengthUnit>,
     /// Active stations (default: the model's calibration stations).
-    #[arg(long, value_delimiter = ',')]
     pub stations: Option<Vec<u8>>,
     /// Tracker slot rate, Hz (default: the model's).
-    #[arg(long)]
     pub rate_hz: Option<f64>,
     /// Also write the corrected poses as CSV.
-    #[arg(long)]
     pub csv: bool,
-    /// Apply the model even if the units or output lists differ from its calibration sessions'.
-    #[arg(long)]
+    /// Apply the model even if the units or output lists differ from its calibration
+    /// sessions'.
     pub allow_other_tracker_settings: bool,
+}
+
+/// Why one file could not be corrected (the others go on).
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    #[error("{0:?} is not usable as a folder name")]
+    Id(String),
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Io(#[from] IoError),
+    #[error(transparent)]
+    Write(#[from] ParquetError),
 }
 
 /// Why the command could not run at all.
@@ -72,17 +77,14 @@ pub struct ApplyCommandReport {
     pub failed: usize,
 }
 
-fn raw_tracker(model: &Model, args: &ApplyArgs) -> RawTracker {
+fn raw_tracker(model: &Model, args: &ApplyRequest) -> RawTracker {
     let format = match args.format {
-        Some(FormatArg::FastrakAscii) => RawFormat::FastrakAscii,
-        Some(FormatArg::FastrakBinary) => RawFormat::FastrakBinary,
-        Some(FormatArg::Table) => RawFormat::Table,
+        Some(f) => f,
         None if model.tracker.format == "fastrak_binary" => RawFormat::FastrakBinary,
         None => RawFormat::FastrakAscii,
     };
     let units = match args.units {
-        Some(UnitArg::In) => Some(RawLengthUnit::Inch),
-        Some(UnitArg::Cm) => Some(RawLengthUnit::Centimetre),
+        Some(u) => Some(u),
         None => match model.tracker.units.as_deref() {
             Some("cm") => Some(RawLengthUnit::Centimetre),
             Some("in") => Some(RawLengthUnit::Inch),
@@ -127,8 +129,8 @@ fn raw_tracker(model: &Model, args: &ApplyArgs) -> RawTracker {
 }
 
 /// Runs the command.
-pub fn run(args: &ApplyArgs) -> Result<ApplyCommandReport, ApplyCommandError> {
-    let model = Model::load(&args.model)?;
+pub fn run(args: &ApplyRequest) -> Result<ApplyCommandReport, ApplyCommandError> {
+    let model = crate::model::load::load(&args.model)?;
     let raw = raw_tracker(&model, args);
     if raw.format == RawFormat::Table {
         return Err(ApplyCommandError::Tracker(
@@ -161,56 +163,7 @@ pub fn run(args: &ApplyArgs) -> Result<ApplyCommandReport, ApplyCommandError> {
         failed: 0,
     };
     for file in &args.files {
-        let id = stem(file);
-        if !valid_id(&id) {
-            report.failed += 1;
-            report.lines.push(format!(
-                "{}: FAILED: {id:?} is not usable as a folder name",
-                file.display()
-            ));
-            continue;
-        }
-        let session = Session {
-            id: id.clone(),
-            role: RawRole::Measurement,
-            path: file.clone(),
-            file: file.display().to_string(),
-            tracker: tracker.clone(),
-            entry: 0,
-            optical: None,
-        };
-        let result = (|| -> Result<String, String> {
-            let ing =
-                crate::ingest::task::run(&session, &params, &args.out, &cancel, &|_| {}).map_err(|e| e.to_string())?;
-            let rt = crate::io::parquet::read_table(&layout::records(&args.out, &id)).map_err(|e| e.to_string())?;
-            let recs = RecordBuf::from_table(&rt.table).ok_or("not a records table")?;
-            let (table, stats) = apply::correct_records(&compiled, &id, &recs);
-            let dir = layout::session_dir(&args.out, &id);
-            if args.csv {
-                crate::io::csv::write_csv(&dir.join("corrected.csv"), &apply::spec(), &table)
-                    .map_err(|e| e.to_string())?;
-            }
-            let kv = vec![
-                (
-                    "pipeline.tool_version".to_string(),
-                    env!("CARGO_PKG_VERSION").to_string(),
-                ),
-                ("pipeline.model".to_string(), args.model.display().to_string()),
-                ("pipeline.model_hash".to_string(), model.provenance.config_hash.clone()),
-            ];
-            crate::io::parquet::write_table(&dir.join("corrected.parquet"), &apply::spec(), table, &kv)
-                .map_err(|e| e.to_string())?;
-            Ok(format!(
-                "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box ({} defective lines) -> {}",
-                file.display(),
-                ing.records,
-                stats.corrected,
-                stats.refused,
-                100.0 * stats.outside_fraction(),
-                ing.defective,
-                dir.join("corrected.parquet").display()
-            ))
-        })();
+        let result = correct_file(args, file, &tracker, (&model, &compiled), &params, &cancel);
         match result {
             Ok(line) => report.lines.push(line),
             Err(e) => {
@@ -220,4 +173,50 @@ pub fn run(args: &ApplyArgs) -> Result<ApplyCommandReport, ApplyCommandError> {
         }
     }
     Ok(report)
+}
+
+/// Ingests one file and corrects its records; returns the line the command prints.
+fn correct_file(
+    args: &ApplyRequest,
+    file: &std::path::Path,
+    tracker: &crate::config::study::Tracker,
+    (model, compiled): (&Model, &crate::model::file::CompiledModel),
+    params: &Ingest,
+    cancel: &std::sync::atomic::AtomicBool,
+) -> Result<String, FileError> {
+    let id = stem(file);
+    if !valid_id(&id) {
+        return Err(FileError::Id(id));
+    }
+    let session = Session {
+        id: id.clone(),
+        role: RawRole::Measurement,
+        path: file.to_path_buf(),
+        file: file.display().to_string(),
+        tracker: tracker.clone(),
+        entry: 0,
+        optical: None,
+    };
+    let ing = crate::ingest::task::run(&session, params, &args.out, cancel, &|_| {})?;
+    let recs = crate::workspace::Workspace::new(&args.out).records(&session)?;
+    let (table, stats) = apply::correct_records(compiled, &id, &recs);
+    if args.csv {
+        let path = layout::session_corrected(&args.out, &id, "csv");
+        crate::io::csv::write_csv(&path, &apply::spec(), &table).map_err(|e| IoError::file(&path, e))?;
+    }
+    let meta = Provenance::tool()
+        .with("model", args.model.display().to_string())
+        .with("model_hash", model.provenance.config_hash.clone());
+    let path = layout::session_corrected(&args.out, &id, "parquet");
+    crate::io::parquet::write_table(&path, &apply::spec(), table, &meta)?;
+    Ok(format!(
+        "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box ({} defective lines) -> {}",
+        file.display(),
+        ing.records,
+        stats.corrected,
+        stats.refused,
+        100.0 * stats.outside_fraction(),
+        ing.defective,
+        path.display()
+    ))
 }

@@ -17,9 +17,6 @@ use crate::common::geometry::{Quat, Vec3, quat_wxyz, wxyz};
 use crate::formats::records::RecordBuf;
 use crate::model::file::{CompiledModel, Model, TrackerInfo};
 
-/// Version of the apply stage's output.
-pub const STAGE_VERSION: u32 = 1;
-
 /// Counts of a correction.
 #[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ApplyStats {

@@ -12,7 +12,7 @@ use pipeline::formats::fastrak_ascii::AsciiReader;
 use pipeline::formats::fastrak_binary::BinaryReader;
 use pipeline::formats::output_list::{Encoding, Layout};
 use pipeline::formats::records::RecordBuf;
-use pipeline::ingest::frames::{FrameAssembler, FrameBuf};
+use pipeline::ingest::frames::{FrameAssembler, FrameBatch};
 use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 /// About `mb` MB of log: a simulated 60 s sweep, repeated.
@@ -99,7 +99,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("frames", |b| {
         b.iter(|| {
             let mut a = FrameAssembler::new(&[1, 2, 3, 4]);
-            let mut f = FrameBuf::new(&[1, 2, 3, 4]);
+            let mut f = FrameBatch::new(&[1, 2, 3, 4]);
             let mut d = Vec::new();
             a.push(&recs, 0, &mut f, &mut d);
             a.finish(&mut f, &mut d);

@@ -7,6 +7,8 @@
 //! `pipeline schemas` writes them to `schemas/*.columns.json` (a test keeps the committed
 //! copies from drifting). Units are also part of the column names (`x_mm`, `time_s`).
 
+use std::collections::BTreeMap;
+
 use serde::Serialize;
 
 /// Physical type of a column. Floats are f64 throughout.
@@ -130,6 +132,94 @@ pub struct Table {
 impl Table {
     pub fn rows(&self) -> usize {
         self.columns.first().map_or(0, ColumnData::len)
+    }
+}
+
+/// A table with its column names: what the Parquet reader returns, and what the stages'
+/// decoders take (an in-memory value: decoding does no IO).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NamedTable {
+    pub names: Vec<String>,
+    pub table: Table,
+    /// The file's key-value metadata.
+    pub metadata: BTreeMap<String, String>,
+    /// Each column's `unit` field metadata, if any.
+    pub units: Vec<Option<String>>,
+}
+
+/// A column a decoder needs is absent or of another type.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("column {name} ({expected}) is missing")]
+pub struct ColumnError {
+    pub name: String,
+    pub expected: &'static str,
+}
+
+/// A table read back does not hold what its contract says.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    #[error(transparent)]
+    Column(#[from] ColumnError),
+    #[error("station {station} has no position or no orientation in its records (check the output list)")]
+    NoPose { station: u8 },
+    #[error("{rows} pair rows for {frames} frames of {pairs} pairs")]
+    PairRows { rows: usize, frames: usize, pairs: usize },
+    #[error("unknown {column} {value:?}")]
+    Unknown { column: &'static str, value: String },
+    #[error("not a {0} table")]
+    NotTable(&'static str),
+    #[error(transparent)]
+    Station(#[from] crate::common::object::MissingStation),
+    #[error("fewer than two optical frames")]
+    TooShort,
+}
+
+impl NamedTable {
+    /// The column called `name`.
+    pub fn column(&self, name: &str) -> Option<&ColumnData> {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| &self.table.columns[i])
+    }
+
+    fn missing(name: &str, expected: &'static str) -> ColumnError {
+        ColumnError {
+            name: name.to_string(),
+            expected,
+        }
+    }
+
+    /// The f64 column `name`.
+    pub fn f64s(&self, name: &str) -> Result<&[f64], ColumnError> {
+        match self.column(name) {
+            Some(ColumnData::F64(v)) => Ok(v),
+            _ => Err(Self::missing(name, "f64")),
+        }
+    }
+
+    /// The u64 column `name`.
+    pub fn u64s(&self, name: &str) -> Result<&[u64], ColumnError> {
+        match self.column(name) {
+            Some(ColumnData::U64(v)) => Ok(v),
+            _ => Err(Self::missing(name, "u64")),
+        }
+    }
+
+    /// The string column `name`.
+    pub fn strs(&self, name: &str) -> Result<&[String], ColumnError> {
+        match self.column(name) {
+            Some(ColumnData::Str(v)) => Ok(v),
+            _ => Err(Self::missing(name, "utf8")),
+        }
+    }
+
+    /// The boolean column `name`.
+    pub fn bools(&self, name: &str) -> Result<&[bool], ColumnError> {
+        match self.column(name) {
+            Some(ColumnData::Bool(v)) => Ok(v),
+            _ => Err(Self::missing(name, "bool")),
+        }
     }
 }
 

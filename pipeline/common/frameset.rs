@@ -1,11 +1,12 @@
 //! The frames of a session as the numerical stages use them: for each of K stations, a
 //! pose per frame (`p` in mm, `q` a unit quaternion), plus the frame ids and times.
-//! Built from `frames.parquet` (or directly, in tests and the simulator); stations are
-//! stored in ascending station number.
+//! Decoded from a frames table read back (or built directly, in tests and the simulator);
+//! stations are stored in ascending station number. Ingest writes frames in batches
+//! (`ingest::frames::FrameBatch`); every later stage reads them as a `FrameSet`.
 
 use crate::common::columns::ColumnData;
+use crate::common::columns::{DecodeError, NamedTable};
 use crate::common::geometry::{Quat, Vec3, quat_wxyz};
-use crate::io::parquet::ReadTable;
 
 /// K stations' poses over N frames.
 #[derive(Clone, Debug, PartialEq)]
@@ -115,38 +116,34 @@ impl FrameSet {
     }
 
     /// Reads a frames table back (`frames.parquet`), for the given stations.
-    pub fn from_table(t: &ReadTable, stations: &[u8]) -> Result<FrameSet, String> {
-        let f64s = |name: &str| match t.column(name) {
-            Some(ColumnData::F64(v)) => Ok(v.as_slice()),
-            _ => Err(format!("column {name} (f64) is missing")),
-        };
-        let u64s = |name: &str| match t.column(name) {
-            Some(ColumnData::U64(v)) => Ok(v.as_slice()),
-            _ => Err(format!("column {name} (u64) is missing")),
-        };
+    pub fn from_table(t: &NamedTable, stations: &[u8]) -> Result<FrameSet, DecodeError> {
         let mut fs = FrameSet::empty(stations);
-        fs.frame = u64s("frame")?.to_vec();
-        fs.cycle = u64s("cycle")?.to_vec();
-        fs.time_s = f64s("time_s")?.to_vec();
-        for (k, s) in stations.iter().enumerate() {
+        fs.frame = t.u64s("frame")?.to_vec();
+        fs.cycle = t.u64s("cycle")?.to_vec();
+        fs.time_s = t.f64s("time_s")?.to_vec();
+        for (k, &s) in stations.iter().enumerate() {
             let c = |n: &str| format!("s{s}_{n}");
-            let (x, y, z) = (f64s(&c("x_mm"))?, f64s(&c("y_mm"))?, f64s(&c("z_mm"))?);
-            let (qw, qx, qy, qz) = (f64s(&c("qw"))?, f64s(&c("qx"))?, f64s(&c("qy"))?, f64s(&c("qz"))?);
+            let (x, y, z) = (t.f64s(&c("x_mm"))?, t.f64s(&c("y_mm"))?, t.f64s(&c("z_mm"))?);
+            let (qw, qx, qy, qz) = (
+                t.f64s(&c("qw"))?,
+                t.f64s(&c("qx"))?,
+                t.f64s(&c("qy"))?,
+                t.f64s(&c("qz"))?,
+            );
             fs.p[k] = (0..fs.frame.len()).map(|i| Vec3::new(x[i], y[i], z[i])).collect();
             fs.q[k] = (0..fs.frame.len())
                 .map(|i| quat_wxyz(qw[i], qx[i], qy[i], qz[i]).unwrap_or_else(Quat::identity))
                 .collect();
             if qw.iter().any(|w| w.is_nan()) || x.iter().any(|v| v.is_nan()) {
-                return Err(format!(
-                    "station {s} has no position or no orientation in its records (check the output list)"
-                ));
+                return Err(DecodeError::NoPose { station: s });
             }
-            fs.status[k] = match t.column(&c("status")) {
-                Some(ColumnData::Str(v)) => v.iter().map(|s| s.bytes().next().unwrap_or(b' ')).collect(),
-                _ => return Err(format!("column {} is missing", c("status"))),
-            };
-            fs.record[k] = u64s(&c("record"))?.to_vec();
-            fs.record_time[k] = f64s(&c("time_s"))?.to_vec();
+            fs.status[k] = t
+                .strs(&c("status"))?
+                .iter()
+                .map(|s| s.bytes().next().unwrap_or(b' '))
+                .collect();
+            fs.record[k] = t.u64s(&c("record"))?.to_vec();
+            fs.record_time[k] = t.f64s(&c("time_s"))?.to_vec();
         }
         Ok(fs)
     }

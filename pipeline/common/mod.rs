@@ -8,4 +8,6 @@ pub mod frameset;
 pub mod geometry;
 pub mod metrics;
 pub mod object;
+pub mod provenance;
 pub mod random;
+pub mod zones;

@@ -28,6 +28,13 @@ pub struct Pair {
     pub l_ij: f64,
 }
 
+/// A station of the object that a session's frames lack.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("station {station} of the object has no frames")]
+pub struct MissingStation {
+    pub station: u8,
+}
+
 /// The calibration object.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Object {
@@ -54,6 +61,20 @@ impl Object {
             }
         }
         out
+    }
+
+    /// For each of the object's stations, its index in `stations` (a session's active
+    /// stations, as its frames list them).
+    pub fn station_map(&self, stations: &[u8]) -> Result<Vec<usize>, MissingStation> {
+        self.stations
+            .iter()
+            .map(|s| {
+                stations
+                    .iter()
+                    .position(|&x| x == s.station)
+                    .ok_or(MissingStation { station: s.station })
+            })
+            .collect()
     }
 
     /// Station numbers, ascending.

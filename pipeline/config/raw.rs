@@ -575,11 +575,11 @@ pub struct RawPartition {
     /// Frames with sensors in different zones: `joint` (kept; zones fitted together, no
     /// jump at the boundary) or `drop` (the thesis).
     #[serde(default = "default_straddling")]
-    pub straddling: crate::filter::partition::Straddling,
+    pub straddling: crate::common::zones::Straddling,
 }
 
-fn default_straddling() -> crate::filter::partition::Straddling {
-    crate::filter::partition::Straddling::Joint
+fn default_straddling() -> crate::common::zones::Straddling {
+    crate::common::zones::Straddling::Joint
 }
 
 impl Default for RawPartition {

@@ -17,6 +17,7 @@ use super::problem::{Problem, YamlPath};
 use super::raw::*;
 use crate::common::geometry::{quat_from_fastrak_euler_deg, quat_wxyz};
 use crate::common::object::{Object, StationPose};
+use crate::common::provenance::Provenance;
 use crate::formats::output_list::{Encoding, Layout};
 use crate::formats::table::{GroupSettings, TableOrientation, TableSettings, TimeUnit};
 
@@ -344,7 +345,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
                 .found(raw.summarize.bin_mm.to_string()),
         );
     }
-    let zones = crate::filter::partition::Zones {
+    let zones = crate::common::zones::Zones {
         boundaries_mm: b.clone(),
     };
     Stages {
@@ -408,6 +409,28 @@ pub struct Study {
     pub raw: RawStudy,
     /// blake3 of the canonical JSON of the raw study.
     pub hash: String,
+}
+
+/// A stage that needs the calibration object ran on a study without one.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("the study has no calibration object")]
+pub struct NoObject;
+
+impl Study {
+    /// The provenance of a session's files of a stage after ingest: the study, the
+    /// session, the stage and the configuration subtree they were made from.
+    pub fn provenance(&self, session: &Session, stage: &str, config: &serde_json::Value) -> Provenance {
+        Provenance::tool()
+            .study(&self.name)
+            .session(&session.id)
+            .stage(stage)
+            .config(config)
+    }
+
+    /// The calibration object (the plan runs the pair stages only when there is one).
+    pub fn object(&self) -> Result<&Object, NoObject> {
+        self.object.as_ref().ok_or(NoObject)
+    }
 }
 
 /// What validation found besides errors.

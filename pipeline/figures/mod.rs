@@ -13,6 +13,9 @@ pub mod canvas;
 use canvas::{Anchor, BLACK, Canvas, Color, GREY, Item, LIGHT, text_width};
 
 /// Okabe–Ito colours.
+/// The dashed "before correction" lines.
+pub const GREYISH: Color = Color::rgb(110, 110, 110);
+
 pub const PALETTE: [Color; 7] = [
     Color::rgb(0, 114, 178),
     Color::rgb(213, 94, 0),

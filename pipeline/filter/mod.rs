@@ -3,3 +3,5 @@
 
 pub mod partition;
 pub mod rules;
+pub mod selection;
+pub mod task;

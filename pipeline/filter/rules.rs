@@ -20,8 +20,9 @@ use std::collections::BTreeMap;
 
 use crate::common::frameset::FrameSet;
 use crate::common::random::Rng;
-use crate::filter::partition::{Straddling, Zones, frame_zone, straddles};
-use crate::pairs::tables::PairErrorTable;
+use crate::common::zones::{Straddling, Zones};
+use crate::filter::partition::{frame_zone, straddles};
+use crate::pairs::errors::PairErrorTable;
 
 /// How pair errors are reduced over a frame's pairs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -133,60 +134,6 @@ pub type Fate = Option<DropReason>;
 /// The name of a fate for tables: `kept` or the reason.
 pub fn fate_name(f: Fate) -> &'static str {
     f.map_or("kept", DropReason::name)
-}
-
-/// The contract of `selection.parquet`: each frame's fate in a variant's filters.
-pub fn selection_spec() -> crate::common::columns::TableSpec {
-    use crate::common::columns::{ColumnType as T, col};
-    crate::common::columns::TableSpec {
-        name: "selection",
-        version: 1,
-        description: "One row per frame: `kept`, or the filter that dropped it.",
-        columns: vec![
-            col("session", T::Utf8, None, "Session id."),
-            col("frame", T::U64, None, "Frame id."),
-            col(
-                "status",
-                T::Utf8,
-                None,
-                "kept, alignment_gap, status_flag, out_of_order, duplicate, radius, half_space, distance_error, rotation_error, statistical, straddling or subsample.",
-            ),
-        ],
-        per_station_pattern: None,
-    }
-}
-
-/// The fates as a table of [`selection_spec`].
-pub fn selection_table(session: &str, frames: &FrameSet, fates: &[Fate]) -> crate::common::columns::Table {
-    use crate::common::columns::ColumnData;
-    crate::common::columns::Table {
-        columns: vec![
-            ColumnData::ConstStr(session.to_string(), fates.len()),
-            ColumnData::U64(frames.frame.clone()),
-            ColumnData::Str(fates.iter().map(|f| fate_name(*f).to_string()).collect()),
-        ],
-    }
-}
-
-/// Reads fates back.
-pub fn selection_from(t: &crate::io::parquet::ReadTable) -> Result<Vec<Fate>, String> {
-    match t.column("status") {
-        Some(crate::common::columns::ColumnData::Str(v)) => v
-            .iter()
-            .map(|s| {
-                if s == "kept" {
-                    Ok(None)
-                } else {
-                    DropReason::ALL
-                        .into_iter()
-                        .find(|r| r.name() == s)
-                        .map(Some)
-                        .ok_or(format!("unknown status {s:?}"))
-                }
-            })
-            .collect(),
-        _ => Err("column status is missing".into()),
-    }
 }
 
 /// Frames by fate.

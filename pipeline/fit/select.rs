@@ -17,7 +17,7 @@
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::object::Object;
 use crate::fit::solve::{FitData, FitError, FitParams, Ridge, fit};
-use crate::model::file::{Model, RidgeReport};
+use crate::model::file::{CandidateScore, Model, RidgeReport, SelectionReport};
 
 /// What to choose from.
 #[derive(Clone, Debug, PartialEq)]
@@ -26,44 +26,6 @@ pub struct SelectParams {
     /// `None`: no ridge.
     pub ridges: Vec<Option<Ridge>>,
     pub folds: usize,
-}
-
-/// One candidate's result.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
-pub struct CandidateScore {
-    pub degree: usize,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ridge: Option<RidgeReport>,
-    /// Mean over folds of (distance ratio + rotation ratio) / 2; absent when refused.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub score: Option<f64>,
-    /// Mean over folds of the held-out mean distance error after / before correction.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub distance_ratio: Option<f64>,
-    /// The same for the rotation error.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rotation_ratio: Option<f64>,
-    /// Per fold, the score.
-    #[serde(default)]
-    pub fold_scores: Vec<f64>,
-    /// Why a fold could not be fitted.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub refused: Option<String>,
-    /// Held-out frames left out of the score (`|f_q| ≥ 1` at a sensor).
-    #[serde(default)]
-    pub frames_refused: usize,
-}
-
-/// The selection, as recorded in the model file.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
-pub struct SelectionReport {
-    /// How the folds were made and what the score is.
-    pub method: String,
-    pub folds: usize,
-    pub candidates: Vec<CandidateScore>,
-    pub chosen_degree: usize,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub chosen_ridge: Option<RidgeReport>,
 }
 
 fn report(r: &Option<Ridge>) -> Option<RidgeReport> {
@@ -157,7 +119,7 @@ pub fn select(
                 let held = frames_of(data, lo..hi);
                 match fit(object, &train, &params) {
                     Ok(fitted) => {
-                        let model = Model::bare(&params, fitted.zones).compile();
+                        let model = Model::bare(&params.shape(), fitted.zones).compile();
                         let (d, r, refused) = held_out_ratios(object, &model, &held);
                         c.fold_scores.push((d + r) / 2.0);
                         c.frames_refused += refused;

@@ -44,10 +44,10 @@ use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::common::geometry::{Quat, Vec3, angle_deg, canonical};
 use crate::common::object::{Object, Pair};
-use crate::filter::partition::{Straddling, Zones};
+use crate::common::zones::{Straddling, Zones};
 use crate::fit::qr::TallQr;
 use crate::model::basis::{Basis, BasisKind, LANES, term_count};
-use crate::model::file::{Field3, ModelZone, StageReport};
+use crate::model::file::{Field3, ModelZone, Shape, StageReport};
 
 /// Which rows the fit uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -125,6 +125,17 @@ impl FitParams {
             tolerance: 1e-6,
             zones: Zones::one(),
             straddling: Straddling::Joint,
+        }
+    }
+
+    /// The model's shape these parameters fit.
+    pub fn shape(&self) -> Shape<'_> {
+        Shape {
+            basis: self.basis,
+            degree: self.degree,
+            zones: &self.zones,
+            straddling: self.straddling,
+            method: self.method.name(),
         }
     }
 }
@@ -1351,7 +1362,7 @@ pub(crate) mod tests {
             },
             ..FitParams::default_for(degree)
         };
-        Model::bare(&params, zones)
+        Model::bare(&params.shape(), zones)
     }
 
     /// True object poses: random in a shell of the +Y half-space, random orientations.

@@ -6,7 +6,7 @@
 //! logs (which carry no clock), or the host time a table provides, relative to the first
 //! record (`pipeline.time_origin` in the file metadata gives the origin).
 
-use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::columns::{ColumnData, ColumnType as T, DecodeError, Table, TableSpec, col};
 
 /// Columnar buffer of records, filled by the readers and drained in batches.
 ///
@@ -132,7 +132,7 @@ impl RecordBuf {
     }
 
     /// Rebuilds a buffer from a table read back from a records file.
-    pub fn from_table(t: &Table) -> Option<RecordBuf> {
+    pub fn from_table(t: &Table) -> Result<RecordBuf, DecodeError> {
         let u64s = |i: usize| match &t.columns.get(i)? {
             ColumnData::U64(v) => Some(v.clone()),
             _ => None,
@@ -146,21 +146,24 @@ impl RecordBuf {
             ColumnData::F64(v) => Some(v.clone()),
             _ => None,
         };
-        Some(RecordBuf {
-            line: u64s(2)?,
-            byte_offset: u64s(3)?,
-            station: u8s(4)?,
-            status: u8s(5)?,
-            cycle: u64s(6)?,
-            time_s: f64s(7)?,
-            x: f64s(8)?,
-            y: f64s(9)?,
-            z: f64s(10)?,
-            qw: f64s(11)?,
-            qx: f64s(12)?,
-            qy: f64s(13)?,
-            qz: f64s(14)?,
-        })
+        let decoded = (|| {
+            Some(RecordBuf {
+                line: u64s(2)?,
+                byte_offset: u64s(3)?,
+                station: u8s(4)?,
+                status: u8s(5)?,
+                cycle: u64s(6)?,
+                time_s: f64s(7)?,
+                x: f64s(8)?,
+                y: f64s(9)?,
+                z: f64s(10)?,
+                qw: f64s(11)?,
+                qx: f64s(12)?,
+                qy: f64s(13)?,
+                qz: f64s(14)?,
+            })
+        })();
+        decoded.ok_or(DecodeError::NotTable("records"))
     }
 }
 

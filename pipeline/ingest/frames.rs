@@ -31,7 +31,7 @@ pub struct StationColumns {
 
 /// Columnar frames.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct FrameBuf {
+pub struct FrameBatch {
     pub stations: Vec<u8>,
     pub frame: Vec<u64>,
     pub cycle: Vec<u64>,
@@ -39,9 +39,9 @@ pub struct FrameBuf {
     pub per_station: Vec<StationColumns>,
 }
 
-impl FrameBuf {
-    pub fn new(stations: &[u8]) -> FrameBuf {
-        FrameBuf {
+impl FrameBatch {
+    pub fn new(stations: &[u8]) -> FrameBatch {
+        FrameBatch {
             stations: stations.to_vec(),
             per_station: vec![StationColumns::default(); stations.len()],
             ..Default::default()
@@ -58,7 +58,7 @@ impl FrameBuf {
     /// buffer is left empty.
     pub fn take_table(&mut self, session: &str) -> Table {
         let n = self.len();
-        let t = std::mem::replace(self, FrameBuf::new(&self.stations));
+        let t = std::mem::replace(self, FrameBatch::new(&self.stations));
         let mut columns = vec![
             ColumnData::ConstStr(session.to_string(), n),
             ColumnData::U64(t.frame),
@@ -207,7 +207,7 @@ impl FrameAssembler {
     }
 
     /// Consumes a batch of records numbered from `first_record`.
-    pub fn push(&mut self, recs: &RecordBuf, first_record: u64, out: &mut FrameBuf, diags: &mut Vec<Diagnostic>) {
+    pub fn push(&mut self, recs: &RecordBuf, first_record: u64, out: &mut FrameBatch, diags: &mut Vec<Diagnostic>) {
         for i in 0..recs.len() {
             let r = recs.get(i);
             if self.open.first().is_some_and(|(_, o)| o.cycle != r.cycle) {
@@ -218,13 +218,13 @@ impl FrameAssembler {
     }
 
     /// Closes the last cycle.
-    pub fn finish(&mut self, out: &mut FrameBuf, diags: &mut Vec<Diagnostic>) {
+    pub fn finish(&mut self, out: &mut FrameBatch, diags: &mut Vec<Diagnostic>) {
         if !self.open.is_empty() {
             self.close(out, diags);
         }
     }
 
-    fn close(&mut self, out: &mut FrameBuf, diags: &mut Vec<Diagnostic>) {
+    fn close(&mut self, out: &mut FrameBatch, diags: &mut Vec<Diagnostic>) {
         let group = std::mem::take(&mut self.open);
         let mut seen: Vec<Option<usize>> = vec![None; self.stations.len()];
         let mut repeated = Vec::new();
@@ -312,7 +312,7 @@ mod tests {
     fn complete_and_incomplete_cycles_across_batches() {
         let seq = [(1, 0), (2, 0), (1, 1), (1, 2), (2, 2), (2, 3), (2, 3), (1, 4), (2, 4)];
         let mut a = FrameAssembler::new(&[1, 2]);
-        let mut out = FrameBuf::new(&[1, 2]);
+        let mut out = FrameBatch::new(&[1, 2]);
         let mut d = Vec::new();
         // fed in two batches, split inside cycle 2
         let mut b1 = RecordBuf::default();

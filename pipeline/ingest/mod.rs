@@ -1,4 +1,5 @@
 //! The `ingest` stage (`stages.ingest`): raw logs to records, frames and diagnostics.
 
 pub mod frames;
+pub mod optical;
 pub mod task;

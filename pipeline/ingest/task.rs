@@ -17,6 +17,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::common::provenance::Provenance;
 use crate::config::Session;
 use crate::config::raw::RawFormat;
 use crate::config::study::Ingest;
@@ -27,7 +28,7 @@ use crate::formats::fastrak_binary::BinaryReader;
 use crate::formats::records::{self, RecordBuf};
 use crate::formats::source::{Source, SourceDigest, for_each_chunk};
 use crate::formats::table::{TableError, TableReader, TimeOrigin};
-use crate::ingest::frames::{self, FrameAssembler, FrameBuf, FrameCounts};
+use crate::ingest::frames::{self, FrameAssembler, FrameBatch, FrameCounts};
 use crate::io::parquet::{ParquetError, TableWriter};
 
 /// Version of the ingest stage's output; bumped when the same input would give other rows.
@@ -140,7 +141,7 @@ struct Sink {
     records: TableWriter,
     frames: TableWriter,
     assembler: FrameAssembler,
-    frame_buf: FrameBuf,
+    frame_batch: FrameBatch,
     written: u64,
     per_station: BTreeMap<u8, u64>,
 }
@@ -154,18 +155,18 @@ impl Sink {
         for &s in &buf.station {
             *self.per_station.entry(s).or_insert(0) += 1;
         }
-        self.assembler.push(buf, self.written, &mut self.frame_buf, diags);
+        self.assembler.push(buf, self.written, &mut self.frame_batch, diags);
         let n = buf.len() as u64;
         self.records.write(buf.take_table(&self.session, self.written))?;
-        self.frames.write(self.frame_buf.take_table(&self.session))?;
+        self.frames.write(self.frame_batch.take_table(&self.session))?;
         self.written += n;
         Ok(())
     }
 
     /// Closes the last cycle.
     fn finish_frames(&mut self, diags: &mut Vec<Diagnostic>) -> Result<(), IngestError> {
-        self.assembler.finish(&mut self.frame_buf, diags);
-        self.frames.write(self.frame_buf.take_table(&self.session))?;
+        self.assembler.finish(&mut self.frame_batch, diags);
+        self.frames.write(self.frame_batch.take_table(&self.session))?;
         Ok(())
     }
 }
@@ -234,27 +235,17 @@ pub fn run(
     let mut reader = Reader::new(session, params);
     let stations = session.tracker.stations.clone();
     let dir = session_dir(out, &session.id);
-    let config_text = serde_json::to_string(&config_of(session, params)).expect("serialisable");
-    let kv = vec![
-        (
-            "pipeline.tool_version".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        ),
-        ("pipeline.session".to_string(), session.id.clone()),
-        ("pipeline.role".to_string(), session.role.name().to_string()),
-        ("pipeline.source.path".to_string(), session.file.clone()),
-        (
-            "pipeline.config_hash".to_string(),
-            blake3::hash(config_text.as_bytes()).to_hex().to_string(),
-        ),
-        ("pipeline.config".to_string(), config_text),
-    ];
+    let kv = Provenance::tool()
+        .session(&session.id)
+        .with("role", session.role.name())
+        .with("source.path", session.file.clone())
+        .config(&config_of(session, params));
     let mut sink = Sink {
         session: session.id.clone(),
         records: TableWriter::create(&dir.join(RECORDS_FILE), &records::spec(), &kv)?,
         frames: TableWriter::create(&dir.join(FRAMES_FILE), &frames::spec(&stations), &kv)?,
         assembler: FrameAssembler::new(&stations),
-        frame_buf: FrameBuf::new(&stations),
+        frame_batch: FrameBatch::new(&stations),
         written: 0,
         per_station: stations.iter().map(|&s| (s, 0)).collect(),
     };

@@ -134,6 +134,26 @@ pub fn write_atomic_unrecorded(target: &Path, bytes: &[u8]) -> io::Result<()> {
     result
 }
 
+/// Creates `path` with `bytes` only if it does not exist yet (an `AlreadyExists` error
+/// otherwise): a lock file. Not atomic in content, but created exclusively.
+pub fn create_new(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir)?;
+    }
+    let mut f = fs::OpenOptions::new().write(true).create_new(true).open(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()
+}
+
+/// Removes a file that must not outlive a failure or no longer holds (a failed session's
+/// outputs, a stale stamp, a released lock); a file already gone is not an error.
+pub fn remove(path: &Path) -> io::Result<()> {
+    match fs::remove_file(path) {
+        Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    }
+}
+
 /// Removes temporaries left by processes that were killed, under `dir` (recursively).
 /// Returns how many were removed.
 pub fn remove_stale_temporaries(dir: &Path) -> io::Result<usize> {

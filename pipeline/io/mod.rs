@@ -1,6 +1,10 @@
-//! The IO layer: the only place that writes files. Stage cores hand it in-memory tables;
-//! it writes them atomically (temporary then rename), as Parquet or text.
+//! The IO layer: the only place that writes and deletes files. Stage cores hand it
+//! in-memory tables; it writes them atomically (temporary then rename), as Parquet, CSV,
+//! JSON or text, and reads them back.
 
 pub mod atomic;
+pub mod cache;
 pub mod csv;
+pub mod error;
+pub mod json;
 pub mod parquet;

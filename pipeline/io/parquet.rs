@@ -27,7 +27,8 @@ use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 
 use super::atomic::AtomicFile;
-use crate::common::columns::{ColumnData, ColumnSpec, ColumnType, Table, TableSpec};
+use crate::common::columns::{ColumnData, ColumnSpec, ColumnType, NamedTable, Table, TableSpec};
+use crate::common::provenance::Provenance;
 
 /// zstd level of every file (1: fast; our floats compress little better at higher levels).
 const ZSTD_LEVEL: i32 = 1;
@@ -165,9 +166,10 @@ pub struct TableWriter {
 }
 
 impl TableWriter {
-    /// Starts `path` for a table of `spec`, with key-value metadata `kv` (the table name,
-    /// contract version and units are added).
-    pub fn create(path: &Path, spec: &TableSpec, kv: &[(String, String)]) -> Result<TableWriter, ParquetError> {
+    /// Starts `path` for a table of `spec`, with its provenance as key-value metadata (the
+    /// table name, contract version and units are added before it).
+    pub fn create(path: &Path, spec: &TableSpec, provenance: &Provenance) -> Result<TableWriter, ParquetError> {
+        let kv = provenance.entries();
         let schema = Arc::new(arrow_schema(spec));
         let mut all = vec![
             KeyValue::new("pipeline.table".to_string(), spec.name.to_string()),
@@ -255,30 +257,10 @@ impl TableWriter {
 }
 
 /// Writes a whole table at once.
-pub fn write_table(path: &Path, spec: &TableSpec, t: Table, kv: &[(String, String)]) -> Result<u64, ParquetError> {
-    let mut w = TableWriter::create(path, spec, kv)?;
+pub fn write_table(path: &Path, spec: &TableSpec, t: Table, provenance: &Provenance) -> Result<u64, ParquetError> {
+    let mut w = TableWriter::create(path, spec, provenance)?;
     w.write(t)?;
     w.finish()
-}
-
-/// A Parquet file read back: its column names and data, and its key-value metadata.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ReadTable {
-    pub names: Vec<String>,
-    pub table: Table,
-    pub metadata: BTreeMap<String, String>,
-    /// Each column's `unit` field metadata, if any.
-    pub units: Vec<Option<String>>,
-}
-
-impl ReadTable {
-    /// The column called `name`.
-    pub fn column(&self, name: &str) -> Option<&ColumnData> {
-        self.names
-            .iter()
-            .position(|n| n == name)
-            .map(|i| &self.table.columns[i])
-    }
 }
 
 /// What a Parquet file's footer says.
@@ -318,18 +300,18 @@ fn kv_of(kv: Option<&Vec<KeyValue>>) -> BTreeMap<String, String> {
 }
 
 /// Reads a whole Parquet file into memory (our per-session tables are small).
-pub fn read_table(path: &Path) -> Result<ReadTable, ParquetError> {
+pub fn read_table(path: &Path) -> Result<NamedTable, ParquetError> {
     read_projected(path, None)
 }
 
 /// Reads only the named columns (all of them with `None`): decoding is most of a read's
 /// cost, and string columns cost an allocation per row. Columns not in the file are
-/// absent from the result ([`ReadTable::column`] gives `None`).
-pub fn read_columns(path: &Path, names: &[&str]) -> Result<ReadTable, ParquetError> {
+/// absent from the result ([`NamedTable::column`] gives `None`).
+pub fn read_columns(path: &Path, names: &[&str]) -> Result<NamedTable, ParquetError> {
     read_projected(path, Some(names))
 }
 
-fn read_projected(path: &Path, only: Option<&[&str]>) -> Result<ReadTable, ParquetError> {
+fn read_projected(path: &Path, only: Option<&[&str]>) -> Result<NamedTable, ParquetError> {
     let perr = |source| ParquetError::Parquet {
         path: path.to_path_buf(),
         source,
@@ -397,7 +379,7 @@ fn read_projected(path: &Path, only: Option<&[&str]>) -> Result<ReadTable, Parqu
             })?;
         }
     }
-    Ok(ReadTable {
+    Ok(NamedTable {
         names,
         table: Table { columns },
         metadata,
@@ -469,7 +451,7 @@ mod tests {
     fn round_trip_with_metadata_and_nulls() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("t.parquet");
-        let mut w = TableWriter::create(&p, &spec(), &[("pipeline.session".into(), "cal".into())]).unwrap();
+        let mut w = TableWriter::create(&p, &spec(), &Provenance::default().session("cal")).unwrap();
         w.write(table()).unwrap();
         w.metadata("pipeline.counts", "{\"n\":3}".into());
         assert_eq!(w.finish().unwrap(), 3);
@@ -498,8 +480,8 @@ mod tests {
     fn same_rows_same_bytes() {
         let dir = tempfile::tempdir().unwrap();
         let (a, b) = (dir.path().join("a.parquet"), dir.path().join("b.parquet"));
-        write_table(&a, &spec(), table(), &[]).unwrap();
-        write_table(&b, &spec(), table(), &[]).unwrap();
+        write_table(&a, &spec(), table(), &Provenance::default()).unwrap();
+        write_table(&b, &spec(), table(), &Provenance::default()).unwrap();
         assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     }
 
@@ -509,7 +491,7 @@ mod tests {
         let p = dir.path().join("bad.parquet");
         let mut t = table();
         t.columns[1] = ColumnData::F64(vec![0.0; 3]);
-        let e = write_table(&p, &spec(), t, &[]).unwrap_err();
+        let e = write_table(&p, &spec(), t, &Provenance::default()).unwrap_err();
         assert!(e.to_string().contains("column i is U64"), "{e}");
         assert!(!p.exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);

@@ -19,7 +19,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::common::geometry::{Quat, Vec3, canonical};
-use crate::filter::partition::Straddling;
+use crate::common::zones::{Straddling, Zones};
 use crate::model::basis::{Basis, BasisKind};
 
 /// The value of `format` in every model file.
@@ -164,7 +164,45 @@ pub struct FitReport {
     pub warnings: Vec<String>,
     /// How the degree and ridge were chosen by cross-validation (`fit.select`), if they were.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub selection: Option<crate::fit::select::SelectionReport>,
+    pub selection: Option<SelectionReport>,
+}
+
+/// One candidate's result.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct CandidateScore {
+    pub degree: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ridge: Option<RidgeReport>,
+    /// Mean over folds of (distance ratio + rotation ratio) / 2; absent when refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<f64>,
+    /// Mean over folds of the held-out mean distance error after / before correction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_ratio: Option<f64>,
+    /// The same for the rotation error.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_ratio: Option<f64>,
+    /// Per fold, the score.
+    #[serde(default)]
+    pub fold_scores: Vec<f64>,
+    /// Why a fold could not be fitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+    /// Held-out frames left out of the score (`|f_q| ≥ 1` at a sensor).
+    #[serde(default)]
+    pub frames_refused: usize,
+}
+
+/// The selection, as recorded in the model file.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct SelectionReport {
+    /// How the folds were made and what the score is.
+    pub method: String,
+    pub folds: usize,
+    pub candidates: Vec<CandidateScore>,
+    pub chosen_degree: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chosen_ridge: Option<RidgeReport>,
 }
 
 /// Ridge regularisation that was used.
@@ -253,16 +291,43 @@ pub enum ModelError {
         "{path}: model file version {found} is not supported by this tool (it reads version {MODEL_VERSION}); refit the model or use the tool version that wrote it ({tool})"
     )]
     Version { path: String, found: u32, tool: String },
-    #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
+    #[error("{path}: {source}")]
+    Invalid { path: String, source: Inconsistent },
+}
+
+/// What a model is made of besides its coefficients: basis, degree, zones, and the fit
+/// method's name.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Shape<'a> {
+    pub basis: BasisKind,
+    pub degree: usize,
+    pub zones: &'a Zones,
+    pub straddling: Straddling,
+    pub method: &'a str,
+}
+
+/// A model file whose parts do not fit together.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Inconsistent {
+    #[error("its {exponents} exponents do not match a degree-{degree} basis")]
+    Exponents { exponents: usize, degree: usize },
+    #[error("{zones} zones for {boundaries} boundaries")]
+    Zones { zones: usize, boundaries: usize },
+    #[error("zone {zone}: {coefficients} coefficients, the basis has {terms}")]
+    Coefficients {
+        zone: usize,
+        coefficients: usize,
+        terms: usize,
+    },
+    #[error("zone {zone}: scale_mm must be positive")]
+    Scale { zone: usize },
 }
 
 impl Model {
-    /// Reads and checks a model file.
     /// A model of these fitted zones and nothing else (no diagnostics, no provenance): what
     /// model selection evaluates on held-out frames.
-    pub fn bare(params: &crate::fit::solve::FitParams, zones: Vec<ModelZone>) -> Model {
-        let b = crate::model::basis::Basis::new(params.basis, params.degree);
+    pub fn bare(shape: &Shape, zones: Vec<ModelZone>) -> Model {
+        let b = crate::model::basis::Basis::new(shape.basis, shape.degree);
         let stage = StageReport {
             iterations: 0,
             stop: String::new(),
@@ -277,12 +342,12 @@ impl Model {
             format: MODEL_FORMAT.into(),
             version: MODEL_VERSION,
             about: ABOUT.into(),
-            basis: params.basis,
-            degree: params.degree,
+            basis: shape.basis,
+            degree: shape.degree,
             exponents: b.terms.clone(),
             terms: (0..b.len()).map(|t| b.term_name(t)).collect(),
-            boundaries_mm: params.zones.boundaries_mm.clone(),
-            straddling: params.straddling,
+            boundaries_mm: shape.zones.boundaries_mm.clone(),
+            straddling: shape.straddling,
             blend_mm: 0.0,
             zones,
             constants: Constants {
@@ -291,7 +356,7 @@ impl Model {
                 frame: None,
             },
             fit: FitReport {
-                method: params.method.name().into(),
+                method: shape.method.into(),
                 solver: String::new(),
                 ridge: None,
                 huber_k: None,
@@ -313,13 +378,10 @@ impl Model {
         }
     }
 
-    pub fn load(path: &std::path::Path) -> Result<Model, ModelError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
-            path: p.clone(),
-            source,
-        })?;
-        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| ModelError::Parse {
+    /// A model file's text, parsed and checked; `p` names the file in errors.
+    pub fn parse(text: &str, p: &str) -> Result<Model, ModelError> {
+        let p = p.to_string();
+        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| ModelError::Parse {
             path: p.clone(),
             message: e.to_string(),
         })?;
@@ -342,42 +404,39 @@ impl Model {
             path: p.clone(),
             message: e.to_string(),
         })?;
-        m.check().map_err(|message| ModelError::Invalid { path: p, message })?;
+        m.check().map_err(|source| ModelError::Invalid { path: p, source })?;
         Ok(m)
     }
 
     /// Structural consistency (lengths, zones, degree).
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), Inconsistent> {
         let basis = Basis::new(self.basis, self.degree);
         if self.exponents != basis.terms {
-            return Err(format!(
-                "its {} exponents do not match a degree-{} basis",
-                self.exponents.len(),
-                self.degree
-            ));
+            return Err(Inconsistent::Exponents {
+                exponents: self.exponents.len(),
+                degree: self.degree,
+            });
         }
         if self.zones.len() != self.boundaries_mm.len() + 1 {
-            return Err(format!(
-                "{} zones for {} boundaries",
-                self.zones.len(),
-                self.boundaries_mm.len()
-            ));
+            return Err(Inconsistent::Zones {
+                zones: self.zones.len(),
+                boundaries: self.boundaries_mm.len(),
+            });
         }
         for z in &self.zones {
             for f in [&z.position, &z.orientation] {
                 for c in 0..3 {
                     if f.component(c).len() != basis.len() {
-                        return Err(format!(
-                            "zone {}: {} coefficients, the basis has {}",
-                            z.index,
-                            f.component(c).len(),
-                            basis.len()
-                        ));
+                        return Err(Inconsistent::Coefficients {
+                            zone: z.index,
+                            coefficients: f.component(c).len(),
+                            terms: basis.len(),
+                        });
                     }
                 }
             }
             if z.scale_mm.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                return Err(format!("zone {}: scale_mm must be positive", z.index));
+                return Err(Inconsistent::Scale { zone: z.index });
             }
         }
         Ok(())

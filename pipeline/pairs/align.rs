@@ -176,7 +176,7 @@ mod tests {
     }
 
     fn frames_of(r: &RecordBuf, stations: &[u8]) -> FrameSet {
-        let mut fb = crate::ingest::frames::FrameBuf::new(stations);
+        let mut fb = crate::ingest::frames::FrameBatch::new(stations);
         let mut a = crate::ingest::frames::FrameAssembler::new(stations);
         let mut d = Vec::new();
         a.push(r, 0, &mut fb, &mut d);
@@ -187,7 +187,7 @@ mod tests {
             .iter()
             .map(|c| c.name.clone())
             .collect();
-        let read = crate::io::parquet::ReadTable {
+        let read = crate::common::columns::NamedTable {
             names,
             table: crate::common::columns::Table {
                 columns: t

@@ -2,4 +2,6 @@
 //! before correction, once per session and alignment mode.
 
 pub mod align;
+pub mod errors;
 pub mod tables;
+pub mod task;

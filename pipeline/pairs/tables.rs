@@ -1,72 +1,14 @@
-//! The `pairs` stage: station time alignment, then the pair errors of every frame
-//! (METHOD.md section 3), before correction; after correction they are recomputed by
-//! `apply`. Its table, written per session and variant, lists for every frame and pair
-//! the midpoint, the three errors before and after correction, and what the filters did
-//! with the frame.
+//! The pair tables: `aligned-MODE.parquet` and `pair-errors-MODE.parquet` (the pairs
+//! stage's outputs, per session and alignment mode) and `pairs.parquet` (written by apply
+//! per variant and session: every frame and pair, the midpoint, the three errors before
+//! and after correction, and what the filters did with the frame), with their decoders.
 
-use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::columns::{ColumnData, ColumnType as T, DecodeError, NamedTable, Table, TableSpec, col};
 use crate::common::frameset::FrameSet;
 use crate::common::geometry::Vec3;
-use crate::common::metrics::{PairErrors, pair_errors};
-use crate::common::object::{Object, Pair};
-
-/// Version of the pairs stage's output.
-pub const STAGE_VERSION: u32 = 1;
-
-/// The pair errors of a frame set: `errors[f * n_pairs + k]` for frame `f`, pair `k`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct PairErrorTable {
-    pub pairs: Vec<Pair>,
-    /// Frame-set index of each object station (`pairs[k].i` indexes the object).
-    pub station_index: Vec<usize>,
-    pub n_frames: usize,
-    pub errors: Vec<PairErrors>,
-    /// Pair midpoints, mm.
-    pub midpoint: Vec<Vec3>,
-}
-
-impl PairErrorTable {
-    pub fn frame(&self, f: usize) -> &[PairErrors] {
-        let n = self.pairs.len();
-        &self.errors[f * n..(f + 1) * n]
-    }
-}
-
-/// Maps the object's stations to the frame set's station indices.
-pub fn station_map(object: &Object, frames: &FrameSet) -> Result<Vec<usize>, String> {
-    object
-        .stations
-        .iter()
-        .map(|s| {
-            frames
-                .station_index(s.station)
-                .ok_or(format!("station {} of the object has no frames", s.station))
-        })
-        .collect()
-}
-
-/// The errors of every pair of every frame.
-pub fn pair_table(object: &Object, frames: &FrameSet) -> Result<PairErrorTable, String> {
-    let map = station_map(object, frames)?;
-    let pairs = object.pairs();
-    let mut errors = Vec::with_capacity(frames.len() * pairs.len());
-    let mut midpoint = Vec::with_capacity(errors.capacity());
-    for f in 0..frames.len() {
-        for pr in &pairs {
-            let (i, j) = (map[pr.i], map[pr.j]);
-            let (pi, pj) = (frames.p[i][f], frames.p[j][f]);
-            errors.push(pair_errors(pr, &pi, &frames.q[i][f], &pj, &frames.q[j][f]));
-            midpoint.push((pi + pj) / 2.0);
-        }
-    }
-    Ok(PairErrorTable {
-        pairs,
-        station_index: map,
-        n_frames: frames.len(),
-        errors,
-        midpoint,
-    })
-}
+use crate::common::metrics::PairErrors;
+use crate::common::object::Object;
+use crate::pairs::errors::PairErrorTable;
 
 /// The contract of `aligned-MODE.parquet`: the frames contract, poses at the frame's
 /// common time (or as sampled for `none`), and whether the frame could be aligned.
@@ -92,12 +34,9 @@ pub fn aligned_table(session: &str, frames: &FrameSet, ok: &[bool]) -> Table {
 }
 
 /// Reads an aligned table back.
-pub fn aligned_from(t: &crate::io::parquet::ReadTable, stations: &[u8]) -> Result<(FrameSet, Vec<bool>), String> {
+pub fn aligned_from(t: &NamedTable, stations: &[u8]) -> Result<(FrameSet, Vec<bool>), DecodeError> {
     let fs = FrameSet::from_table(t, stations)?;
-    match t.column("aligned") {
-        Some(ColumnData::Bool(v)) => Ok((fs, v.clone())),
-        _ => Err("column aligned is missing".into()),
-    }
+    Ok((fs, t.bools("aligned")?.to_vec()))
 }
 
 /// The contract of `pair-errors-MODE.parquet`: the pair errors before correction.
@@ -153,28 +92,23 @@ pub fn pair_errors_table(session: &str, frames: &FrameSet, e: &PairErrorTable) -
 }
 
 /// Reads pair errors back, for the object and frame set they were computed from.
-pub fn pair_errors_from(
-    t: &crate::io::parquet::ReadTable,
-    object: &Object,
-    frames: &FrameSet,
-) -> Result<PairErrorTable, String> {
-    let f = |name: &str| match t.column(name) {
-        Some(ColumnData::F64(v)) => Ok(v.clone()),
-        _ => Err(format!("column {name} is missing")),
-    };
-    let (x, y, z) = (f("mid_x_mm")?, f("mid_y_mm")?, f("mid_z_mm")?);
-    let (d, v, r) = (f("distance_error_mm")?, f("vector_error_mm")?, f("rotation_error_deg")?);
+pub fn pair_errors_from(t: &NamedTable, object: &Object, frames: &FrameSet) -> Result<PairErrorTable, DecodeError> {
+    let (x, y, z) = (t.f64s("mid_x_mm")?, t.f64s("mid_y_mm")?, t.f64s("mid_z_mm")?);
+    let (d, v, r) = (
+        t.f64s("distance_error_mm")?,
+        t.f64s("vector_error_mm")?,
+        t.f64s("rotation_error_deg")?,
+    );
     let pairs = object.pairs();
     if d.len() != pairs.len() * frames.len() {
-        return Err(format!(
-            "{} pair rows for {} frames of {} pairs",
-            d.len(),
-            frames.len(),
-            pairs.len()
-        ));
+        return Err(DecodeError::PairRows {
+            rows: d.len(),
+            frames: frames.len(),
+            pairs: pairs.len(),
+        });
     }
     Ok(PairErrorTable {
-        station_index: station_map(object, frames)?,
+        station_index: object.station_map(&frames.stations)?,
         pairs,
         n_frames: frames.len(),
         errors: (0..d.len())

@@ -1,21 +1,17 @@
-//! The run manifest and the run lock (issue 6, first part).
-//!
-//! **Manifest.** Every run writes `OUT/runs/START-PID.json` and the same bytes to
+//! The run manifest (issue 6, first part): every run writes `OUT/runs/START-PID.json` and the same bytes to
 //! `OUT/manifest.json` (the latest): tool version, study name and hash, host, start and end
 //! (Unix seconds), the threads, and per task (stage × session × variant): `ok`, `failed`,
 //! `skipped` or `interrupted`, its duration and its error. It is the one file with times and
 //! a host in it; the outputs themselves stay independent of both. `pipeline status` reads
-//! the latest manifest.
-//!
-//! **Lock.** A run holds `OUT/run.lock` (created exclusively; it records the owner's pid,
-//! host and start). A second run on the same output folder refuses while the owner lives,
-//! naming it; a lock left by a process that no longer exists on this host (a crash, a kill)
-//! is taken over, and said. A lock from another host is respected: that run may be alive.
+//! the latest manifest. The run lock is the `lock` module's.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::run::execute::{RunReport, TaskError};
+use crate::io::error::IoError;
+use crate::layout;
+use crate::run::lock::{host, now_unix};
+
+use crate::run::report::{RunReport, TaskError};
 
 /// One task's entry.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -64,23 +60,6 @@ pub struct Manifest {
     pub tasks: Vec<TaskEntry>,
 }
 
-/// The host name (`/proc/sys/kernel/hostname`, or `HOSTNAME`, or `unknown`).
-pub fn host() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|s| s.trim().to_string())
-        .ok()
-        .filter(|s| !s.is_empty())
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .unwrap_or_else(|| "unknown".into())
-}
-
-/// Seconds since the Unix epoch.
-pub fn now_unix() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 /// The manifest of a finished run.
 pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jobs: usize) -> Manifest {
     let tasks = report
@@ -94,7 +73,7 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
                 .then(|| crate::run::stamps::load(&report.out_dir, &t.label))
                 .flatten();
             let (status, error) = match &t.result {
-                Ok(crate::run::execute::TaskOutput::Reused(_)) => ("reused", None),
+                Ok(crate::run::report::TaskOutput::Reused(_)) => ("reused", None),
                 Ok(_) => ("ran", None),
                 Err(e) if e.is_interruption() => ("interrupted", None),
                 Err(e @ TaskError::Skipped(_)) => ("skipped", Some(e.to_string())),
@@ -103,9 +82,9 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
             };
             TaskEntry {
                 label: t.label.clone(),
-                stage: t.task.stage.name().to_string(),
-                session: t.task.session.map(|s| study.sessions[s].id.clone()),
-                variant: t.task.variant.map(|v| study.variants[v].name.clone()),
+                stage: t.task.stage().name().to_string(),
+                session: t.task.session().map(|s| study.sessions[s].id.clone()),
+                variant: t.task.variant().map(|v| study.variants[v].name.clone()),
                 status: status.to_string(),
                 why: t.why.clone(),
                 duration_s: (t.duration.as_secs_f64() * 1e4).round() / 1e4,
@@ -133,30 +112,32 @@ pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jo
     }
 }
 
-/// Writes the manifest (atomically) as the latest and under `runs/`; returns its path.
-pub fn write(out: &Path, m: &Manifest) -> std::io::Result<PathBuf> {
-    write_as(out, m, "manifest.json")
-}
-
-/// [`write`], the latest under `latest` (a shard's runs keep their own latest manifest:
-/// shards of one study run at once).
-pub fn write_as(out: &Path, m: &Manifest, latest: &str) -> std::io::Result<PathBuf> {
-    let mut text = serde_json::to_string_pretty(m).expect("serialisable");
-    text.push('\n');
-    let run = out
-        .join("runs")
-        .join(format!("{:.0}-{}.json", m.started_unix_s * 1000.0, m.pid));
-    crate::io::atomic::write_atomic(&run, text.as_bytes())?;
-    crate::io::atomic::write_atomic(&out.join(latest), text.as_bytes())?;
+/// Writes the manifest (atomically) under `runs/` and as the latest of its run (`shard`:
+/// a shard's runs keep their own latest manifest, since shards of one study run at once);
+/// returns its path under `runs/`.
+pub fn write(out: &Path, m: &Manifest, shard: Option<(usize, usize)>) -> Result<PathBuf, IoError> {
+    let run = layout::run_record(out, m.started_unix_s, m.pid);
+    crate::io::json::write_json(&run, m)?;
+    crate::io::json::write_json(&layout::manifest(out, shard), m)?;
     Ok(run)
 }
 
+/// Why there is no latest manifest to show.
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    #[error("{path}: {source} (has the study been run with this output folder?)")]
+    Missing { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Unreadable(IoError),
+}
+
 /// Reads the latest manifest of an output folder.
-pub fn latest(out: &Path) -> Result<Manifest, String> {
-    let p = out.join("manifest.json");
-    let text = std::fs::read_to_string(&p)
-        .map_err(|e| format!("{}: {e} (has the study been run with this output folder?)", p.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))
+pub fn latest(out: &Path) -> Result<Manifest, ManifestError> {
+    let path = layout::manifest(out, None);
+    if let Err(source) = std::fs::metadata(&path) {
+        return Err(ManifestError::Missing { path, source });
+    }
+    crate::io::json::read_json(&path).map_err(ManifestError::Unreadable)
 }
 
 /// What `pipeline status` prints.
@@ -184,95 +165,4 @@ pub fn status_text(m: &Manifest) -> String {
         let _ = writeln!(out, "  FAILED {}: {}", t.label, t.error.as_deref().unwrap_or(""));
     }
     out
-}
-
-/// A held run lock; released when dropped.
-#[derive(Debug)]
-pub struct RunLock {
-    path: PathBuf,
-    /// Set when a stale lock was taken over: whose it was.
-    pub took_over: Option<String>,
-}
-
-impl Drop for RunLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
-
-/// Whether process `pid` exists on this host.
-fn alive(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
-}
-
-/// Takes `OUT/run.lock`, or says who holds it.
-pub fn lock(out: &Path) -> Result<RunLock, String> {
-    lock_as(out, "run.lock")
-}
-
-/// [`lock`] under another name (each shard of a study takes its own).
-pub fn lock_as(out: &Path, name: &str) -> Result<RunLock, String> {
-    let path = out.join(name);
-    let me = format!("pid {} host {} since {:.0}\n", std::process::id(), host(), now_unix());
-    let mut took_over = None;
-    for _ in 0..2 {
-        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-            Ok(mut f) => {
-                f.write_all(me.as_bytes())
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
-                return Ok(RunLock { path, took_over });
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let owner = std::fs::read_to_string(&path).unwrap_or_default();
-                let words: Vec<&str> = owner.split_whitespace().collect();
-                let pid: Option<u32> = words.get(1).and_then(|p| p.parse().ok());
-                let same_host = words.get(3).is_some_and(|h| *h == host());
-                match pid {
-                    Some(pid) if same_host && !alive(pid) => {
-                        took_over = Some(owner.trim().to_string());
-                        let _ = std::fs::remove_file(&path);
-                    }
-                    _ => {
-                        return Err(format!(
-                            "another run holds {} ({}): wait for it to finish, or remove the file if that process is gone",
-                            path.display(),
-                            owner.trim()
-                        ));
-                    }
-                }
-            }
-            Err(e) => return Err(format!("{}: {e}", path.display())),
-        }
-    }
-    Err(format!("{}: could not take the lock", path.display()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_live_lock_refuses_and_a_dead_one_is_taken_over() {
-        let dir = tempfile::tempdir().unwrap();
-        let held = lock(dir.path()).unwrap();
-        let e = lock(dir.path()).unwrap_err();
-        assert!(
-            e.contains("another run holds") && e.contains(&format!("pid {}", std::process::id())),
-            "{e}"
-        );
-        drop(held);
-        assert!(!dir.path().join("run.lock").exists());
-        // a crashed run's lock: a pid that does not exist
-        std::fs::write(
-            dir.path().join("run.lock"),
-            format!("pid 4000000000 host {} since 0\n", host()),
-        )
-        .unwrap();
-        let l = lock(dir.path()).unwrap();
-        assert!(l.took_over.as_deref().unwrap().starts_with("pid 4000000000"));
-        drop(l);
-        // another host's lock is respected
-        std::fs::write(dir.path().join("run.lock"), "pid 1 host elsewhere since 0\n").unwrap();
-        assert!(lock(dir.path()).unwrap_err().contains("host elsewhere"));
-    }
 }

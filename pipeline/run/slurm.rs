@@ -4,7 +4,7 @@
 //! one (`afterok`): a job array for the per-session tasks up to the filters (`pipeline run
 //! --shard $SLURM_ARRAY_TASK_ID/N --stage ingest --stage pairs --stage filter`), one job for
 //! the fits (`--stage fit`), a job array for the applies (`--shard … --stage apply`) and one
-//! job for the summaries (`--stage summarize`). Every job runs `pipeline run` with
+//! job for the summaries and the study tables (`--stage summarize --stage study_tables`). Every job runs `pipeline run` with
 //! `--jobs ${SLURM_CPUS_PER_TASK:-1}`; the stamps (`crate::run::stamps`) are what let each
 //! job reuse the others' outputs, so a job can also be resubmitted alone.
 //!
@@ -91,7 +91,7 @@ pub fn script(p: &SlurmParams) -> String {
     let _ = writeln!(
         s,
         "# 4. the summaries and study tables\nsummary=$(\"${{SBATCH[@]}}\" --job-name=pipeline-summary --dependency=\"afterok:$apply\" {})",
-        job("--stage summarize")
+        job("--stage summarize --stage study_tables")
     );
     let _ = writeln!(
         s,

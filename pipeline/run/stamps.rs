@@ -25,7 +25,7 @@
 //! change to a variant reruns that variant from its filters on, and never the sessions'
 //! ingest or pairs).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -98,24 +98,9 @@ impl Stamp {
     }
 }
 
-/// Where a task's stamp lives.
-pub fn path(out: &Path, task: &str) -> PathBuf {
-    let name: String = task
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '.'
-            }
-        })
-        .collect();
-    out.join("stamps").join(format!("{name}.json"))
-}
-
 /// The stamp a previous run left, if readable.
 pub fn load(out: &Path, task: &str) -> Option<Stamp> {
-    let text = std::fs::read_to_string(path(out, task)).ok()?;
+    let text = std::fs::read_to_string(crate::layout::stamp(out, task)).ok()?;
     serde_json::from_str(&text).ok()
 }
 
@@ -258,12 +243,12 @@ pub fn write(out: &Path, mut stamp: Stamp, written: Vec<crate::io::atomic::Commi
     outputs.dedup_by(|a, b| a.path == b.path);
     stamp.outputs = outputs;
     let text = serde_json::to_string_pretty(&stamp).expect("serialisable");
-    crate::io::atomic::write_atomic_unrecorded(&path(out, &stamp.task), text.as_bytes())
+    crate::io::atomic::write_atomic_unrecorded(&crate::layout::stamp(out, &stamp.task), text.as_bytes())
 }
 
 /// Removes a task's stamp (before it runs: a task killed half-way must rerun).
 pub fn remove(out: &Path, task: &str) {
-    let _ = std::fs::remove_file(path(out, task));
+    let _ = crate::io::atomic::remove(&crate::layout::stamp(out, task));
 }
 
 #[cfg(test)]

@@ -15,10 +15,10 @@
 //! the slab, the pair distance errors average about 5–8 mm and the rotation errors about
 //! 1.5°, as in the thesis (METHOD.md section 9); `pipeline simulate --report` prints them.
 
-pub mod cli;
 pub mod field;
 pub mod motion;
 pub mod optical;
+pub mod report;
 pub mod write;
 
 use std::io::Write as _;
@@ -403,8 +403,23 @@ pub fn simulate_records(scene: &Scene, spec: &SessionSpec) -> Vec<SimRecord> {
     out
 }
 
+/// Why a simulated session could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    #[error("output list: {0}")]
+    List(#[from] crate::formats::output_list::ListError),
+    #[error("record {record}: a value does not fit its ASCII field ({p_mm:?} mm)")]
+    Field { record: usize, p_mm: [f64; 3] },
+    #[error("compressing: {0}")]
+    Compress(std::io::Error),
+    #[error("{path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Parquet(#[from] crate::io::parquet::ParquetError),
+}
+
 /// Writes the records as a raw log; returns the bytes (uncompressed) and each record's fate.
-pub fn write_log(records: &[SimRecord], spec: &SessionSpec) -> Result<(Vec<u8>, Vec<Fate>), String> {
+pub fn write_log(records: &[SimRecord], spec: &SessionSpec) -> Result<(Vec<u8>, Vec<Fate>), SimulateError> {
     let mut rng = Rng::derived(spec.seed, "defects");
     let mm = spec.output.units.mm();
     let d = &spec.defects;
@@ -415,11 +430,9 @@ pub fn write_log(records: &[SimRecord], spec: &SessionSpec) -> Result<(Vec<u8>, 
         log.extend_from_slice(write::TABLE_HEADER.as_bytes());
     }
     let ascii_layout = match spec.output.format {
-        RawFormat::FastrakAscii => {
-            Some(Layout::new(&spec.output.output_list, Encoding::Ascii).map_err(|e| e.to_string())?)
-        }
+        RawFormat::FastrakAscii => Some(Layout::new(&spec.output.output_list, Encoding::Ascii)?),
         RawFormat::FastrakBinary => {
-            Layout::new(&spec.output.output_list, Encoding::Binary).map_err(|e| e.to_string())?;
+            Layout::new(&spec.output.output_list, Encoding::Binary)?;
             None
         }
         RawFormat::Table => None,
@@ -442,8 +455,10 @@ pub fn write_log(records: &[SimRecord], spec: &SessionSpec) -> Result<(Vec<u8>, 
         match spec.output.format {
             RawFormat::FastrakAscii => {
                 let layout = ascii_layout.as_ref().expect("ascii");
-                let mut line = write::ascii_record(layout, &raw)
-                    .ok_or_else(|| format!("record {i}: a value does not fit its ASCII field ({:?} mm)", r.p_meas))?;
+                let mut line = write::ascii_record(layout, &raw).ok_or(SimulateError::Field {
+                    record: i,
+                    p_mm: r.p_meas.into(),
+                })?;
                 if rng.uniform() < d.lost_bytes_rate {
                     let body = line.len() - 2;
                     let start = 3 + rng.below((body - 4) as u64) as usize;
@@ -562,27 +577,78 @@ pub fn compress(log: &[u8], compression: Option<&str>) -> std::io::Result<Vec<u8
 }
 
 /// Simulates a session and writes `DIR/<log>` and `DIR/ID.truth.parquet`.
-pub fn write_session(scene: &Scene, spec: &SessionSpec, dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn write_session(scene: &Scene, spec: &SessionSpec, dir: &Path) -> Result<Vec<PathBuf>, SimulateError> {
     let records = simulate_records(scene, spec);
     let (log, fates) = write_log(&records, spec)?;
-    let bytes = compress(&log, spec.output.compression).map_err(|e| e.to_string())?;
+    let bytes = compress(&log, spec.output.compression).map_err(SimulateError::Compress)?;
     let log_path = dir.join(log_name(spec));
-    crate::io::atomic::write_atomic(&log_path, &bytes).map_err(|e| format!("{}: {e}", log_path.display()))?;
+    write(&log_path, &bytes)?;
     let truth_path = dir.join(format!("{}.truth.parquet", spec.id));
-    let kv = vec![
-        (
-            "pipeline.simulated".to_string(),
-            "true: this session comes from `pipeline simulate`, not from a tracker".to_string(),
-        ),
-        (
-            "pipeline.tool_version".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        ),
-        ("pipeline.simulation".to_string(), describe(scene, spec)),
-    ];
-    crate::io::parquet::write_table(&truth_path, &truth_spec(), truth_table(&spec.id, &records, &fates), &kv)
-        .map_err(|e| e.to_string())?;
+    let kv = crate::common::provenance::Provenance::default()
+        .with(
+            "simulated",
+            "true: this session comes from `pipeline simulate`, not from a tracker",
+        )
+        .with("tool_version", crate::common::provenance::TOOL_VERSION)
+        .with("simulation", describe(scene, spec));
+    crate::io::parquet::write_table(&truth_path, &truth_spec(), truth_table(&spec.id, &records, &fates), &kv)?;
     Ok(vec![log_path, truth_path])
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), SimulateError> {
+    crate::io::atomic::write_atomic(path, bytes).map_err(|source| SimulateError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The file format of a simulated optical recording.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OpticalFile {
+    /// Vicon Nexus CSV (`ID.optical.csv`).
+    Csv,
+    /// C3D (`ID.optical.c3d`).
+    C3d,
+}
+
+/// What [`write_optical`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OpticalWritten {
+    pub path: PathBuf,
+    pub markers: usize,
+    pub frames: usize,
+}
+
+/// Simulates the session's optical recording (markers on the object, 100 Hz, 0.1 mm
+/// noise, a lab frame and a clock offset: see [`optical`]) and writes it to `dir`,
+/// compressed like the log.
+pub fn write_optical(
+    scene: &Scene,
+    spec: &SessionSpec,
+    format: OpticalFile,
+    dir: &Path,
+) -> Result<OpticalWritten, SimulateError> {
+    let traj = trajectory(scene, spec);
+    let o = optical::simulate(&traj, &optical::OpticalSpec::default_for(spec.seed));
+    let (name, bytes) = match format {
+        OpticalFile::Csv => (
+            format!("{}.optical.csv", spec.id),
+            crate::formats::optical::vicon_csv::write(&o).into_bytes(),
+        ),
+        OpticalFile::C3d => (
+            format!("{}.optical.c3d", spec.id),
+            crate::formats::optical::c3d::write(&o),
+        ),
+    };
+    let ext = spec.output.compression.map_or(String::new(), |c| format!(".{c}"));
+    let bytes = compress(&bytes, spec.output.compression).map_err(SimulateError::Compress)?;
+    let path = dir.join(format!("{name}{ext}"));
+    write(&path, &bytes)?;
+    Ok(OpticalWritten {
+        path,
+        markers: o.markers.len(),
+        frames: o.n_frames(),
+    })
 }
 
 /// A JSON description of the scene and the session (kept in the truth file).

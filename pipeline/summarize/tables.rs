@@ -76,6 +76,19 @@ pub fn stats(v: &[f64]) -> Stats {
     }
 }
 
+/// Mean and sample SD (NaN for one value), as in [`stats`].
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let s = stats(v);
+    (s.mean, s.sd)
+}
+
+impl Stats {
+    /// Mean, SD, RMS, median, P95 and max, in the tables' column order.
+    pub fn values(&self) -> [f64; 6] {
+        [self.mean, self.sd, self.rms, self.median, self.p95, self.max]
+    }
+}
+
 /// The three metrics, as named in tables.
 pub const METRICS: [(&str, &str); 3] = [
     ("distance", "distance error (mm)"),

@@ -104,6 +104,23 @@ fn best_lag(ta: &[f64], va: &[f64], tb: &[f64], vb: &[f64], xs: &[f64], max_lag:
     Some(((l as f64 + shift) * STEP, c0))
 }
 
+/// Why a clock offset cannot be estimated.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ClockError {
+    #[error(
+        "the recordings do not overlap in time: [{:.2}, {:.2}] s and [{:.2}, {:.2}] s leave {common_s:.2} s in common within a lag of ±{max_lag_s} s; check the files, or configure the offset",
+        a[0], a[1], b[0], b[1]
+    )]
+    NoOverlap {
+        a: [f64; 2],
+        b: [f64; 2],
+        common_s: f64,
+        max_lag_s: f64,
+    },
+    #[error("the speed profiles have no common samples to correlate")]
+    NoCommonSamples,
+}
+
 /// Estimates the offset of `b`'s clock relative to `a`'s from their speed profiles.
 pub fn estimate(
     ta: &[f64],
@@ -112,24 +129,26 @@ pub fn estimate(
     vb: &[f64],
     max_lag_s: f64,
     segments: usize,
-) -> Result<Offset, String> {
+) -> Result<Offset, ClockError> {
     let (a0, a1) = (ta.first().copied().unwrap_or(0.0), ta.last().copied().unwrap_or(0.0));
     let (b0, b1) = (tb.first().copied().unwrap_or(0.0), tb.last().copied().unwrap_or(0.0));
     // the part of a's time line that b can cover at every lag tried
     let (lo, hi) = (a0.max(b0 - max_lag_s) + max_lag_s, a1.min(b1 + max_lag_s) - max_lag_s);
     if hi - lo < 2.0 * max_lag_s || hi <= lo {
-        return Err(format!(
-            "the recordings do not overlap in time: [{a0:.2}, {a1:.2}] s and [{b0:.2}, {b1:.2}] s leave {:.2} s in common within a lag of ±{max_lag_s} s; check the files, or configure the offset",
-            (hi - lo).max(0.0)
-        ));
+        return Err(ClockError::NoOverlap {
+            a: [a0, a1],
+            b: [b0, b1],
+            common_s: (hi - lo).max(0.0),
+            max_lag_s,
+        });
     }
     let grid = |from: f64, to: f64| -> Vec<f64> {
         let n = ((to - from) / STEP).floor() as usize;
         (0..n).map(|i| from + i as f64 * STEP).collect()
     };
     let max_lag = (max_lag_s / STEP).round() as i64;
-    let (offset_s, correlation) = best_lag(ta, va, tb, vb, &grid(lo, hi), max_lag)
-        .ok_or("the speed profiles have no common samples to correlate")?;
+    let (offset_s, correlation) =
+        best_lag(ta, va, tb, vb, &grid(lo, hi), max_lag).ok_or(ClockError::NoCommonSamples)?;
     let k = segments.max(2);
     let part = (hi - lo) / k as f64;
     let parts: Vec<f64> = (0..k)
@@ -189,6 +208,6 @@ mod tests {
         assert!(o.uncertainty_s > 3e-3, "{o:?}");
         let (tc, pc) = track(100.0, 100.0, 20.0, 0.0);
         let e = estimate(&ta, &speeds(&ta, &pa), &tc, &speeds(&tc, &pc), 1.0, 4).unwrap_err();
-        assert!(e.contains("do not overlap in time"), "{e}");
+        assert!(e.to_string().contains("do not overlap in time"), "{e}");
     }
 }

@@ -79,22 +79,29 @@ pub struct ObjectPoses {
     pub residual: usize,
 }
 
+/// A marker the study names that the recording lacks.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("marker {label:?} is not in the recording (it has {has})")]
+pub struct UnknownMarker {
+    pub label: String,
+    /// The recording's first markers, comma-separated.
+    pub has: String,
+}
+
 /// Fits the object's pose per frame from `markers` (label, position in the object frame).
 /// Labels must exist in the recording; the error names the missing ones.
 pub fn object_poses(
     optical: &Optical,
     markers: &[(String, Vec3)],
     max_residual_mm: f64,
-) -> Result<ObjectPoses, String> {
+) -> Result<ObjectPoses, UnknownMarker> {
     let index: Vec<usize> = markers
         .iter()
         .map(|(l, _)| optical.marker(l).ok_or_else(|| l.clone()))
         .collect::<Result<_, _>>()
-        .map_err(|l| {
-            format!(
-                "marker {l:?} is not in the recording (it has {})",
-                optical.markers.iter().take(12).cloned().collect::<Vec<_>>().join(", ")
-            )
+        .map_err(|label| UnknownMarker {
+            label,
+            has: optical.markers.iter().take(12).cloned().collect::<Vec<_>>().join(", "),
         })?;
     let mut out = ObjectPoses {
         poses: Vec::with_capacity(optical.n_frames()),
@@ -295,6 +302,6 @@ mod tests {
         let fit = p.poses[1].unwrap();
         assert!(fit.r.angle_to(&poses[1].0) < 1e-12);
         let e = object_poses(&o, &[("obj:nose".to_string(), Vec3::zeros())], 1.0).unwrap_err();
-        assert!(e.contains("\"obj:nose\" is not in the recording"), "{e}");
+        assert!(e.to_string().contains("\"obj:nose\" is not in the recording"), "{e}");
     }
 }

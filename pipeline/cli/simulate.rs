@@ -1,12 +1,17 @@
-//! The `pipeline simulate` command's arguments and driver.
+//! `pipeline simulate --out DIR [...]`: writes a simulated session (its raw log and ground
+//! truth, optionally its optical recording) with `pipeline::simulate`. Everything it
+//! writes is SIMULATED: a synthetic field, not a tracker's recording.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 
-use super::{Defects, Noise, Output, Protocol, SLAB_Z_MM, Scene, SessionSpec, SimRecord};
-use crate::common::metrics::pair_errors;
-use crate::config::raw::{RawFormat, RawLengthUnit};
+use pipeline::config::raw::{RawFormat, RawLengthUnit};
+use pipeline::simulate::report::{ReportKind, error_report};
+use pipeline::simulate::{Defects, Noise, OpticalFile, Output, Protocol, Scene, SessionSpec};
+
+use super::exit;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ProtocolArg {
@@ -16,17 +21,22 @@ pub enum ProtocolArg {
     Validation,
 }
 
+/// A raw log's format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum FormatArg {
+pub enum Format {
     FastrakAscii,
     FastrakBinary,
     Table,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum UnitArg {
-    In,
-    Cm,
+impl From<Format> for RawFormat {
+    fn from(f: Format) -> RawFormat {
+        match f {
+            Format::FastrakAscii => RawFormat::FastrakAscii,
+            Format::FastrakBinary => RawFormat::FastrakBinary,
+            Format::Table => RawFormat::Table,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -78,14 +88,14 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Raw format.
-    #[arg(long, value_enum, default_value_t = FormatArg::FastrakAscii)]
-    pub format: FormatArg,
+    #[arg(long, value_enum, default_value_t = Format::FastrakAscii)]
+    pub format: Format,
     /// FASTRAK output list, e.g. 2,4,1.
     #[arg(long, value_delimiter = ',', default_value = "2,4,1")]
     pub output_list: Vec<u16>,
     /// Position unit of the log.
-    #[arg(long, value_enum, default_value_t = UnitArg::In)]
-    pub units: UnitArg,
+    #[arg(long, value_enum, default_value_t = super::inspect::Unit::In)]
+    pub units: super::inspect::Unit,
     /// Compression of the log.
     #[arg(long, value_enum, default_value_t = CompressArg::None)]
     pub compress: CompressArg,
@@ -136,26 +146,28 @@ pub enum OpticalFormat {
     C3d,
 }
 
-/// Why a simulation failed.
+/// Why the scene cannot be set up.
 #[derive(Debug, thiserror::Error)]
-#[error("simulate: {0}")]
-pub struct SimulateError(pub String);
+enum SceneError {
+    #[error("simulate: {0}")]
+    Scene(#[from] pipeline::io::error::IoError),
+    #[error("simulate: {0}")]
+    Model(#[from] pipeline::model::file::ModelError),
+}
 
 impl SimulateArgs {
-    pub fn scene(&self) -> Result<Scene, SimulateError> {
+    fn scene(&self) -> Result<Scene, SceneError> {
         let mut s = Scene::default_scene();
-        s.object = super::tetrahedron(self.edge_mm);
+        s.object = pipeline::simulate::tetrahedron(self.edge_mm);
         if let Some(path) = &self.scene {
-            let text = std::fs::read_to_string(path).map_err(|e| SimulateError(format!("{}: {e}", path.display())))?;
-            s.field = serde_json::from_str(&text).map_err(|e| SimulateError(format!("{}: {e}", path.display())))?;
+            s.field = pipeline::io::json::read_json(path)?;
         }
         if self.field == FieldArg::None {
-            s.field = super::field::Field::none();
+            s.field = pipeline::simulate::field::Field::none();
         }
         if self.field == FieldArg::Model {
             let path = self.model.as_ref().expect("clap requires --model");
-            let m = crate::model::file::Model::load(path).map_err(|e| SimulateError(e.to_string()))?;
-            s.polynomial = Some(Box::new(m.compile()));
+            s.polynomial = Some(Box::new(pipeline::model::load::load(path)?.compile()));
         }
         if self.noise == OnOff::None {
             s.noise = Noise::none();
@@ -164,7 +176,7 @@ impl SimulateArgs {
         Ok(s)
     }
 
-    pub fn spec(&self) -> SessionSpec {
+    fn spec(&self) -> SessionSpec {
         SessionSpec {
             id: self.id.clone(),
             seed: self.seed,
@@ -177,16 +189,9 @@ impl SimulateArgs {
                 ProtocolArg::Validation => Protocol::Validation { seconds: self.seconds },
             },
             output: Output {
-                format: match self.format {
-                    FormatArg::FastrakAscii => RawFormat::FastrakAscii,
-                    FormatArg::FastrakBinary => RawFormat::FastrakBinary,
-                    FormatArg::Table => RawFormat::Table,
-                },
+                format: self.format.into(),
                 output_list: self.output_list.clone(),
-                units: match self.units {
-                    UnitArg::In => RawLengthUnit::Inch,
-                    UnitArg::Cm => RawLengthUnit::Centimetre,
-                },
+                units: RawLengthUnit::from(self.units),
                 compression: match self.compress {
                     CompressArg::None => None,
                     CompressArg::Gz => Some("gz"),
@@ -203,122 +208,45 @@ impl SimulateArgs {
     }
 }
 
-/// What `--report` measures.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ReportKind {
-    /// True poses against the object's geometry: the stations' 8.3 ms sampling skew alone.
-    Skew,
-    /// Distorted poses (before noise) against the true poses at the same instants: the
-    /// distortion alone.
-    Distortion,
-    /// What the tracker reports (skew, distortion, noise, spikes) against the geometry.
-    Measured,
-}
-
-/// Pair error statistics over a session's frames, for `--report`.
-pub fn error_report(scene: &Scene, records: &[SimRecord], kind: ReportKind) -> String {
-    let pairs = scene.object.pairs();
-    let n = scene.object.stations.len();
-    let mut inside = [Vec::new(), Vec::new()];
-    let mut all = [Vec::new(), Vec::new()];
-    for frame in records.chunks_exact(n) {
-        let ok = frame
-            .iter()
-            .all(|r| r.p_true.norm() <= 750.0 && r.p_true.z <= SLAB_Z_MM - 300.0);
-        for pr in &pairs {
-            let (a, b) = (&frame[pr.i], &frame[pr.j]);
-            let e = match kind {
-                ReportKind::Skew => pair_errors(pr, &a.p_true, &a.q_true, &b.p_true, &b.q_true),
-                ReportKind::Measured => pair_errors(pr, &a.p_meas, &a.q_meas, &b.p_meas, &b.q_meas),
-                ReportKind::Distortion => {
-                    let d = b.p_true - a.p_true;
-                    let truth = crate::common::object::Pair {
-                        i: pr.i,
-                        j: pr.j,
-                        t_ij: a.q_true.inverse() * d,
-                        r_ij: a.q_true.inverse() * b.q_true,
-                        l_ij: d.norm(),
-                    };
-                    pair_errors(&truth, &a.p_ideal, &a.q_ideal, &b.p_ideal, &b.q_ideal)
-                }
-            };
-            all[0].push(e.distance_mm);
-            all[1].push(e.rotation_deg);
-            if ok {
-                inside[0].push(e.distance_mm);
-                inside[1].push(e.rotation_deg);
-            }
-        }
-    }
-    let ms = |v: &[f64]| {
-        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
-        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt();
-        let mut s = v.to_vec();
-        s.sort_by(f64::total_cmp);
-        let p95 = s.get(s.len() * 95 / 100).copied().unwrap_or(0.0);
-        let max = s.last().copied().unwrap_or(0.0);
-        format!("{m:.2} ± {sd:.2} (P95 {p95:.2}, max {max:.1})")
-    };
-    let title = match kind {
-        ReportKind::Skew => "station time skew alone (true poses)",
-        ReportKind::Distortion => "distortion alone (before noise, same instants)",
-        ReportKind::Measured => "as measured (skew, distortion, noise, spikes)",
-    };
-    format!(
-        "pair errors, {title}:\n  inside 75 cm and 30 cm above the slab ({} pairs): distance {} mm, rotation {} °\n  everywhere ({} pairs): distance {} mm, rotation {} °\n",
-        inside[0].len(),
-        ms(&inside[0]),
-        ms(&inside[1]),
-        all[0].len(),
-        ms(&all[0]),
-        ms(&all[1]),
-    )
-}
-
 /// Runs the command.
-pub fn run(args: &SimulateArgs) -> Result<(), SimulateError> {
+pub fn exec(args: &SimulateArgs) -> ExitCode {
     if args.print_object {
-        print!("{}", super::tetrahedron_yaml(args.edge_mm));
-        return Ok(());
+        print!("{}", pipeline::simulate::tetrahedron_yaml(args.edge_mm));
+        return ExitCode::SUCCESS;
     }
     let dir = args.out.clone().expect("clap requires --out");
-    let scene = args.scene()?;
+    let scene = match args.scene() {
+        Ok(s) => s,
+        Err(e) => return exit::report(Err(e)),
+    };
     let spec = args.spec();
-    let paths = super::write_session(&scene, &spec, &dir).map_err(SimulateError)?;
+    let paths = match pipeline::simulate::write_session(&scene, &spec, &dir) {
+        Ok(p) => p,
+        Err(e) => return exit::report(Err(e)),
+    };
     for p in &paths {
         println!("wrote {}", p.display());
     }
     if let Some(format) = args.optical {
-        let traj = super::trajectory(&scene, &spec);
-        let o = super::optical::simulate(&traj, &super::optical::OpticalSpec::default_for(spec.seed));
-        let (name, bytes) = match format {
-            OpticalFormat::Csv => (
-                format!("{}.optical.csv", spec.id),
-                crate::formats::optical::vicon_csv::write(&o).into_bytes(),
-            ),
-            OpticalFormat::C3d => (
-                format!("{}.optical.c3d", spec.id),
-                crate::formats::optical::c3d::write(&o),
-            ),
+        let format = match format {
+            OpticalFormat::Csv => OpticalFile::Csv,
+            OpticalFormat::C3d => OpticalFile::C3d,
         };
-        let ext = spec.output.compression.map_or(String::new(), |c| format!(".{c}"));
-        let bytes = super::compress(&bytes, spec.output.compression)
-            .map_err(|e| SimulateError(format!("compressing the optical recording: {e}")))?;
-        let path = dir.join(format!("{name}{ext}"));
-        crate::io::atomic::write_atomic(&path, &bytes)
-            .map_err(|e| SimulateError(format!("{}: {e}", path.display())))?;
-        println!(
-            "wrote {} ({} markers, {} frames)",
-            path.display(),
-            o.markers.len(),
-            o.n_frames()
-        );
+        match pipeline::simulate::write_optical(&scene, &spec, format, &dir) {
+            Ok(w) => println!(
+                "wrote {} ({} markers, {} frames)",
+                w.path.display(),
+                w.markers,
+                w.frames
+            ),
+            Err(e) => return exit::report(Err(e)),
+        }
     }
     if args.report {
-        let records = super::simulate_records(&scene, &spec);
+        let records = pipeline::simulate::simulate_records(&scene, &spec);
         for kind in [ReportKind::Skew, ReportKind::Distortion, ReportKind::Measured] {
             print!("{}", error_report(&scene, &records, kind));
         }
     }
-    Ok(())
+    ExitCode::SUCCESS
 }

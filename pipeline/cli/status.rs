@@ -1,0 +1,40 @@
+//! `pipeline status [STUDY] [--out DIR]`: what the latest run did, from its manifest;
+//! exit 4 if a task failed.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use super::exit;
+
+#[derive(clap::Args)]
+pub struct StatusArgs {
+    /// The study file (without it: the embedded default study).
+    study: Option<PathBuf>,
+    /// Output folder, instead of the study's `output`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn exec(args: &StatusArgs) -> ExitCode {
+    let out_dir = match &args.out {
+        Some(o) => o.clone(),
+        None => match exit::load(args.study.as_deref()) {
+            Ok(l) => l.study.output_dir,
+            Err(e) => return exit::study_error(&e),
+        },
+    };
+    match pipeline::run::manifest::latest(&out_dir) {
+        Ok(m) => {
+            print!("{}", pipeline::run::manifest::status_text(&m));
+            if m.tasks.iter().any(|t| t.status == "failed" || t.status == "skipped") {
+                ExitCode::from(exit::SESSIONS_FAILED)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(exit::FAILURE)
+        }
+    }
+}

@@ -1,0 +1,167 @@
+//! The fit task: a variant's calibration sessions → `model.json` (path in
+//! [`crate::layout`]). Gathers the kept calibration frames ([`calibration`]), chooses the
+//! degree and ridge when asked ([`crate::fit::select`]), fits ([`crate::fit::solve`]),
+//! fixes the constants ([`constants`]) and writes the model file.
+//!
+//! [`calibration`]: crate::fit::calibration
+//! [`constants`]: crate::fit::constants
+
+use crate::config::study::{NoObject, Variant};
+use crate::config::{Session, Study};
+use crate::fit::calibration::{self, Calibration, CalibrationError};
+use crate::fit::constants::{self, ConstantsError};
+use crate::fit::solve::{self, FitError, FitParams, Fitted, Method};
+use crate::io::error::IoError;
+use crate::io::json::write_json;
+use crate::layout;
+use crate::model::file::{FitReport, Model, Provenance, RidgeReport, SelectionReport};
+use crate::workspace::Workspace;
+
+/// Version of the fit stage's output.
+pub const STAGE_VERSION: u32 = 1;
+
+/// What the fit task produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitOutcome {
+    /// What the residuals below are of: `pair` (object-only fits) or `truth` (direct).
+    pub residuals: &'static str,
+    pub frames: usize,
+    pub orientation_rms: (f64, f64),
+    pub position_rms: (f64, f64),
+    pub warnings: Vec<String>,
+}
+
+/// Why a variant's model could not be fitted.
+#[derive(Debug, thiserror::Error)]
+pub enum FitTaskError {
+    #[error(transparent)]
+    Io(#[from] IoError),
+    #[error(transparent)]
+    NoObject(#[from] NoObject),
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    #[error("fit: {0}")]
+    Fit(#[from] FitError),
+    #[error(transparent)]
+    Constants(#[from] ConstantsError),
+}
+
+/// Fits a variant's model from its calibration sessions (those whose filter task
+/// succeeded); `missing` names those that failed before it, for the model's warnings.
+pub fn run(
+    study: &Study,
+    variant: &Variant,
+    sessions: &[&Session],
+    missing: &[String],
+    ws: &Workspace,
+) -> Result<FitOutcome, FitTaskError> {
+    let object = study.object()?;
+    let direct = variant.stages.fit.method == Method::Direct;
+    let cal = calibration::gather(ws, variant, sessions, object, direct)?;
+    let (params, selection) = match &variant.stages.select {
+        Some(sp) => {
+            let (p, r) = crate::fit::select::select(object, &cal.data, &variant.stages.fit, sp)?;
+            (p, Some(r))
+        }
+        None => (variant.stages.fit.clone(), None),
+    };
+    let fitted = if direct {
+        solve::fit_direct(object, &cal.data, &cal.truth_p, &cal.truth_q, &params)?
+    } else {
+        solve::fit(object, &cal.data, &params)?
+    };
+    let mut warnings = fitted.warnings.clone();
+    for m in missing {
+        warnings.push(format!(
+            "calibration session {m} failed before the fit and was not used"
+        ));
+    }
+    let fit = Fit {
+        params,
+        fitted,
+        selection,
+        warnings,
+    };
+    let mut model = assemble(study, variant, sessions, cal, &fit);
+    let Fit { fitted, warnings, .. } = fit;
+    if let (false, Some(rp)) = (direct, &variant.stages.reference_pose) {
+        model.constants = constants::from_reference(study, ws, &model, rp)?;
+    } else if !direct && !sessions.is_empty() && sessions.iter().all(|s| ws.has_truth(s)) {
+        model.constants = constants::from_truth(ws, variant, sessions, object, &model)?;
+    }
+    write_json(&layout::model(ws.out(), &variant.name), &model)?;
+    Ok(FitOutcome {
+        residuals: if direct { "truth" } else { "pair" },
+        frames: fitted.frames,
+        orientation_rms: (fitted.orientation.rms_before, fitted.orientation.rms_after),
+        position_rms: (fitted.position.rms_before, fitted.position.rms_after),
+        warnings,
+    })
+}
+
+/// A fit's result: the parameters used (chosen by selection, if any), the fitted zones and
+/// diagnostics, the selection's report and the warnings.
+struct Fit {
+    params: FitParams,
+    fitted: Fitted,
+    selection: Option<SelectionReport>,
+    warnings: Vec<String>,
+}
+
+/// The model file of a fit, its constants as the fit left them.
+fn assemble(study: &Study, variant: &Variant, sessions: &[&Session], cal: Calibration, fit: &Fit) -> Model {
+    let Fit {
+        params,
+        fitted,
+        selection,
+        warnings,
+    } = fit;
+    let direct = params.method == Method::Direct;
+    let config = serde_json::json!({
+        "stage": "fit",
+        "variant": variant.name,
+        "pairs": variant.raw.pairs,
+        "filter": variant.raw.filter.calibration,
+        "partition": variant.raw.partition,
+        "fit": variant.raw.fit,
+        "blend_mm": variant.raw.apply.blend_mm,
+        "object": study.raw.object,
+        "sessions": cal.sources.iter().map(|p| (&p.id, &p.blake3)).collect::<Vec<_>>(),
+    });
+    Model {
+        blend_mm: variant.stages.apply.blend_mm,
+        constants: if direct {
+            constants::direct()
+        } else {
+            constants::zero_at_centre(params)
+        },
+        fit: FitReport {
+            method: params.method.name().into(),
+            solver: format!("{:?}", params.solver).to_lowercase(),
+            ridge: params.ridge.map(|r| RidgeReport {
+                position: r.position,
+                orientation: r.orientation,
+                degree_weighted: r.degree_weighted,
+            }),
+            huber_k: params.huber_k,
+            frames: fitted.frames,
+            pairs: fitted.pairs,
+            orientation: fitted.orientation.clone(),
+            position: fitted.position.clone(),
+            warnings: warnings.clone(),
+            selection: selection.clone(),
+        },
+        tracker: sessions
+            .first()
+            .map(|s| crate::apply::correct::tracker_info(&s.tracker))
+            .unwrap_or_default(),
+        provenance: Provenance {
+            study: study.name.clone(),
+            config_hash: crate::common::provenance::config_hash(&config),
+            variant: variant.name.clone(),
+            tool_version: crate::common::provenance::TOOL_VERSION.into(),
+            calibration_sessions: cal.sources,
+        },
+        ..Model::bare(&params.shape(), fitted.zones.clone())
+    }
+}
