@@ -16,7 +16,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::pairs::align::AlignMode;
+use crate::pairs::config::AlignMode;
 
 pub fn session_dir(out: &Path, id: &str) -> PathBuf {
     out.join("sessions").join(id)

@@ -19,7 +19,7 @@ use crate::io::error::IoError;
 use crate::io::json::read_json;
 use crate::io::parquet::{read_columns, read_table};
 use crate::layout;
-use crate::pairs::align::AlignMode;
+use crate::pairs::config::AlignMode;
 use crate::pairs::errors::PairErrorTable;
 use crate::truth::registration::IngestTruth;
 use crate::truth::track::Track;

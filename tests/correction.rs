@@ -369,7 +369,7 @@ fn relative_metrics_do_not_depend_on_the_constants() {
     let object = study.object.clone().unwrap();
     let session = study.sessions.iter().find(|s| s.id == "val_a").unwrap();
     let aligned = pipeline::workspace::Workspace::new(out.path())
-        .aligned(session, pipeline::pairs::align::AlignMode::Interpolate)
+        .aligned(session, pipeline::pairs::config::AlignMode::Interpolate)
         .unwrap();
     let frames = &aligned.0;
     let model = pipeline::model::load::load(&out.path().join("variants/default/model.json")).unwrap();

@@ -5,6 +5,7 @@
 //! (`crate::pairs::tables::spec`).
 
 pub mod command;
+pub mod config;
 pub mod correct;
 pub mod task;
 pub mod truth;

@@ -10,8 +10,11 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use nalgebra::UnitQuaternion;
 use pipeline::common::geometry::Vec3;
 use pipeline::common::random::Rng;
+use pipeline::fit::config::FitParams;
+use pipeline::fit::config::Method;
+use pipeline::fit::data::FitData;
 use pipeline::fit::qr::TallQr;
-use pipeline::fit::solve::{FitData, FitParams, Method, fit};
+use pipeline::fit::solve::fit;
 use pipeline::formats::records::{Record, RecordBuf};
 use pipeline::simulate::{Scene, tetrahedron};
 

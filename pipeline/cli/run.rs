@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use pipeline::config::Study;
-use pipeline::config::study::Variant;
+use pipeline::config::variants::Variant;
 use pipeline::run::execute::{self, Force, Options, Selection};
 use pipeline::run::report::{RunReport, TaskError, TaskOutput, TaskReport};
 use pipeline::run::stage::Stage;

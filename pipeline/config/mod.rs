@@ -2,14 +2,22 @@
 //! once) → raw serde types → semantic validation (every remaining problem at once) →
 //! the validated [`Study`]. Each problem carries file, line, column and YAML path.
 //!
-//! Two layers, as in STYLE.md: [`raw`] describes the file and generates its JSON Schema;
-//! [`study`] holds the validated types the stages take. The YAML library is confined to
-//! [`yaml`].
+//! Two layers, as in STYLE.md: [`raw`] describes the file and generates its JSON Schema
+//! (the `stages` block is [`stages`], composed of each stage's own `STAGE/config.rs`);
+//! [`validate`] checks it ([`tracker`], [`object`], [`paths`], [`variants`]) into the
+//! validated types of [`study`] the stages take. The YAML library is confined to [`yaml`];
+//! [`problem`] is what every check reports.
 
+pub mod defaults;
+pub mod object;
+pub mod paths;
 pub mod problem;
 pub mod raw;
 pub mod schema_check;
+pub mod stages;
 pub mod study;
+pub mod tracker;
+pub mod validate;
 pub mod variants;
 pub mod yaml;
 
@@ -101,7 +109,7 @@ pub fn load_str(text: &str, file: &str, base_dir: &Path) -> Result<Loaded, Study
             Problem::error(path.clone(), e.inner().to_string()).at(node.line, node.col),
         ])
     })?;
-    let (study, findings) = study::validate(&raw, file, base_dir);
+    let (study, findings) = validate::validate(&raw, file, base_dir);
     let locate = |ps: Vec<Problem>| -> Vec<Problem> {
         ps.into_iter()
             .map(|p| {

@@ -192,6 +192,15 @@ pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) ->
         .map(|(_, c)| c)
 }
 
+/// What validation found besides errors.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Findings {
+    pub errors: Vec<Problem>,
+    pub warnings: Vec<Problem>,
+    /// Missing files and empty globs: errors for `check`, per-session failures for `run`.
+    pub file_problems: Vec<Problem>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,12 +1,15 @@
 //! The study file as written: serde types with `deny_unknown_fields`, a doc comment per
 //! field (they become the JSON Schema's descriptions) and defaults visible here.
 //!
-//! These types only describe the file's shape. [`super::study`] turns them into the
-//! validated types the stages take, after the semantic checks (stations that exist,
-//! output lists that parse, ids that are unique, …).
+//! These types only describe the file's shape; the validation (`config::validate`) turns
+//! them into the validated types the stages take, after the semantic checks (stations
+//! that exist, output lists that parse, ids that are unique, …). The `stages` block is
+//! composed of each stage's own keys (`config::stages`, and `STAGE/config.rs`).
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
+
+use crate::config::stages::RawStages;
 
 /// A study: which raw recordings to read, how the tracker was set up, the calibration
 /// object, and the parameters of the stages.
@@ -423,432 +426,54 @@ pub struct RawSession {
     pub optical: Option<String>,
 }
 
-/// Parameters of the stages, one key per stage.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawStages {
-    /// Reading raw files into records, diagnostics and frames.
-    #[serde(default)]
-    pub ingest: RawIngest,
-    /// Station time alignment and pair errors.
-    #[serde(default)]
-    pub pairs: RawPairs,
-    /// Which frames are used: for the fit (calibration) and for the filtered validation
-    /// statistics.
-    #[serde(default)]
-    pub filter: RawFilterStage,
-    /// Zones by distance from the transmitter.
-    #[serde(default)]
-    pub partition: RawPartition,
-    /// The fit of the distortion model.
-    #[serde(default)]
-    pub fit: RawFit,
-    /// Correcting the sessions with the model.
-    #[serde(default)]
-    pub apply: RawApply,
-    /// The summary tables.
-    #[serde(default)]
-    pub summarize: RawSummarize,
-}
-
-/// Parameters of the pairs stage.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawPairs {
-    /// `interpolate`: each station's trajectory resampled to the frame's common time
-    /// (cubic positions, spherical orientations; frames next to gaps dropped); `none`: the
-    /// poses as sampled, 8.3 ms apart (the thesis).
-    #[serde(default = "default_align")]
-    pub align: crate::pairs::align::AlignMode,
-}
-
-fn default_align() -> crate::pairs::align::AlignMode {
-    crate::pairs::align::AlignMode::Interpolate
-}
-
-impl Default for RawPairs {
-    fn default() -> Self {
-        RawPairs { align: default_align() }
+impl RawLengthUnit {
+    /// Millimetres per unit.
+    pub fn mm(self) -> f64 {
+        match self {
+            RawLengthUnit::Inch => 25.4,
+            RawLengthUnit::Centimetre => 10.0,
+            RawLengthUnit::Millimetre => 1.0,
+            RawLengthUnit::Metre => 1000.0,
+        }
     }
-}
-
-/// The filters of each role.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawFilterStage {
-    /// Filters of the calibration frames the fit uses.
-    #[serde(default)]
-    pub calibration: RawFilter,
-    /// Filters defining the validation sessions' `filtered` statistics (the `all`
-    /// statistics use every frame).
-    #[serde(default)]
-    pub validation: RawFilter,
-}
-
-/// One role's filters (METHOD.md section 6). Frames failing any are dropped.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawFilter {
-    /// Drop a frame whose distance error (reduced over its pairs) exceeds this, mm.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub max_distance_error_mm: Option<f64>,
-    /// Drop a frame whose rotation error (reduced over its pairs) exceeds this, degrees.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub max_rotation_error_deg: Option<f64>,
-    /// How pair errors are reduced over a frame: `mean` (the thesis' "erreur moyenne") or `max`.
-    #[serde(default = "default_reduce")]
-    pub reduce: crate::filter::rules::Reduce,
-    /// Drop a frame when any pair exceeds mean + k·SD of the session's pairs, per metric.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sd_k: Option<f64>,
-    /// Drop a frame with a sensor farther than this from the transmitter, mm.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub max_radius_mm: Option<f64>,
-    /// Drop a frame with a sensor beyond a plane: keep `normal · p <= offset_mm`
-    /// (transmitter frame, Z down: `{normal: [0, 0, 1], offset_mm: 350}` keeps 30 cm above
-    /// a belt at 650 mm).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub half_space: Option<RawHalfSpace>,
-    /// Drop frames with a tracker status flag.
-    #[serde(default = "yes")]
-    pub drop_flagged: bool,
-    /// Drop frames identical to the previous one (a resting sensor).
-    #[serde(default = "yes")]
-    pub drop_duplicates: bool,
-    /// Keep only N randomly chosen frames (or N per zone), seeded.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub subsample: Option<RawSubsample>,
-}
-
-fn default_reduce() -> crate::filter::rules::Reduce {
-    crate::filter::rules::Reduce::Mean
-}
-
-impl Default for RawFilter {
-    fn default() -> Self {
-        RawFilter {
-            max_distance_error_mm: None,
-            max_rotation_error_deg: None,
-            reduce: default_reduce(),
-            sd_k: None,
-            max_radius_mm: None,
-            half_space: None,
-            drop_flagged: true,
-            drop_duplicates: true,
-            subsample: None,
+    /// Millimetres per unit as an exact ratio.
+    pub fn scale(self) -> crate::formats::fields::Scale {
+        use crate::formats::fields::Scale;
+        match self {
+            RawLengthUnit::Inch => Scale { num: 254, den: 10 },
+            RawLengthUnit::Centimetre => Scale { num: 10, den: 1 },
+            RawLengthUnit::Millimetre => Scale::ONE,
+            RawLengthUnit::Metre => Scale { num: 1000, den: 1 },
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            RawLengthUnit::Inch => "in",
+            RawLengthUnit::Centimetre => "cm",
+            RawLengthUnit::Millimetre => "mm",
+            RawLengthUnit::Metre => "m",
         }
     }
 }
 
-/// A half-space of the transmitter frame.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawHalfSpace {
-    /// Outward normal (need not be unit length).
-    pub normal: [f64; 3],
-    /// Offset along the unit normal, mm.
-    pub offset_mm: f64,
-}
-
-/// Random subsampling of frames.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawSubsample {
-    /// Frames to keep.
-    pub frames: usize,
-    /// Keep `frames` in each zone instead (a frame's zone is its centroid's).
-    #[serde(default)]
-    pub per_zone: bool,
-    /// Seed of the random choice (each session draws its own stream from it).
-    #[serde(default)]
-    pub seed: u64,
-}
-
-/// Zones.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawPartition {
-    /// Zone boundaries: distances from the transmitter, ascending, mm (`[400]`: proximal
-    /// 0–400 mm and distal beyond, as in the thesis). Empty: one zone.
-    #[serde(default)]
-    pub boundaries_mm: Vec<f64>,
-    /// Frames with sensors in different zones: `joint` (kept; zones fitted together, no
-    /// jump at the boundary) or `drop` (the thesis).
-    #[serde(default = "default_straddling")]
-    pub straddling: crate::common::zones::Straddling,
-}
-
-fn default_straddling() -> crate::common::zones::Straddling {
-    crate::common::zones::Straddling::Joint
-}
-
-impl Default for RawPartition {
-    fn default() -> Self {
-        RawPartition {
-            boundaries_mm: Vec::new(),
-            straddling: default_straddling(),
+impl RawRole {
+    pub fn name(self) -> &'static str {
+        match self {
+            RawRole::Calibration => "calibration",
+            RawRole::Validation => "validation",
+            RawRole::Measurement => "measurement",
         }
     }
 }
 
-/// Robust loss of the fit.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum RawRobust {
-    /// Ordinary least squares.
-    None,
-    /// Huber loss by iteratively reweighted least squares.
-    Huber,
-}
-
-/// Parameters of the fit (METHOD.md section 5).
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawFit {
-    /// `legendre` (products of Legendre polynomials, well conditioned) or `monomial`.
-    #[serde(default = "default_basis")]
-    pub basis: crate::model::basis::BasisKind,
-    /// Total degree of the polynomials, 1 to 6 (thesis: 4, 35 terms).
-    #[serde(default = "default_degree")]
-    pub degree: usize,
-    /// `difference` (exact rows) or `gradient` (the thesis' midpoint form, iterated).
-    #[serde(default = "default_method")]
-    pub method: crate::fit::solve::Method,
-    /// `qr` or `svd`.
-    #[serde(default = "default_solver")]
-    pub solver: crate::fit::solve::Solver,
-    /// Ridge regularisation of the non-constant coefficients.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ridge: Option<RawRidge>,
-    /// `none` or `huber`.
-    #[serde(default = "default_robust")]
-    pub robust: RawRobust,
-    /// Huber threshold, in median pair residuals.
-    #[serde(default = "default_huber_k")]
-    pub huber_k: f64,
-    /// Iteration limit (Gauss–Newton, gradient iterations, IRLS).
-    #[serde(default = "default_iterations")]
-    pub max_iterations: usize,
-    /// Stop when the objective's relative decrease falls below this.
-    #[serde(default = "default_tolerance")]
-    pub tolerance: f64,
-    /// Choose the degree and the ridge by cross-validation on the calibration frames
-    /// (contiguous blocks in recording order); `degree` and `ridge` above are then ignored.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub select: Option<RawSelect>,
-    /// Fix the constants (METHOD.md 5.4) from a known pose of one station over a time
-    /// window (the object or a sensor held in a fixture): the corrected poses are moved by
-    /// the rigid motion that takes that station's mean corrected pose onto the known one.
-    /// Without it, constants come from the optical truth when every calibration session
-    /// has one, else both fields are zero at the normalisation centre.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub reference_pose: Option<RawReferencePose>,
-}
-
-/// A station's known pose over a time window of a session.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawReferencePose {
-    /// The session's id.
-    pub session: String,
-    /// The station's number.
-    pub station: u8,
-    /// The window, tracker time (the records' time), s.
-    pub from_s: f64,
-    pub to_s: f64,
-    /// The known position, transmitter frame, mm.
-    pub position_mm: [f64; 3],
-    /// The known orientation, FASTRAK Euler angles (azimuth, elevation, roll), degrees.
-    pub euler_deg: [f64; 3],
-}
-
-/// Model selection by cross-validation.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawSelect {
-    /// Candidate degrees (1 to 6).
-    pub degrees: Vec<usize>,
-    /// Candidate ridges; `none` for no ridge.
-    #[serde(default = "no_ridge")]
-    pub ridge: Vec<RawRidgeCandidate>,
-    /// Number of folds (contiguous blocks), at least 2.
-    #[serde(default = "five")]
-    pub folds: usize,
-}
-
-/// A ridge candidate: `none`, or the weights.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(untagged)]
-pub enum RawRidgeCandidate {
-    /// The word `none`: no ridge.
-    None(RawNone),
-    Ridge(RawRidge),
-}
-
-/// The word `none`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum RawNone {
-    None,
-}
-
-fn no_ridge() -> Vec<RawRidgeCandidate> {
-    vec![RawRidgeCandidate::None(RawNone::None)]
-}
-
-fn five() -> usize {
-    5
-}
-
-fn default_basis() -> crate::model::basis::BasisKind {
-    crate::model::basis::BasisKind::Legendre
-}
-fn default_degree() -> usize {
-    4
-}
-fn default_method() -> crate::fit::solve::Method {
-    crate::fit::solve::Method::Difference
-}
-fn default_solver() -> crate::fit::solve::Solver {
-    crate::fit::solve::Solver::Qr
-}
-fn default_robust() -> RawRobust {
-    RawRobust::None
-}
-fn default_huber_k() -> f64 {
-    2.0
-}
-fn default_iterations() -> usize {
-    30
-}
-fn default_tolerance() -> f64 {
-    1e-6
-}
-
-impl Default for RawFit {
-    fn default() -> Self {
-        RawFit {
-            basis: default_basis(),
-            degree: default_degree(),
-            method: default_method(),
-            solver: default_solver(),
-            ridge: None,
-            robust: default_robust(),
-            huber_k: default_huber_k(),
-            max_iterations: default_iterations(),
-            tolerance: default_tolerance(),
-            reference_pose: None,
-            select: None,
+impl RawFormat {
+    pub fn name(self) -> &'static str {
+        match self {
+            RawFormat::FastrakAscii => "fastrak_ascii",
+            RawFormat::FastrakBinary => "fastrak_binary",
+            RawFormat::Table => "table",
         }
     }
-}
-
-/// Ridge weights.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawRidge {
-    /// λ_p for the position coefficients, mm².
-    #[serde(default)]
-    pub position: f64,
-    /// λ_q for the orientation coefficients, quaternion units².
-    #[serde(default)]
-    pub orientation: f64,
-    /// Penalise each coefficient by its term's degree squared (high orders damped first).
-    #[serde(default)]
-    pub degree_weighted: bool,
-}
-
-/// Parameters of apply.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawApply {
-    /// A model file to use instead of fitting one (relative to the study): the daily use,
-    /// with a model fitted months ago.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub model: Option<String>,
-    /// Width of a band around each zone boundary where the zones' fields are blended, mm.
-    #[serde(default)]
-    pub blend_mm: f64,
-    /// Also write the corrected poses as CSV, for tools that read no Parquet.
-    #[serde(default)]
-    pub csv: bool,
-    /// Apply the model to sessions in other units or with other output lists than its
-    /// calibration sessions (refused by default).
-    #[serde(default)]
-    pub allow_other_tracker_settings: bool,
-    /// Write every corrected record (`corrected.parquet`). `false` keeps only the pair
-    /// errors after correction of calibration and validation sessions (`pairs.parquet`),
-    /// for sweeps whose variants are compared by their tables; measurement sessions are
-    /// always written.
-    #[serde(default = "yes")]
-    pub records: bool,
-}
-
-impl Default for RawApply {
-    fn default() -> Self {
-        RawApply {
-            model: None,
-            blend_mm: 0.0,
-            csv: false,
-            allow_other_tracker_settings: false,
-            records: true,
-        }
-    }
-}
-
-/// Parameters of the summaries.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawSummarize {
-    /// Width of the distance-from-transmitter bins, mm.
-    #[serde(default = "default_bin")]
-    pub bin_mm: f64,
-    /// Draw the variant's figures (error against distance from the transmitter, the
-    /// calibration frames coloured by error) as SVG and PNG. The study's sweep figures are
-    /// always drawn.
-    #[serde(default = "yes")]
-    pub figures: bool,
-}
-
-fn default_bin() -> f64 {
-    100.0
-}
-
-impl Default for RawSummarize {
-    fn default() -> Self {
-        RawSummarize {
-            bin_mm: default_bin(),
-            figures: true,
-        }
-    }
-}
-
-/// Parameters of the ingest stage.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RawIngest {
-    /// Re-split a line where records fused after a lost CR LF, when both halves validate.
-    #[serde(default = "yes")]
-    pub resplit_fused_lines: bool,
-    /// A session fails when more than this fraction of its lines are defective.
-    #[serde(default = "half")]
-    pub max_defective_fraction: f64,
-}
-
-impl Default for RawIngest {
-    fn default() -> Self {
-        RawIngest {
-            resplit_fused_lines: true,
-            max_defective_fraction: 0.5,
-        }
-    }
-}
-
-fn yes() -> bool {
-    true
-}
-fn half() -> f64 {
-    0.5
 }
 
 /// The JSON Schema of study files (draft 7, which editors' YAML language servers read).

@@ -25,9 +25,9 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use super::problem::{Problem, Seg, YamlPath};
-use super::raw::{RawStages, RawStudy};
-use super::study::{Findings, Stages, validate_stages};
+use crate::config::problem::{Findings, Problem, Seg, YamlPath};
+use crate::config::raw::RawStudy;
+use crate::config::stages::{RawStages, Stages, validate_stages};
 
 /// A named set of stage parameters: everything after pair metrics runs once per variant.
 #[derive(Clone, Debug, PartialEq)]
@@ -405,7 +405,7 @@ mod tests {
         assert_eq!(v[11].name, "frames_frames=25_method=gradient_r3");
         assert_eq!(v[0].group, "frames_frames=5_method=difference");
         assert_eq!(v[0].stages.fit.degree, 2);
-        assert_eq!(v[3].stages.fit.method, crate::fit::solve::Method::Gradient);
+        assert_eq!(v[3].stages.fit.method, crate::fit::config::Method::Gradient);
         let seeds: Vec<u64> = v[..3]
             .iter()
             .map(|x| x.stages.filter_calibration.subsample.as_ref().unwrap().seed)

@@ -21,64 +21,9 @@ use std::collections::BTreeMap;
 use crate::common::frameset::FrameSet;
 use crate::common::random::Rng;
 use crate::common::zones::{Straddling, Zones};
+use crate::filter::config::{FilterParams, Reduce};
 use crate::filter::partition::{frame_zone, straddles};
 use crate::pairs::errors::PairErrorTable;
-
-/// How pair errors are reduced over a frame's pairs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Reduce {
-    /// The frame's largest pair error.
-    Max,
-    /// The frame's mean pair error (the thesis' "erreur moyenne").
-    Mean,
-}
-
-/// Keep points with `normal · p <= offset_mm` (transmitter frame, mm).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct HalfSpace {
-    pub normal: [f64; 3],
-    pub offset_mm: f64,
-}
-
-/// Random subsampling.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Subsample {
-    pub frames: usize,
-    pub per_zone: bool,
-    pub seed: u64,
-}
-
-/// The filters of one role (calibration or validation).
-#[derive(Clone, Debug, PartialEq)]
-pub struct FilterParams {
-    pub max_distance_error_mm: Option<f64>,
-    pub max_rotation_error_deg: Option<f64>,
-    pub reduce: Reduce,
-    pub sd_k: Option<f64>,
-    pub max_radius_mm: Option<f64>,
-    pub half_space: Option<HalfSpace>,
-    pub drop_flagged: bool,
-    pub drop_duplicates: bool,
-    pub subsample: Option<Subsample>,
-}
-
-impl FilterParams {
-    /// Data quality only.
-    pub fn none() -> FilterParams {
-        FilterParams {
-            max_distance_error_mm: None,
-            max_rotation_error_deg: None,
-            reduce: Reduce::Mean,
-            sd_k: None,
-            max_radius_mm: None,
-            half_space: None,
-            drop_flagged: true,
-            drop_duplicates: true,
-            subsample: None,
-        }
-    }
-}
 
 /// Why a frame was dropped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -304,6 +249,7 @@ mod tests {
     use crate::common::geometry::{Quat, Vec3};
     use crate::common::metrics::PairErrors;
     use crate::common::object::Pair;
+    use crate::filter::config::{HalfSpace, Subsample};
 
     fn setup(n: usize) -> (FrameSet, PairErrorTable) {
         let mut fs = FrameSet::empty(&[1, 2]);

@@ -2,9 +2,11 @@
 //! → `selection.parquet` and `filter.json` (paths in [`crate::layout`]).
 
 use crate::config::raw::RawRole;
-use crate::config::study::{NoObject, Variant};
+use crate::config::study::NoObject;
+use crate::config::variants::Variant;
 use crate::config::{Session, Study};
-use crate::filter::rules::{self, FilterInput, FilterParams, FilterReport};
+use crate::filter::config::FilterParams;
+use crate::filter::rules::{self, FilterInput, FilterReport};
 use crate::filter::{partition, selection};
 use crate::io::error::IoError;
 use crate::io::json::write_json;

@@ -5,8 +5,8 @@
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::object::MissingStation;
 use crate::config::Session;
-use crate::config::study::Variant;
-use crate::fit::solve::FitData;
+use crate::config::variants::Variant;
+use crate::fit::data::FitData;
 use crate::io::error::IoError;
 use crate::io::parquet::read_metadata;
 use crate::layout;

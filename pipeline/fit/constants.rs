@@ -9,10 +9,10 @@
 use crate::common::geometry::{Vec3, angle_deg, canonical, quat_from_fastrak_euler_deg};
 use crate::common::object::{MissingStation, Object};
 use crate::common::zones::Straddling;
-use crate::config::raw::RawReferencePose;
-use crate::config::study::Variant;
+use crate::config::variants::Variant;
 use crate::config::{Session, Study};
-use crate::fit::solve::FitParams;
+use crate::fit::config::FitParams;
+use crate::fit::config::RawReferencePose;
 use crate::io::error::IoError;
 use crate::model::basis::BasisKind;
 use crate::model::file::{Constants, Model, RigidMotion};

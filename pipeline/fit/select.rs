@@ -16,17 +16,13 @@
 
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::object::Object;
-use crate::fit::solve::{FitData, FitError, FitParams, Ridge, fit};
+use crate::fit::config::FitParams;
+use crate::fit::config::Ridge;
+use crate::fit::config::SelectParams;
+use crate::fit::data::FitData;
+use crate::fit::data::FitError;
+use crate::fit::solve::fit;
 use crate::model::file::{CandidateScore, Model, RidgeReport, SelectionReport};
-
-/// What to choose from.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SelectParams {
-    pub degrees: Vec<usize>,
-    /// `None`: no ridge.
-    pub ridges: Vec<Option<Ridge>>,
-    pub folds: usize,
-}
 
 fn report(r: &Option<Ridge>) -> Option<RidgeReport> {
     r.map(|r| RidgeReport {

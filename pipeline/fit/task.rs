@@ -6,11 +6,17 @@
 //! [`calibration`]: crate::fit::calibration
 //! [`constants`]: crate::fit::constants
 
-use crate::config::study::{NoObject, Variant};
+use crate::config::study::NoObject;
+
+use crate::config::variants::Variant;
 use crate::config::{Session, Study};
 use crate::fit::calibration::{self, Calibration, CalibrationError};
+use crate::fit::config::FitParams;
+use crate::fit::config::Method;
 use crate::fit::constants::{self, ConstantsError};
-use crate::fit::solve::{self, FitError, FitParams, Fitted, Method};
+use crate::fit::data::FitError;
+use crate::fit::data::Fitted;
+use crate::fit::solve;
 use crate::io::error::IoError;
 use crate::io::json::write_json;
 use crate::layout;

@@ -20,7 +20,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use crate::common::provenance::Provenance;
 use crate::config::Session;
 use crate::config::raw::RawFormat;
-use crate::config::study::Ingest;
 use crate::formats::diagnostics::{self, Diagnostic, Reason, count_by_reason};
 use crate::formats::fastrak::FastrakSettings;
 use crate::formats::fastrak_ascii::{AsciiReader, length_hint};
@@ -28,6 +27,7 @@ use crate::formats::fastrak_binary::BinaryReader;
 use crate::formats::records::{self, RecordBuf};
 use crate::formats::source::{Source, SourceDigest, for_each_chunk};
 use crate::formats::table::{TableError, TableReader, TimeOrigin};
+use crate::ingest::config::Ingest;
 use crate::ingest::frames::{self, FrameAssembler, FrameBatch, FrameCounts};
 use crate::io::parquet::{ParquetError, TableWriter};
 

@@ -19,27 +19,6 @@ use crate::common::frameset::FrameSet;
 use crate::common::geometry::{Quat, Vec3, slerp};
 use crate::formats::records::RecordBuf;
 
-/// How frames are aligned.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum AlignMode {
-    /// Each station's pose as recorded, at its own instant (the thesis' practice).
-    None,
-    /// Each station's trajectory interpolated to the frame's common time.
-    Interpolate,
-}
-
-impl AlignMode {
-    pub fn name(self) -> &'static str {
-        match self {
-            AlignMode::None => "none",
-            AlignMode::Interpolate => "interpolate",
-        }
-    }
-}
-
 struct Series {
     time: Vec<f64>,
     cycle: Vec<u64>,

@@ -2,6 +2,7 @@
 //! before correction, once per session and alignment mode.
 
 pub mod align;
+pub mod config;
 pub mod errors;
 pub mod tables;
 pub mod task;

@@ -7,7 +7,8 @@ use crate::config::{Session, Study};
 use crate::io::error::IoError;
 use crate::io::parquet::{ParquetError, write_table};
 use crate::layout;
-use crate::pairs::align::{self, AlignMode};
+use crate::pairs::align;
+use crate::pairs::config::AlignMode;
 use crate::pairs::{errors, tables};
 use crate::workspace::Workspace;
 

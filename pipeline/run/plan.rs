@@ -20,7 +20,7 @@ use std::collections::BTreeSet;
 
 use crate::config::Study;
 use crate::config::raw::RawRole;
-use crate::pairs::align::AlignMode;
+use crate::pairs::config::AlignMode;
 use crate::run::task::Task;
 
 /// A task in a plan, with the tasks (indices into the plan) it depends on.

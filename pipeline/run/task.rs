@@ -2,7 +2,7 @@
 //! an alignment mode), as an enum whose variants hold their own keys.
 
 use crate::config::Study;
-use crate::pairs::align::AlignMode;
+use crate::pairs::config::AlignMode;
 use crate::run::stage::Stage;
 
 /// A task. Sessions and variants are indices into `study.sessions` and `study.variants`.

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use serde_json::Value;
 
-use crate::config::study::Variant;
+use crate::config::variants::Variant;
 use crate::figures::canvas::Canvas;
 use crate::figures::{GREYISH, LinePanel, PALETTE, Series, line_chart};
 use crate::study_tables::rows::VariantRow;

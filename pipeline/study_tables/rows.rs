@@ -2,7 +2,7 @@
 //! mean and SD across the repeats of a variant group.
 
 use crate::common::columns::{DecodeError, NamedTable};
-use crate::config::study::Variant;
+use crate::config::variants::Variant;
 use std::collections::BTreeMap;
 
 use crate::summarize::tables::{Stats, mean_sd};

@@ -14,7 +14,7 @@
 
 use crate::common::provenance::Provenance;
 use crate::config::Study;
-use crate::config::study::Variant;
+use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::json::write_text;
 use crate::io::parquet::{ParquetError, read_table, write_table};

@@ -3,6 +3,7 @@
 //! session, scope, metric and group; [`pooled`]: the same of every validation session
 //! together, in bounded memory) and draws the figures ([`figures`]).
 
+pub mod config;
 pub mod figures;
 pub mod pooled;
 pub mod read;

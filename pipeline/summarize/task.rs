@@ -9,7 +9,7 @@
 
 use crate::common::provenance::Provenance;
 use crate::config::raw::RawRole;
-use crate::config::study::Variant;
+use crate::config::variants::Variant;
 use crate::config::{Session, Study};
 use crate::figures::canvas::Canvas;
 use crate::io::error::IoError;

@@ -1,0 +1,93 @@
+//! The apply stage's keys (`stages.apply`): as written, and validated.
+
+use std::path::{Path, PathBuf};
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::config::paths::clean_path;
+use crate::config::problem::{Findings, Problem, YamlPath};
+
+/// Parameters of apply.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawApply {
+    /// A model file to use instead of fitting one (relative to the study): the daily use,
+    /// with a model fitted months ago.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
+    /// Width of a band around each zone boundary where the zones' fields are blended, mm.
+    #[serde(default)]
+    pub blend_mm: f64,
+    /// Also write the corrected poses as CSV, for tools that read no Parquet.
+    #[serde(default)]
+    pub csv: bool,
+    /// Apply the model to sessions in other units or with other output lists than its
+    /// calibration sessions (refused by default).
+    #[serde(default)]
+    pub allow_other_tracker_settings: bool,
+    /// Write every corrected record (`corrected.parquet`). `false` keeps only the pair
+    /// errors after correction of calibration and validation sessions (`pairs.parquet`),
+    /// for sweeps whose variants are compared by their tables; measurement sessions are
+    /// always written.
+    #[serde(default = "crate::config::defaults::yes")]
+    pub records: bool,
+}
+
+impl Default for RawApply {
+    fn default() -> Self {
+        RawApply {
+            model: None,
+            blend_mm: 0.0,
+            csv: false,
+            allow_other_tracker_settings: false,
+            records: true,
+        }
+    }
+}
+
+/// Validated apply parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ApplyParams {
+    /// A model file to use instead of fitting one.
+    pub model: Option<PathBuf>,
+    pub blend_mm: f64,
+    pub csv: bool,
+    pub allow_other_tracker_settings: bool,
+    /// Write the corrected records of calibration and validation sessions.
+    pub records: bool,
+}
+
+/// `stages.apply` validated (`boundaries` are the zones'; the model file is resolved
+/// against `base_dir`); problems at `at`.
+pub fn validate(ap: &RawApply, b: &[f64], base_dir: &Path, at: &YamlPath, f: &mut Findings) -> ApplyParams {
+    let min_gap = b
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .chain(b.first().copied())
+        .fold(f64::INFINITY, f64::min);
+    if !(ap.blend_mm.is_finite() && ap.blend_mm >= 0.0) || (ap.blend_mm > 0.0 && ap.blend_mm >= min_gap) {
+        f.errors.push(
+            Problem::error(
+                at.key("blend_mm"),
+                "the blending band must be 0 or more, and narrower than the gaps between boundaries",
+            )
+            .found(ap.blend_mm.to_string()),
+        );
+    }
+    let model = ap.model.as_ref().map(|m| {
+        let p = clean_path(&base_dir.join(m));
+        if !p.is_file() {
+            f.file_problems
+                .push(Problem::error(at.key("model"), "model file not found").found(p.display().to_string()));
+        }
+        p
+    });
+    ApplyParams {
+        model,
+        blend_mm: ap.blend_mm,
+        csv: ap.csv,
+        allow_other_tracker_settings: ap.allow_other_tracker_settings,
+        records: ap.records,
+    }
+}

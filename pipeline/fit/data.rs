@@ -1,0 +1,71 @@
+//! The fit's input (calibration frames) and output (fitted zones and diagnostics), and
+//! why a fit is refused.
+
+use crate::common::geometry::{Quat, Vec3};
+use crate::model::file::{ModelZone, StageReport};
+
+/// Calibration frames: `k` sensors per frame (the object's stations, in object order),
+/// frame-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FitData {
+    pub k: usize,
+    pub p: Vec<Vec3>,
+    pub q: Vec<Quat>,
+}
+
+impl FitData {
+    pub fn frames(&self) -> usize {
+        self.p.len().checked_div(self.k).unwrap_or(0)
+    }
+}
+
+/// Why a fit was refused.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("no calibration frame is left to fit (check the calibration sessions and their filters)")]
+    NoFrames,
+    #[error(
+        "zone {zone} ({label}) has no calibration frame; move or remove the boundary, or widen the calibration sweep"
+    )]
+    EmptyZone { zone: usize, label: String },
+    #[error(
+        "zone {zone} ({label}) has {frames} calibration frames; a degree-{degree} fit ({terms} terms) needs at least {needed} without ridge (METHOD.md 5.5: 2(R-1)/(K-1)). Record more frames, lower fit.degree, or add fit.ridge"
+    )]
+    TooFewFrames {
+        zone: usize,
+        label: String,
+        frames: usize,
+        needed: usize,
+        degree: usize,
+        terms: usize,
+    },
+    #[error(
+        "no calibration frame straddles the boundary at {boundary_mm} mm, so the offset between the zones is undetermined; sweep across it, or use partition.straddling: drop"
+    )]
+    NoStraddling { boundary_mm: f64 },
+    #[error(
+        "the {stage} design is rank-deficient (rank {rank} of {columns}, smallest singular value {smallest:.3e}){hint}; add fit.ridge, lower fit.degree, or record frames that cover the volume"
+    )]
+    RankDeficient {
+        stage: &'static str,
+        rank: usize,
+        columns: usize,
+        smallest: f64,
+        hint: String,
+    },
+    #[error("the fit failed numerically: {0}")]
+    Numerical(String),
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+/// The fitted zones and the fit's diagnostics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fitted {
+    pub zones: Vec<ModelZone>,
+    pub orientation: StageReport,
+    pub position: StageReport,
+    pub frames: usize,
+    pub pairs: usize,
+    pub warnings: Vec<String>,
+}

@@ -1,0 +1,401 @@
+//! The fit's design matrix, built block of rows by block of rows and factored as it comes
+//! (Householder QR, [`crate::fit::qr`]) or whole (SVD): difference rows reduced per frame
+//! to `K − 1` orthogonal combinations of its sensors' basis rows, or the thesis' gradient
+//! rows; ridge rows after them. Also the right-hand sides for a stage's targets, and the
+//! solve.
+
+use faer::Mat;
+
+use crate::common::geometry::Vec3;
+use crate::fit::config::{Method, Solver};
+use crate::fit::data::FitError;
+use crate::fit::prepare::{Block, Prepared};
+use crate::fit::qr::TallQr;
+use crate::model::basis::LANES;
+
+/// Coefficients of every zone: `coefs[z][t]` = the 3 components of term `t`.
+pub(crate) type Coefs = Vec<Vec<[f64; 3]>>;
+
+/// An orthonormal basis of the column space of `m` (`rows × cols`, rank `cols − 1`): the
+/// first `cols − 1` columns by modified Gram–Schmidt, twice. Returns `Qᵀ` (`(cols−1) × rows`).
+pub(crate) fn reduce(m: &[Vec<f64>], cols: usize) -> Vec<Vec<f64>> {
+    let rows = m.len();
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(cols - 1);
+    for c in 0..cols - 1 {
+        let mut v: Vec<f64> = (0..rows).map(|r| m[r][c]).collect();
+        for _ in 0..2 {
+            for b in &q {
+                let d: f64 = b.iter().zip(&v).map(|(x, y)| x * y).sum();
+                for (vi, bi) in v.iter_mut().zip(b) {
+                    *vi -= d * bi;
+                }
+            }
+        }
+        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        // a direction with no weight left (all its pairs weigh 0) contributes a zero row
+        if n > 1e-12 * (1.0 + (0..rows).map(|r| m[r][c].abs()).fold(0.0, f64::max)) {
+            q.push(v.iter().map(|x| x / n).collect());
+        } else {
+            q.push(vec![0.0; rows]);
+        }
+    }
+    q
+}
+
+/// `QᵀM`: how each reduced row combines the frame's `k` sensors.
+fn combine(qt: &[Vec<f64>], mm: &[Vec<f64>], k: usize) -> Vec<Vec<f64>> {
+    let np = mm.len();
+    qt.iter()
+        .map(|qrow| (0..k).map(|s| (0..np).map(|pi| qrow[pi] * mm[pi][s]).sum()).collect())
+        .collect()
+}
+
+/// A factored design: the matrix's factorisation, the square roots of the pair weights it
+/// was built with (none when they are all 1) and, for difference rows, each frame's
+/// reduction `Qᵀ` (shared by all frames when the weights are uniform).
+pub(crate) struct Design {
+    factor: Factor,
+    pub(crate) singular_values: Vec<f64>,
+    reductions: Vec<Vec<Vec<f64>>>,
+    sqrt_w: Option<Vec<f64>>,
+    rows: usize,
+}
+
+enum Factor {
+    /// Householder QR, row chunk by row chunk.
+    Qr(TallQr),
+    Svd {
+        u: Mat<f64>,
+        s: Vec<f64>,
+        v: Mat<f64>,
+    },
+}
+
+/// Rows of the design built (and factored) at a time: the whole matrix never exists at once.
+const DESIGN_BLOCK: usize = 8192;
+
+/// Writes a block's rows, frame by frame.
+struct Rows<'a> {
+    prep: &'a Prepared,
+    block: &'a Block,
+    /// Difference rows, reduced (else the thesis' gradient rows).
+    reduced: bool,
+    sqrt_w: Option<&'a [f64]>,
+    /// The reduced rows' sensor combinations, when all frames share them.
+    shared: Option<Vec<Vec<f64>>>,
+    grad: Vec<f64>,
+}
+
+impl Rows<'_> {
+    fn per_frame(&self) -> usize {
+        if self.reduced {
+            self.prep.k - 1
+        } else {
+            self.prep.npairs()
+        }
+    }
+
+    /// Frame `f`'s rows, row-major, appended to `out`; `phi`: its sensors' basis values
+    /// (difference rows only); a frame's own reduction goes to `reductions`.
+    fn emit(&mut self, f: usize, phi: &[f64], out: &mut Vec<f64>, reductions: &mut Vec<Vec<Vec<f64>>>) {
+        let ncols = self.block.ncols;
+        let base = out.len();
+        out.resize(base + self.per_frame() * ncols, 0.0);
+        let rows = &mut out[base..];
+        if self.reduced {
+            self.emit_differences(f, phi, rows, reductions);
+        } else {
+            self.emit_gradients(f, rows);
+        }
+    }
+
+    fn emit_differences(&self, f: usize, phi: &[f64], rows: &mut [f64], reductions: &mut Vec<Vec<Vec<f64>>>) {
+        let (prep, block) = (self.prep, self.block);
+        let (k, r) = (prep.k, prep.r);
+        let own;
+        let comb = match &self.shared {
+            Some(c) => c,
+            None => {
+                let mm = prep.incidence(f, self.sqrt_w);
+                let qt = reduce(&mm, k);
+                own = combine(&qt, &mm, k);
+                reductions.push(qt);
+                &own
+            }
+        };
+        for (crow, row) in comb.iter().zip(rows.chunks_exact_mut(block.ncols)) {
+            for s in 0..k {
+                let coef = crow[s];
+                let z = prep.zone[f * k + s];
+                let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                let (ph, dst) = (&phi[s * r + sk..(s + 1) * r], &mut row[off..off + r - sk]);
+                for (d, p) in dst.iter_mut().zip(ph) {
+                    *d += coef * p;
+                }
+            }
+        }
+    }
+
+    fn emit_gradients(&mut self, f: usize, rows: &mut [f64]) {
+        let (prep, block) = (self.prep, self.block);
+        let (k, r, np) = (prep.k, prep.r, prep.npairs());
+        let straddling = prep.straddles(f);
+        for ((pi, pr), row) in prep.pairs.iter().enumerate().zip(rows.chunks_exact_mut(block.ncols)) {
+            let w = self.sqrt_w.map_or(1.0, |s| s[f * np + pi]);
+            let (si, sj) = (f * k + pr.i, f * k + pr.j);
+            let (zi, zj) = (prep.zone[si], prep.zone[sj]);
+            if straddling || zi != zj {
+                for (sensor, z, sign) in [(si, zi, -w), (sj, zj, w)] {
+                    let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                    prep.basis.eval(prep.u[sensor], &mut self.grad);
+                    for t in sk..r {
+                        row[off + t - sk] += sign * self.grad[t];
+                    }
+                }
+            } else {
+                let (ui, uj) = (prep.u[si], prep.u[sj]);
+                let um = [0, 1, 2].map(|x| (ui[x] + uj[x]) / 2.0);
+                let du = [0, 1, 2].map(|x| uj[x] - ui[x]);
+                prep.basis.eval_directional(um, du, &mut self.grad);
+                let (off, sk) = (block.offset[zi].expect("zone in block"), block.skip[zi]);
+                for t in sk..r {
+                    row[off + t - sk] = w * self.grad[t];
+                }
+            }
+        }
+    }
+}
+
+impl Prepared {
+    /// `diag(√w) Δ` of frame `f` (pairs × sensors).
+    fn incidence(&self, f: usize, sqrt_w: Option<&[f64]>) -> Vec<Vec<f64>> {
+        let np = self.npairs();
+        let mut mm = vec![vec![0.0; self.k]; np];
+        for (pi, pr) in self.pairs.iter().enumerate() {
+            let w = sqrt_w.map_or(1.0, |s| s[f * np + pi]);
+            mm[pi][pr.i] = -w;
+            mm[pi][pr.j] = w;
+        }
+        mm
+    }
+
+    /// The basis values of every sensor of `frames`, sensor by sensor (`frames.len() · k · r`
+    /// values), [`LANES`] sensors at a time.
+    fn basis_of_frames(&self, frames: &[usize], phi: &mut Vec<f64>) {
+        let (k, r) = (self.k, self.r);
+        phi.clear();
+        phi.resize(frames.len() * k * r, 0.0);
+        let sensors: Vec<usize> = frames.iter().flat_map(|&f| f * k..(f + 1) * k).collect();
+        let mut each = vec![[0.0; LANES]; r];
+        for (c, chunk) in sensors.chunks(LANES).enumerate() {
+            let mut u = [[0.0; LANES]; 3];
+            for (l, &i) in chunk.iter().enumerate() {
+                for a in 0..3 {
+                    u[a][l] = self.u[i][a];
+                }
+            }
+            self.basis.eval_lanes(&u, &mut each);
+            for l in 0..chunk.len() {
+                let dst = &mut phi[(c * LANES + l) * r..(c * LANES + l + 1) * r];
+                for (d, e) in dst.iter_mut().zip(&each) {
+                    *d = e[l];
+                }
+            }
+        }
+    }
+
+    /// The ridge's rows (`λ`, by degree or not) of a block: one per non-constant column;
+    /// the other zones' constants are not penalised (their row stays empty).
+    fn ridge_rows(&self, block: &Block, ridge: Option<(f64, bool)>) -> Vec<f64> {
+        let mut rows = Vec::new();
+        let Some((lambda, by_degree)) = ridge else {
+            return rows;
+        };
+        for &z in &block.zones {
+            let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+            for t in sk..self.r {
+                let mut row = vec![0.0; block.ncols];
+                if t > 0 {
+                    let d = self.basis.term_degree(t) as f64;
+                    row[off + t - sk] = lambda.sqrt() * if by_degree { d * d } else { 1.0 };
+                }
+                rows.extend(row);
+            }
+        }
+        rows
+    }
+
+    /// Builds and factors the design of `block` for these pair weights (`None`: all 1).
+    pub(crate) fn design(
+        &self,
+        block: &Block,
+        method: Method,
+        weights: Option<&[f64]>,
+        ridge: Option<(f64, bool)>,
+        solver: Solver,
+    ) -> Result<Design, FitError> {
+        let (k, r, ncols) = (self.k, self.r, block.ncols);
+        let reduced = method == Method::Difference;
+        let sqrt_w: Option<Vec<f64>> = weights.map(|w| w.iter().map(|x| x.sqrt()).collect());
+        let mut reductions = Vec::new();
+        // one reduction for all frames when the weights are uniform
+        let shared = (reduced && sqrt_w.is_none()).then(|| {
+            let mm = self.incidence(block.frames[0], None);
+            reductions.push(reduce(&mm, k));
+            combine(&reductions[0], &mm, k)
+        });
+        let mut rows = Rows {
+            prep: self,
+            block,
+            reduced,
+            sqrt_w: sqrt_w.as_deref(),
+            shared,
+            grad: vec![0.0; r],
+        };
+        let per_frame = rows.per_frame();
+        let ridge_rows = self.ridge_rows(block, ridge);
+        let numerical = |e: &dyn std::fmt::Debug| FitError::Numerical(format!("{e:?}"));
+        // the frames' rows and basis values, `frames` at a time
+        let mut emit = |frames: &[usize], buf: &mut Vec<f64>, phi: &mut Vec<f64>| {
+            if reduced {
+                self.basis_of_frames(frames, phi);
+            }
+            for (fi, &f) in frames.iter().enumerate() {
+                rows.emit(
+                    f,
+                    phi.get(fi * k * r..(fi + 1) * k * r).unwrap_or(&[]),
+                    buf,
+                    &mut reductions,
+                );
+            }
+        };
+        let (factor, singular_values, n) = match solver {
+            Solver::Qr => {
+                let mut qr = TallQr::new(ncols, block.frames.len() * per_frame + ridge_rows.len() / ncols);
+                let mut buf = Vec::with_capacity(DESIGN_BLOCK * ncols);
+                let mut phi = Vec::new();
+                for chunk in block.frames.chunks(DESIGN_BLOCK.div_ceil(per_frame)) {
+                    buf.clear();
+                    emit(chunk, &mut buf, &mut phi);
+                    qr.push(&buf);
+                }
+                qr.push(&ridge_rows);
+                let sv = qr.r().singular_values().map_err(|e| numerical(&e))?;
+                let n = qr.rows();
+                (Factor::Qr(qr), sv, n)
+            }
+            Solver::Svd => {
+                let mut buf = Vec::with_capacity(block.frames.len() * per_frame * ncols + ridge_rows.len());
+                emit(&block.frames, &mut buf, &mut Vec::new());
+                buf.extend_from_slice(&ridge_rows);
+                let n = buf.len() / ncols;
+                let svd = faer::MatRef::from_row_major_slice(&buf, n, ncols)
+                    .thin_svd()
+                    .map_err(|e| numerical(&e))?;
+                let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
+                let factor = Factor::Svd {
+                    u: svd.U().to_owned(),
+                    s: s.clone(),
+                    v: svd.V().to_owned(),
+                };
+                (factor, s, n)
+            }
+        };
+        debug_assert_eq!(n, block.frames.len() * per_frame + ridge_rows.len() / ncols);
+        Ok(Design {
+            factor,
+            singular_values,
+            reductions,
+            sqrt_w,
+            rows: n,
+        })
+    }
+
+    /// The right-hand sides for these targets (with ridge also the current coefficients:
+    /// the penalty is on the total coefficient while the solve is for an increment).
+    pub(crate) fn rhs(
+        &self,
+        d: &Design,
+        block: &Block,
+        method: Method,
+        targets: &[Vec3],
+        ridge: Option<(f64, bool)>,
+        coefs: &Coefs,
+    ) -> Mat<f64> {
+        let (r, np) = (self.r, self.npairs());
+        let mut b = Mat::<f64>::zeros(d.rows, 3);
+        let mut row = 0;
+        let sw = |f: usize, pi: usize| d.sqrt_w.as_ref().map_or(1.0, |s| s[f * np + pi]);
+        for (fi, &f) in block.frames.iter().enumerate() {
+            let y = &targets[f * np..(f + 1) * np];
+            if method == Method::Difference {
+                let qt = &d.reductions[if d.sqrt_w.is_none() { 0 } else { fi }];
+                for qrow in qt {
+                    let mut acc = [0.0; 3];
+                    for pi in 0..np {
+                        let w = qrow[pi] * sw(f, pi);
+                        for c in 0..3 {
+                            acc[c] += w * y[pi][c];
+                        }
+                    }
+                    for c in 0..3 {
+                        b[(row, c)] = acc[c];
+                    }
+                    row += 1;
+                }
+            } else {
+                for pi in 0..np {
+                    let w = sw(f, pi);
+                    for c in 0..3 {
+                        b[(row, c)] = w * y[pi][c];
+                    }
+                    row += 1;
+                }
+            }
+        }
+        if let Some((lambda, by_degree)) = ridge {
+            for &z in &block.zones {
+                for t in block.skip[z]..r {
+                    if t > 0 {
+                        let dg = self.basis.term_degree(t) as f64;
+                        let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
+                        for c in 0..3 {
+                            b[(row, c)] = -w * coefs[z][t][c];
+                        }
+                    }
+                    row += 1;
+                }
+            }
+        }
+        b
+    }
+}
+
+impl Design {
+    pub(crate) fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
+        match &self.factor {
+            Factor::Qr(qr) => qr.solve(b),
+            Factor::Svd { u, s, v } => {
+                let smax = s.iter().cloned().fold(0.0, f64::max);
+                let mut x = Mat::<f64>::zeros(v.nrows(), b.ncols());
+                for (i, &si) in s.iter().enumerate() {
+                    if si <= 1e-12 * smax {
+                        continue;
+                    }
+                    for c in 0..b.ncols() {
+                        let dot: f64 = (0..u.nrows()).map(|r| u[(r, i)] * b[(r, c)]).sum();
+                        for j in 0..v.nrows() {
+                            x[(j, c)] += v[(j, i)] * dot / si;
+                        }
+                    }
+                }
+                x
+            }
+        }
+    }
+
+    pub(crate) fn rank(&self) -> usize {
+        let smax = self.singular_values.iter().cloned().fold(0.0, f64::max);
+        self.singular_values.iter().filter(|&&x| x > 1e-10 * smax).count()
+    }
+}

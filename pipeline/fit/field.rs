@@ -1,0 +1,147 @@
+//! The fields during a fit: every calibration sensor's field value for the current
+//! coefficients (8 sensors at a time, in kernels chosen at run time), and the per-pair
+//! residual targets of the orientation and position stages (METHOD.md 5.1–5.2).
+
+use nalgebra::{Quaternion, UnitQuaternion};
+
+use crate::common::geometry::{Quat, Vec3, canonical};
+use crate::fit::data::FitData;
+use crate::fit::design::Coefs;
+use crate::fit::prepare::Prepared;
+use crate::model::basis::LANES;
+
+/// Which of the two fields a stage fits.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Target {
+    Orientation,
+    Position,
+}
+
+impl Target {
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Target::Orientation => "orientation",
+            Target::Position => "position",
+        }
+    }
+}
+
+/// Every sensor's field value, zone by zone, [`LANES`] sensors at a time, compiled for the
+/// widest vector instructions the processor has (chosen at run time by `pulp`; the
+/// arithmetic, and so the result, is the same on every path).
+/// Written into `out` (reused across iterations: fresh buffers of this size cost their page
+/// faults every time).
+pub(crate) fn field_values(prep: &Prepared, coefs: &Coefs, out: &mut Vec<Vec3>) {
+    out.clear();
+    out.resize(prep.u.len(), Vec3::zeros());
+    if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
+        return;
+    }
+    pulp::Arch::new().dispatch(FieldValues {
+        fused: fused_multiply_add(),
+        prep,
+        coefs,
+        out,
+    })
+}
+
+struct FieldValues<'a> {
+    /// Fused multiply–adds: what `pulp` dispatches to has them.
+    fused: bool,
+    prep: &'a Prepared,
+    coefs: &'a Coefs,
+    out: &'a mut [Vec3],
+}
+
+impl pulp::WithSimd for FieldValues<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let (prep, out) = (self.prep, self.out);
+        for (z, sensors) in prep.by_zone.iter().enumerate() {
+            for (chunk, u) in sensors.chunks(LANES).zip(&prep.lanes[z]) {
+                let v = if self.fused {
+                    prep.basis.field_lanes::<true>(u, &self.coefs[z])
+                } else {
+                    prep.basis.field_lanes::<false>(u, &self.coefs[z])
+                };
+                for (l, &i) in chunk.iter().enumerate() {
+                    out[i] = Vec3::new(v[0][l], v[1][l], v[2][l]);
+                }
+            }
+        }
+    }
+}
+
+/// Whether the processor has fused multiply–adds where `pulp` dispatches (x86-64-v3, which
+/// `pulp` chooses whenever the processor has AVX2 and FMA; every AArch64 processor).
+fn fused_multiply_add() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        pulp::x86::V3::try_new().is_some()
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        true
+    }
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+    {
+        false
+    }
+}
+
+pub(crate) fn error_rotation(v: &Vec3) -> Option<Quat> {
+    let n2 = v.norm_squared();
+    (n2 < 1.0).then(|| UnitQuaternion::new_unchecked(Quaternion::new((1.0 - n2).sqrt(), v.x, v.y, v.z)))
+}
+
+/// The per-pair residual targets for these sensor field values (`vp` only for the
+/// position stage).
+/// Written into `out`; `None` when `|f_q| >= 1` at some sensor.
+pub(crate) fn targets(
+    prep: &Prepared,
+    data: &FitData,
+    which: Target,
+    vq: &[Vec3],
+    vp: &[Vec3],
+    out: &mut Vec<Vec3>,
+) -> Option<()> {
+    let (k, np) = (prep.k, prep.npairs());
+    let n = data.frames();
+    out.clear();
+    out.reserve(n * np);
+    // each sensor's corrected orientation times its station's inverse: the object's
+    // orientation as that sensor sees it, so that `q_i r_ij q_jᵀ = w_i w_jᵀ` and
+    // `(q_i t_ij − q_j t_ji)/2 = (w_i + w_j) d_ij / 2` with `d_ij = t_j − t_i`
+    let mut w = vec![Quat::identity(); k];
+    let mut wm = vec![nalgebra::Matrix3::<f64>::identity(); k];
+    let mut corrected_p = vec![Vec3::zeros(); k];
+    for f in 0..n {
+        for s in 0..k {
+            let i = f * k + s;
+            w[s] = error_rotation(&vq[i])? * prep.q_obj[i];
+            if which == Target::Position {
+                // residual targets at the current coefficients: with corrected positions
+                // the difference rows' residual is exactly y₀ − A c, so both methods
+                // iterate on increments
+                wm[s] = *w[s].to_rotation_matrix().matrix();
+                corrected_p[s] = data.p[i] + vp[i];
+            }
+        }
+        for (pi, pr) in prep.pairs.iter().enumerate() {
+            let y = match which {
+                Target::Orientation => {
+                    let d = canonical(w[pr.i] * w[pr.j].inverse());
+                    Vec3::new(d.i, d.j, d.k)
+                }
+                Target::Position => {
+                    let expect = (wm[pr.i] + wm[pr.j]) * prep.d_obj[pi] / 2.0;
+                    expect - (corrected_p[pr.j] - corrected_p[pr.i])
+                }
+            };
+            out.push(y);
+        }
+    }
+    Some(())
+}

@@ -1,0 +1,41 @@
+//! The summarize stage's keys (`stages.summarize`): as written, and validated.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::config::problem::{Findings, Problem, YamlPath};
+
+/// Parameters of the summaries.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RawSummarize {
+    /// Width of the distance-from-transmitter bins, mm.
+    #[serde(default = "default_bin")]
+    pub bin_mm: f64,
+    /// Draw the variant's figures (error against distance from the transmitter, the
+    /// calibration frames coloured by error) as SVG and PNG. The study's sweep figures are
+    /// always drawn.
+    #[serde(default = "crate::config::defaults::yes")]
+    pub figures: bool,
+}
+
+fn default_bin() -> f64 {
+    100.0
+}
+
+impl Default for RawSummarize {
+    fn default() -> Self {
+        RawSummarize {
+            bin_mm: default_bin(),
+            figures: true,
+        }
+    }
+}
+
+/// `stages.summarize` checked; problems at `at`.
+pub fn validate(raw: &RawSummarize, at: &YamlPath, f: &mut Findings) {
+    if !(raw.bin_mm.is_finite() && raw.bin_mm > 0.0) {
+        f.errors
+            .push(Problem::error(at.key("bin_mm"), "must be positive").found(raw.bin_mm.to_string()));
+    }
+}
