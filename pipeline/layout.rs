@@ -27,6 +27,9 @@ pub fn records(out: &Path, id: &str) -> PathBuf {
 pub fn frames(out: &Path, id: &str) -> PathBuf {
     session_dir(out, id).join("frames.parquet")
 }
+pub fn diagnostics(out: &Path, id: &str) -> PathBuf {
+    session_dir(out, id).join("diagnostics.parquet")
+}
 pub fn aligned(out: &Path, id: &str, mode: AlignMode) -> PathBuf {
     session_dir(out, id).join(format!("aligned-{}.parquet", mode.name()))
 }

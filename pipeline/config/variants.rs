@@ -108,10 +108,19 @@ fn derived_name(prefix: Option<&str>, overrides: &[(String, Value, YamlPath)]) -
 }
 
 /// Sets `path` (dotted) in `root`, creating missing groups.
-fn set_path(root: &mut Value, path: &str, value: Value) -> Result<(), String> {
+/// Why an override's path cannot be set.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+enum SetPathError {
+    #[error("{0:?} is not a dotted parameter path")]
+    NotAPath(String),
+    #[error("{0} is a value, not a group of parameters")]
+    NotAGroup(String),
+}
+
+fn set_path(root: &mut Value, path: &str, value: Value) -> Result<(), SetPathError> {
     let segs: Vec<&str> = path.split('.').collect();
     if segs.iter().any(|s| s.is_empty()) {
-        return Err(format!("{path:?} is not a dotted parameter path"));
+        return Err(SetPathError::NotAPath(path.to_string()));
     }
     let mut node = root;
     for (i, seg) in segs.iter().enumerate() {
@@ -119,7 +128,7 @@ fn set_path(root: &mut Value, path: &str, value: Value) -> Result<(), String> {
             *node = Value::Object(Default::default());
         }
         let Value::Object(map) = node else {
-            return Err(format!("{} is a value, not a group of parameters", segs[..i].join(".")));
+            return Err(SetPathError::NotAGroup(segs[..i].join(".")));
         };
         if i + 1 == segs.len() {
             map.insert(seg.to_string(), value);
@@ -175,191 +184,209 @@ pub fn expand(raw: &RawStudy, base: &Stages, base_dir: &Path, f: &mut Findings) 
         });
     }
     for (i, s) in raw.sweeps.iter().enumerate() {
-        let at = YamlPath::root().key("sweeps").index(i);
-        if s.over.is_empty() || s.over.iter().any(|a| a.values.is_empty()) {
-            f.errors.push(
-                Problem::error(at.key("over"), "a sweep needs at least one parameter, each with values")
-                    .expected("over: [{param: fit.degree, values: [2, 3, 4]}]"),
-            );
-            continue;
-        }
-        let mut seen = BTreeSet::new();
-        for (j, a) in s.over.iter().enumerate() {
-            if !seen.insert(&a.param) || s.set.contains_key(&a.param) {
-                f.errors.push(
-                    Problem::error(
-                        at.key("over").index(j).key("param"),
-                        "this parameter is set twice in the sweep",
-                    )
-                    .found(a.param.clone()),
-                );
-            }
-        }
-        // the cartesian product, first axis slowest
-        let mut points: Vec<Vec<usize>> = vec![Vec::new()];
-        for a in &s.over {
-            points = points
-                .into_iter()
-                .flat_map(|p| {
-                    (0..a.values.len()).map(move |k| {
-                        let mut q = p.clone();
-                        q.push(k);
-                        q
-                    })
-                })
-                .collect();
-        }
-        for p in points {
-            let mut overrides: Vec<(String, Value, YamlPath)> = s
-                .over
-                .iter()
-                .zip(&p)
-                .enumerate()
-                .map(|(j, (a, &k))| {
-                    (
-                        a.param.clone(),
-                        a.values[k].clone(),
-                        at.key("over").index(j).key("values").index(k),
-                    )
-                })
-                .collect();
-            let shared: Vec<(String, Value, YamlPath)> = s
-                .set
-                .iter()
-                .map(|(k, v)| (k.clone(), v.clone(), at.key("set").key(k)))
-                .collect();
-            let name = derived_name(Some(&s.name), &overrides);
-            overrides.extend(shared);
-            specs.push(Spec {
-                name: Some(name),
-                sweep: Some(s.name.clone()),
-                overrides,
-                repeats: s.repeat,
-                at: at.clone(),
-            });
-        }
-        if !valid_name(&s.name) {
-            f.errors.push(
-                Problem::error(at.key("name"), "a sweep's name must be letters, digits and ._=+-")
-                    .found(s.name.clone()),
-            );
-        }
+        specs.extend(sweep_specs(s, &YamlPath::root().key("sweeps").index(i), f));
     }
     let base_json = serde_json::to_value(&raw.stages).expect("serialisable");
-    let reference_names: Vec<String> = raw
-        .reference
-        .as_ref()
-        .map(|r| r.rows.keys().cloned().collect())
-        .unwrap_or_default();
     let mut out: Vec<Variant> = Vec::new();
     let mut names: BTreeMap<String, YamlPath> = BTreeMap::new();
     for spec in specs {
-        if spec.repeats == 0 {
-            f.errors
-                .push(Problem::error(spec.at.key("repeat"), "must be at least 1").found("0"));
-            continue;
-        }
-        let mut json = base_json.clone();
-        let mut bad = false;
-        for (path, value, at) in &spec.overrides {
-            if let Err(msg) = set_path(&mut json, path, value.clone()) {
-                f.errors.push(Problem::error(at.clone(), msg).found(path.clone()));
-                bad = true;
-            }
-        }
-        if bad {
-            continue;
-        }
-        let group = spec.name.clone().unwrap_or_else(|| derived_name(None, &spec.overrides));
-        if !valid_name(&group) {
+        build(&spec, &base_json, base_dir, (&mut out, &mut names), f);
+    }
+    check_reference_names(raw, &out, f);
+    out
+}
+
+/// The points of a sweep: the cartesian product of its axes, first axis slowest.
+fn sweep_specs(s: &crate::config::raw::RawSweep, at: &YamlPath, f: &mut Findings) -> Vec<Spec> {
+    if s.over.is_empty() || s.over.iter().any(|a| a.values.is_empty()) {
+        f.errors.push(
+            Problem::error(at.key("over"), "a sweep needs at least one parameter, each with values")
+                .expected("over: [{param: fit.degree, values: [2, 3, 4]}]"),
+        );
+        return Vec::new();
+    }
+    let mut seen = BTreeSet::new();
+    for (j, a) in s.over.iter().enumerate() {
+        if !seen.insert(&a.param) || s.set.contains_key(&a.param) {
             f.errors.push(
                 Problem::error(
-                    spec.at.key("name"),
-                    "a variant's name must be letters, digits and ._=+-",
+                    at.key("over").index(j).key("param"),
+                    "this parameter is set twice in the sweep",
                 )
-                .found(group.clone()),
+                .found(a.param.clone()),
             );
-            continue;
-        }
-        let mut warned = false;
-        for r in 0..spec.repeats {
-            let mut j = json.clone();
-            let random = shift_seeds(&mut j, r as u64);
-            if spec.repeats > 1 && !random && !warned {
-                f.warnings.push(Problem::warning(
-                    spec.at.key("repeat"),
-                    "the repeats are identical: no filter.*.subsample draws frames at random",
-                ));
-                warned = true;
-            }
-            let raw_stages: RawStages = match serde_path_to_error::deserialize(j) {
-                Ok(s) => s,
-                Err(e) => {
-                    let inner = e.path().to_string();
-                    let at = culprit(&spec.overrides, &YamlPath::parse(&inner)).unwrap_or_else(|| spec.at.clone());
-                    f.errors.push(Problem::error(at, e.inner().to_string()).found(inner));
-                    break;
-                }
-            };
-            let mut local = Findings::default();
-            let stages = validate_stages(&raw_stages, base_dir, &YamlPath::root().key("stages"), &mut local);
-            let mut failed = false;
-            for mut p in local.errors {
-                let param = YamlPath(p.path.0.iter().skip(1).cloned().collect());
-                match culprit(&spec.overrides, &param) {
-                    Some(at) => {
-                        p.path = at;
-                        failed = true;
-                        f.errors.push(p);
-                    }
-                    // a problem of the stages as written, reported there already
-                    None => failed = true,
-                }
-            }
-            f.file_problems.extend(local.file_problems);
-            if failed {
-                break;
-            }
-            let name = if spec.repeats > 1 {
-                format!("{group}_r{}", r + 1)
-            } else {
-                group.clone()
-            };
-            if let Some(first) = names.get(&name) {
-                f.errors.push(Problem::error(
-                    spec.at.clone(),
-                    format!("variant name {name:?} is used twice (first at {first})"),
-                ));
-                break;
-            }
-            names.insert(name.clone(), spec.at.clone());
-            out.push(Variant {
-                name,
-                stages,
-                raw: raw_stages,
-                group: group.clone(),
-                sweep: spec.sweep.clone(),
-                repeat: r + 1,
-                repeats: spec.repeats,
-                params: spec.overrides.iter().map(|(p, v, _)| (p.clone(), v.clone())).collect(),
-            });
         }
     }
-    for name in reference_names {
-        if !out.iter().any(|v| v.name == name || v.group == name) {
-            let names: Vec<&str> = out.iter().map(|v| v.group.as_str()).collect();
+    let mut points: Vec<Vec<usize>> = vec![Vec::new()];
+    for a in &s.over {
+        points = points
+            .into_iter()
+            .flat_map(|p| {
+                (0..a.values.len()).map(move |k| {
+                    let mut q = p.clone();
+                    q.push(k);
+                    q
+                })
+            })
+            .collect();
+    }
+    let mut specs = Vec::new();
+    for p in points {
+        let mut overrides: Vec<(String, Value, YamlPath)> = s
+            .over
+            .iter()
+            .zip(&p)
+            .enumerate()
+            .map(|(j, (a, &k))| {
+                (
+                    a.param.clone(),
+                    a.values[k].clone(),
+                    at.key("over").index(j).key("values").index(k),
+                )
+            })
+            .collect();
+        let shared: Vec<(String, Value, YamlPath)> = s
+            .set
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone(), at.key("set").key(k)))
+            .collect();
+        let name = derived_name(Some(&s.name), &overrides);
+        overrides.extend(shared);
+        specs.push(Spec {
+            name: Some(name),
+            sweep: Some(s.name.clone()),
+            overrides,
+            repeats: s.repeat,
+            at: at.clone(),
+        });
+    }
+    if !valid_name(&s.name) {
+        f.errors.push(
+            Problem::error(at.key("name"), "a sweep's name must be letters, digits and ._=+-").found(s.name.clone()),
+        );
+    }
+    specs
+}
+
+/// A spec's variants (one per repeat), appended to `out`; their names in `names`.
+fn build(
+    spec: &Spec,
+    base_json: &Value,
+    base_dir: &Path,
+    (out, names): (&mut Vec<Variant>, &mut BTreeMap<String, YamlPath>),
+    f: &mut Findings,
+) {
+    if spec.repeats == 0 {
+        f.errors
+            .push(Problem::error(spec.at.key("repeat"), "must be at least 1").found("0"));
+        return;
+    }
+    let mut json = base_json.clone();
+    let mut bad = false;
+    for (path, value, at) in &spec.overrides {
+        if let Err(e) = set_path(&mut json, path, value.clone()) {
+            f.errors
+                .push(Problem::error(at.clone(), e.to_string()).found(path.clone()));
+            bad = true;
+        }
+    }
+    if bad {
+        return;
+    }
+    let group = spec.name.clone().unwrap_or_else(|| derived_name(None, &spec.overrides));
+    if !valid_name(&group) {
+        f.errors.push(
+            Problem::error(
+                spec.at.key("name"),
+                "a variant's name must be letters, digits and ._=+-",
+            )
+            .found(group.clone()),
+        );
+        return;
+    }
+    for r in 0..spec.repeats {
+        let mut j = json.clone();
+        let random = shift_seeds(&mut j, r as u64);
+        if spec.repeats > 1 && !random && r == 0 {
+            f.warnings.push(Problem::warning(
+                spec.at.key("repeat"),
+                "the repeats are identical: no filter.*.subsample draws frames at random",
+            ));
+        }
+        let Some((raw_stages, stages)) = stages_of(spec, j, base_dir, f) else {
+            break;
+        };
+        let name = if spec.repeats > 1 {
+            format!("{group}_r{}", r + 1)
+        } else {
+            group.clone()
+        };
+        if let Some(first) = names.get(&name) {
+            f.errors.push(Problem::error(
+                spec.at.clone(),
+                format!("variant name {name:?} is used twice (first at {first})"),
+            ));
+            break;
+        }
+        names.insert(name.clone(), spec.at.clone());
+        out.push(Variant {
+            name,
+            stages,
+            raw: raw_stages,
+            group: group.clone(),
+            sweep: spec.sweep.clone(),
+            repeat: r + 1,
+            repeats: spec.repeats,
+            params: spec.overrides.iter().map(|(p, v, _)| (p.clone(), v.clone())).collect(),
+        });
+    }
+}
+
+/// The overridden `stages` read back through the typed path and validated; problems are
+/// pointed at the override that caused them. `None` when there is one.
+fn stages_of(spec: &Spec, json: Value, base_dir: &Path, f: &mut Findings) -> Option<(RawStages, Stages)> {
+    let raw_stages: RawStages = match serde_path_to_error::deserialize(json) {
+        Ok(s) => s,
+        Err(e) => {
+            let inner = e.path().to_string();
+            let at = culprit(&spec.overrides, &YamlPath::parse(&inner)).unwrap_or_else(|| spec.at.clone());
+            f.errors.push(Problem::error(at, e.inner().to_string()).found(inner));
+            return None;
+        }
+    };
+    let mut local = Findings::default();
+    let stages = validate_stages(&raw_stages, base_dir, &YamlPath::root().key("stages"), &mut local);
+    let mut failed = false;
+    for mut p in local.errors {
+        let param = YamlPath(p.path.0.iter().skip(1).cloned().collect());
+        // a problem of the stages as written is reported there already
+        if let Some(at) = culprit(&spec.overrides, &param) {
+            p.path = at;
+            f.errors.push(p);
+        }
+        failed = true;
+    }
+    f.file_problems.extend(local.file_problems);
+    (!failed).then_some((raw_stages, stages))
+}
+
+/// Every `reference.rows` key must name a variant or a variant group.
+fn check_reference_names(raw: &RawStudy, variants: &[Variant], f: &mut Findings) {
+    let Some(reference) = &raw.reference else { return };
+    for name in reference.rows.keys() {
+        if !variants.iter().any(|v| v.name == *name || v.group == *name) {
+            let groups: Vec<&str> = variants.iter().map(|v| v.group.as_str()).collect();
             let mut p = Problem::error(
-                YamlPath::root().key("reference").key("rows").key(&name),
+                YamlPath::root().key("reference").key("rows").key(name),
                 "no variant or variant group has this name",
             )
             .found(name.clone());
-            if let Some(h) = super::problem::closest(&name, names.iter().copied()) {
+            if let Some(h) = crate::config::problem::closest(name, groups.iter().copied()) {
                 p = p.hint(format!("did you mean {h:?}?"));
             }
             f.errors.push(p);
         }
     }
-    out
 }
 
 /// The override responsible for a problem at parameter path `param` (under `stages`).

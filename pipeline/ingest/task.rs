@@ -30,6 +30,7 @@ use crate::formats::table::{TableError, TableReader, TimeOrigin};
 use crate::ingest::config::Ingest;
 use crate::ingest::frames::{self, FrameAssembler, FrameBatch, FrameCounts};
 use crate::io::parquet::{ParquetError, TableWriter};
+use crate::layout;
 
 /// Version of the ingest stage's output; bumped when the same input would give other rows.
 pub const STAGE_VERSION: u32 = 1;
@@ -39,11 +40,6 @@ const BATCH: usize = 1 << 16;
 const CHUNK: usize = 1 << 20;
 /// Lines read without a single record before giving up on a file.
 const EARLY_ABORT_LINES: u64 = 5000;
-
-/// File names inside a session's folder.
-pub const RECORDS_FILE: &str = "records.parquet";
-pub const FRAMES_FILE: &str = "frames.parquet";
-pub const DIAGNOSTICS_FILE: &str = "diagnostics.parquet";
 
 /// What ingesting a session produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -130,11 +126,6 @@ fn fastrak_settings(session: &Session, params: &Ingest) -> FastrakSettings {
     }
 }
 
-/// The session's output folder under `out`.
-pub fn session_dir(out: &Path, id: &str) -> PathBuf {
-    out.join("sessions").join(id)
-}
-
 /// Where batches of records go: the frame assembler and the two streaming writers.
 struct Sink {
     session: String,
@@ -213,7 +204,7 @@ impl Reader {
     }
 }
 
-/// Ingests one session into `session_dir(out, id)`.
+/// Ingests one session into its folder under `out` (`crate::layout`).
 /// `progress` is told how many bytes of the file have been read.
 pub fn run(
     session: &Session,
@@ -222,6 +213,34 @@ pub fn run(
     cancel: &AtomicBool,
     progress: &dyn Fn(u64),
 ) -> Result<IngestOutcome, IngestError> {
+    let kv = Provenance::tool()
+        .session(&session.id)
+        .with("role", session.role.name())
+        .with("source.path", session.file.clone())
+        .config(&config_of(session, params));
+    let s = stream(session, params, (out, &kv), cancel, progress)?;
+    let (by_reason, defective) = verdict(&session.path, &s, params)?;
+    commit(session, out, s, &kv, (by_reason, defective))
+}
+
+/// A session's file read through: the reader, the writers (not committed yet), the
+/// diagnostics and the source's digest.
+struct Streamed {
+    reader: Reader,
+    sink: Sink,
+    diags: Vec<Diagnostic>,
+    digest: SourceDigest,
+    bytes_read: u64,
+}
+
+/// Streams the file through the reader into the frame assembler and the writers.
+fn stream(
+    session: &Session,
+    params: &Ingest,
+    (out, kv): (&Path, &Provenance),
+    cancel: &AtomicBool,
+    progress: &dyn Fn(u64),
+) -> Result<Streamed, IngestError> {
     let path = session.path.clone();
     let read_err = |source| IngestError::Read {
         path: path.clone(),
@@ -233,26 +252,19 @@ pub fn run(
     };
     let mut source = Source::open(&path).map_err(read_err)?;
     let mut reader = Reader::new(session, params);
-    let stations = session.tracker.stations.clone();
-    let dir = session_dir(out, &session.id);
-    let kv = Provenance::tool()
-        .session(&session.id)
-        .with("role", session.role.name())
-        .with("source.path", session.file.clone())
-        .config(&config_of(session, params));
+    let stations = &session.tracker.stations;
     let mut sink = Sink {
         session: session.id.clone(),
-        records: TableWriter::create(&dir.join(RECORDS_FILE), &records::spec(), &kv)?,
-        frames: TableWriter::create(&dir.join(FRAMES_FILE), &frames::spec(&stations), &kv)?,
-        assembler: FrameAssembler::new(&stations),
-        frame_batch: FrameBatch::new(&stations),
+        records: TableWriter::create(&layout::records(out, &session.id), &records::spec(), kv)?,
+        frames: TableWriter::create(&layout::frames(out, &session.id), &frames::spec(stations), kv)?,
+        assembler: FrameAssembler::new(stations),
+        frame_batch: FrameBatch::new(stations),
         written: 0,
         per_station: stations.iter().map(|&s| (s, 0)).collect(),
     };
     let mut buf = RecordBuf::default();
     let mut diags: Vec<Diagnostic> = Vec::new();
     let mut bytes_read: u64 = 0;
-
     for_each_chunk(&mut source, CHUNK, read_err, |chunk, position| {
         if cancel.load(Ordering::Relaxed) {
             return Err(IngestError::Interrupted);
@@ -272,14 +284,25 @@ pub fn run(
     sink.flush(&mut buf, &mut diags)?;
     sink.finish_frames(&mut diags)?;
     let digest = source.finish().map_err(read_err)?;
+    Ok(Streamed {
+        reader,
+        sink,
+        diags,
+        digest,
+        bytes_read,
+    })
+}
 
-    // does the session stand?
-    let written = sink.written;
-    if bytes_read == 0 {
+/// Whether the session stands (a file that is not empty, records, every active station,
+/// few enough defective lines); returns the diagnostics by reason and the defective lines.
+fn verdict(path: &Path, s: &Streamed, params: &Ingest) -> Result<(BTreeMap<&'static str, u64>, u64), IngestError> {
+    let path = path.to_path_buf();
+    let (reader, sink, diags) = (&s.reader, &s.sink, &s.diags);
+    if s.bytes_read == 0 {
         return Err(IngestError::Empty { path });
     }
-    if written == 0 {
-        return Err(no_records(&path, &reader, &diags));
+    if sink.written == 0 {
+        return Err(no_records(&path, reader, diags));
     }
     if let Some((&station, _)) = sink.per_station.iter().find(|(_, n)| **n == 0) {
         let seen: Vec<String> = sink.per_station.iter().map(|(s, n)| format!("{s}: {n}")).collect();
@@ -289,12 +312,12 @@ pub fn run(
             seen: seen.join(", "),
         });
     }
-    let by_reason = count_by_reason(&diags);
+    let by_reason = count_by_reason(diags);
     let defective = diags.iter().filter(|d| d.reason.is_defect()).count() as u64;
-    let lines = reader.lines().max(written);
+    let lines = reader.lines().max(sink.written);
     let max = params.max_defective_fraction;
     if defective as f64 > max * lines as f64 {
-        let detail = match &reader {
+        let detail = match reader {
             Reader::Ascii(r) if by_reason.get("wrong_length").copied().unwrap_or(0) * 2 > defective => {
                 length_hint(&r.stats, r.settings())
             }
@@ -308,11 +331,28 @@ pub fn run(
             detail,
         });
     }
+    Ok((by_reason, defective))
+}
 
-    // provenance known only at the end, then commit the three files
+/// Adds what is known only at the end to the files' metadata (the source's size and hash,
+/// the counts), writes the diagnostics and commits the three files.
+fn commit(
+    session: &Session,
+    out: &Path,
+    s: Streamed,
+    kv: &Provenance,
+    (by_reason, defective): (BTreeMap<&'static str, u64>, u64),
+) -> Result<IngestOutcome, IngestError> {
+    let Streamed {
+        reader,
+        mut sink,
+        diags,
+        digest,
+        ..
+    } = s;
     let parse_counts = serde_json::json!({
         "lines": reader.lines(),
-        "records": written,
+        "records": sink.written,
         "records_per_station": sink.per_station,
         "defective_lines": defective,
         "diagnostics": by_reason,
@@ -328,7 +368,8 @@ pub fn run(
         ),
         ("pipeline.time_origin", reader.time_origin()),
     ];
-    let mut diag_w = TableWriter::create(&dir.join(DIAGNOSTICS_FILE), &diagnostics::spec(), &kv)?;
+    let id = &session.id;
+    let mut diag_w = TableWriter::create(&layout::diagnostics(out, id), &diagnostics::spec(), kv)?;
     for (k, v) in &end_kv {
         sink.records.metadata(k, v.clone());
         sink.frames.metadata(k, v.clone());
@@ -341,16 +382,16 @@ pub fn run(
     diag_w.finish()?;
     Ok(IngestOutcome {
         lines: reader.lines(),
-        records: written,
+        records: sink.written,
         records_per_station: sink.per_station,
         frames,
         diagnostics: by_reason,
         defective,
         source: digest,
         outputs: vec![
-            dir.join(RECORDS_FILE),
-            dir.join(FRAMES_FILE),
-            dir.join(DIAGNOSTICS_FILE),
+            layout::records(out, id),
+            layout::frames(out, id),
+            layout::diagnostics(out, id),
         ],
     })
 }

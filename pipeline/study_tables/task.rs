@@ -62,34 +62,39 @@ pub fn read_rows(ws: &Workspace, variants: &[&Variant]) -> Result<Vec<VariantRow
 
 /// Writes the study tables for the variants that were summarized.
 pub fn run(study: &Study, variants: &[&Variant], ws: &Workspace) -> Result<StudyTables, StudyTablesError> {
-    let dir = layout::study_dir(ws.out());
+    let out = ws.out();
     let rows = read_rows(ws, variants)?;
     let meta = Provenance::tool()
         .study(&study.name)
         .with("config_hash", study.hash.clone());
     let spec = tables::variants_spec();
     let t = tables::variants_table(&rows);
-    write_text(&dir.join("variants.csv"), &crate::io::csv::to_csv(&spec, &t))?;
-    write_table(&dir.join("variants.parquet"), &spec, t, &meta)?;
+    write_text(
+        &layout::study_table(out, "variants", "csv"),
+        &crate::io::csv::to_csv(&spec, &t),
+    )?;
+    write_table(&layout::study_table(out, "variants", "parquet"), &spec, t, &meta)?;
     let repeats = rows::repeat_rows(&rows);
     if variants.iter().any(|v| v.repeats > 1) {
         let spec = tables::repeats_spec();
         let t = tables::repeats_table(&repeats);
-        write_text(&dir.join("repeats.csv"), &crate::io::csv::to_csv(&spec, &t))?;
-        write_table(&dir.join("repeats.parquet"), &spec, t, &meta)?;
+        write_text(
+            &layout::study_table(out, "repeats", "csv"),
+            &crate::io::csv::to_csv(&spec, &t),
+        )?;
+        write_table(&layout::study_table(out, "repeats", "parquet"), &spec, t, &meta)?;
     }
     let mut sweeps: Vec<&str> = variants.iter().filter_map(|v| v.sweep.as_deref()).collect();
     sweeps.dedup();
-    let figures_dir = layout::figures_dir(&dir);
     for sw in sweeps {
         if let Some(c) = figures::sweep_figure(&study.name, sw, variants, &rows) {
-            let p = figures_dir.join(format!("sweep-{sw}"));
+            let p = layout::figure(&layout::study_dir(out), &format!("sweep-{sw}"));
             crate::figures::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))?;
         }
     }
     let (md, tex) = headline::headline_tables(&study.name, &rows, &repeats, study.raw.reference.as_ref());
-    write_text(&dir.join("study.md"), &md)?;
-    write_text(&dir.join("study.tex"), &tex)?;
+    write_text(&layout::study_table(out, "study", "md"), &md)?;
+    write_text(&layout::study_table(out, "study", "tex"), &tex)?;
     Ok(StudyTables {
         variants: variants.len(),
         rows,

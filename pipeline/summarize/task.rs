@@ -167,9 +167,9 @@ fn draw_figures(
     calibration_frames: &[(String, Vec<FramePoint>)],
     ws: &Workspace,
 ) -> Result<(), SummarizeError> {
-    let dir = layout::figures_dir(&layout::variant_dir(ws.out(), &variant.name));
+    let dir = layout::variant_dir(ws.out(), &variant.name);
     let draw = |c: Canvas, stem: &str| {
-        let p = dir.join(stem);
+        let p = layout::figure(&dir, stem);
         crate::figures::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))
     };
     let title = format!(
