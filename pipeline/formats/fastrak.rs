@@ -16,6 +16,7 @@ use std::collections::BTreeMap;
 use super::fields::Scale;
 use super::output_list::{Field, Layout, OrientationSource, Precision};
 use crate::common::geometry::{Vec3, quat_from_axes, quat_from_fastrak_euler_deg, quat_wxyz, wxyz};
+use crate::formats::records::{Record, RecordBuf};
 
 /// Settings a FASTRAK reader needs, resolved from the study.
 #[derive(Clone, Debug, PartialEq)]
@@ -45,6 +46,38 @@ impl FastrakSettings {
     }
 }
 
+/// What both FASTRAK readers keep: the settings, each active station's layout by station
+/// number, and the cycle clock that gives records their slot time.
+#[derive(Clone, Debug)]
+pub struct ReaderState {
+    pub settings: FastrakSettings,
+    pub layouts: Layouts,
+    pub clock: CycleClock,
+}
+
+/// Each active station's layout, by station number.
+#[derive(Clone, Debug)]
+pub struct Layouts([Option<Layout>; 10]);
+
+impl Layouts {
+    /// The layout of an active station (`None`: not active).
+    pub fn get(&self, station: u8) -> Option<&Layout> {
+        self.0.get(station as usize).and_then(Option::as_ref)
+    }
+}
+
+impl ReaderState {
+    pub fn new(settings: FastrakSettings) -> ReaderState {
+        let layouts = Layouts(settings.layout_table());
+        let clock = CycleClock::new(&settings.stations, settings.rate_hz);
+        ReaderState {
+            settings,
+            layouts,
+            clock,
+        }
+    }
+}
+
 /// Assigns cycles and nominal times to records in stream order.
 #[derive(Clone, Debug)]
 pub struct CycleClock {
@@ -70,6 +103,34 @@ impl CycleClock {
             cycle: 0,
             last: None,
         }
+    }
+
+    /// Appends an accepted record of `station` (at `(line, byte offset)`) at its slot in
+    /// the cycle.
+    pub fn accept(
+        &mut self,
+        out: &mut RecordBuf,
+        at: (u64, u64),
+        station: u8,
+        status: u8,
+        (p, q): ([f64; 3], [f64; 4]),
+    ) {
+        let (cycle, time_s) = self.tick(station).expect("an active station");
+        out.push(&Record {
+            line: at.0,
+            byte_offset: at.1,
+            station,
+            status,
+            cycle,
+            time_s,
+            p,
+            q,
+        });
+    }
+
+    /// A rejected record with a readable header keeps its slot: the clock moves on.
+    pub fn skip(&mut self, station: u8) {
+        self.tick(station);
     }
 
     /// Whether `station` is active.

@@ -13,11 +13,11 @@
 //! * a last line without line ending is accepted if it is a complete record, otherwise
 //!   reported as truncated.
 
-use super::fastrak::{AsciiNumbers, BodyError, CycleClock, FastrakSettings, decode_body, valid_header};
+use super::fastrak::{AsciiNumbers, BodyError, FastrakSettings, ReaderState, decode_body, valid_header};
 use super::lines::LineSplitter;
 use super::output_list::{Layout, lists_with_line_len};
 use crate::formats::diagnostics::{Diagnostic, Reason, excerpt};
-use crate::formats::records::{Record, RecordBuf};
+use crate::formats::records::RecordBuf;
 
 /// Bytes of a rejected line kept in its diagnostic.
 const EXCERPT: usize = 120;
@@ -36,21 +36,23 @@ pub struct LineStats {
 
 /// The streaming ASCII reader.
 pub struct AsciiReader {
-    settings: FastrakSettings,
-    layouts: [Option<Layout>; 10],
-    clock: CycleClock,
+    state: ReaderState,
     lines: LineSplitter,
     pub stats: LineStats,
 }
 
+/// Where a line is: its number and byte offset, and whether it ended with a line break.
+#[derive(Clone, Copy)]
+struct LineAt {
+    no: u64,
+    offset: u64,
+    terminated: bool,
+}
+
 impl AsciiReader {
     pub fn new(settings: FastrakSettings) -> AsciiReader {
-        let layouts = settings.layout_table();
-        let clock = CycleClock::new(&settings.stations, settings.rate_hz);
         AsciiReader {
-            settings,
-            layouts,
-            clock,
+            state: ReaderState::new(settings),
             lines: LineSplitter::default(),
             stats: LineStats::default(),
         }
@@ -58,7 +60,7 @@ impl AsciiReader {
 
     /// The settings the reader was made with.
     pub fn settings(&self) -> &FastrakSettings {
-        &self.settings
+        &self.state.settings
     }
 
     /// Consumes the next chunk of the stream.
@@ -77,131 +79,62 @@ impl AsciiReader {
     fn line(&mut self, raw: &[u8], offset: u64, terminated: bool, out: &mut RecordBuf, diags: &mut Vec<Diagnostic>) {
         let line = raw.strip_suffix(b"\r").unwrap_or(raw);
         self.stats.lines += 1;
-        let no = self.stats.lines;
+        let at = LineAt {
+            no: self.stats.lines,
+            offset,
+            terminated,
+        };
         let diag = |reason: Reason, station: Option<u8>, detail: String| Diagnostic {
-            line: no,
+            line: at.no,
             byte_offset: offset,
             station,
             reason,
             detail,
             excerpt: excerpt(line, EXCERPT),
         };
-        if line.is_empty() {
-            diags.push(diag(Reason::EmptyLine, None, "empty line".into()));
-            return;
-        }
-        if line[0] == b'2' {
-            diags.push(diag(Reason::ReplyRecord, None, "reply record (type 2), skipped".into()));
-            return;
-        }
-        if !valid_header(line) {
-            let (reason, detail) = if has_binary(line) {
-                (
-                    Reason::BinaryData,
-                    "bytes outside printable ASCII: is this a binary log (format: fastrak_binary)?".to_string(),
-                )
-            } else {
-                (Reason::BadHeader, "expected a header 0[1-4][ A-Za-z]".to_string())
-            };
-            diags.push(diag(reason, None, detail));
-            return;
-        }
-        let station = line[1] - b'0';
-        let Some(layout) = self.layouts[station as usize].as_ref() else {
-            diags.push(diag(
-                Reason::UnexpectedStation,
-                Some(station),
-                format!(
-                    "station {station} is not in tracker.stations {:?}",
-                    self.settings.stations
-                ),
-            ));
-            return;
+        let station = match header(line) {
+            Err((reason, detail)) => return diags.push(diag(reason, None, detail)),
+            Ok(station) => station,
+        };
+        let Some(layout) = self.state.layouts.get(station) else {
+            let detail = format!(
+                "station {station} is not in tracker.stations {:?}",
+                self.state.settings.stations
+            );
+            return diags.push(diag(Reason::UnexpectedStation, Some(station), detail));
         };
         let expected = layout.line_len();
         if line.len() == expected {
-            match decode_body(line, layout, self.settings.scale, &AsciiNumbers) {
-                Ok((p, q)) => {
-                    let (cycle, time_s) = self.clock.tick(station).expect("active station");
-                    out.push(&Record {
-                        line: no,
-                        byte_offset: offset,
-                        station,
-                        status: line[2],
-                        cycle,
-                        time_s,
-                        p,
-                        q,
-                    });
+            match decode_body(line, layout, self.state.settings.scale, &AsciiNumbers) {
+                Ok(pose) => {
+                    self.state.clock.accept(out, (at.no, offset), station, line[2], pose);
                     self.stats.records += 1;
                 }
                 Err(e) => {
-                    self.clock.tick(station);
+                    self.state.clock.skip(station);
                     let (reason, detail) = body_error(line, e);
                     diags.push(diag(reason, Some(station), detail));
                 }
             }
             return;
         }
-        if line.len() > expected && self.settings.resplit_fused {
+        if line.len() > expected && self.state.settings.resplit_fused {
             let mut parts = Vec::new();
             if self.split(line, 0, &mut parts) {
-                for (at, p, q) in parts {
-                    let st = line[at + 1] - b'0';
-                    let (cycle, time_s) = self.clock.tick(st).expect("validated");
-                    out.push(&Record {
-                        line: no,
-                        byte_offset: offset + at as u64,
-                        station: st,
-                        status: line[at + 2],
-                        cycle,
-                        time_s,
-                        p,
-                        q,
-                    });
+                for (i, p, q) in parts {
+                    let (st, status) = (line[i + 1] - b'0', line[i + 2]);
+                    self.state
+                        .clock
+                        .accept(out, (at.no, at.offset + i as u64), st, status, (p, q));
                     self.stats.records += 1;
                 }
-                diags.push(diag(
-                    Reason::FusedResplit,
-                    Some(station),
-                    "fused records re-split; all parts kept".into(),
-                ));
-                return;
+                let detail = "fused records re-split; all parts kept".into();
+                return diags.push(diag(Reason::FusedResplit, Some(station), detail));
             }
         }
-        self.clock.tick(station);
+        self.state.clock.skip(station);
         *self.stats.rejected_lengths.entry(line.len()).or_insert(0) += 1;
-        let fused = line.len() > expected && inner_header(line).is_some();
-        let (reason, detail) = if has_binary(line) {
-            (
-                Reason::BinaryData,
-                "bytes outside printable ASCII in the record".to_string(),
-            )
-        } else if !terminated {
-            (
-                Reason::TruncatedLastLine,
-                format!(
-                    "last line has {} bytes and no line ending; a record of station {station} has {expected} bytes before its CR LF",
-                    line.len()
-                ),
-            )
-        } else if fused {
-            (
-                Reason::FusedRecords,
-                format!(
-                    "{} bytes: records fused after a lost line ending, but the halves do not both validate (a record of station {station} has {expected} bytes before its CR LF)",
-                    line.len()
-                ),
-            )
-        } else {
-            (
-                Reason::WrongLength,
-                format!(
-                    "{} bytes, expected {expected} (before the CR LF) for station {station}, output list [{layout}]",
-                    line.len()
-                ),
-            )
-        };
+        let (reason, detail) = rejected(line, at, station, layout);
         diags.push(diag(reason, Some(station), detail));
     }
 
@@ -212,14 +145,14 @@ impl AsciiReader {
         if rest.len() < 3 || !valid_header(rest) {
             return false;
         }
-        let Some(layout) = self.layouts[(rest[1] - b'0') as usize].as_ref() else {
+        let Some(layout) = self.state.layouts.get(rest[1] - b'0') else {
             return false;
         };
         let len = layout.line_len();
         if rest.len() < len {
             return false;
         }
-        let Ok((p, q)) = decode_body(&rest[..len], layout, self.settings.scale, &AsciiNumbers) else {
+        let Ok((p, q)) = decode_body(&rest[..len], layout, self.state.settings.scale, &AsciiNumbers) else {
             return false;
         };
         let mark = parts.len();
@@ -229,6 +162,63 @@ impl AsciiReader {
         }
         parts.truncate(mark);
         false
+    }
+}
+
+/// A line's station, or why it is not a record: empty, a reply, a bad header.
+fn header(line: &[u8]) -> Result<u8, (Reason, String)> {
+    if line.is_empty() {
+        return Err((Reason::EmptyLine, "empty line".into()));
+    }
+    if line[0] == b'2' {
+        return Err((Reason::ReplyRecord, "reply record (type 2), skipped".into()));
+    }
+    if !valid_header(line) {
+        return Err(if has_binary(line) {
+            (
+                Reason::BinaryData,
+                "bytes outside printable ASCII: is this a binary log (format: fastrak_binary)?".to_string(),
+            )
+        } else {
+            (Reason::BadHeader, "expected a header 0[1-4][ A-Za-z]".to_string())
+        });
+    }
+    Ok(line[1] - b'0')
+}
+
+/// Why a line of a valid header but the wrong length was rejected.
+fn rejected(line: &[u8], at: LineAt, station: u8, layout: &Layout) -> (Reason, String) {
+    let expected = layout.line_len();
+    let fused = line.len() > expected && inner_header(line).is_some();
+    if has_binary(line) {
+        (
+            Reason::BinaryData,
+            "bytes outside printable ASCII in the record".to_string(),
+        )
+    } else if !at.terminated {
+        (
+            Reason::TruncatedLastLine,
+            format!(
+                "last line has {} bytes and no line ending; a record of station {station} has {expected} bytes before its CR LF",
+                line.len()
+            ),
+        )
+    } else if fused {
+        (
+            Reason::FusedRecords,
+            format!(
+                "{} bytes: records fused after a lost line ending, but the halves do not both validate (a record of station {station} has {expected} bytes before its CR LF)",
+                line.len()
+            ),
+        )
+    } else {
+        (
+            Reason::WrongLength,
+            format!(
+                "{} bytes, expected {expected} (before the CR LF) for station {station}, output list [{layout}]",
+                line.len()
+            ),
+        )
     }
 }
 

@@ -9,10 +9,10 @@
 //! moves one byte on; each run of skipped bytes is one `resync` diagnostic. A `2…` reply
 //! (ASCII, ended by CR LF) is skipped and counted.
 
-use super::fastrak::{BinaryNumbers, CycleClock, FastrakSettings, decode_body, valid_header};
+use super::fastrak::{BinaryNumbers, FastrakSettings, ReaderState, decode_body, valid_header};
 use super::output_list::Layout;
 use crate::formats::diagnostics::{Diagnostic, Reason, excerpt};
-use crate::formats::records::{Record, RecordBuf};
+use crate::formats::records::RecordBuf;
 
 /// Largest |position| accepted, in raw units (inches or centimetres).
 const MAX_RAW_POSITION: f64 = 1000.0;
@@ -21,9 +21,7 @@ const MAX_REPLY: usize = 256;
 
 /// The streaming binary reader.
 pub struct BinaryReader {
-    settings: FastrakSettings,
-    layouts: [Option<Layout>; 10],
-    clock: CycleClock,
+    state: ReaderState,
     buf: Vec<u8>,
     /// Stream offset of `buf[0]`.
     buf_offset: u64,
@@ -35,12 +33,8 @@ pub struct BinaryReader {
 
 impl BinaryReader {
     pub fn new(settings: FastrakSettings) -> BinaryReader {
-        let layouts = settings.layout_table();
-        let clock = CycleClock::new(&settings.stations, settings.rate_hz);
         BinaryReader {
-            settings,
-            layouts,
-            clock,
+            state: ReaderState::new(settings),
             buf: Vec::new(),
             buf_offset: 0,
             skip_from: None,
@@ -87,17 +81,7 @@ impl BinaryReader {
                     let station = rest[1] - b'0';
                     let status = rest[2];
                     self.flush_skip(at, diags);
-                    let (cycle, time_s) = self.clock.tick(station).expect("active station");
-                    out.push(&Record {
-                        line: 0,
-                        byte_offset: at,
-                        station,
-                        status,
-                        cycle,
-                        time_s,
-                        p,
-                        q,
-                    });
+                    self.state.clock.accept(out, (0, at), station, status, (p, q));
                     self.records += 1;
                     pos += len;
                 }
@@ -142,7 +126,7 @@ impl BinaryReader {
         if !valid_header(rest) {
             return Candidate::NoRecord;
         }
-        let Some(layout) = self.layouts[(rest[1] - b'0') as usize].as_ref() else {
+        let Some(layout) = self.state.layouts.get(rest[1] - b'0') else {
             return Candidate::NoRecord;
         };
         let len = layout.len;
@@ -157,11 +141,11 @@ impl BinaryReader {
         if layout.ends_with_crlf && &rec[len - 2..] != b"\r\n" {
             return Candidate::NoRecord;
         }
-        let Ok((p, q)) = decode_body(rec, layout, self.settings.scale, &BinaryNumbers) else {
+        let Ok((p, q)) = decode_body(rec, layout, self.state.settings.scale, &BinaryNumbers) else {
             return Candidate::NoRecord;
         };
         if p.iter()
-            .any(|v| v.abs() > MAX_RAW_POSITION * self.settings.scale.factor())
+            .any(|v| v.abs() > MAX_RAW_POSITION * self.state.settings.scale.factor())
         {
             return Candidate::NoRecord;
         }
