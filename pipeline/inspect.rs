@@ -51,15 +51,28 @@ pub struct InspectRequest {
 /// Why a file cannot be inspected.
 #[derive(Debug, thiserror::Error)]
 pub enum InspectError {
-    #[error("{path}: {message}")]
-    File { path: PathBuf, message: String },
-}
-
-fn err(path: &std::path::Path, message: impl Into<String>) -> InspectError {
-    InspectError::File {
-        path: path.to_path_buf(),
-        message: message.into(),
-    }
+    #[error("{}: {source}", path.display())]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Parquet(#[from] crate::io::parquet::ParquetError),
+    #[error("{}: {source}", path.display())]
+    Optical {
+        path: PathBuf,
+        source: crate::formats::optical::OpticalError,
+    },
+    #[error("{}: the file is empty", path.display())]
+    Empty { path: PathBuf },
+    #[error("{}: binary log: give --output-list (binary records cannot be sized from their content)", path.display())]
+    BinaryNeedsList { path: PathBuf },
+    #[error("{}: no common output list has records of {len} bytes: give --output-list", path.display())]
+    NoCommonList { path: PathBuf, len: usize },
+    #[error("{}: {source}", path.display())]
+    List {
+        path: PathBuf,
+        source: crate::formats::output_list::ListError,
+    },
+    #[error("{}: no record header 0[1-4] found: is this a FASTRAK log?", path.display())]
+    NoHeader { path: PathBuf },
 }
 
 /// Runs the command; returns the report.
@@ -99,7 +112,10 @@ fn looks_optical(path: &std::path::Path) -> bool {
 /// What an optical recording holds: markers, frames, rate, gaps per marker, value ranges.
 fn optical(path: &std::path::Path) -> Result<String, InspectError> {
     let (data, compression) = read_all(path)?;
-    let o = crate::formats::optical::read(&data).map_err(|e| err(path, e.to_string()))?;
+    let o = crate::formats::optical::read(&data).map_err(|source| InspectError::Optical {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut out = String::new();
     let n = o.n_frames();
     let _ = writeln!(
@@ -148,17 +164,16 @@ fn optical(path: &std::path::Path) -> Result<String, InspectError> {
 }
 
 fn read_all(path: &std::path::Path) -> Result<(Vec<u8>, &'static str), InspectError> {
-    let mut s = Source::open(path).map_err(|e| err(path, e.to_string()))?;
+    let read = |source| InspectError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut s = Source::open(path).map_err(read)?;
     let mut data = Vec::new();
-    for_each_chunk(
-        &mut s,
-        1 << 20,
-        |e| err(path, e.to_string()),
-        |c, _| {
-            data.extend_from_slice(c);
-            Ok(())
-        },
-    )?;
+    for_each_chunk(&mut s, 1 << 20, read, |c, _| {
+        data.extend_from_slice(c);
+        Ok(())
+    })?;
     let c = s.compression.name();
     Ok((data, c))
 }
@@ -167,7 +182,7 @@ fn raw(args: &InspectRequest) -> Result<String, InspectError> {
     let path = &args.file;
     let (data, compression) = read_all(path)?;
     if data.is_empty() {
-        return Err(err(path, "the file is empty"));
+        return Err(InspectError::Empty { path: path.clone() });
     }
     let sample = &data[..data.len().min(1 << 16)];
     let printable = sample
@@ -187,72 +202,19 @@ fn raw(args: &InspectRequest) -> Result<String, InspectError> {
         std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
         data.len()
     );
-    // stations from headers, and ASCII line lengths by station
-    let mut lengths: BTreeMap<usize, u64> = BTreeMap::new();
-    let mut seen_stations = std::collections::BTreeSet::new();
-    if !binary {
-        for line in data.split(|&b| b == b'\n') {
-            let line = line.strip_suffix(b"\r").unwrap_or(line);
-            if crate::formats::fastrak::valid_header(line) {
-                *lengths.entry(line.len()).or_insert(0) += 1;
-                seen_stations.insert(line[1] - b'0');
-            }
-        }
-    } else {
-        for w in data.windows(3) {
-            if crate::formats::fastrak::valid_header(w) {
-                seen_stations.insert(w[1] - b'0');
-            }
-        }
-    }
+    let (lengths, seen_stations) = headers(&data, binary);
+    let list = output_list(args, binary, &lengths, &mut out)?;
     let encoding = if binary { Encoding::Binary } else { Encoding::Ascii };
-    let list: Vec<u16> = match &args.output_list {
-        Some(l) => l.clone(),
-        None if binary => {
-            return Err(err(
-                path,
-                "binary log: give --output-list (binary records cannot be sized from their content)",
-            ));
-        }
-        None => {
-            let common = lengths.iter().max_by_key(|(_, n)| **n).map(|(l, _)| *l);
-            let guess = common.and_then(|len| {
-                COMMON_LISTS
-                    .iter()
-                    .find(|c| Layout::new(c, Encoding::Ascii).is_ok_and(|l| l.line_len() == len))
-            });
-            match guess {
-                Some(g) => {
-                    let _ = writeln!(
-                        out,
-                        "output list: {g:?} (guessed from the most common record length, {} bytes; give --output-list to override)",
-                        common.unwrap_or(0)
-                    );
-                    g.to_vec()
-                }
-                None => {
-                    let _ = writeln!(out, "record lengths (header 0[1-4]): {lengths:?}");
-                    return Err(err(
-                        path,
-                        format!(
-                            "no common output list has records of {} bytes: give --output-list",
-                            common.unwrap_or(0)
-                        ),
-                    ));
-                }
-            }
-        }
-    };
-    if args.output_list.is_some() {
-        let _ = writeln!(out, "output list: {list:?}");
-    }
-    let layout = Layout::new(&list, encoding).map_err(|e| err(path, e.to_string()))?;
+    let layout = Layout::new(&list, encoding).map_err(|source| InspectError::List {
+        path: path.clone(),
+        source,
+    })?;
     let stations: Vec<u8> = args
         .stations
         .clone()
         .unwrap_or_else(|| seen_stations.iter().copied().collect());
     if stations.is_empty() {
-        return Err(err(path, "no record header 0[1-4] found: is this a FASTRAK log?"));
+        return Err(InspectError::NoHeader { path: path.clone() });
     }
     let unit = args.units.unwrap_or(RawLengthUnit::Inch);
     let _ = writeln!(
@@ -273,16 +235,85 @@ fn raw(args: &InspectRequest) -> Result<String, InspectError> {
         rate_hz: 120.0,
         resplit_fused: true,
     };
+    parse_and_describe(&data, binary, settings, &mut out);
+    Ok(out)
+}
+
+/// Record lengths by header (ASCII) and the stations the headers name.
+fn headers(data: &[u8], binary: bool) -> (BTreeMap<usize, u64>, std::collections::BTreeSet<u8>) {
+    let mut lengths: BTreeMap<usize, u64> = BTreeMap::new();
+    let mut seen_stations = std::collections::BTreeSet::new();
+    if !binary {
+        for line in data.split(|&b| b == b'\n') {
+            let line = line.strip_suffix(b"\r").unwrap_or(line);
+            if crate::formats::fastrak::valid_header(line) {
+                *lengths.entry(line.len()).or_insert(0) += 1;
+                seen_stations.insert(line[1] - b'0');
+            }
+        }
+    } else {
+        for w in data.windows(3) {
+            if crate::formats::fastrak::valid_header(w) {
+                seen_stations.insert(w[1] - b'0');
+            }
+        }
+    }
+    (lengths, seen_stations)
+}
+
+/// The output list given, or guessed from the most common record length (ASCII only).
+fn output_list(
+    args: &InspectRequest,
+    binary: bool,
+    lengths: &BTreeMap<usize, u64>,
+    out: &mut String,
+) -> Result<Vec<u16>, InspectError> {
+    let path = &args.file;
+    if let Some(l) = &args.output_list {
+        let _ = writeln!(out, "output list: {l:?}");
+        return Ok(l.clone());
+    }
+    if binary {
+        return Err(InspectError::BinaryNeedsList { path: path.clone() });
+    }
+    let common = lengths.iter().max_by_key(|(_, n)| **n).map(|(l, _)| *l);
+    let guess = common.and_then(|len| {
+        COMMON_LISTS
+            .iter()
+            .find(|c| Layout::new(c, Encoding::Ascii).is_ok_and(|l| l.line_len() == len))
+    });
+    match guess {
+        Some(g) => {
+            let _ = writeln!(
+                out,
+                "output list: {g:?} (guessed from the most common record length, {} bytes; give --output-list to override)",
+                common.unwrap_or(0)
+            );
+            Ok(g.to_vec())
+        }
+        None => {
+            let _ = writeln!(out, "record lengths (header 0[1-4]): {lengths:?}");
+            Err(InspectError::NoCommonList {
+                path: path.clone(),
+                len: common.unwrap_or(0),
+            })
+        }
+    }
+}
+
+/// Parses the log with the real readers and the frame assembler; describes what they found.
+fn parse_and_describe(data: &[u8], binary: bool, settings: FastrakSettings, out: &mut String) {
+    let stations = settings.stations.clone();
     let mut recs = RecordBuf::default();
     let mut diags: Vec<Diagnostic> = Vec::new();
     let lines = if binary {
         let mut r = BinaryReader::new(settings);
-        r.feed(&data, &mut recs, &mut diags);
+        r.feed(data, &mut recs, &mut diags);
         r.finish(&mut recs, &mut diags);
         None
     } else {
         let mut r = AsciiReader::new(settings);
-        r.feed(&data, &mut recs, &mut diags);
+        r.feed(data, &mut recs, &mut diags);
         r.finish(&mut recs, &mut diags);
         Some(r.stats.lines)
     };
@@ -294,14 +325,13 @@ fn raw(args: &InspectRequest) -> Result<String, InspectError> {
         let _ = writeln!(out, "lines: {l}");
     }
     let _ = writeln!(out, "records: {}", recs.len());
-    describe_records(&mut out, &recs, &stations, 120.0);
+    describe_records(out, &recs, &stations, 120.0);
     let _ = writeln!(
         out,
         "frames (complete cycles): {}; incomplete cycles: {} missing a station, {} with a station repeated",
         asm.counts.frames, asm.counts.missing_station, asm.counts.repeated_station
     );
-    describe_diagnostics(&mut out, &diags);
-    Ok(out)
+    describe_diagnostics(out, &diags);
 }
 
 fn describe_records(out: &mut String, recs: &RecordBuf, stations: &[u8], rate_hz: f64) {
@@ -359,7 +389,7 @@ fn describe_diagnostics(out: &mut String, diags: &[Diagnostic]) {
 }
 
 fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
-    let t = crate::io::parquet::read_table(path).map_err(|e| err(path, e.to_string()))?;
+    let t = crate::io::parquet::read_table(path)?;
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -387,71 +417,26 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
     let _ = writeln!(out, "columns:");
     for (i, name) in t.names.iter().enumerate() {
         let unit = t.units[i].as_deref().map(|u| format!(" [{u}]")).unwrap_or_default();
-        let summary = match &t.table.columns[i] {
-            ColumnData::F64(v) => {
-                let vals: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
-                let (lo, hi) = vals
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-                format!(
-                    "f64 {}{}",
-                    if vals.is_empty() {
-                        "all null".to_string()
-                    } else {
-                        format!("[{lo:.4}, {hi:.4}]")
-                    },
-                    if vals.len() < v.len() {
-                        format!(", {} null", v.len() - vals.len())
-                    } else {
-                        String::new()
-                    }
-                )
-            }
-            ColumnData::U64(v) => format!(
-                "u64 [{}, {}]",
-                v.iter().min().copied().unwrap_or(0),
-                v.iter().max().copied().unwrap_or(0)
-            ),
-            ColumnData::U8(v) => format!(
-                "u8 [{}, {}]",
-                v.iter().min().copied().unwrap_or(0),
-                v.iter().max().copied().unwrap_or(0)
-            ),
-            ColumnData::OptU8(v) => {
-                format!("u8, {} null", v.iter().filter(|x| x.is_none()).count())
-            }
-            ColumnData::Str(v) => {
-                let distinct: std::collections::BTreeSet<&str> = v.iter().map(String::as_str).collect();
-                if distinct.len() <= 6 {
-                    format!("utf8 {:?}", distinct)
-                } else {
-                    format!("utf8, {} distinct", distinct.len())
-                }
-            }
-            ColumnData::Bool(v) => format!("bool, {} true", v.iter().filter(|b| **b).count()),
-            other => format!("{} values", other.len()),
-        };
-        let _ = writeln!(out, "  {name}{unit}: {summary}");
+        let _ = writeln!(out, "  {name}{unit}: {}", column_summary(&t.table.columns[i]));
     }
-    if t.metadata.get("pipeline.table").map(String::as_str) == Some("records")
+    let table = t.metadata.get("pipeline.table").map(String::as_str);
+    if table == Some("records")
         && let (Some(ColumnData::U8(st)), Some(ColumnData::F64(time))) = (t.column("station"), t.column("time_s"))
     {
-        {
-            let stations: std::collections::BTreeSet<u8> = st.iter().copied().collect();
-            for s in stations {
-                let times: Vec<f64> = st.iter().zip(time).filter(|(x, _)| **x == s).map(|(_, t)| *t).collect();
-                let mut dts: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
-                dts.sort_by(f64::total_cmp);
-                let rate = dts.get(dts.len() / 2).map_or(0.0, |d| 1.0 / d);
-                let _ = writeln!(
-                    out,
-                    "  station {s}: {} records, observed rate {rate:.2} Hz (median interval)",
-                    times.len()
-                );
-            }
+        let stations: std::collections::BTreeSet<u8> = st.iter().copied().collect();
+        for s in stations {
+            let times: Vec<f64> = st.iter().zip(time).filter(|(x, _)| **x == s).map(|(_, t)| *t).collect();
+            let mut dts: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+            dts.sort_by(f64::total_cmp);
+            let rate = dts.get(dts.len() / 2).map_or(0.0, |d| 1.0 / d);
+            let _ = writeln!(
+                out,
+                "  station {s}: {} records, observed rate {rate:.2} Hz (median interval)",
+                times.len()
+            );
         }
     }
-    if t.metadata.get("pipeline.table").map(String::as_str) == Some("diagnostics")
+    if table == Some("diagnostics")
         && let Some(ColumnData::Str(reasons)) = t.column("reason")
     {
         let mut by: BTreeMap<&str, u64> = BTreeMap::new();
@@ -461,4 +446,50 @@ fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
         let _ = writeln!(out, "by reason: {by:?}");
     }
     Ok(out)
+}
+
+/// A column's type, range and nulls (or distinct values), in a few words.
+fn column_summary(c: &ColumnData) -> String {
+    match c {
+        ColumnData::F64(v) => {
+            let vals: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+            let (lo, hi) = vals
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+            format!(
+                "f64 {}{}",
+                if vals.is_empty() {
+                    "all null".to_string()
+                } else {
+                    format!("[{lo:.4}, {hi:.4}]")
+                },
+                if vals.len() < v.len() {
+                    format!(", {} null", v.len() - vals.len())
+                } else {
+                    String::new()
+                }
+            )
+        }
+        ColumnData::U64(v) => format!(
+            "u64 [{}, {}]",
+            v.iter().min().copied().unwrap_or(0),
+            v.iter().max().copied().unwrap_or(0)
+        ),
+        ColumnData::U8(v) => format!(
+            "u8 [{}, {}]",
+            v.iter().min().copied().unwrap_or(0),
+            v.iter().max().copied().unwrap_or(0)
+        ),
+        ColumnData::OptU8(v) => format!("u8, {} null", v.iter().filter(|x| x.is_none()).count()),
+        ColumnData::Str(v) => {
+            let distinct: std::collections::BTreeSet<&str> = v.iter().map(String::as_str).collect();
+            if distinct.len() <= 6 {
+                format!("utf8 {:?}", distinct)
+            } else {
+                format!("utf8, {} distinct", distinct.len())
+            }
+        }
+        ColumnData::Bool(v) => format!("bool, {} true", v.iter().filter(|b| **b).count()),
+        other => format!("{} values", other.len()),
+    }
 }

@@ -4,7 +4,9 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use crate::config::problem::{Findings, Problem, YamlPath};
-use crate::config::raw::{RawDelimiter, RawFormat, RawTableMapping, RawTimeUnit, RawTracker, RawTrackerOverride};
+use crate::config::raw::{
+    RawDelimiter, RawFormat, RawLengthUnit, RawTableMapping, RawTimeUnit, RawTracker, RawTrackerOverride,
+};
 use crate::config::study::Tracker;
 use crate::formats::output_list::{Encoding, Layout};
 use crate::formats::table::{GroupSettings, TableOrientation, TableSettings, TimeUnit};
@@ -58,6 +60,44 @@ pub fn validate_tracker(
     f: &mut Findings,
 ) -> Option<Tracker> {
     let errors_before = f.errors.len();
+    check_stations(t, at, f);
+    if !(t.rate_hz.is_finite() && t.rate_hz > 0.0) {
+        f.errors
+            .push(Problem::error(at("rate_hz"), "the slot rate must be positive").found(t.rate_hz.to_string()));
+    }
+    let fastrak = matches!(t.format, RawFormat::FastrakAscii | RawFormat::FastrakBinary);
+    check_units(t, at, fastrak && require_units, f);
+    let (lists, layouts) = output_lists(t, at, fastrak, f);
+    let table = match (t.format, &t.table) {
+        (RawFormat::Table, None) => {
+            f.errors
+                .push(Problem::error(at("table"), "format `table` needs a column mapping").expected("tracker.table"));
+            None
+        }
+        (RawFormat::Table, Some(m)) => validate_table(m, t, &|k: &str| at("table").key(k), f),
+        (_, Some(_)) => {
+            f.warnings.push(Problem::warning(
+                at("table"),
+                "a column mapping is ignored for FASTRAK formats",
+            ));
+            None
+        }
+        _ => None,
+    };
+    (f.errors.len() == errors_before).then(|| Tracker {
+        format: t.format,
+        stations: t.stations.clone(),
+        lists,
+        layouts,
+        units: t.units,
+        rate_hz: t.rate_hz,
+        table,
+        raw: t.clone(),
+    })
+}
+
+/// Active stations: at least one, FASTRAK's 1 to 4, ascending.
+fn check_stations(t: &RawTracker, at: &dyn Fn(&str) -> YamlPath, f: &mut Findings) {
     if t.stations.is_empty() {
         f.errors
             .push(Problem::error(at("stations"), "no active station").expected("a list such as [1, 2, 3, 4]"));
@@ -80,18 +120,39 @@ pub fn validate_tracker(
             .found(format!("{:?}", t.stations)),
         );
     }
-    if !(t.rate_hz.is_finite() && t.rate_hz > 0.0) {
-        f.errors
-            .push(Problem::error(at("rate_hz"), "the slot rate must be positive").found(t.rate_hz.to_string()));
-    }
-    let fastrak = matches!(t.format, RawFormat::FastrakAscii | RawFormat::FastrakBinary);
-    if fastrak && t.units.is_none() && require_units {
-        f.errors.push(
+}
+
+/// FASTRAK logs record inches or centimetres, and do not say which: the unit is required
+/// (`fastrak`: the format is a FASTRAK one and the unit is needed here) and must be one of
+/// those two.
+fn check_units(t: &RawTracker, at: &dyn Fn(&str) -> YamlPath, fastrak: bool, f: &mut Findings) {
+    match t.units {
+        None if fastrak => f.errors.push(
             Problem::error(at("units"), "units are required for FASTRAK logs")
                 .expected("`in` (the tracker's default) or `cm` (after the `u` command)")
                 .hint("a FASTRAK log does not record which unit was active"),
-        );
+        ),
+        Some(u @ (RawLengthUnit::Millimetre | RawLengthUnit::Metre))
+            if matches!(t.format, RawFormat::FastrakAscii | RawFormat::FastrakBinary) =>
+        {
+            f.errors.push(
+                Problem::error(at("units"), "a FASTRAK log records inches or centimetres, nothing else")
+                    .found(u.name())
+                    .expected("`in` (the tracker's default) or `cm` (after the `u` command)"),
+            )
+        }
+        _ => {}
     }
+}
+
+/// Each active station's output list, and for FASTRAK formats its layout (problems where
+/// the list is written; warnings for lists without a position or an orientation).
+fn output_lists(
+    t: &RawTracker,
+    at: &dyn Fn(&str) -> YamlPath,
+    fastrak: bool,
+    f: &mut Findings,
+) -> (BTreeMap<u8, Vec<u16>>, BTreeMap<u8, Layout>) {
     let encoding = if t.format == RawFormat::FastrakBinary {
         Encoding::Binary
     } else {
@@ -119,71 +180,47 @@ pub fn validate_tracker(
         lists.insert(sl.station, sl.output_list.clone());
     }
     let mut layouts = BTreeMap::new();
-    if fastrak {
-        let check = |list: &Vec<u16>, path: YamlPath, f: &mut Findings| match Layout::new(list, encoding) {
-            Ok(l) => {
-                if l.position.is_none() {
-                    f.warnings.push(Problem::warning(
-                        path.clone(),
-                        "the output list has no position item (2 or 52)",
-                    ));
-                }
-                if !l.has_orientation() {
-                    f.warnings.push(Problem::warning(
-                        path,
-                        "the output list has no orientation item (4, 5–7, 11 or their extended forms)",
-                    ));
-                }
-                Some(l)
+    if !fastrak {
+        return (lists, layouts);
+    }
+    let check = |list: &Vec<u16>, path: YamlPath, f: &mut Findings| match Layout::new(list, encoding) {
+        Ok(l) => {
+            if l.position.is_none() {
+                f.warnings.push(Problem::warning(
+                    path.clone(),
+                    "the output list has no position item (2 or 52)",
+                ));
             }
-            Err(e) => {
-                f.errors
-                    .push(Problem::error(path, e.to_string()).found(format!("{list:?}")));
-                None
+            if !l.has_orientation() {
+                f.warnings.push(Problem::warning(
+                    path,
+                    "the output list has no orientation item (4, 5–7, 11 or their extended forms)",
+                ));
             }
-        };
-        let default_layout = check(&t.output_list, at("output_list"), f);
-        for (i, sl) in t.station_output_lists.iter().enumerate() {
-            if let Some(l) = check(
-                &sl.output_list,
-                at("station_output_lists").index(i).key("output_list"),
-                f,
-            ) {
-                layouts.insert(sl.station, l);
-            }
+            Some(l)
         }
-        if let Some(l) = default_layout {
-            for &s in &t.stations {
-                layouts.entry(s).or_insert_with(|| l.clone());
-            }
+        Err(e) => {
+            f.errors
+                .push(Problem::error(path, e.to_string()).found(format!("{list:?}")));
+            None
+        }
+    };
+    let default_layout = check(&t.output_list, at("output_list"), f);
+    for (i, sl) in t.station_output_lists.iter().enumerate() {
+        if let Some(l) = check(
+            &sl.output_list,
+            at("station_output_lists").index(i).key("output_list"),
+            f,
+        ) {
+            layouts.insert(sl.station, l);
         }
     }
-    let table = match (t.format, &t.table) {
-        (RawFormat::Table, None) => {
-            f.errors
-                .push(Problem::error(at("table"), "format `table` needs a column mapping").expected("tracker.table"));
-            None
+    if let Some(l) = default_layout {
+        for &s in &t.stations {
+            layouts.entry(s).or_insert_with(|| l.clone());
         }
-        (RawFormat::Table, Some(m)) => validate_table(m, t, &|k: &str| at("table").key(k), f),
-        (_, Some(_)) => {
-            f.warnings.push(Problem::warning(
-                at("table"),
-                "a column mapping is ignored for FASTRAK formats",
-            ));
-            None
-        }
-        _ => None,
-    };
-    (f.errors.len() == errors_before).then(|| Tracker {
-        format: t.format,
-        stations: t.stations.clone(),
-        lists,
-        layouts,
-        units: t.units,
-        rate_hz: t.rate_hz,
-        table,
-        raw: t.clone(),
-    })
+    }
+    (lists, layouts)
 }
 
 fn validate_table(

@@ -101,6 +101,120 @@ fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
 
+impl Item {
+    /// The item as one SVG element, appended to `s`.
+    fn write_svg(&self, s: &mut String) {
+        let pts = |p: &[(f64, f64)]| {
+            p.iter()
+                .map(|(x, y)| format!("{},{}", num(*x), num(*y)))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let opacity = |c: &Color, attr: &str| {
+            if c.a < 1.0 {
+                format!(" {attr}-opacity=\"{:.3}\"", c.a)
+            } else {
+                String::new()
+            }
+        };
+        match self {
+            Item::Polyline {
+                points,
+                color,
+                width,
+                dashed,
+            } => {
+                let _ = writeln!(
+                    s,
+                    "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\"{} stroke-width=\"{}\" stroke-linejoin=\"round\"{}/>",
+                    pts(points),
+                    color.hex(),
+                    opacity(color, "stroke"),
+                    num(*width),
+                    if *dashed { " stroke-dasharray=\"6,4\"" } else { "" }
+                );
+            }
+            Item::Polygon { points, fill } => {
+                let _ = writeln!(
+                    s,
+                    "<polygon points=\"{}\" fill=\"{}\"{}/>",
+                    pts(points),
+                    fill.hex(),
+                    opacity(fill, "fill")
+                );
+            }
+            Item::Circle {
+                centre,
+                radius,
+                fill,
+                stroke,
+            } => {
+                let st = stroke.map_or(String::new(), |c| {
+                    format!(" stroke=\"{}\" stroke-width=\"0.8\"", c.hex())
+                });
+                let _ = writeln!(
+                    s,
+                    "<circle cx=\"{}\" cy=\"{}\" r=\"{}\" fill=\"{}\"{}{st}/>",
+                    num(centre.0),
+                    num(centre.1),
+                    num(*radius),
+                    fill.hex(),
+                    opacity(fill, "fill")
+                );
+            }
+            Item::Rect {
+                x,
+                y,
+                w,
+                h,
+                fill,
+                stroke,
+            } => {
+                let f = fill.map_or("none".to_string(), |c| c.hex());
+                let fo = fill.map_or(String::new(), |c| opacity(&c, "fill"));
+                let st = stroke.map_or(String::new(), |c| format!(" stroke=\"{}\" stroke-width=\"1\"", c.hex()));
+                let _ = writeln!(
+                    s,
+                    "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"{f}\"{fo}{st}/>",
+                    num(*x),
+                    num(*y),
+                    num(*w),
+                    num(*h)
+                );
+            }
+            Item::Text {
+                x,
+                y,
+                text,
+                size,
+                anchor,
+                vertical,
+                color,
+            } => {
+                let a = match anchor {
+                    Anchor::Start => "start",
+                    Anchor::Middle => "middle",
+                    Anchor::End => "end",
+                };
+                let rot = if *vertical {
+                    format!(" transform=\"rotate(-90 {} {})\"", num(*x), num(*y))
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(
+                    s,
+                    "<text x=\"{}\" y=\"{}\" font-size=\"{}\" text-anchor=\"{a}\" fill=\"{}\"{rot}>{}</text>",
+                    num(*x),
+                    num(*y),
+                    num(*size),
+                    color.hex(),
+                    escape(text)
+                );
+            }
+        }
+    }
+}
+
 impl Canvas {
     pub fn new(width: u32, height: u32) -> Canvas {
         Canvas {
@@ -142,115 +256,8 @@ impl Canvas {
             w = self.width,
             h = self.height
         );
-        let pts = |p: &[(f64, f64)]| {
-            p.iter()
-                .map(|(x, y)| format!("{},{}", num(*x), num(*y)))
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
-        let opacity = |c: &Color, attr: &str| {
-            if c.a < 1.0 {
-                format!(" {attr}-opacity=\"{:.3}\"", c.a)
-            } else {
-                String::new()
-            }
-        };
         for it in &self.items {
-            match it {
-                Item::Polyline {
-                    points,
-                    color,
-                    width,
-                    dashed,
-                } => {
-                    let _ = writeln!(
-                        s,
-                        "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\"{} stroke-width=\"{}\" stroke-linejoin=\"round\"{}/>",
-                        pts(points),
-                        color.hex(),
-                        opacity(color, "stroke"),
-                        num(*width),
-                        if *dashed { " stroke-dasharray=\"6,4\"" } else { "" }
-                    );
-                }
-                Item::Polygon { points, fill } => {
-                    let _ = writeln!(
-                        s,
-                        "<polygon points=\"{}\" fill=\"{}\"{}/>",
-                        pts(points),
-                        fill.hex(),
-                        opacity(fill, "fill")
-                    );
-                }
-                Item::Circle {
-                    centre,
-                    radius,
-                    fill,
-                    stroke,
-                } => {
-                    let st = stroke.map_or(String::new(), |c| {
-                        format!(" stroke=\"{}\" stroke-width=\"0.8\"", c.hex())
-                    });
-                    let _ = writeln!(
-                        s,
-                        "<circle cx=\"{}\" cy=\"{}\" r=\"{}\" fill=\"{}\"{}{st}/>",
-                        num(centre.0),
-                        num(centre.1),
-                        num(*radius),
-                        fill.hex(),
-                        opacity(fill, "fill")
-                    );
-                }
-                Item::Rect {
-                    x,
-                    y,
-                    w,
-                    h,
-                    fill,
-                    stroke,
-                } => {
-                    let f = fill.map_or("none".to_string(), |c| c.hex());
-                    let fo = fill.map_or(String::new(), |c| opacity(&c, "fill"));
-                    let st = stroke.map_or(String::new(), |c| format!(" stroke=\"{}\" stroke-width=\"1\"", c.hex()));
-                    let _ = writeln!(
-                        s,
-                        "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"{f}\"{fo}{st}/>",
-                        num(*x),
-                        num(*y),
-                        num(*w),
-                        num(*h)
-                    );
-                }
-                Item::Text {
-                    x,
-                    y,
-                    text,
-                    size,
-                    anchor,
-                    vertical,
-                    color,
-                } => {
-                    let a = match anchor {
-                        Anchor::Start => "start",
-                        Anchor::Middle => "middle",
-                        Anchor::End => "end",
-                    };
-                    let rot = if *vertical {
-                        format!(" transform=\"rotate(-90 {} {})\"", num(*x), num(*y))
-                    } else {
-                        String::new()
-                    };
-                    let _ = writeln!(
-                        s,
-                        "<text x=\"{}\" y=\"{}\" font-size=\"{}\" text-anchor=\"{a}\" fill=\"{}\"{rot}>{}</text>",
-                        num(*x),
-                        num(*y),
-                        num(*size),
-                        color.hex(),
-                        escape(text)
-                    );
-                }
-            }
+            it.write_svg(&mut s);
         }
         s.push_str("</svg>\n");
         s

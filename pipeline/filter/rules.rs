@@ -19,6 +19,7 @@
 use std::collections::BTreeMap;
 
 use crate::common::frameset::FrameSet;
+use crate::common::metrics::PairErrors;
 use crate::common::random::Rng;
 use crate::common::zones::{Straddling, Zones};
 use crate::filter::config::{FilterParams, Reduce};
@@ -125,54 +126,15 @@ pub struct FilterInput<'a> {
     pub stream: &'a str,
 }
 
-/// Applies the filters; returns each frame's fate.
+/// Applies the filters in order — data quality, volume and pair errors frame by frame,
+/// then the statistical filter over the survivors, straddling frames (with `drop`) and
+/// subsampling — and returns each frame's fate.
 pub fn filter(inp: &FilterInput, params: &FilterParams) -> Vec<Fate> {
     let fs = inp.frames;
-    let n = fs.len();
-    let mut fate: Vec<Fate> = vec![None; n];
+    let mut fate: Vec<Fate> = vec![None; fs.len()];
     let mut prev: Option<usize> = None;
-    for f in 0..n {
-        let reason = if !inp.aligned[f] {
-            Some(DropReason::AlignmentGap)
-        } else if params.drop_flagged && fs.status.iter().any(|s| s[f] != b' ') {
-            Some(DropReason::Flagged)
-        } else if prev.is_some_and(|p| fs.time_s[f] <= fs.time_s[p]) {
-            Some(DropReason::OutOfOrder)
-        } else if params.drop_duplicates
-            && prev
-                .is_some_and(|p| (0..fs.stations.len()).all(|k| fs.p[k][f] == fs.p[k][p] && fs.q[k][f] == fs.q[k][p]))
-        {
-            Some(DropReason::Duplicate)
-        } else if params
-            .max_radius_mm
-            .is_some_and(|r| fs.p.iter().any(|ps| ps[f].norm() > r))
-        {
-            Some(DropReason::Radius)
-        } else if params.half_space.is_some_and(|h| {
-            let nrm = crate::common::geometry::Vec3::from(h.normal);
-            fs.p.iter().any(|ps| nrm.dot(&ps[f]) > h.offset_mm)
-        }) {
-            Some(DropReason::HalfSpace)
-        } else {
-            let e = inp.errors.frame(f);
-            let reduce = |g: fn(&crate::common::metrics::PairErrors) -> f64| match params.reduce {
-                Reduce::Max => e.iter().map(g).fold(0.0, f64::max),
-                Reduce::Mean => e.iter().map(g).sum::<f64>() / e.len() as f64,
-            };
-            if params
-                .max_distance_error_mm
-                .is_some_and(|m| reduce(|x| x.distance_mm) > m)
-            {
-                Some(DropReason::DistanceError)
-            } else if params
-                .max_rotation_error_deg
-                .is_some_and(|m| reduce(|x| x.rotation_deg) > m)
-            {
-                Some(DropReason::RotationError)
-            } else {
-                None
-            }
-        };
+    for f in 0..fs.len() {
+        let reason = frame_fate(inp, params, f, prev);
         // time order and duplicates compare with the last frame that passed data quality
         if !matches!(
             reason,
@@ -183,64 +145,121 @@ pub fn filter(inp: &FilterInput, params: &FilterParams) -> Vec<Fate> {
         fate[f] = reason;
     }
     if let Some(k) = params.sd_k {
-        let survivors: Vec<usize> = (0..n).filter(|&f| fate[f].is_none()).collect();
-        let collect = |g: fn(&crate::common::metrics::PairErrors) -> f64| {
-            let v: Vec<f64> = survivors
-                .iter()
-                .flat_map(|&f| inp.errors.frame(f).iter().map(g))
-                .collect();
-            mean_sd(&v)
-        };
-        let stats = [
-            collect(|e| e.distance_mm),
-            collect(|e| e.vector_mm),
-            collect(|e| e.rotation_deg),
-        ];
-        for &f in &survivors {
-            let e = inp.errors.frame(f);
-            let over = e.iter().any(|x| {
-                [x.distance_mm, x.vector_mm, x.rotation_deg]
-                    .iter()
-                    .zip(&stats)
-                    .any(|(v, (m, sd))| *v > m + k * sd)
-            });
-            if over {
-                fate[f] = Some(DropReason::Statistical);
-            }
-        }
+        statistical(inp, k, &mut fate);
     }
     if inp.straddling == Straddling::Drop {
-        for f in 0..n {
+        for f in 0..fs.len() {
             if fate[f].is_none() && straddles(inp.labels, f) {
                 fate[f] = Some(DropReason::Straddling);
             }
         }
     }
     if let Some(s) = params.subsample {
-        let mut rng = Rng::derived(s.seed, inp.stream);
-        let groups: Vec<Vec<usize>> = if s.per_zone {
-            let mut g = vec![Vec::new(); inp.zones.count()];
-            for f in (0..n).filter(|&f| fate[f].is_none()) {
-                g[frame_zone(fs, inp.zones, f)].push(f);
-            }
-            g
-        } else {
-            vec![(0..n).filter(|&f| fate[f].is_none()).collect()]
+        subsample(inp, &s, &mut fate);
+    }
+    fate
+}
+
+/// Frame `f`'s fate by its own data (`prev`: the last frame that passed data quality).
+fn frame_fate(inp: &FilterInput, params: &FilterParams, f: usize, prev: Option<usize>) -> Fate {
+    let fs = inp.frames;
+    if !inp.aligned[f] {
+        Some(DropReason::AlignmentGap)
+    } else if params.drop_flagged && fs.status.iter().any(|s| s[f] != b' ') {
+        Some(DropReason::Flagged)
+    } else if prev.is_some_and(|p| fs.time_s[f] <= fs.time_s[p]) {
+        Some(DropReason::OutOfOrder)
+    } else if params.drop_duplicates
+        && prev.is_some_and(|p| (0..fs.stations.len()).all(|k| fs.p[k][f] == fs.p[k][p] && fs.q[k][f] == fs.q[k][p]))
+    {
+        Some(DropReason::Duplicate)
+    } else if params
+        .max_radius_mm
+        .is_some_and(|r| fs.p.iter().any(|ps| ps[f].norm() > r))
+    {
+        Some(DropReason::Radius)
+    } else if params.half_space.is_some_and(|h| {
+        let nrm = crate::common::geometry::Vec3::from(h.normal);
+        fs.p.iter().any(|ps| nrm.dot(&ps[f]) > h.offset_mm)
+    }) {
+        Some(DropReason::HalfSpace)
+    } else {
+        let e = inp.errors.frame(f);
+        let reduce = |g: fn(&PairErrors) -> f64| match params.reduce {
+            Reduce::Max => e.iter().map(g).fold(0.0, f64::max),
+            Reduce::Mean => e.iter().map(g).sum::<f64>() / e.len() as f64,
         };
-        for g in groups {
-            let chosen: std::collections::BTreeSet<usize> = rng
-                .sample_indices(g.len(), s.frames)
-                .into_iter()
-                .map(|i| g[i])
-                .collect();
-            for f in g {
-                if !chosen.contains(&f) {
-                    fate[f] = Some(DropReason::Subsample);
-                }
+        if params
+            .max_distance_error_mm
+            .is_some_and(|m| reduce(|x| x.distance_mm) > m)
+        {
+            Some(DropReason::DistanceError)
+        } else if params
+            .max_rotation_error_deg
+            .is_some_and(|m| reduce(|x| x.rotation_deg) > m)
+        {
+            Some(DropReason::RotationError)
+        } else {
+            None
+        }
+    }
+}
+
+/// Annex VI's statistical filter: per metric, the mean and SD over the surviving frames'
+/// pairs; a frame with a pair above mean + k·SD is dropped.
+fn statistical(inp: &FilterInput, k: f64, fate: &mut [Fate]) {
+    let survivors: Vec<usize> = (0..fate.len()).filter(|&f| fate[f].is_none()).collect();
+    let collect = |g: fn(&PairErrors) -> f64| {
+        let v: Vec<f64> = survivors
+            .iter()
+            .flat_map(|&f| inp.errors.frame(f).iter().map(g))
+            .collect();
+        mean_sd(&v)
+    };
+    let stats = [
+        collect(|e| e.distance_mm),
+        collect(|e| e.vector_mm),
+        collect(|e| e.rotation_deg),
+    ];
+    for &f in &survivors {
+        let over = inp.errors.frame(f).iter().any(|x| {
+            [x.distance_mm, x.vector_mm, x.rotation_deg]
+                .iter()
+                .zip(&stats)
+                .any(|(v, (m, sd))| *v > m + k * sd)
+        });
+        if over {
+            fate[f] = Some(DropReason::Statistical);
+        }
+    }
+}
+
+/// Keeps `s.frames` surviving frames chosen at random (or that many per zone), seeded by
+/// the subsample's seed and the session's stream.
+fn subsample(inp: &FilterInput, s: &crate::filter::config::Subsample, fate: &mut [Fate]) {
+    let n = fate.len();
+    let mut rng = Rng::derived(s.seed, inp.stream);
+    let groups: Vec<Vec<usize>> = if s.per_zone {
+        let mut g = vec![Vec::new(); inp.zones.count()];
+        for f in (0..n).filter(|&f| fate[f].is_none()) {
+            g[frame_zone(inp.frames, inp.zones, f)].push(f);
+        }
+        g
+    } else {
+        vec![(0..n).filter(|&f| fate[f].is_none()).collect()]
+    };
+    for g in groups {
+        let chosen: std::collections::BTreeSet<usize> = rng
+            .sample_indices(g.len(), s.frames)
+            .into_iter()
+            .map(|i| g[i])
+            .collect();
+        for f in g {
+            if !chosen.contains(&f) {
+                fate[f] = Some(DropReason::Subsample);
             }
         }
     }
-    fate
 }
 
 #[cfg(test)]

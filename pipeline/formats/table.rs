@@ -204,65 +204,48 @@ impl TableReader {
         let text = String::from_utf8_lossy(line);
         let cells = split_cells(&text, r.delim);
         let no = self.line_no;
-        let bad = |detail: String, station: Option<u8>| Diagnostic {
+        let bad = |reason: Reason, detail: String, station: Option<u8>| Diagnostic {
             line: no,
             byte_offset: offset,
             station,
-            reason: Reason::BadValue,
+            reason,
             detail,
             excerpt: excerpt(line, 120),
         };
         if cells.len() < r.width {
-            diags.push(bad(
-                format!("{} cells, the mapping needs at least {}", cells.len(), r.width),
-                None,
-            ));
-            return;
+            let detail = format!("{} cells, the mapping needs at least {}", cells.len(), r.width);
+            return diags.push(bad(Reason::BadValue, detail, None));
         }
-        // time
         let time_s = match r.time {
             None => None,
             Some((c, unit)) => match self.time_of(cells[c], unit) {
                 Some(t) => Some(t),
                 None => {
-                    diags.push(bad(format!("time {:?} is not a number", cells[c]), None));
-                    return;
+                    let detail = format!("time {:?} is not a number", cells[c]);
+                    return diags.push(bad(Reason::BadValue, detail, None));
                 }
             },
         };
-        // cycle
-        let side_by_side = r.groups.len() > 1;
-        let cycle_before = self.cycle;
-        if let Some(c) = r.sample {
-            let s = cells[c].trim();
-            if self.last_sample.as_deref().is_some_and(|l| l != s) {
-                self.cycle += 1;
-            }
-            self.last_sample = Some(s.to_string());
-        } else if side_by_side || r.station.is_none() {
-            self.cycle = self.rows - 1;
-        }
+        let new_sample = self.advance_cycle(r, &cells);
         // time must increase from one sample to the next (rows of one sample share it)
-        let new_sample = self.cycle != cycle_before || self.rows == 1;
         if let (Some(t), Some(last)) = (time_s, self.last_time)
             && (t < last || (t == last && new_sample && (r.sample.is_some() || r.station.is_none())))
         {
-            diags.push(Diagnostic {
-                reason: Reason::TimeOrder,
-                detail: format!("time {t:.6} s is not after the previous sample's {last:.6} s"),
-                ..bad(String::new(), None)
-            });
+            let detail = format!("time {t:.6} s is not after the previous sample's {last:.6} s");
+            diags.push(bad(Reason::TimeOrder, detail, None));
         }
         if time_s.is_some() {
             self.last_time = time_s;
         }
+        let side_by_side = r.groups.len() > 1;
         for (group_station, pos, mm, orient) in &r.groups {
             let station = match (group_station, r.station) {
                 (Some(s), _) => *s,
                 (None, Some(c)) => match cells[c].trim().parse::<u8>() {
                     Ok(s) => s,
                     Err(_) => {
-                        diags.push(bad(format!("station {:?} is not a station number", cells[c]), None));
+                        let detail = format!("station {:?} is not a station number", cells[c]);
+                        diags.push(bad(Reason::BadValue, detail, None));
                         continue;
                     }
                 },
@@ -271,55 +254,19 @@ impl TableReader {
                 }
             };
             if !self.clock.is_active(station) {
-                diags.push(Diagnostic {
-                    reason: Reason::UnexpectedStation,
-                    detail: format!(
-                        "station {station} is not in tracker.stations {:?}",
-                        self.settings.stations
-                    ),
-                    ..bad(String::new(), Some(station))
-                });
+                let detail = format!(
+                    "station {station} is not in tracker.stations {:?}",
+                    self.settings.stations
+                );
+                diags.push(bad(Reason::UnexpectedStation, detail, Some(station)));
                 continue;
             }
-            let num = |i: usize| cells[i].trim().parse::<f64>().ok().filter(|v| v.is_finite());
-            let p = match (num(pos[0]), num(pos[1]), num(pos[2])) {
-                (Some(x), Some(y), Some(z)) => [x * mm, y * mm, z * mm],
-                _ => {
-                    diags.push(bad(
-                        format!("station {station}: position missing or not a finite number"),
-                        Some(station),
-                    ));
+            let (p, q) = match pose(&cells, station, (pos, *mm), orient) {
+                Ok(pose) => pose,
+                Err(e) => {
+                    diags.push(bad(Reason::BadValue, e.to_string(), Some(station)));
                     continue;
                 }
-            };
-            let q = match orient {
-                ResolvedOrientation::None => [f64::NAN; 4],
-                ResolvedOrientation::Quat(c) => match (num(c[0]), num(c[1]), num(c[2]), num(c[3])) {
-                    (Some(w), Some(x), Some(y), Some(z)) => match quat_wxyz(w, x, y, z) {
-                        Some(q) => wxyz(&q),
-                        None => {
-                            diags.push(bad(format!("station {station}: zero quaternion"), Some(station)));
-                            continue;
-                        }
-                    },
-                    _ => {
-                        diags.push(bad(
-                            format!("station {station}: quaternion missing or not finite"),
-                            Some(station),
-                        ));
-                        continue;
-                    }
-                },
-                ResolvedOrientation::Euler(c) => match (num(c[0]), num(c[1]), num(c[2])) {
-                    (Some(a), Some(e), Some(r)) => wxyz(&quat_from_fastrak_euler_deg(a, e, r)),
-                    _ => {
-                        diags.push(bad(
-                            format!("station {station}: Euler angles missing or not finite"),
-                            Some(station),
-                        ));
-                        continue;
-                    }
-                },
             };
             let (clock_cycle, nominal) = self.clock.tick(station).expect("active");
             let cycle = if r.sample.is_some() || side_by_side || r.station.is_none() {
@@ -339,6 +286,22 @@ impl TableReader {
             });
             self.records += 1;
         }
+    }
+
+    /// Moves the cycle on for this row (a new sample number; every row when stations sit
+    /// side by side or there is no station column); whether the row starts a new sample.
+    fn advance_cycle(&mut self, r: &Resolved, cells: &[&str]) -> bool {
+        let cycle_before = self.cycle;
+        if let Some(c) = r.sample {
+            let s = cells[c].trim();
+            if self.last_sample.as_deref().is_some_and(|l| l != s) {
+                self.cycle += 1;
+            }
+            self.last_sample = Some(s.to_string());
+        } else if r.groups.len() > 1 || r.station.is_none() {
+            self.cycle = self.rows - 1;
+        }
+        self.cycle != cycle_before || self.rows == 1
     }
 
     fn time_of(&mut self, cell: &str, unit: TimeUnit) -> Option<f64> {
@@ -421,6 +384,45 @@ pub fn detect_delimiter(header: &str) -> u8 {
         .max_by_key(|&(_, n)| n)
         .expect("three candidates");
     if best.1 > 0 { best.0 as u8 } else { b' ' }
+}
+
+/// A station's pose from its cells: the position in mm (`mm` per unit) and the orientation
+/// (`w, x, y, z`; NaN without orientation columns), or why the row has none.
+fn pose(
+    cells: &[&str],
+    station: u8,
+    (pos, mm): (&[usize; 3], f64),
+    orient: &ResolvedOrientation,
+) -> Result<([f64; 3], [f64; 4]), BadPose> {
+    let num = |i: usize| cells[i].trim().parse::<f64>().ok().filter(|v| v.is_finite());
+    let bad = |what| BadPose { station, what };
+    let p = match (num(pos[0]), num(pos[1]), num(pos[2])) {
+        (Some(x), Some(y), Some(z)) => [x * mm, y * mm, z * mm],
+        _ => return Err(bad("position missing or not a finite number")),
+    };
+    let q = match orient {
+        ResolvedOrientation::None => [f64::NAN; 4],
+        ResolvedOrientation::Quat(c) => match (num(c[0]), num(c[1]), num(c[2]), num(c[3])) {
+            (Some(w), Some(x), Some(y), Some(z)) => match quat_wxyz(w, x, y, z) {
+                Some(q) => wxyz(&q),
+                None => return Err(bad("zero quaternion")),
+            },
+            _ => return Err(bad("quaternion missing or not finite")),
+        },
+        ResolvedOrientation::Euler(c) => match (num(c[0]), num(c[1]), num(c[2])) {
+            (Some(a), Some(e), Some(r)) => wxyz(&quat_from_fastrak_euler_deg(a, e, r)),
+            _ => return Err(bad("Euler angles missing or not finite")),
+        },
+    };
+    Ok((p, q))
+}
+
+/// Why a row has no pose for a station (its diagnostic's detail).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("station {station}: {what}")]
+struct BadPose {
+    station: u8,
+    what: &'static str,
 }
 
 fn split_cells(line: &str, delim: u8) -> Vec<&str> {

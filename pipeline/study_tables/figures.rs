@@ -27,37 +27,22 @@ fn value_text(v: &Value) -> String {
 /// One x of one line of a sweep figure: `(x, after over repeats, before over repeats)`.
 type SweepPoint = (f64, Vec<f64>, Vec<f64>);
 
-/// The figure of one sweep, or `None` when it has no numeric axis or no rows.
-pub fn sweep_figure(study: &str, sweep: &str, variants: &[&Variant], rows: &[VariantRow]) -> Option<Canvas> {
-    let members: Vec<&&Variant> = variants.iter().filter(|v| v.sweep.as_deref() == Some(sweep)).collect();
-    let first = members.first()?;
-    // the swept parameters are the variant's first params (shared `set` ones follow and
-    // are the same for all); keep those that vary
-    let n_axes = first.params.len();
-    let varying: Vec<usize> = (0..n_axes)
-        .filter(|&k| members.iter().any(|v| v.params.get(k) != first.params.get(k)))
-        .collect();
-    let x_axis = *varying.iter().rev().find(|&&k| {
-        members
+/// What a sweep's figure plots: its variants, the axis along x, the other varying
+/// parameters (one line per combination), and the rows' session and scope.
+struct Sweep<'a> {
+    members: Vec<&'a Variant>,
+    x_axis: usize,
+    varying: Vec<usize>,
+    session: String,
+    scope: &'static str,
+}
+
+impl Sweep<'_> {
+    /// A line's key: the other varying parameters' values.
+    fn key(&self, v: &Variant) -> String {
+        self.varying
             .iter()
-            .all(|v| v.params.get(k).and_then(|p| numeric(&p.1)).is_some())
-    })?;
-    let x_name = first.params[x_axis].0.clone();
-    let session = if rows.iter().any(|r| r.session == POOLED) {
-        POOLED.to_string()
-    } else {
-        rows.iter().find(|r| r.role == "calibration")?.session.clone()
-    };
-    let scope = if rows.iter().any(|r| r.session == session && r.scope == "filtered") {
-        "filtered"
-    } else {
-        "all"
-    };
-    // series key: the other varying parameters' values
-    let key = |v: &Variant| -> String {
-        varying
-            .iter()
-            .filter(|&&k| k != x_axis)
+            .filter(|&&k| k != self.x_axis)
             .map(|&k| {
                 format!(
                     "{}={}",
@@ -67,24 +52,22 @@ pub fn sweep_figure(study: &str, sweep: &str, variants: &[&Variant], rows: &[Var
             })
             .collect::<Vec<_>>()
             .join(", ")
-    };
-    let mut panels = Vec::new();
-    for (metric, label, unit) in [
-        ("distance", "distance error", "mm"),
-        ("rotation", "rotation error", "°"),
-    ] {
-        // series → x → values over repeats (after), and before
+    }
+
+    /// One metric's panel: each line's mean after correction ± SD over repeats, and the
+    /// error before correction dashed; `None` without rows.
+    fn panel(&self, rows: &[VariantRow], (metric, label, unit): (&str, &str, &str)) -> Option<LinePanel> {
+        // line → x → values over repeats (after), and before
         let mut by: BTreeMap<String, BTreeMap<i64, SweepPoint>> = BTreeMap::new();
         let mut order: Vec<String> = Vec::new();
-        for v in &members {
-            let Some(r) = rows
-                .iter()
-                .find(|r| r.variant == v.name && r.session == session && r.scope == scope && r.metric == metric)
-            else {
+        for v in &self.members {
+            let Some(r) = rows.iter().find(|r| {
+                r.variant == v.name && r.session == self.session && r.scope == self.scope && r.metric == metric
+            }) else {
                 continue;
             };
-            let x = numeric(&v.params[x_axis].1).expect("numeric axis");
-            let k = key(v);
+            let x = numeric(&v.params[self.x_axis].1).expect("numeric axis");
+            let k = self.key(v);
             if !order.contains(&k) {
                 order.push(k.clone());
             }
@@ -101,8 +84,7 @@ pub fn sweep_figure(study: &str, sweep: &str, variants: &[&Variant], rows: &[Var
         }
         let mut series = Vec::new();
         for (i, k) in order.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            let pts: Vec<(f64, f64, f64)> = by[k]
+            let points: Vec<(f64, f64, f64)> = by[k]
                 .values()
                 .map(|(x, a, _)| {
                     let (m, sd) = mean_sd(a);
@@ -121,36 +103,80 @@ pub fn sweep_figure(study: &str, sweep: &str, variants: &[&Variant], rows: &[Var
                 } else {
                     name
                 },
-                color,
-                points: pts,
+                color: PALETTE[i % PALETTE.len()],
+                points,
                 dashed: false,
             });
         }
-        let before: Vec<(f64, f64, f64)> = by[&order[0]]
-            .values()
-            .map(|(x, _, b)| (*x, mean_sd(b).0, f64::NAN))
-            .collect();
         series.push(Series {
             name: "before correction".into(),
             color: GREYISH,
-            points: before,
+            points: by[&order[0]]
+                .values()
+                .map(|(x, _, b)| (*x, mean_sd(b).0, f64::NAN))
+                .collect(),
             dashed: true,
         });
-        panels.push(LinePanel {
+        Some(LinePanel {
             title: label.to_string(),
             y_label: format!("mean {label} ({unit})"),
             series,
-        });
+        })
     }
-    let xs: Vec<f64> = members.iter().filter_map(|v| numeric(&v.params[x_axis].1)).collect();
+}
+
+/// The figure of one sweep, or `None` when it has no numeric axis or no rows.
+pub fn sweep_figure(study: &str, sweep: &str, variants: &[&Variant], rows: &[VariantRow]) -> Option<Canvas> {
+    let members: Vec<&Variant> = variants
+        .iter()
+        .copied()
+        .filter(|v| v.sweep.as_deref() == Some(sweep))
+        .collect();
+    let first = members.first()?;
+    // the swept parameters are the variant's first params (shared `set` ones follow and
+    // are the same for all); keep those that vary
+    let varying: Vec<usize> = (0..first.params.len())
+        .filter(|&k| members.iter().any(|v| v.params.get(k) != first.params.get(k)))
+        .collect();
+    let x_axis = *varying.iter().rev().find(|&&k| {
+        members
+            .iter()
+            .all(|v| v.params.get(k).and_then(|p| numeric(&p.1)).is_some())
+    })?;
+    let x_name = first.params[x_axis].0.clone();
+    let session = if rows.iter().any(|r| r.session == POOLED) {
+        POOLED.to_string()
+    } else {
+        rows.iter().find(|r| r.role == "calibration")?.session.clone()
+    };
+    let scope = if rows.iter().any(|r| r.session == session && r.scope == "filtered") {
+        "filtered"
+    } else {
+        "all"
+    };
+    let sw = Sweep {
+        members,
+        x_axis,
+        varying,
+        session,
+        scope,
+    };
+    let mut panels = Vec::new();
+    for metric in [
+        ("distance", "distance error", "mm"),
+        ("rotation", "rotation error", "°"),
+    ] {
+        panels.push(sw.panel(rows, metric)?);
+    }
+    let xs: Vec<f64> = sw.members.iter().filter_map(|v| numeric(&v.params[x_axis].1)).collect();
     let (lo, hi) = xs
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
     let log_x = lo > 0.0 && hi / lo > 20.0;
-    let what = if session == POOLED {
+    let what = if sw.session == POOLED {
         "validation pairs pooled".to_string()
     } else {
-        format!("session {session}")
+        format!("session {}", sw.session)
     };
     Some(line_chart(
         &format!("{study}: sweep {sweep} ({what}, {scope} frames)"),
