@@ -21,6 +21,44 @@ fn blank(cells: &[&str]) -> bool {
     cells.iter().all(|c| c.is_empty())
 }
 
+/// The markers of a Trajectories header and the column each one's X, Y, Z triplet starts
+/// at (`start`: the section's line, for the errors).
+fn marker_columns(
+    start: usize,
+    labels: &[&str],
+    names: &[&str],
+    units: &[&str],
+) -> Result<(Vec<String>, Vec<usize>), OpticalError> {
+    let mut markers = Vec::new();
+    let mut columns = Vec::new();
+    for (c, l) in labels.iter().enumerate() {
+        if l.is_empty() {
+            continue;
+        }
+        if names.get(c).is_none_or(|n| !n.eq_ignore_ascii_case("X")) {
+            return Err(OpticalError::at(
+                start + 4,
+                format!("marker {l:?} (column {}) does not start an X, Y, Z triplet", c + 1),
+            ));
+        }
+        if let Some(u) = units.get(c).filter(|u| !u.is_empty() && !u.eq_ignore_ascii_case("mm")) {
+            return Err(OpticalError::at(
+                start + 5,
+                format!("marker {l:?} is in {u:?}; positions must be in mm"),
+            ));
+        }
+        markers.push(l.to_string());
+        columns.push(c);
+    }
+    if markers.is_empty() {
+        return Err(OpticalError::at(
+            start + 3,
+            "no marker label in the Trajectories section",
+        ));
+    }
+    Ok((markers, columns))
+}
+
 /// Reads the `Trajectories` section of a Nexus CSV export.
 pub fn read(text: &str) -> Result<Optical, OpticalError> {
     let lines: Vec<&str> = text.lines().collect();
@@ -69,33 +107,7 @@ pub fn read(text: &str) -> Result<Optical, OpticalError> {
             ),
         ));
     }
-    // a marker's triplet starts at its label's column
-    let mut markers = Vec::new();
-    let mut columns = Vec::new();
-    for (c, l) in labels.iter().enumerate() {
-        if !l.is_empty() {
-            if names.get(c).is_none_or(|n| !n.eq_ignore_ascii_case("X")) {
-                return Err(OpticalError::at(
-                    start + 4,
-                    format!("marker {l:?} (column {}) does not start an X, Y, Z triplet", c + 1),
-                ));
-            }
-            if let Some(u) = units.get(c).filter(|u| !u.is_empty() && !u.eq_ignore_ascii_case("mm")) {
-                return Err(OpticalError::at(
-                    start + 5,
-                    format!("marker {l:?} is in {u:?}; positions must be in mm"),
-                ));
-            }
-            markers.push(l.to_string());
-            columns.push(c);
-        }
-    }
-    if markers.is_empty() {
-        return Err(OpticalError::at(
-            start + 3,
-            "no marker label in the Trajectories section",
-        ));
-    }
+    let (markers, columns) = marker_columns(start, &labels, &names, &units)?;
     let mut out = Optical {
         rate_hz,
         markers,
