@@ -249,40 +249,56 @@ fn a_task_whose_output_was_removed_runs_again() {
     assert!(d.join("out/variants/default/model.json").exists());
 }
 
-/// Crash safety: a run killed (SIGKILL) at various moments, then run again, ends with
-/// exactly the outputs of a run that was never interrupted, and no temporary file.
+/// Crash safety: a run killed in the middle of its K-th atomic write (its temporary
+/// written and synced, not renamed: `PIPELINE_FAULT=commit@K:abort`, the process aborted
+/// as by SIGKILL) and run again ends with exactly the outputs of a run never interrupted,
+/// and no temporary file — for every K from the first write to the last.
 #[test]
 fn a_run_killed_at_any_moment_finishes_byte_identical_when_run_again() {
+    use crate::util::{log_format, short_session, sim_session};
+    use pipeline::config::raw::{RawFormat, RawLengthUnit};
+    use pipeline::simulate::{Defects, Protocol};
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    study(d, CAL_VAL_A, |t| t);
-    let r = pipeline(d, &["run", "study.yaml", "--out", "clean"]);
+    // a small study (a 30 s calibration sweep, a 5 s validation), so that a run per
+    // commit stays quick
+    let output = log_format(RawFormat::FastrakAscii, &[2, 4, 1], RawLengthUnit::Inch);
+    let cal = Protocol::Validation { seconds: 30.0 };
+    sim_session(d, "cal", cal, 3, output, Defects::realistic());
+    short_session(d, "val", 4);
+    let sessions = "  - {id: cal, role: calibration, file: cal.log}\n  - {id: val, role: validation, file: val.log}\n";
+    let file = crate::util::study(d, "study", sessions);
+    assert!(file.ends_with("study.yaml"));
+    let r = pipeline(d, &["run", "study.yaml", "--out", "clean", "--jobs", "1"]);
     assert_eq!(r.code, 0, "{}", r.all());
     let clean = tree(&d.join("clean"));
-    // delays spread over a run of about half a second, and one kill per delay
-    for (k, delay_ms) in [5u64, 40, 90, 150, 220, 300, 420].into_iter().enumerate() {
+    // every file of a run is committed once: outputs, stamps, the two manifest copies
+    let commits = crate::util::all_files(&d.join("clean")).len();
+    assert!(commits > 20, "{commits} files");
+    for k in 1..=commits {
         let out = format!("killed{k}");
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
-            .args(["run", "study.yaml", "--out", &out, "--progress", "none"])
+        let killed = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+            .args(["run", "study.yaml", "--out", &out, "--progress", "none", "--jobs", "1"])
+            .env("PIPELINE_FAULT", format!("commit@{k}:abort"))
             .current_dir(d)
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
+            .output()
             .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
-        let _ = child.kill(); // SIGKILL
-        let _ = child.wait();
+        assert_eq!(killed.status.code(), None, "commit {k}: the run was not killed");
+        // it died with k - 1 files committed, temporaries written (the ingest writes its
+        // three tables at once) and its lock held
+        let left = crate::util::all_files(&d.join(&out));
+        let temporaries = left.keys().filter(|p| p.contains(".tmp-")).count();
+        let listing = left.keys().collect::<Vec<_>>();
+        assert!(temporaries >= 1, "commit {k}: {listing:?}");
+        assert!(left.contains_key("run.lock"), "commit {k}");
+        assert_eq!(left.len() - temporaries - 1, k - 1, "commit {k}: {listing:?}");
         let r = pipeline(d, &["run", "study.yaml", "--out", &out, "--progress", "lines"]);
-        assert_eq!(r.code, 0, "after a kill at {delay_ms} ms: {}", r.all());
-        let reused = r
-            .stdout
-            .split(" task(s) ok (")
-            .nth(1)
-            .and_then(|s| s.split(' ').next())
-            .unwrap_or("?")
-            .to_string();
-        eprintln!("killed at {delay_ms} ms: {reused} of 11 tasks reused on the rerun");
-        assert_eq!(tree(&d.join(&out)), clean, "after a kill at {delay_ms} ms");
+        assert_eq!(r.code, 0, "after a kill at commit {k}: {}", r.all());
+        assert!(r.stderr.contains("took over the lock"), "commit {k}: {}", r.stderr);
+        let swept = format!("removed {temporaries} temporary file(s)");
+        assert!(r.stderr.contains(&swept), "commit {k}: {}", r.stderr);
+        assert_eq!(tree(&d.join(&out)), clean, "after a kill at commit {k}");
+        crate::util::assert_no_temporaries(&d.join(&out));
     }
 }
 

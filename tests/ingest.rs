@@ -436,43 +436,41 @@ fn every_output_item_gives_the_same_poses() {
     }
 }
 
+/// Ctrl-C during an ingest: a real SIGINT, raised by the process itself when it has read
+/// the second chunk of the log (`PIPELINE_FAULT`, deterministic: no sleep, no race with
+/// the handler's installation).
 #[test]
 fn ctrl_c_stops_cleanly_and_leaves_no_partial_output() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let one = std::fs::read(short_session(d, "s", 1)).unwrap();
-    // a log big enough to still be running when interrupted
-    let mut big = Vec::with_capacity(80 << 20);
-    while big.len() < 80 << 20 {
+    // a log of a few 1 MiB chunks
+    let mut big = Vec::with_capacity(4 << 20);
+    while big.len() < 3 << 20 {
         big.extend_from_slice(&one);
     }
     std::fs::write(d.join("big.log"), &big).unwrap();
     study(d, "c", "  - {id: big, role: measurement, file: big.log}\n");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pipeline"))
         .args(["run", "c.yaml", "--jobs", "1", "--progress", "lines"])
+        .env("PIPELINE_FAULT", "chunk@2:sigint")
         .current_dir(d)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
+        .output()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    let st = std::process::Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stdout}\n{stderr}");
     assert!(
         stdout.contains("interrupted: finished before the interruption: nothing"),
         "{stdout}"
     );
+    assert!(stderr.contains("ingest big") && stderr.contains("interrupted"), "{stderr}");
     assert!(!d.join("out/sessions/big/records.parquet").exists());
     assert_no_temporaries(&d.join("out"));
+    // the manifest says so, and the next run ingests the session
+    let manifest = std::fs::read_to_string(d.join("out/manifest.json")).unwrap();
+    assert!(manifest.contains("\"interrupted\": true"), "{manifest}");
+    let r = crate::util::pipeline(d, &["run", "c.yaml", "--progress", "none"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(d.join("out/sessions/big/records.parquet").exists());
 }

@@ -14,15 +14,25 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// `../shared/real_data` when it exists (tests that need it say so and return otherwise).
+/// `../shared/real_data` when it exists. Without it a test that needs it says so on
+/// stderr and skips those checks; with `PIPELINE_REQUIRE_REAL_DATA=1` (CI sets it, where
+/// the data is there) its absence fails the test instead.
 pub fn real_data() -> Option<PathBuf> {
     let p = repo().join("../shared/real_data");
     if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("NOTE: ../shared/real_data is absent: the real-capture checks of this test did not run");
-        None
+        return Some(p);
     }
+    let required = std::env::var("PIPELINE_REQUIRE_REAL_DATA").is_ok_and(|v| v == "1");
+    assert!(
+        !required,
+        "{} is absent and PIPELINE_REQUIRE_REAL_DATA=1: the real-capture checks cannot run",
+        p.display()
+    );
+    eprintln!(
+        "NOTE: {} is absent: the real-capture checks of this test did not run (PIPELINE_REQUIRE_REAL_DATA=1 makes this a failure)",
+        p.display()
+    );
+    None
 }
 
 /// A finished run of the binary.

@@ -159,11 +159,18 @@ fn cross_validation_chooses_the_degree_and_records_it_in_the_model() {
         serde_json::from_str(&std::fs::read_to_string(d.join("out/variants/default/model.json")).unwrap()).unwrap();
     assert_eq!(model["degree"], 4, "degree 4 beats degree 2 on held-out frames");
     let sel = &model["fit"]["selection"];
-    assert_eq!(sel["folds"], 3);
     assert_eq!(sel["chosen_degree"], 4);
     let c = sel["candidates"].as_array().unwrap();
-    assert_eq!(c.len(), 4);
+    // degree × ridge, in the order given
+    let grid: Vec<(u64, bool)> = c
+        .iter()
+        .map(|x| (x["degree"].as_u64().unwrap(), x.get("ridge").is_some()))
+        .collect();
+    assert_eq!(grid, [(2, false), (2, true), (4, false), (4, true)]);
     let score = |i: usize| c[i]["score"].as_f64().unwrap();
     assert!(score(2) < score(0) && score(0) < 1.0, "{sel}");
-    assert_eq!(c[0]["fold_scores"].as_array().unwrap().len(), 3);
+    // the chosen candidate is the first of the lowest score, and the model is fitted with it
+    let best = (0..c.len()).fold(0, |b, i| if score(i) < score(b) { i } else { b });
+    assert_eq!(sel["chosen_degree"], c[best]["degree"], "{sel}");
+    assert_eq!(model["fit"].get("ridge").is_some(), c[best].get("ridge").is_some(), "{sel}");
 }

@@ -69,8 +69,12 @@ pub enum FileError {
 pub enum ApplyCommandError {
     #[error(transparent)]
     Model(#[from] crate::model::file::ModelError),
-    #[error("tracker settings: {0}")]
-    Tracker(String),
+    #[error("tracker settings: tables need a column mapping: use a study with stages.apply.model instead")]
+    Table,
+    #[error("tracker settings: {}", .0.iter().map(|p| format!("{}: {}", p.path, p.message)).collect::<Vec<_>>().join("; "))]
+    Tracker(Vec<crate::config::problem::Problem>),
+    #[error("tracker settings: {0}; pass --allow-other-tracker-settings to apply it anyway")]
+    Incompatible(apply::Incompatibility),
 }
 
 /// What happened to each file.
@@ -136,24 +140,13 @@ pub fn run(args: &ApplyRequest) -> Result<ApplyCommandReport, ApplyCommandError>
     let model = crate::model::load::load(&args.model)?;
     let raw = raw_tracker(&model, args);
     if raw.format == RawFormat::Table {
-        return Err(ApplyCommandError::Tracker(
-            "tables need a column mapping: use a study with stages.apply.model instead".into(),
-        ));
+        return Err(ApplyCommandError::Table);
     }
-    let tracker = tracker_from_raw(&raw).map_err(|ps| {
-        ApplyCommandError::Tracker(
-            ps.iter()
-                .map(|p| format!("{}: {}", p.path, p.message))
-                .collect::<Vec<_>>()
-                .join("; "),
-        )
-    })?;
+    let tracker = tracker_from_raw(&raw).map_err(ApplyCommandError::Tracker)?;
     if !args.allow_other_tracker_settings
         && let Some(why) = apply::incompatibility(&model.tracker, &apply::tracker_info(&tracker))
     {
-        return Err(ApplyCommandError::Tracker(format!(
-            "{why}; pass --allow-other-tracker-settings to apply it anyway"
-        )));
+        return Err(ApplyCommandError::Incompatible(why));
     }
     let compiled = model.compile();
     let params = Ingest {

@@ -11,7 +11,9 @@
 
 use std::collections::BTreeMap;
 
-use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::columns::{
+    ColumnData, ColumnSpec, ColumnType as T, PoseComponent, Table, TableSpec, col, pose_columns,
+};
 use crate::common::frameset::FrameSet;
 use crate::common::geometry::{Quat, Vec3, quat_wxyz, wxyz};
 use crate::formats::records::RecordBuf;
@@ -47,26 +49,40 @@ pub fn tracker_info(t: &crate::config::study::Tracker) -> TrackerInfo {
     }
 }
 
+/// Why a model does not fit a session's tracker settings.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Incompatibility {
+    #[error("the model's calibration sessions were declared with units `{model}`, this session with `{session}`")]
+    Units { model: String, session: String },
+    #[error("station {station} has output list {here:?} here, {model:?} in the model's calibration sessions")]
+    OutputList {
+        station: String,
+        here: Vec<u16>,
+        model: Vec<u16>,
+    },
+}
+
 /// Why a model does not fit a session's tracker settings, if it does not.
-pub fn incompatibility(model: &TrackerInfo, session: &TrackerInfo) -> Option<String> {
+pub fn incompatibility(model: &TrackerInfo, session: &TrackerInfo) -> Option<Incompatibility> {
     let fastrak = |f: &str| f.starts_with("fastrak");
     if !(fastrak(&model.format) && fastrak(&session.format)) {
         return None;
     }
     if model.units != session.units {
-        return Some(format!(
-            "the model's calibration sessions were declared with units `{}`, this session with `{}`",
-            model.units.as_deref().unwrap_or("?"),
-            session.units.as_deref().unwrap_or("?")
-        ));
+        return Some(Incompatibility::Units {
+            model: model.units.clone().unwrap_or_else(|| "?".into()),
+            session: session.units.clone().unwrap_or_else(|| "?".into()),
+        });
     }
     for (s, list) in &session.output_lists {
         if let Some(m) = model.output_lists.get(s)
             && m != list
         {
-            return Some(format!(
-                "station {s} has output list {list:?} here, {m:?} in the model's calibration sessions"
-            ));
+            return Some(Incompatibility::OutputList {
+                station: s.clone(),
+                here: list.clone(),
+                model: m.clone(),
+            });
         }
     }
     None
@@ -84,26 +100,23 @@ pub fn spec() -> TableSpec {
             col("record", T::U64, None, "Index of the record in records.parquet."),
             col("station", T::U8, None, "Station number."),
             col("time_s", T::F64, Some("s"), "Record time."),
-            col("x_mm", T::F64, Some("mm"), "Measured position x."),
-            col("y_mm", T::F64, Some("mm"), "Measured position y."),
-            col("z_mm", T::F64, Some("mm"), "Measured position z."),
-            col("qw", T::F64, Some("1"), "Measured orientation w."),
-            col("qx", T::F64, Some("1"), "Measured orientation x."),
-            col("qy", T::F64, Some("1"), "Measured orientation y."),
-            col("qz", T::F64, Some("1"), "Measured orientation z."),
-            col(
-                "corrected_x_mm",
-                T::F64,
-                Some("mm"),
-                "Corrected position x (null when refused).",
-            )
-            .nullable(),
-            col("corrected_y_mm", T::F64, Some("mm"), "Corrected position y.").nullable(),
-            col("corrected_z_mm", T::F64, Some("mm"), "Corrected position z.").nullable(),
-            col("corrected_qw", T::F64, Some("1"), "Corrected orientation w (w >= 0).").nullable(),
-            col("corrected_qx", T::F64, Some("1"), "Corrected orientation x.").nullable(),
-            col("corrected_qy", T::F64, Some("1"), "Corrected orientation y.").nullable(),
-            col("corrected_qz", T::F64, Some("1"), "Corrected orientation z.").nullable(),
+        ]
+        .into_iter()
+        .chain(pose_columns("", |c| match c {
+            PoseComponent::Position(a) => format!("Measured position {a}."),
+            PoseComponent::Orientation(a) => format!("Measured orientation {a}."),
+        }))
+        .chain(
+            pose_columns("corrected_", |c| match c {
+                PoseComponent::Position('x') => "Corrected position x (null when refused).".into(),
+                PoseComponent::Position(a) => format!("Corrected position {a}."),
+                PoseComponent::Orientation('w') => "Corrected orientation w (w >= 0).".into(),
+                PoseComponent::Orientation(a) => format!("Corrected orientation {a}."),
+            })
+            .into_iter()
+            .map(ColumnSpec::nullable),
+        )
+        .chain([
             col("zone", T::U8, None, "Zone of the measured position."),
             col(
                 "outside_box",
@@ -112,7 +125,8 @@ pub fn spec() -> TableSpec {
                 "Outside the calibration data's box of its zone (extrapolation).",
             ),
             col("corrected", T::Bool, None, "False when refused (|f_q| >= 1)."),
-        ],
+        ])
+        .collect(),
         per_station_pattern: None,
     }
 }
@@ -226,11 +240,13 @@ mod tests {
         assert!(
             incompatibility(&info("in", &[2, 4, 1]), &info("cm", &[2, 4, 1]))
                 .unwrap()
+                .to_string()
                 .contains("this session with `cm`")
         );
         assert!(
             incompatibility(&info("in", &[2, 4, 1]), &info("in", &[2, 11, 1]))
                 .unwrap()
+                .to_string()
                 .contains("output list [2, 11, 1]")
         );
         let mut table = info("in", &[2, 4, 1]);

@@ -56,7 +56,7 @@ pub enum ApplyError {
     #[error(
         "the model does not fit this session's tracker settings: {0}; set stages.apply.allow_other_tracker_settings to apply it anyway"
     )]
-    Incompatible(String),
+    Incompatible(crate::apply::correct::Incompatibility),
     #[error(transparent)]
     Truth(#[from] crate::apply::truth::TruthError),
 }

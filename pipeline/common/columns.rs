@@ -223,6 +223,37 @@ impl NamedTable {
     }
 }
 
+/// One component of a pose, as [`pose_columns`] names and describes it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PoseComponent {
+    /// `x`, `y` or `z` of the position (mm).
+    Position(char),
+    /// `w`, `x`, `y` or `z` of the orientation quaternion (unit).
+    Orientation(char),
+}
+
+/// The seven columns of a pose, `{prefix}x_mm, y_mm, z_mm` (mm) and `{prefix}qw, qx, qy,
+/// qz` (unit), each described by `describe`: the pose columns every table shares.
+pub fn pose_columns(prefix: &str, describe: impl Fn(PoseComponent) -> String) -> Vec<ColumnSpec> {
+    let position = ['x', 'y', 'z'].map(|a| {
+        col(
+            format!("{prefix}{a}_mm"),
+            ColumnType::F64,
+            Some("mm"),
+            describe(PoseComponent::Position(a)),
+        )
+    });
+    let orientation = ['w', 'x', 'y', 'z'].map(|a| {
+        col(
+            format!("{prefix}q{a}"),
+            ColumnType::F64,
+            Some("1"),
+            describe(PoseComponent::Orientation(a)),
+        )
+    });
+    position.into_iter().chain(orientation).collect()
+}
+
 /// Shorthand used by the spec builders.
 pub(crate) fn col(
     name: impl Into<String>,

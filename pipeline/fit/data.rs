@@ -55,8 +55,20 @@ pub enum FitError {
     },
     #[error("the fit failed numerically: {0}")]
     Numerical(String),
-    #[error("{0}")]
-    Unsupported(String),
+    #[error("the fit failed numerically: |f_q| >= 1 at a calibration sensor")]
+    OrientationOutOfRange,
+    #[error("the fit failed numerically: {truth} true poses for {measured} measured ones")]
+    TruthCount { truth: usize, measured: usize },
+    #[error(
+        "fit.method: direct fits against an optical truth: it needs calibration sessions with `optical` recordings (and cannot be used by fit.select)"
+    )]
+    DirectNeedsTruth,
+    #[error("fit.method: direct is plain least squares, as in Ikits et al.: remove fit.ridge and fit.huber_k")]
+    DirectIsPlain,
+    #[error(
+        "the fit failed numerically: model selection: no candidate could be fitted on every fold (first: {first}); lower the degrees, add ridge candidates or record more frames"
+    )]
+    NoCandidate { first: String },
 }
 
 /// The fitted zones and the fit's diagnostics.

@@ -150,9 +150,7 @@ pub fn select(
             .first()
             .and_then(|(_, c)| c.refused.clone())
             .unwrap_or_else(|| "no candidate".into());
-        return Err(FitError::Numerical(format!(
-            "model selection: no candidate could be fitted on every fold (first: {why}); lower the degrees, add ridge candidates or record more frames"
-        )));
+        return Err(FitError::NoCandidate { first: why });
     };
     let chosen = candidates[best].0.clone();
     let report = SelectionReport {
@@ -186,12 +184,20 @@ mod tests {
         };
         let (chosen, rep) = select(&object, &data, &FitParams::default_for(4), &sp).unwrap();
         let scores: Vec<f64> = rep.candidates.iter().map(|c| c.score.unwrap()).collect();
-        assert!(scores[0] > 10.0 * scores[1], "{scores:?}");
-        assert!(scores[1] < 1e-4, "{scores:?}");
-        assert_eq!(chosen.degree, rep.chosen_degree);
-        assert!(chosen.degree >= 2, "{rep:?}");
-        assert_eq!(rep.folds, 4);
-        assert_eq!(rep.candidates[0].fold_scores.len(), 4);
+        // degree 1 cannot follow the field; degrees 2 and 3 reproduce it (to rounding)
+        assert!(scores[0] > 0.1, "{scores:?}");
+        assert!(scores[1] < 1e-4 && scores[2] < 1e-4, "{scores:?}");
+        // the choice is the first candidate of the lowest score, and it is what is returned
+        let best = (0..scores.len()).fold(0, |b, i| if scores[i] < scores[b] { i } else { b });
+        assert_eq!(chosen.degree, sp.degrees[best], "{scores:?}");
+        assert_eq!(rep.chosen_degree, chosen.degree);
+        // a candidate's score is the mean over folds of (distance ratio + rotation ratio) / 2
+        for c in &rep.candidates {
+            let mean = c.fold_scores.iter().sum::<f64>() / c.fold_scores.len() as f64;
+            assert!((c.score.unwrap() - mean).abs() < 1e-12, "{c:?}");
+            let halves = (c.distance_ratio.unwrap() + c.rotation_ratio.unwrap()) / 2.0;
+            assert!((c.score.unwrap() - halves).abs() < 1e-9, "{c:?}");
+        }
     }
 
     #[test]

@@ -53,9 +53,7 @@ use crate::model::file::StageReport;
 /// Fits the model's zones from calibration frames.
 pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted, FitError> {
     if params.method == Method::Direct {
-        return Err(FitError::Unsupported(
-            "fit.method: direct fits against an optical truth: it needs calibration sessions with `optical` recordings (and cannot be used by fit.select)".into(),
-        ));
+        return Err(FitError::DirectNeedsTruth);
     }
     if data.frames() == 0 {
         return Err(FitError::NoFrames);
@@ -123,16 +121,13 @@ pub fn fit_direct(
     params: &FitParams,
 ) -> Result<Fitted, FitError> {
     if truth_p.len() != data.p.len() || truth_q.len() != data.q.len() {
-        return Err(FitError::Numerical(format!(
-            "{} true poses for {} measured ones",
-            truth_p.len(),
-            data.p.len()
-        )));
+        return Err(FitError::TruthCount {
+            truth: truth_p.len(),
+            measured: data.p.len(),
+        });
     }
     if params.ridge.is_some() || params.huber_k.is_some() {
-        return Err(FitError::Unsupported(
-            "fit.method: direct is plain least squares, as in Ikits et al.: remove fit.ridge and fit.huber_k".into(),
-        ));
+        return Err(FitError::DirectIsPlain);
     }
     if data.frames() == 0 {
         return Err(FitError::NoFrames);

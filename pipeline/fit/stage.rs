@@ -221,7 +221,7 @@ pub(crate) fn run(
     };
     let (mut y, mut y_new) = (Vec::new(), Vec::new());
     st.targets_at(&coefs.q, &coefs.p, &mut y)
-        .ok_or_else(|| FitError::Numerical("|f_q| >= 1 at a calibration sensor".into()))?;
+        .ok_or(FitError::OrientationOutOfRange)?;
     let rms_before = residual_rms(&y, &block.frames, np, which);
     let mut weights = vec![1.0; y.len()];
     st.reweight(&y, &mut weights);

@@ -6,7 +6,9 @@
 //! logs (which carry no clock), or the host time a table provides, relative to the first
 //! record (`pipeline.time_origin` in the file metadata gives the origin).
 
-use crate::common::columns::{ColumnData, ColumnType as T, DecodeError, Table, TableSpec, col};
+use crate::common::columns::{
+    ColumnData, ColumnSpec, ColumnType as T, DecodeError, PoseComponent, Table, TableSpec, col, pose_columns,
+};
 
 /// Columnar buffer of records, filled by the readers and drained in batches.
 ///
@@ -207,14 +209,18 @@ pub fn spec() -> TableSpec {
                 Some("s"),
                 "Nominal slot time (FASTRAK) or host time (tables), from the first record.",
             ),
-            col("x_mm", T::F64, Some("mm"), "Position x in the transmitter frame.").nullable(),
-            col("y_mm", T::F64, Some("mm"), "Position y in the transmitter frame.").nullable(),
-            col("z_mm", T::F64, Some("mm"), "Position z in the transmitter frame.").nullable(),
-            col("qw", T::F64, Some("1"), "Orientation quaternion, scalar part (w >= 0).").nullable(),
-            col("qx", T::F64, Some("1"), "Orientation quaternion, x.").nullable(),
-            col("qy", T::F64, Some("1"), "Orientation quaternion, y.").nullable(),
-            col("qz", T::F64, Some("1"), "Orientation quaternion, z.").nullable(),
-        ],
+        ]
+        .into_iter()
+        .chain(
+            pose_columns("", |c| match c {
+                PoseComponent::Position(a) => format!("Position {a} in the transmitter frame."),
+                PoseComponent::Orientation('w') => "Orientation quaternion, scalar part (w >= 0).".into(),
+                PoseComponent::Orientation(a) => format!("Orientation quaternion, {a}."),
+            })
+            .into_iter()
+            .map(ColumnSpec::nullable),
+        )
+        .collect(),
         per_station_pattern: None,
     }
 }

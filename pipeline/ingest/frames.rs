@@ -10,7 +10,9 @@
 //! cycle); each station's own time is kept too, since the stations are sampled 1/120 s
 //! apart (the skew that station alignment removes).
 
-use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::columns::{
+    ColumnData, ColumnSpec, ColumnType as T, PoseComponent, Table, TableSpec, col, pose_columns,
+};
 use crate::formats::diagnostics::{Diagnostic, Reason};
 use crate::formats::records::{Record, RecordBuf};
 
@@ -112,56 +114,16 @@ pub fn spec(stations: &[u8]) -> TableSpec {
                 None,
                 format!("Station {s}: tracker status byte."),
             ),
-            col(
-                format!("{p}x_mm"),
-                T::F64,
-                Some("mm"),
-                format!("Station {s}: position x."),
-            )
-            .nullable(),
-            col(
-                format!("{p}y_mm"),
-                T::F64,
-                Some("mm"),
-                format!("Station {s}: position y."),
-            )
-            .nullable(),
-            col(
-                format!("{p}z_mm"),
-                T::F64,
-                Some("mm"),
-                format!("Station {s}: position z."),
-            )
-            .nullable(),
-            col(
-                format!("{p}qw"),
-                T::F64,
-                Some("1"),
-                format!("Station {s}: quaternion w (w >= 0)."),
-            )
-            .nullable(),
-            col(
-                format!("{p}qx"),
-                T::F64,
-                Some("1"),
-                format!("Station {s}: quaternion x."),
-            )
-            .nullable(),
-            col(
-                format!("{p}qy"),
-                T::F64,
-                Some("1"),
-                format!("Station {s}: quaternion y."),
-            )
-            .nullable(),
-            col(
-                format!("{p}qz"),
-                T::F64,
-                Some("1"),
-                format!("Station {s}: quaternion z."),
-            )
-            .nullable(),
         ]);
+        columns.extend(
+            pose_columns(&p, |c| match c {
+                PoseComponent::Position(a) => format!("Station {s}: position {a}."),
+                PoseComponent::Orientation('w') => format!("Station {s}: quaternion w (w >= 0)."),
+                PoseComponent::Orientation(a) => format!("Station {s}: quaternion {a}."),
+            })
+            .into_iter()
+            .map(ColumnSpec::nullable),
+        );
     }
     TableSpec {
         name: "frames",

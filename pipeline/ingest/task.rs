@@ -266,6 +266,7 @@ fn stream(
     let mut diags: Vec<Diagnostic> = Vec::new();
     let mut bytes_read: u64 = 0;
     for_each_chunk(&mut source, CHUNK, read_err, |chunk, position| {
+        crate::io::fault::point(crate::io::fault::Point::Chunk);
         if cancel.load(Ordering::Relaxed) {
             return Err(IngestError::Interrupted);
         }

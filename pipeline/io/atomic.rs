@@ -80,6 +80,7 @@ impl AtomicFile {
         let f = w.into_inner().map_err(|e| e.into_error())?;
         f.sync_all()?;
         drop(f);
+        crate::io::fault::point(crate::io::fault::Point::Commit);
         fs::rename(&self.tmp, &self.target)?;
         let (target, bytes, hash) = (self.target.clone(), self.bytes, self.hasher.finalize());
         RECORDER.with(|r| {

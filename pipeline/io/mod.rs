@@ -6,5 +6,6 @@ pub mod atomic;
 pub mod cache;
 pub mod csv;
 pub mod error;
+pub mod fault;
 pub mod json;
 pub mod parquet;

@@ -50,8 +50,24 @@ pub enum ParquetError {
         path: PathBuf,
         source: arrow_schema::ArrowError,
     },
-    #[error("{path}: {message}")]
-    Contract { path: PathBuf, message: String },
+    #[error("{path}: {mismatch}")]
+    Contract { path: PathBuf, mismatch: Mismatch },
+}
+
+/// Rows that do not fit a table's contract (a programming error, or a file of another
+/// contract read back).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Mismatch {
+    #[error("{given} columns given, the {table} contract has {expected}")]
+    Columns {
+        given: usize,
+        table: &'static str,
+        expected: usize,
+    },
+    #[error("column {column} is {expected:?} in the spec but got other data")]
+    Data { column: String, expected: ColumnType },
+    #[error("unsupported column type {0}")]
+    Unsupported(DataType),
 }
 
 fn data_type(t: ColumnType) -> DataType {
@@ -94,8 +110,11 @@ pub fn units_map(spec: &TableSpec) -> String {
 }
 
 /// The Arrow array of a column; vectors move into Arrow buffers without a copy.
-fn array(c: &ColumnSpec, d: ColumnData) -> Result<ArrayRef, String> {
-    let bad = || format!("column {} is {:?} in the spec but got other data", c.name, c.ty);
+fn array(c: &ColumnSpec, d: ColumnData) -> Result<ArrayRef, Mismatch> {
+    let bad = || Mismatch::Data {
+        column: c.name.clone(),
+        expected: c.ty,
+    };
     Ok(match (c.ty, d) {
         (ColumnType::U64, ColumnData::U64(v)) => Arc::new(UInt64Array::from(v)),
         (ColumnType::U64, ColumnData::OptU64(v)) => Arc::new(UInt64Array::from(v)),
@@ -204,12 +223,11 @@ impl TableWriter {
         if t.columns.len() != self.spec.columns.len() {
             return Err(ParquetError::Contract {
                 path: self.path.clone(),
-                message: format!(
-                    "{} columns given, the {} contract has {}",
-                    t.columns.len(),
-                    self.spec.name,
-                    self.spec.columns.len()
-                ),
+                mismatch: Mismatch::Columns {
+                    given: t.columns.len(),
+                    table: self.spec.name,
+                    expected: self.spec.columns.len(),
+                },
             });
         }
         let arrays = self
@@ -219,9 +237,9 @@ impl TableWriter {
             .zip(t.columns)
             .map(|(c, d)| array(c, d))
             .collect::<Result<Vec<_>, _>>()
-            .map_err(|message| ParquetError::Contract {
+            .map_err(|mismatch| ParquetError::Contract {
                 path: self.path.clone(),
-                message,
+                mismatch,
             })?;
         let batch = RecordBatch::try_new(self.schema.clone(), arrays).map_err(|source| ParquetError::Arrow {
             path: self.path.clone(),
@@ -373,9 +391,9 @@ fn read_projected(path: &Path, only: Option<&[&str]>) -> Result<NamedTable, Parq
             source,
         })?;
         for (col, arr) in columns.iter_mut().zip(batch.columns()) {
-            append(col, arr.as_ref()).map_err(|message| ParquetError::Contract {
+            append(col, arr.as_ref()).map_err(|mismatch| ParquetError::Contract {
                 path: path.to_path_buf(),
-                message,
+                mismatch,
             })?;
         }
     }
@@ -387,7 +405,7 @@ fn read_projected(path: &Path, only: Option<&[&str]>) -> Result<NamedTable, Parq
     })
 }
 
-fn append(col: &mut ColumnData, arr: &dyn Array) -> Result<(), String> {
+fn append(col: &mut ColumnData, arr: &dyn Array) -> Result<(), Mismatch> {
     use arrow_array::cast::AsArray;
     use arrow_array::types::{Float64Type, Int64Type, UInt8Type, UInt32Type, UInt64Type};
     match col {
@@ -403,7 +421,7 @@ fn append(col: &mut ColumnData, arr: &dyn Array) -> Result<(), String> {
             DataType::Utf8 => v.extend(arr.as_string::<i32>().iter().map(|s| s.unwrap_or("").to_string())),
             DataType::LargeUtf8 => v.extend(arr.as_string::<i64>().iter().map(|s| s.unwrap_or("").to_string())),
             DataType::Utf8View => v.extend(arr.as_string_view().iter().map(|s| s.unwrap_or("").to_string())),
-            other => return Err(format!("unsupported column type {other}")),
+            other => return Err(Mismatch::Unsupported(other.clone())),
         },
         ColumnData::Char(_) | ColumnData::ConstStr(..) => {
             unreachable!("not produced by the reader")

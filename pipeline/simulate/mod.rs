@@ -501,17 +501,10 @@ pub fn truth_spec() -> TableSpec {
         col("time_s", T::F64, Some("s"), "Sampling time of the record."),
     ];
     for (prefix, what) in [("", "true"), ("ideal_", "distorted, before noise")] {
-        for (c, u, d) in [
-            ("x_mm", Some("mm"), "position x"),
-            ("y_mm", Some("mm"), "position y"),
-            ("z_mm", Some("mm"), "position z"),
-            ("qw", Some("1"), "quaternion w"),
-            ("qx", Some("1"), "quaternion x"),
-            ("qy", Some("1"), "quaternion y"),
-            ("qz", Some("1"), "quaternion z"),
-        ] {
-            columns.push(col(format!("{prefix}{c}"), T::F64, u, format!("{d}, {what}.")));
-        }
+        columns.extend(crate::common::columns::pose_columns(prefix, |c| match c {
+            crate::common::columns::PoseComponent::Position(a) => format!("position {a}, {what}."),
+            crate::common::columns::PoseComponent::Orientation(a) => format!("quaternion {a}, {what}."),
+        }));
     }
     columns.push(col("spike", T::Bool, None, "The record carries a simulated spike."));
     columns.push(col(
