@@ -464,7 +464,10 @@ fn ctrl_c_stops_cleanly_and_leaves_no_partial_output() {
         stdout.contains("interrupted: finished before the interruption: nothing"),
         "{stdout}"
     );
-    assert!(stderr.contains("ingest big") && stderr.contains("interrupted"), "{stderr}");
+    assert!(
+        stderr.contains("ingest big") && stderr.contains("interrupted"),
+        "{stderr}"
+    );
     assert!(!d.join("out/sessions/big/records.parquet").exists());
     assert_no_temporaries(&d.join("out"));
     // the manifest says so, and the next run ingests the session

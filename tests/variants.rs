@@ -172,5 +172,9 @@ fn cross_validation_chooses_the_degree_and_records_it_in_the_model() {
     // the chosen candidate is the first of the lowest score, and the model is fitted with it
     let best = (0..c.len()).fold(0, |b, i| if score(i) < score(b) { i } else { b });
     assert_eq!(sel["chosen_degree"], c[best]["degree"], "{sel}");
-    assert_eq!(model["fit"].get("ridge").is_some(), c[best].get("ridge").is_some(), "{sel}");
+    assert_eq!(
+        model["fit"].get("ridge").is_some(),
+        c[best].get("ridge").is_some(),
+        "{sel}"
+    );
 }

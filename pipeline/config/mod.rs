@@ -130,3 +130,6 @@ pub fn load_str(text: &str, file: &str, base_dir: &Path) -> Result<Loaded, Study
         tree,
     })
 }
+
+#[cfg(test)]
+mod properties;

@@ -12,3 +12,6 @@ pub mod output_list;
 pub mod records;
 pub mod source;
 pub mod table;
+
+#[cfg(test)]
+mod properties;

@@ -614,7 +614,10 @@ mod tests {
     fn a_pose_is_corrected_by_the_fields_of_its_zone() {
         let m = linear(&[(0.01, 0.002)], vec![]).compile();
         let mut phi = vec![0.0; m.basis.len()];
-        let (p, q) = (Vec3::new(300.0, -20.0, 40.0), quat_from_fastrak_euler_deg(30.0, 10.0, -5.0));
+        let (p, q) = (
+            Vec3::new(300.0, -20.0, 40.0),
+            quat_from_fastrak_euler_deg(30.0, 10.0, -5.0),
+        );
         let c = m.correct(&p, &q, &mut phi);
         assert!(c.ok && !c.outside_box && c.zone == 0);
         // p' = p + f_p(p), f_p = (0.01 x, 0, 0)
@@ -642,7 +645,11 @@ mod tests {
         let m = model.compile();
         let mut phi = vec![0.0; m.basis.len()];
         assert_eq!(m.zone(&Vec3::new(399.9, 0.0, 0.0)), 0);
-        assert_eq!(m.zone(&Vec3::new(400.0, 0.0, 0.0)), 1, "a boundary belongs to the zone above");
+        assert_eq!(
+            m.zone(&Vec3::new(400.0, 0.0, 0.0)),
+            1,
+            "a boundary belongs to the zone above"
+        );
         let fx = |m: &CompiledModel, x: f64, phi: &mut [f64]| m.fields_at(&Vec3::new(x, 0.0, 0.0), phi).0.x;
         assert!((fx(&m, 300.0, &mut phi) - 3.0).abs() < 1e-12);
         assert!((fx(&m, 500.0, &mut phi) - 15.0).abs() < 1e-12);
@@ -684,7 +691,16 @@ mod tests {
         broken.boundaries_mm = vec![400.0];
         let e = Model::parse(&serde_json::to_string(&broken).unwrap(), "m.json").unwrap_err();
         assert!(
-            matches!(e, ModelError::Invalid { source: Inconsistent::Zones { zones: 1, boundaries: 1 }, .. }),
+            matches!(
+                e,
+                ModelError::Invalid {
+                    source: Inconsistent::Zones {
+                        zones: 1,
+                        boundaries: 1
+                    },
+                    ..
+                }
+            ),
             "{e}"
         );
         let e = Model::parse("{\"format\": \"something else\"}", "m.json").unwrap_err();
