@@ -155,3 +155,56 @@ fn missing_files_fail_check_but_only_their_session_in_run() {
     assert!(dir.path().join("out/sessions/good/records.parquet").is_file());
     assert!(!dir.path().join("out/sessions/gone").exists());
 }
+
+/// One pass: the semantic problems of what the structure allows to check are reported
+/// with the structural ones, not on the next try.
+#[test]
+fn structural_and_semantic_problems_are_reported_in_one_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    short_session(dir.path(), "a", 1);
+    let text = "\
+version: 1
+name: both
+tracker:
+  format: fastrak_ascii
+  stations: [1, 2, 3, 4]
+  units: mm
+sessions:
+  - {id: a, role: calibration, file: a.log}
+stages:
+  ingest:
+    resplit_fused: true
+  fit:
+    degree: 9
+  summarize:
+    bin_mm: wide
+";
+    std::fs::write(dir.path().join("both.yaml"), text).unwrap();
+    let r = pipeline(dir.path(), &["check", "both.yaml"]);
+    assert_eq!(r.code, 3, "{}", r.all());
+    let e = &r.stderr;
+    for needle in [
+        // structural
+        "both.yaml:11:5: error: stages.ingest.resplit_fused: unknown key",
+        "both.yaml:15:13: error: stages.summarize.bin_mm: expected a number",
+        // semantic, in the same pass
+        "both.yaml:13:13: error: stages.fit.degree: unsupported degree",
+        "error: object: calibration and validation sessions need the calibration object",
+        "both.yaml:6:10: error: tracker.units: a FASTRAK log records inches or centimetres, nothing else",
+        "5 problem(s)",
+    ] {
+        assert!(e.contains(needle), "missing {needle:?} in:\n{e}");
+    }
+    // the wrong bin width was left out, not checked again as its default
+    assert!(!e.contains("bin_mm: must be positive"), "{e}");
+    // fixed, the study is clean
+    let fixed = text
+        .replace("units: mm", "units: in")
+        .replace("    resplit_fused: true\n", "    resplit_fused_lines: true\n")
+        .replace("degree: 9", "degree: 4")
+        .replace("bin_mm: wide", "bin_mm: 100")
+        + &pipeline::simulate::tetrahedron_yaml(200.0);
+    std::fs::write(dir.path().join("both.yaml"), fixed).unwrap();
+    let r = pipeline(dir.path(), &["check", "both.yaml"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+}

@@ -505,3 +505,39 @@ fn bad_inputs_of_the_correction() {
         r.stdout
     );
 }
+
+/// A log read in the wrong unit is named where it shows — the object's distances — not
+/// found out at the fit as "no calibration frame is left".
+#[test]
+fn a_log_read_in_the_wrong_unit_is_named_by_its_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let s = repo().join("sample_sessions");
+    // the sample sessions are in inches; declared as centimetres
+    let text = std::fs::read_to_string(repo().join("configs/default.yaml"))
+        .unwrap()
+        .replace("output: ../out", "output: out")
+        .replace("../sample_sessions", s.to_str().unwrap())
+        .replace("  units: in                   # factory default", "  units: cm");
+    std::fs::write(d.join("wrong.yaml"), text).unwrap();
+    let r = pipeline(d, &["run", "wrong.yaml", "--progress", "lines"]);
+    assert_eq!(r.code, 4, "{}", r.all());
+    for id in ["cal", "val_a", "val_b"] {
+        let line = r
+            .stdout
+            .lines()
+            .find(|l| l.contains(&format!("FAILED pairs {id}:")))
+            .unwrap_or_else(|| panic!("no failure of pairs {id}:\n{}", r.stdout));
+        assert!(
+            line.contains(&format!(
+                "session {id}: the object's measured inter-sensor distances are 0."
+            )) && line.ends_with(
+                "the positions look like inches read as centimetres; set the session's tracker.units to `in`"
+            ),
+            "{line}"
+        );
+    }
+    // val_cm declares its own (right) unit: it is not accused
+    assert!(!r.stdout.contains("FAILED pairs val_cm"), "{}", r.stdout);
+    assert!(!r.stdout.contains("no calibration frame is left"), "{}", r.stdout);
+}

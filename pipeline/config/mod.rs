@@ -97,19 +97,7 @@ pub fn load_str(text: &str, file: &str, base_dir: &Path) -> Result<Loaded, Study
         ])
     })?;
     let schema = raw::study_schema();
-    let (value, problems) = schema_check::check(&tree, &schema);
-    if !problems.is_empty() {
-        return Err(invalid(problems));
-    }
-    let value = value.expect("no problems means a value");
-    let raw: raw::RawStudy = serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = YamlPath::parse(&e.path().to_string());
-        let node = tree.nearest(&path);
-        invalid(vec![
-            Problem::error(path.clone(), e.inner().to_string()).at(node.line, node.col),
-        ])
-    })?;
-    let (study, findings) = validate::validate(&raw, file, base_dir);
+    let checked = schema_check::check(&tree, &schema);
     let locate = |ps: Vec<Problem>| -> Vec<Problem> {
         ps.into_iter()
             .map(|p| {
@@ -119,6 +107,28 @@ pub fn load_str(text: &str, file: &str, base_dir: &Path) -> Result<Loaded, Study
             })
             .collect()
     };
+    if !checked.problems.is_empty() {
+        // the semantic problems of what the structure allows to check, in the same pass
+        let mut problems = checked.problems;
+        if let Some(raw) = checked
+            .value
+            .and_then(|v| serde_path_to_error::deserialize::<_, raw::RawStudy>(v).ok())
+        {
+            let (_, findings) = validate::validate(&raw, file, base_dir);
+            let under_dropped = |p: &Problem| checked.dropped.iter().any(|d| p.path.starts_with(d));
+            problems.extend(locate(findings.errors).into_iter().filter(|p| !under_dropped(p)));
+        }
+        return Err(invalid(problems));
+    }
+    let value = checked.value.expect("no problems means a value");
+    let raw: raw::RawStudy = serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = YamlPath::parse(&e.path().to_string());
+        let node = tree.nearest(&path);
+        invalid(vec![
+            Problem::error(path.clone(), e.inner().to_string()).at(node.line, node.col),
+        ])
+    })?;
+    let (study, findings) = validate::validate(&raw, file, base_dir);
     let errors = locate(findings.errors);
     if !errors.is_empty() {
         return Err(invalid(errors));

@@ -18,6 +18,10 @@ impl YamlPath {
     pub fn root() -> YamlPath {
         YamlPath(Vec::new())
     }
+    /// Whether `self` is `other` or lies under it.
+    pub fn starts_with(&self, other: &YamlPath) -> bool {
+        self.0.starts_with(&other.0)
+    }
     pub fn key(&self, k: &str) -> YamlPath {
         let mut v = self.0.clone();
         v.push(Seg::Key(k.to_string()));

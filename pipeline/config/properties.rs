@@ -52,7 +52,7 @@ fn studies_never_panic_and_every_problem_has_its_line() {
     let mut rng = Rng::derived(11, "study");
     let (mut valid, mut invalid) = (0, 0);
     for k in 0..CASES {
-        let text = if k % 6 == 0 {
+        let text = if k.is_multiple_of(6) {
             let n = rng.below(600) as usize;
             (0..n)
                 .map(|_| char::from(b" \n-:[]{}abc019#\"'"[rng.below(17) as usize]))

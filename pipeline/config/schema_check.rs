@@ -12,25 +12,50 @@
 //! `$ref`/`definitions`, `allOf` with one member, `type` (one or several), `enum`, `const`,
 //! `oneOf`/`anyOf`, `properties`/`required`/`additionalProperties`, `items`,
 //! `minItems`/`maxItems`, `minimum`/`maximum` (and their exclusive forms).
+//!
+//! **Repair, for one pass.** A key whose value is wrong, when the key is optional, is left
+//! out of the value and its path listed in [`Checked::dropped`]: the rest of the study
+//! can still be checked semantically in the same pass (a degree of 9 next to a misspelt
+//! key), the semantic problems under a dropped path being left out (they would be about
+//! its default, not what was written). A wrong required key, or a wrong list item (which
+//! cannot be left out without renumbering the list), makes its parent wrong in turn.
 
 use serde_json::{Map, Value};
 
 use super::problem::{Problem, YamlPath, closest};
 use super::yaml::{Kind, Node};
 
+/// What checking a tree found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checked {
+    /// The tree typed by the schema, wrong optional keys left out; `None` when the root
+    /// itself is wrong.
+    pub value: Option<Value>,
+    /// Every structural problem.
+    pub problems: Vec<Problem>,
+    /// The optional keys left out of `value` because their value was wrong.
+    pub dropped: Vec<YamlPath>,
+}
+
 /// Checks `node` against `root` (a whole schema with its definitions).
-pub fn check(node: &Node, root: &Value) -> (Option<Value>, Vec<Problem>) {
+pub fn check(node: &Node, root: &Value) -> Checked {
     let mut c = Checker {
         root,
         problems: Vec::new(),
+        dropped: Vec::new(),
     };
-    let v = c.check(node, root, &YamlPath::root());
-    (v, c.problems)
+    let value = c.check(node, root, &YamlPath::root());
+    Checked {
+        value,
+        problems: c.problems,
+        dropped: c.dropped,
+    }
 }
 
 struct Checker<'a> {
     root: &'a Value,
     problems: Vec<Problem>,
+    dropped: Vec<YamlPath>,
 }
 
 fn at(node: &Node, path: &YamlPath, message: impl Into<String>) -> Problem {
@@ -230,13 +255,11 @@ impl<'a> Checker<'a> {
         for (k, v) in entries {
             let Kind::Scalar { text: key, .. } = &k.kind else {
                 self.push(at(k, path, "keys must be plain names"));
-                ok = false;
                 continue;
             };
             let child = path.key(key);
             if seen.contains(&key.as_str()) {
                 self.push(at(k, &child, format!("duplicate key {key:?}")));
-                ok = false;
                 continue;
             }
             seen.push(key);
@@ -257,17 +280,21 @@ impl<'a> Checker<'a> {
                         .expected(format!("one of: {}", names.join(", ")));
                     p.hint = hint.map(|h| format!("did you mean {h:?}?"));
                     self.push(p);
-                    ok = false;
                     continue;
                 }
                 (None, Some(a)) => a,
                 (None, None) => &Value::Bool(true),
             };
+            let required = s
+                .get("required")
+                .and_then(Value::as_array)
+                .is_some_and(|r| r.iter().any(|x| x.as_str() == Some(key.as_str())));
             match self.check(v, sub, &child) {
                 Some(val) => {
                     out.insert(key.clone(), val);
                 }
-                None => ok = false,
+                None if required => ok = false,
+                None => self.dropped.push(child),
             }
         }
         if let Some(req) = s.get("required").and_then(Value::as_array) {
@@ -404,6 +431,7 @@ impl<'a> Checker<'a> {
             let mut scratch = Checker {
                 root: self.root,
                 problems: Vec::new(),
+                dropped: Vec::new(),
             };
             if let Some(v) = scratch.check(node, alt, path)
                 && scratch.problems.is_empty()
@@ -490,7 +518,22 @@ mod tests {
     }
 
     fn run(text: &str) -> (Option<Value>, Vec<Problem>) {
-        check(&parse(text).unwrap(), &schema())
+        let c = check(&parse(text).unwrap(), &schema());
+        (c.value, c.problems)
+    }
+
+    #[test]
+    fn wrong_optional_keys_are_left_out_and_listed_wrong_required_ones_are_not() {
+        let c = check(
+            &parse("name: a\ndegree: 4\nflag: maybe\nxyz: [1, 2]\nextra: 1\n").unwrap(),
+            &schema(),
+        );
+        assert_eq!(c.problems.len(), 3, "{:?}", c.problems);
+        assert_eq!(c.value, Some(json!({"name": "a", "degree": 4})));
+        let dropped: Vec<String> = c.dropped.iter().map(|p| p.to_string()).collect();
+        assert_eq!(dropped, ["flag", "xyz"]);
+        let c = check(&parse("name: a\ndegree: 9\nflag: true\n").unwrap(), &schema());
+        assert_eq!((c.value, c.problems.len()), (None, 1), "a wrong required key");
     }
 
     #[test]

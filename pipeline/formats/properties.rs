@@ -108,7 +108,7 @@ fn mutate(rng: &mut Rng, data: &[u8]) -> Vec<u8> {
 
 /// The inputs of case `k`: random bytes or a mutation of `valid`.
 fn case(rng: &mut Rng, k: u64, valid: &[u8]) -> Vec<u8> {
-    if k % 5 == 0 {
+    if k.is_multiple_of(5) {
         let n = rng.below(4096) as usize;
         random_bytes(rng, n)
     } else {

@@ -4,5 +4,6 @@
 pub mod align;
 pub mod config;
 pub mod errors;
+pub mod scale;
 pub mod tables;
 pub mod task;

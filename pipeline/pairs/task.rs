@@ -33,12 +33,23 @@ pub enum PairsError {
     NoObject(#[from] NoObject),
     #[error(transparent)]
     Stations(#[from] MissingStation),
+    #[error(transparent)]
+    Scale(#[from] crate::pairs::scale::ScaleError),
 }
 
 /// Aligns a session's frames and computes their pair errors.
 pub fn run(study: &Study, session: &Session, mode: AlignMode, ws: &Workspace) -> Result<PairsOutcome, PairsError> {
     let object = study.object()?;
     let frames = ws.frames(session)?;
+    // a wrong declared unit shows in the object's distances: say so here, by name
+    let map = object.station_map(&frames.stations)?;
+    if let Some(ratio) = crate::pairs::scale::distance_ratio(object, &frames, &map) {
+        let declared = match &session.tracker.table {
+            None => session.tracker.units,
+            Some(_) => None,
+        };
+        crate::pairs::scale::check(&session.id, ratio, declared)?;
+    }
     let (aligned, ok) = match mode {
         AlignMode::None => (frames.clone(), vec![true; frames.len()]),
         AlignMode::Interpolate => align::align(&frames, &ws.records(session)?),
