@@ -130,7 +130,7 @@ pub fn exec(args: &RunArgs) -> ExitCode {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let out_dir = args.out.clone().unwrap_or_else(|| s.output_dir.clone());
-    if let Err(e) = std::fs::create_dir_all(&out_dir) {
+    if let Err(e) = pipeline::io::atomic::ensure_dir(&out_dir) {
         eprintln!("error: cannot create the output folder {}: {e}", out_dir.display());
         return ExitCode::from(exit::FAILURE);
     }

@@ -135,6 +135,11 @@ pub fn write_atomic_unrecorded(target: &Path, bytes: &[u8]) -> io::Result<()> {
     result
 }
 
+/// Creates a folder (and its parents) if it does not exist.
+pub fn ensure_dir(path: &Path) -> io::Result<()> {
+    fs::create_dir_all(path)
+}
+
 /// Creates `path` with `bytes` only if it does not exist yet (an `AlreadyExists` error
 /// otherwise): a lock file. Not atomic in content, but created exclusively.
 pub fn create_new(path: &Path, bytes: &[u8]) -> io::Result<()> {
