@@ -359,9 +359,9 @@ fn describe_records(out: &mut String, recs: &RecordBuf, stations: &[u8], rate_hz
         let _ = writeln!(
             out,
             "; x {} y {} z {} mm; {flagged} flagged by the tracker",
-            range(&recs.x),
-            range(&recs.y),
-            range(&recs.z)
+            range(&recs.pose.x),
+            range(&recs.pose.y),
+            range(&recs.pose.z)
         );
     }
 }

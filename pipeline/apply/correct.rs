@@ -146,8 +146,9 @@ pub fn correct_records(model: &CompiledModel, session: &str, recs: &RecordBuf) -
     };
     let mut per_zone = vec![0u64; model.model.zones.len()];
     for i in 0..n {
-        let p = Vec3::new(recs.x[i], recs.y[i], recs.z[i]);
-        let q = quat_wxyz(recs.qw[i], recs.qx[i], recs.qy[i], recs.qz[i]).unwrap_or_else(Quat::identity);
+        let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
+        let q = quat_wxyz(recs.pose.qw[i], recs.pose.qx[i], recs.pose.qy[i], recs.pose.qz[i])
+            .unwrap_or_else(Quat::identity);
         let c = model.correct(&p, &q, &mut phi);
         let w = wxyz(&c.q);
         let vals = if c.ok {
@@ -174,13 +175,13 @@ pub fn correct_records(model: &CompiledModel, session: &str, recs: &RecordBuf) -
             ColumnData::U64((0..n as u64).collect()),
             ColumnData::U8(recs.station.clone()),
             ColumnData::F64(recs.time_s.clone()),
-            ColumnData::F64(recs.x.clone()),
-            ColumnData::F64(recs.y.clone()),
-            ColumnData::F64(recs.z.clone()),
-            ColumnData::F64(recs.qw.clone()),
-            ColumnData::F64(recs.qx.clone()),
-            ColumnData::F64(recs.qy.clone()),
-            ColumnData::F64(recs.qz.clone()),
+            ColumnData::F64(recs.pose.x.clone()),
+            ColumnData::F64(recs.pose.y.clone()),
+            ColumnData::F64(recs.pose.z.clone()),
+            ColumnData::F64(recs.pose.qw.clone()),
+            ColumnData::F64(recs.pose.qx.clone()),
+            ColumnData::F64(recs.pose.qy.clone()),
+            ColumnData::F64(recs.pose.qz.clone()),
             ColumnData::F64(cx),
             ColumnData::F64(cy),
             ColumnData::F64(cz),

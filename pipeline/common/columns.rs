@@ -223,6 +223,59 @@ impl NamedTable {
     }
 }
 
+/// The seven pose columns of a buffer, in the order of [`pose_columns`]: position (mm)
+/// and orientation quaternion `(w, x, y, z)`; NaN where absent.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PoseColumns {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+    pub qw: Vec<f64>,
+    pub qx: Vec<f64>,
+    pub qy: Vec<f64>,
+    pub qz: Vec<f64>,
+}
+
+impl PoseColumns {
+    pub fn push(&mut self, p: &[f64; 3], q: &[f64; 4]) {
+        self.x.push(p[0]);
+        self.y.push(p[1]);
+        self.z.push(p[2]);
+        self.qw.push(q[0]);
+        self.qx.push(q[1]);
+        self.qy.push(q[2]);
+        self.qz.push(q[3]);
+    }
+
+    /// Row `i`'s position and orientation.
+    pub fn get(&self, i: usize) -> ([f64; 3], [f64; 4]) {
+        (
+            [self.x[i], self.y[i], self.z[i]],
+            [self.qw[i], self.qx[i], self.qy[i], self.qz[i]],
+        )
+    }
+
+    /// Empties the columns, keeping their allocations.
+    pub fn clear(&mut self) {
+        for v in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.qw,
+            &mut self.qx,
+            &mut self.qy,
+            &mut self.qz,
+        ] {
+            v.clear();
+        }
+    }
+
+    /// The columns as table data, in [`pose_columns`]' order.
+    pub fn into_data(self) -> [ColumnData; 7] {
+        [self.x, self.y, self.z, self.qw, self.qx, self.qy, self.qz].map(ColumnData::F64)
+    }
+}
+
 /// One component of a pose, as [`pose_columns`] names and describes it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PoseComponent {

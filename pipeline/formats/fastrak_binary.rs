@@ -269,7 +269,7 @@ mod tests {
             );
         }
         let (out, d) = reference;
-        assert_eq!(out.x, vec![25.4, 50.8, 76.2, 101.6]);
+        assert_eq!(out.pose.x, vec![25.4, 50.8, 76.2, 101.6]);
         assert_eq!(out.cycle, vec![0, 0, 1, 1]);
         let reasons: Vec<_> = d.iter().map(|d| d.reason).collect();
         assert_eq!(

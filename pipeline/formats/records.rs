@@ -7,7 +7,8 @@
 //! record (`pipeline.time_origin` in the file metadata gives the origin).
 
 use crate::common::columns::{
-    ColumnData, ColumnSpec, ColumnType as T, DecodeError, PoseComponent, Table, TableSpec, col, pose_columns,
+    ColumnData, ColumnSpec, ColumnType as T, DecodeError, PoseColumns, PoseComponent, Table, TableSpec, col,
+    pose_columns,
 };
 
 /// Columnar buffer of records, filled by the readers and drained in batches.
@@ -25,13 +26,7 @@ pub struct RecordBuf {
     /// Tracker cycle the record belongs to (the frame grouping key).
     pub cycle: Vec<u64>,
     pub time_s: Vec<f64>,
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub z: Vec<f64>,
-    pub qw: Vec<f64>,
-    pub qx: Vec<f64>,
-    pub qy: Vec<f64>,
-    pub qz: Vec<f64>,
+    pub pose: PoseColumns,
 }
 
 /// One record, as the readers produce it.
@@ -64,16 +59,11 @@ impl RecordBuf {
         self.status.push(r.status);
         self.cycle.push(r.cycle);
         self.time_s.push(r.time_s);
-        self.x.push(r.p[0]);
-        self.y.push(r.p[1]);
-        self.z.push(r.p[2]);
-        self.qw.push(r.q[0]);
-        self.qx.push(r.q[1]);
-        self.qy.push(r.q[2]);
-        self.qz.push(r.q[3]);
+        self.pose.push(&r.p, &r.q);
     }
 
     pub fn get(&self, i: usize) -> Record {
+        let (p, q) = self.pose.get(i);
         Record {
             line: self.line[i],
             byte_offset: self.byte_offset[i],
@@ -81,8 +71,8 @@ impl RecordBuf {
             status: self.status[i],
             cycle: self.cycle[i],
             time_s: self.time_s[i],
-            p: [self.x[i], self.y[i], self.z[i]],
-            q: [self.qw[i], self.qx[i], self.qy[i], self.qz[i]],
+            p,
+            q,
         }
     }
 
@@ -93,18 +83,8 @@ impl RecordBuf {
         }
         self.station.clear();
         self.status.clear();
-        for v in [
-            &mut self.time_s,
-            &mut self.x,
-            &mut self.y,
-            &mut self.z,
-            &mut self.qw,
-            &mut self.qx,
-            &mut self.qy,
-            &mut self.qz,
-        ] {
-            v.clear();
-        }
+        self.time_s.clear();
+        self.pose.clear();
     }
 
     /// Moves the rows out as a [`Table`] matching [`spec`], numbering records from
@@ -112,25 +92,18 @@ impl RecordBuf {
     pub fn take_table(&mut self, session: &str, first_record: u64) -> Table {
         let n = self.len();
         let t = std::mem::take(self);
-        Table {
-            columns: vec![
-                ColumnData::ConstStr(session.to_string(), n),
-                ColumnData::U64((first_record..first_record + n as u64).collect()),
-                ColumnData::U64(t.line),
-                ColumnData::U64(t.byte_offset),
-                ColumnData::U8(t.station),
-                ColumnData::Char(t.status),
-                ColumnData::U64(t.cycle),
-                ColumnData::F64(t.time_s),
-                ColumnData::F64(t.x),
-                ColumnData::F64(t.y),
-                ColumnData::F64(t.z),
-                ColumnData::F64(t.qw),
-                ColumnData::F64(t.qx),
-                ColumnData::F64(t.qy),
-                ColumnData::F64(t.qz),
-            ],
-        }
+        let mut columns = vec![
+            ColumnData::ConstStr(session.to_string(), n),
+            ColumnData::U64((first_record..first_record + n as u64).collect()),
+            ColumnData::U64(t.line),
+            ColumnData::U64(t.byte_offset),
+            ColumnData::U8(t.station),
+            ColumnData::Char(t.status),
+            ColumnData::U64(t.cycle),
+            ColumnData::F64(t.time_s),
+        ];
+        columns.extend(t.pose.into_data());
+        Table { columns }
     }
 
     /// Rebuilds a buffer from a table read back from a records file.
@@ -156,13 +129,15 @@ impl RecordBuf {
                 status: u8s(5)?,
                 cycle: u64s(6)?,
                 time_s: f64s(7)?,
-                x: f64s(8)?,
-                y: f64s(9)?,
-                z: f64s(10)?,
-                qw: f64s(11)?,
-                qx: f64s(12)?,
-                qy: f64s(13)?,
-                qz: f64s(14)?,
+                pose: PoseColumns {
+                    x: f64s(8)?,
+                    y: f64s(9)?,
+                    z: f64s(10)?,
+                    qw: f64s(11)?,
+                    qx: f64s(12)?,
+                    qy: f64s(13)?,
+                    qz: f64s(14)?,
+                },
             })
         })();
         decoded.ok_or(DecodeError::NotTable("records"))

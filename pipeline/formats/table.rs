@@ -478,9 +478,9 @@ mod tests {
         assert_eq!(out.len(), 2);
         assert_eq!(out.time_s, vec![0.0, 0.02002273]);
         assert_eq!(out.cycle, vec![0, 1]);
-        assert!((out.x[0] - 6.69707345963 * 25.4).abs() < 1e-9);
+        assert!((out.pose.x[0] - 6.69707345963 * 25.4).abs() < 1e-9);
         // quaternion read as x, y, z, w from the file, stored w first
-        assert!((out.qx[0] - 0.0257039672842).abs() < 1e-6 && (out.qw[0] - 0.00712542897246).abs() < 1e-6);
+        assert!((out.pose.qx[0] - 0.0257039672842).abs() < 1e-6 && (out.pose.qw[0] - 0.00712542897246).abs() < 1e-6);
         assert_eq!(r.origin, Some(TimeOrigin::Integer(1423458518023700351)));
     }
 

@@ -11,7 +11,7 @@
 //! apart (the skew that station alignment removes).
 
 use crate::common::columns::{
-    ColumnData, ColumnSpec, ColumnType as T, PoseComponent, Table, TableSpec, col, pose_columns,
+    ColumnData, ColumnSpec, ColumnType as T, PoseColumns, PoseComponent, Table, TableSpec, col, pose_columns,
 };
 use crate::formats::diagnostics::{Diagnostic, Reason};
 use crate::formats::records::{Record, RecordBuf};
@@ -22,13 +22,7 @@ pub struct StationColumns {
     pub record: Vec<u64>,
     pub time_s: Vec<f64>,
     pub status: Vec<u8>,
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub z: Vec<f64>,
-    pub qw: Vec<f64>,
-    pub qx: Vec<f64>,
-    pub qy: Vec<f64>,
-    pub qz: Vec<f64>,
+    pub pose: PoseColumns,
 }
 
 /// Columnar frames.
@@ -72,14 +66,8 @@ impl FrameBatch {
                 ColumnData::U64(s.record),
                 ColumnData::F64(s.time_s),
                 ColumnData::Char(s.status),
-                ColumnData::F64(s.x),
-                ColumnData::F64(s.y),
-                ColumnData::F64(s.z),
-                ColumnData::F64(s.qw),
-                ColumnData::F64(s.qx),
-                ColumnData::F64(s.qy),
-                ColumnData::F64(s.qz),
             ]);
+            columns.extend(s.pose.into_data());
         }
         Table { columns }
     }
@@ -236,13 +224,7 @@ impl FrameAssembler {
             s.record.push(rec_index);
             s.time_s.push(r.time_s);
             s.status.push(r.status);
-            s.x.push(r.p[0]);
-            s.y.push(r.p[1]);
-            s.z.push(r.p[2]);
-            s.qw.push(r.q[0]);
-            s.qx.push(r.q[1]);
-            s.qy.push(r.q[2]);
-            s.qz.push(r.q[3]);
+            s.pose.push(&r.p, &r.q);
             t_sum += r.time_s;
         }
         out.frame.push(self.next_frame);

@@ -116,13 +116,16 @@ mod tests {
         );
         let e = check("v", 2.54 * 1.01, Some(RawLengthUnit::Inch)).unwrap_err();
         assert!(e.to_string().contains("look like centimetres read as inches"), "{e}");
-        let e = check("t", 10.0, Some(RawLengthUnit::Millimetre)).unwrap_err();
+        // measured / known = declared mm per unit / actual mm per unit
+        let e = check("t", 0.1, Some(RawLengthUnit::Millimetre)).unwrap_err();
         assert!(
             e.to_string().contains("look like centimetres read as millimetres"),
             "{e}"
         );
-        let e = check("t", 1.0 / 25.4, Some(RawLengthUnit::Inch)).unwrap_err();
+        let e = check("t", 25.4, Some(RawLengthUnit::Inch)).unwrap_err();
         assert!(e.to_string().contains("look like millimetres read as inches"), "{e}");
+        let e = check("t", 1000.0, Some(RawLengthUnit::Metre)).unwrap_err();
+        assert!(e.to_string().contains("look like millimetres read as metres"), "{e}");
         // not a ratio of units: the geometry is suspect
         let e = check("g", 1.5, Some(RawLengthUnit::Inch)).unwrap_err();
         assert!(matches!(e, ScaleError::Geometry { .. }), "{e}");
