@@ -1,8 +1,16 @@
-//! The `apply` stage (`stages.apply`): every record of a session corrected with a model,
-//! in a study ([`task`]) and with `pipeline apply` outside one ([`command`]). The core is
-//! [`correct`] (records and frames in memory); [`truth`] adds the absolute errors of
-//! sessions with an optical truth. `pairs.parquet`'s contract is the pair table's
-//! (`crate::pairs::tables::spec`).
+//! The `apply` stage: every record of a session corrected with a model (METHOD.md
+//! section 4), in a study and with `pipeline apply` outside one.
+//!
+//! - **Keys**: `stages.apply` ([`config`]: `model`, `blend_mm`, `csv`,
+//!   `allow_other_tracker_settings`, `records`).
+//! - **Outputs** (`OUT/variants/V/sessions/ID/`): `corrected.parquet` (and `.csv`;
+//!   [`correct::spec`]), `pairs.parquet` (the pair errors before and after correction and
+//!   each frame's fate: `crate::pairs::tables::spec`), `apply.json`; with an optical
+//!   truth `absolute.parquet` and `truth.json` ([`truth`]).
+//! - **Core**: [`correct`] (records and frames in memory, tracker settings compared).
+//!   **Shell**: [`task`]; [`command`] is `pipeline apply`.
+//! - **Tests**: unit tests in `correct` and in `crate::model`; end to end
+//!   `tests/correction.rs`, `tests/optical.rs`.
 
 pub mod command;
 pub mod config;

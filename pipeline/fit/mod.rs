@@ -1,9 +1,17 @@
-//! The `fit` stage (`stages.fit`, METHOD.md section 5): the model from the calibration
-//! sessions. [`task`] gathers the kept calibration frames ([`calibration`]), chooses the
-//! degree and ridge when asked ([`select`]), fits ([`solve`]: [`prepare`] the sensors and
-//! blocks, [`design`] and [`qr`] the least-squares problems, [`field`] and [`stage`] the
-//! orientation then position iterations) and fixes the constants ([`constants`]).
-//! Its keys are [`config`]'s; its input and output types [`data`]'s.
+//! The `fit` stage: the model from a variant's calibration sessions (METHOD.md section 5).
+//!
+//! - **Keys**: `stages.fit` ([`config`]: basis, degree, method, solver, ridge, robust,
+//!   iterations, `select`, `reference_pose`).
+//! - **Output**: `OUT/variants/V/model.json` (the model file, `crate::model`).
+//! - **Core**: [`solve`] (orientation then position: [`prepare`] the sensors and the
+//!   blocks, [`design`] and [`qr`] the least-squares problems, [`field`] the fields and
+//!   residual targets, [`stage`] the iterations; and the direct fit), [`select`] (degree
+//!   and ridge by cross-validation), [`data`] (the input and output types, the refusals).
+//!   **Shell**: [`task`] gathers the kept calibration frames ([`calibration`]), fits,
+//!   fixes the constants ([`constants`]) and writes the model.
+//! - **Tests**: unit tests in `solve` (known fields recovered, hand-solvable cases),
+//!   `qr`, `select`; `cargo bench --bench fit`; end to end `tests/correction.rs`,
+//!   `tests/optical.rs` (constants from the truth, the direct fit).
 
 pub mod calibration;
 pub mod config;

@@ -1,7 +1,12 @@
 //! The model file: what the fit writes and apply reads (schema
-//! `schemas/model.schema.json`, format `pipeline-distortion-model`, versioned): its types
-//! and checks ([`file`]), its basis ([`basis`]) and its evaluation (`CompiledModel` in
-//! [`file`]), and reading it from disk ([`load`]).
+//! `schemas/model.schema.json`, format `pipeline-distortion-model`, versioned).
+//!
+//! - `file`: the model's types, its checks and its evaluation (`CompiledModel`: a pose
+//!   corrected by the fields of its zone, blended across boundaries, moved by the
+//!   constants' frame); unit tests there.
+//! - [`basis`]: monomials and Legendre products of total degree ≤ r, pointwise and 8
+//!   sensors at a time.
+//! - [`load`]: reading a model file from disk.
 
 pub mod basis;
 pub mod file;

@@ -1,7 +1,13 @@
-//! The `summarize` stage (`stages.summarize`): per-variant statistics tables and figures.
-//! [`task`] reads the sessions ([`read`]), computes the rows ([`tables`]: statistics per
-//! session, scope, metric and group; [`pooled`]: the same of every validation session
-//! together, in bounded memory) and draws the figures ([`figures`]).
+//! The `summarize` stage: a variant's statistics tables and figures.
+//!
+//! - **Keys**: `stages.summarize` ([`config`]: `bin_mm`, `figures`).
+//! - **Outputs** (`OUT/variants/V/`): `summary.{parquet,csv,md,tex}` ([`tables`]) and
+//!   `figures/` ([`figures`]).
+//! - **Core**: [`tables`] (N, mean, SD, RMS, median, P95, max before and after, per
+//!   session, scope, metric and group), [`pooled`] (the same of every validation session
+//!   together, exactly, in bounded memory), [`figures`]. **Shell**: [`task`], which reads
+//!   the sessions a few at a time ([`read`]).
+//! - **Tests**: unit tests in `tables` and `pooled`; end to end `tests/correction.rs`.
 
 pub mod config;
 pub mod figures;

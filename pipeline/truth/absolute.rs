@@ -11,7 +11,7 @@
 //! 1. *Registration* at ingest (`sessions/ID/truth.json`), from the *measured* positions of
 //!    the sensors within `optical.register_within_mm` of the transmitter, where distortion
 //!    is smallest (errors grow with the fourth power of the distance): rigid fit of every
-//!    such sensor position, trimmed ([`register`]). A few seconds with the object held
+//!    such sensor position, trimmed (`truth::registration::register`). A few seconds with the object held
 //!    close to the transmitter (a registration dwell) make it good to about 0.05° on the
 //!    simulated sessions.
 //! 2. *Constants from the truth* at the fit (`constants.method: truth` in the model, when
@@ -20,7 +20,7 @@
 //!    (`constants.frame`) and applied after the polynomials, so corrected poses are in the
 //!    transmitter frame the registration defines — also for `pipeline apply` later.
 //! 3. *Refinement* here, after apply: the truth is registered again onto the corrected
-//!    poses of every frame ([`register`]), and the absolute errors after correction use
+//!    poses of every frame (`truth::registration::register`), and the absolute errors after correction use
 //!    it; the refinement (angle and displacement between the two registrations, in the
 //!    variant's `truth.json`) is what the model's constants left — nearly nothing with
 //!    constants from the truth or a reference pose, the unobservable motion otherwise.
