@@ -25,7 +25,10 @@ pub fn all() -> Vec<(String, String)> {
             "frames.columns.json".into(),
             pretty(&crate::ingest::frames::spec(&[1, 2, 3, 4])),
         ),
-        ("truth.columns.json".into(), pretty(&crate::simulate::truth_spec())),
+        (
+            "truth.columns.json".into(),
+            pretty(&crate::simulate::session::truth_spec()),
+        ),
         (
             "aligned.columns.json".into(),
             pretty(&crate::pairs::tables::aligned_spec(&[1, 2, 3, 4])),

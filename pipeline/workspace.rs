@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use crate::common::frameset::FrameSet;
 use crate::common::object::Object;
-use crate::config::Session;
+use crate::config::study::Session;
 use crate::filter::rules::Fate;
 use crate::formats::records::RecordBuf;
 use crate::io::cache::ReadCache;

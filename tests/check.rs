@@ -203,7 +203,7 @@ stages:
         .replace("    resplit_fused: true\n", "    resplit_fused_lines: true\n")
         .replace("degree: 9", "degree: 4")
         .replace("bin_mm: wide", "bin_mm: 100")
-        + &pipeline::simulate::tetrahedron_yaml(200.0);
+        + &pipeline::simulate::session::tetrahedron_yaml(200.0);
     std::fs::write(dir.path().join("both.yaml"), fixed).unwrap();
     let r = pipeline(dir.path(), &["check", "both.yaml"]);
     assert_eq!(r.code, 0, "{}", r.all());

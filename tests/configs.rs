@@ -12,7 +12,7 @@ fn every_config_is_a_valid_study() {
             continue;
         }
         n += 1;
-        let loaded = pipeline::config::load(&p).unwrap_or_else(|e| panic!("{}:\n{}", p.display(), e.render()));
+        let loaded = pipeline::config::load::load(&p).unwrap_or_else(|e| panic!("{}:\n{}", p.display(), e.render()));
         let real = p.file_name().unwrap().to_string_lossy().starts_with("real-");
         if !real || have_real {
             assert!(
@@ -34,11 +34,11 @@ fn every_config_is_a_valid_study() {
 #[test]
 fn embedded_default_study_is_configs_default_yaml() {
     let text = std::fs::read_to_string(repo().join("configs/default.yaml")).unwrap();
-    assert_eq!(text, pipeline::config::DEFAULT_STUDY);
+    assert_eq!(text, pipeline::config::load::DEFAULT_STUDY);
     // and its object is the simulator's tetrahedron
-    let loaded = pipeline::config::load(&repo().join("configs/default.yaml")).unwrap();
+    let loaded = pipeline::config::load::load(&repo().join("configs/default.yaml")).unwrap();
     let object = loaded.study.object.unwrap();
-    let sim = pipeline::simulate::tetrahedron(200.0);
+    let sim = pipeline::simulate::session::tetrahedron(200.0);
     for (a, b) in object.stations.iter().zip(&sim.stations) {
         assert_eq!(a.station, b.station);
         assert!((a.t - b.t).norm() < 1e-5, "{a:?} {b:?}");

@@ -19,7 +19,7 @@ fn sample_study(dir: &Path, name: &str, stages: &str, sessions: Option<&str>) ->
     );
     let text = format!(
         "version: 1\nname: {name}\noutput: out-{name}\ntracker:\n  format: fastrak_ascii\n  stations: [1, 2, 3, 4]\n  output_list: [2, 4, 1]\n  units: in\n{}sessions:\n{}stages:\n{stages}",
-        pipeline::simulate::tetrahedron_yaml(200.0),
+        pipeline::simulate::session::tetrahedron_yaml(200.0),
         sessions.unwrap_or(&default_sessions)
     );
     let p = dir.join(format!("{name}.yaml"));
@@ -364,7 +364,7 @@ fn relative_metrics_do_not_depend_on_the_constants() {
         .code,
         0
     );
-    let loaded = pipeline::config::load(&repo().join("configs/default.yaml")).unwrap();
+    let loaded = pipeline::config::load::load(&repo().join("configs/default.yaml")).unwrap();
     let study = loaded.study;
     let object = study.object.clone().unwrap();
     let session = study.sessions.iter().find(|s| s.id == "val_a").unwrap();

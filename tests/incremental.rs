@@ -257,7 +257,7 @@ fn a_task_whose_output_was_removed_runs_again() {
 fn a_run_killed_at_any_moment_finishes_byte_identical_when_run_again() {
     use crate::util::{log_format, short_session, sim_session};
     use pipeline::config::raw::{RawFormat, RawLengthUnit};
-    use pipeline::simulate::{Defects, Protocol};
+    use pipeline::simulate::session::{Defects, Protocol};
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     // a small study (a 30 s calibration sweep, a 5 s validation), so that a run per

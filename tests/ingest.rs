@@ -10,7 +10,7 @@ use pipeline::common::columns::ColumnData;
 use pipeline::common::geometry::{angle_deg, quat_wxyz};
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
 use pipeline::io::parquet::read_table;
-use pipeline::simulate::{Defects, Protocol};
+use pipeline::simulate::session::{Defects, Protocol};
 
 use crate::util::{assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree};
 

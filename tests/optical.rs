@@ -27,7 +27,7 @@ fn study(dir: &std::path::Path, markers: &[(&str, [f64; 3])], optical_block: boo
     };
     let text = format!(
         "version: 1\nname: opt\noutput: out\ntracker: {{format: fastrak_ascii, stations: [1, 2, 3, 4], output_list: [2, 4, 1], units: in}}\n{}{block}sessions:\n  - {{id: cal, role: calibration, file: {s}/cal_optical.log.zst, optical: {s}/cal_optical.optical.csv.zst}}\n",
-        pipeline::simulate::tetrahedron_yaml(200.0),
+        pipeline::simulate::session::tetrahedron_yaml(200.0),
         s = s.display()
     );
     std::fs::write(dir.join("opt.yaml"), text).unwrap();
@@ -245,8 +245,8 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
 }
 
 /// `sample_sessions/cal_optical`'s simulation parameters (`generate.sh`), with `seed`.
-fn cal_optical_spec(seed: u64) -> pipeline::simulate::SessionSpec {
-    use pipeline::simulate::{Defects, Output, Protocol, SessionSpec};
+fn cal_optical_spec(seed: u64) -> pipeline::simulate::session::SessionSpec {
+    use pipeline::simulate::session::{Defects, Output, Protocol, SessionSpec};
     SessionSpec {
         id: "cal_optical".into(),
         seed,
@@ -283,7 +283,7 @@ fn optical_edited(
     change: impl Fn(&mut pipeline::simulate::optical::OpticalSpec),
     edit: impl Fn(&mut pipeline::formats::optical::Optical),
 ) -> std::path::PathBuf {
-    use pipeline::simulate::{Scene, optical, trajectory};
+    use pipeline::simulate::{optical, session::Scene, session::trajectory};
     let spec = cal_optical_spec(seed);
     let mut o = optical::OpticalSpec::default_for(seed);
     change(&mut o);
@@ -359,7 +359,7 @@ fn an_optical_recording_that_does_not_overlap_is_reported_and_the_direct_fit_ref
 /// registration dwell, fixes the same global rigid motion as the optical truth does.
 #[test]
 fn constants_from_a_reference_pose_agree_with_the_truth() {
-    use pipeline::simulate::{Scene, simulate_records};
+    use pipeline::simulate::session::{Scene, simulate_records};
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let spec = cal_optical_spec(31);

@@ -3,7 +3,7 @@
 
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
 use pipeline::simulate::report::{ReportKind, error_report};
-use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 use crate::util::{pipeline, repo, tree};
 
@@ -142,21 +142,21 @@ fn committed_sample_sessions_are_what_the_simulator_writes() {
     let script = std::fs::read_to_string(repo().join("sample_sessions/generate.sh")).unwrap();
     for (spec, edge) in sample_specs() {
         let mut scene = Scene::default_scene();
-        scene.object = simulate::tetrahedron(edge);
+        scene.object = session::tetrahedron(edge);
         assert!(
             script.contains(&format!("--id {} ", spec.id)),
             "generate.sh and this test disagree on {}",
             spec.id
         );
-        let records = simulate::simulate_records(&scene, &spec);
-        let (log, _) = simulate::write_log(&records, &spec).unwrap();
-        let committed = std::fs::read(repo().join("sample_sessions").join(simulate::log_name(&spec))).unwrap();
+        let records = session::simulate_records(&scene, &spec);
+        let (log, _) = session::write_log(&records, &spec).unwrap();
+        let committed = std::fs::read(repo().join("sample_sessions").join(session::log_name(&spec))).unwrap();
         // compare decompressed: zstd's bytes may differ between library versions
         let committed = zstd::decode_all(&committed[..]).unwrap();
         assert!(
             committed == log,
             "sample_sessions/{} is not what the simulator writes: run sample_sessions/generate.sh",
-            simulate::log_name(&spec)
+            session::log_name(&spec)
         );
         for (ext, write) in [
             (
@@ -167,9 +167,9 @@ fn committed_sample_sessions_are_what_the_simulator_writes() {
         ] {
             let optical = repo().join(format!("sample_sessions/{}.optical.{ext}.zst", spec.id));
             if optical.exists() {
-                let o = simulate::optical::simulate(
-                    &simulate::trajectory(&scene, &spec),
-                    &simulate::optical::OpticalSpec::default_for(spec.seed),
+                let o = pipeline::simulate::optical::simulate(
+                    &session::trajectory(&scene, &spec),
+                    &pipeline::simulate::optical::OpticalSpec::default_for(spec.seed),
                 );
                 let committed = zstd::decode_all(&std::fs::read(&optical).unwrap()[..]).unwrap();
                 assert!(
@@ -191,7 +191,7 @@ fn mean(line: &str, what: &str) -> f64 {
 fn default_scene_has_the_thesis_magnitudes() {
     let scene = Scene::default_scene();
     let spec = &sample_specs()[0].0;
-    let records = simulate::simulate_records(&scene, spec);
+    let records = session::simulate_records(&scene, spec);
     let report = error_report(&scene, &records, ReportKind::Measured);
     let inside = report.lines().find(|l| l.contains("inside")).unwrap();
     let (d, r) = (mean(inside, "distance"), mean(inside, "rotation"));
@@ -213,7 +213,7 @@ fn errors_explode_near_the_slab() {
         let (mb, _) = scene.field.measure(&b, &q, None);
         ((mb - ma).norm() - 200.0).abs()
     };
-    let (mid, near) = (err(0.0), err(pipeline::simulate::SLAB_Z_MM - 50.0));
+    let (mid, near) = (err(0.0), err(pipeline::simulate::session::SLAB_Z_MM - 50.0));
     assert!(
         near > 5.0 * mid && near > 20.0,
         "mid-volume {mid} mm, 5 cm above the slab {near} mm"

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
-use pipeline::simulate::{self, Defects, Output as SimOutput, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{self, Defects, Output as SimOutput, Protocol, Scene, SessionSpec};
 
 /// The repository root.
 pub fn repo() -> PathBuf {
@@ -96,7 +96,7 @@ pub fn sim_session(
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let paths = simulate::write_session(&Scene::default_scene(), &spec, dir).expect("simulate");
+    let paths = session::write_session(&Scene::default_scene(), &spec, dir).expect("simulate");
     paths[0].clone()
 }
 
@@ -118,7 +118,7 @@ pub fn short_session(dir: &Path, id: &str, seed: u64) -> PathBuf {
 pub fn study(dir: &Path, name: &str, sessions: &str) -> PathBuf {
     let text = format!(
         "version: 1\nname: {name}\noutput: out\ntracker:\n  format: fastrak_ascii\n  stations: [1, 2, 3, 4]\n  output_list: [2, 4, 1]\n  units: in\n{}sessions:\n{sessions}",
-        simulate::tetrahedron_yaml(200.0)
+        session::tetrahedron_yaml(200.0)
     );
     let p = dir.join(format!("{name}.yaml"));
     std::fs::write(&p, text).unwrap();

@@ -10,7 +10,7 @@ fn study(dir: &std::path::Path, extra: &str) {
     let s = repo().join("sample_sessions");
     let text = format!(
         "version: 1\nname: sweep\noutput: out\ntracker:\n  format: fastrak_ascii\n  stations: [1, 2, 3, 4]\n  output_list: [2, 4, 1]\n  units: in\n{}sessions:\n  - {{id: cal, role: calibration, file: {s}/cal.log.zst}}\n  - {{id: val_a, role: validation, file: {s}/val_a.log.zst}}\nstages:\n  filter:\n    calibration: {{max_radius_mm: 750, half_space: {{normal: [0, 0, 1], offset_mm: 350}}}}\n  fit: {{degree: 3}}\n{extra}",
-        pipeline::simulate::tetrahedron_yaml(200.0),
+        pipeline::simulate::session::tetrahedron_yaml(200.0),
         s = s.display()
     );
     std::fs::write(dir.join("sweep.yaml"), text).unwrap();

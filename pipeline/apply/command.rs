@@ -12,11 +12,11 @@ use std::path::PathBuf;
 
 use crate::apply::correct as apply;
 use crate::common::provenance::Provenance;
-use crate::config::Session;
 use crate::config::paths::stem;
 use crate::config::paths::valid_id;
 use crate::config::raw::RawRole;
 use crate::config::raw::{RawFormat, RawLengthUnit, RawStationList, RawTracker};
+use crate::config::study::Session;
 use crate::config::tracker::tracker_from_raw;
 use crate::ingest::config::Ingest;
 use crate::ingest::task::IngestError;

@@ -9,7 +9,7 @@ use crate::common::object::MissingStation;
 use crate::config::raw::RawRole;
 use crate::config::study::NoObject;
 use crate::config::variants::Variant;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::filter::partition;
 use crate::filter::rules::fate_name;
 use crate::io::error::IoError;

@@ -8,7 +8,7 @@ use crate::common::frameset::FrameSet;
 use crate::common::geometry::{Quat, Vec3, angle_deg};
 use crate::common::object::{MissingStation, Object};
 use crate::common::provenance::Provenance;
-use crate::config::Session;
+use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::json::write_json;

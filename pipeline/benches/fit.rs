@@ -16,7 +16,7 @@ use pipeline::fit::data::FitData;
 use pipeline::fit::qr::TallQr;
 use pipeline::fit::solve::fit;
 use pipeline::formats::records::{Record, RecordBuf};
-use pipeline::simulate::{Scene, tetrahedron};
+use pipeline::simulate::session::{Scene, tetrahedron};
 
 /// `n` frames: random poses in the calibration volume, measured through the default field.
 fn frames(n: usize) -> FitData {

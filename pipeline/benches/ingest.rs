@@ -12,7 +12,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
-use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 const TARGET_BYTES: usize = 100_000_000;
 
@@ -42,8 +42,8 @@ fn make_log(path: &Path, seed: u64) {
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let records = simulate::simulate_records(&Scene::default_scene(), &spec);
-    let (one, _) = simulate::write_log(&records, &spec).unwrap();
+    let records = session::simulate_records(&Scene::default_scene(), &spec);
+    let (one, _) = session::write_log(&records, &spec).unwrap();
     let mut out = Vec::with_capacity(TARGET_BYTES + one.len());
     while out.len() < TARGET_BYTES {
         out.extend_from_slice(&one);

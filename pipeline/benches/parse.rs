@@ -13,7 +13,7 @@ use pipeline::formats::fastrak_binary::BinaryReader;
 use pipeline::formats::output_list::{Encoding, Layout};
 use pipeline::formats::records::RecordBuf;
 use pipeline::ingest::frames::{FrameAssembler, FrameBatch};
-use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 /// About `mb` MB of log: a simulated 60 s sweep, repeated.
 fn log(list: &[u16], format: RawFormat, mb: usize) -> Vec<u8> {
@@ -34,8 +34,8 @@ fn log(list: &[u16], format: RawFormat, mb: usize) -> Vec<u8> {
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let records = simulate::simulate_records(&Scene::default_scene(), &spec);
-    let (one, _) = simulate::write_log(&records, &spec).unwrap();
+    let records = session::simulate_records(&Scene::default_scene(), &spec);
+    let (one, _) = session::write_log(&records, &spec).unwrap();
     let mut out = Vec::with_capacity(mb << 20);
     while out.len() < mb << 20 {
         out.extend_from_slice(&one);

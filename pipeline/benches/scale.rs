@@ -12,7 +12,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
-use pipeline::simulate::{self, Defects, Output, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-data/scale")
@@ -34,10 +34,10 @@ fn session_log(i: usize) -> PathBuf {
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let path = data_dir().join(simulate::log_name(&spec));
+    let path = data_dir().join(session::log_name(&spec));
     if !path.exists() {
-        let records = simulate::simulate_records(&Scene::default_scene(), &spec);
-        let (log, _) = simulate::write_log(&records, &spec).unwrap();
+        let records = session::simulate_records(&Scene::default_scene(), &spec);
+        let (log, _) = session::write_log(&records, &spec).unwrap();
         std::fs::create_dir_all(data_dir()).unwrap();
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, zstd::encode_all(&log[..], 3).unwrap()).unwrap();

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use pipeline::config::{self, Loaded, StudyError};
+use pipeline::config::{self, load::Loaded, load::StudyError};
 
 pub const FAILURE: u8 = 1;
 pub const USAGE: u8 = 2;
@@ -35,8 +35,8 @@ pub fn report<E: std::error::Error>(r: Result<(), E>) -> ExitCode {
 /// The study at `study`, or the embedded default study.
 pub fn load(study: Option<&Path>) -> Result<Loaded, StudyError> {
     match study {
-        Some(p) => config::load(p),
-        None => config::load_default(),
+        Some(p) => config::load::load(p),
+        None => config::load::load_default(),
     }
 }
 

@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 
-use pipeline::config::Study;
+use pipeline::config::study::Study;
 use pipeline::run::report::{Observer, TaskReport};
 use pipeline::run::task::Task;
 

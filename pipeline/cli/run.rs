@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use pipeline::config::Study;
+use pipeline::config::study::Study;
 use pipeline::config::variants::Variant;
 use pipeline::run::execute::{self, Force, Options, Selection};
 use pipeline::run::report::{RunReport, TaskError, TaskOutput, TaskReport};

@@ -9,7 +9,10 @@ use clap::{Args, ValueEnum};
 
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
 use pipeline::simulate::report::{ReportKind, error_report};
-use pipeline::simulate::{Defects, Noise, OpticalFile, Output, Protocol, Scene, SessionSpec};
+use pipeline::simulate::{
+    session::Defects, session::Noise, session::OpticalFile, session::Output, session::Protocol, session::Scene,
+    session::SessionSpec,
+};
 
 use super::exit;
 
@@ -158,7 +161,7 @@ enum SceneError {
 impl SimulateArgs {
     fn scene(&self) -> Result<Scene, SceneError> {
         let mut s = Scene::default_scene();
-        s.object = pipeline::simulate::tetrahedron(self.edge_mm);
+        s.object = pipeline::simulate::session::tetrahedron(self.edge_mm);
         if let Some(path) = &self.scene {
             s.field = pipeline::io::json::read_json(path)?;
         }
@@ -211,7 +214,7 @@ impl SimulateArgs {
 /// Runs the command.
 pub fn exec(args: &SimulateArgs) -> ExitCode {
     if args.print_object {
-        print!("{}", pipeline::simulate::tetrahedron_yaml(args.edge_mm));
+        print!("{}", pipeline::simulate::session::tetrahedron_yaml(args.edge_mm));
         return ExitCode::SUCCESS;
     }
     let dir = args.out.clone().expect("clap requires --out");
@@ -220,7 +223,7 @@ pub fn exec(args: &SimulateArgs) -> ExitCode {
         Err(e) => return exit::report(Err(e)),
     };
     let spec = args.spec();
-    let paths = match pipeline::simulate::write_session(&scene, &spec, &dir) {
+    let paths = match pipeline::simulate::session::write_session(&scene, &spec, &dir) {
         Ok(p) => p,
         Err(e) => return exit::report(Err(e)),
     };
@@ -232,7 +235,7 @@ pub fn exec(args: &SimulateArgs) -> ExitCode {
             OpticalFormat::Csv => OpticalFile::Csv,
             OpticalFormat::C3d => OpticalFile::C3d,
         };
-        match pipeline::simulate::write_optical(&scene, &spec, format, &dir) {
+        match pipeline::simulate::session::write_optical(&scene, &spec, format, &dir) {
             Ok(w) => println!(
                 "wrote {} ({} markers, {} frames)",
                 w.path.display(),
@@ -243,7 +246,7 @@ pub fn exec(args: &SimulateArgs) -> ExitCode {
         }
     }
     if args.report {
-        let records = pipeline::simulate::simulate_records(&scene, &spec);
+        let records = pipeline::simulate::session::simulate_records(&scene, &spec);
         for kind in [ReportKind::Skew, ReportKind::Distortion, ReportKind::Measured] {
             print!("{}", error_report(&scene, &records, kind));
         }

@@ -3,7 +3,7 @@
 //! panic, and every problem reported has its line. Seeded (ChaCha8).
 
 use crate::common::random::Rng;
-use crate::config::{DEFAULT_STUDY, StudyError, load_str};
+use crate::config::{load::DEFAULT_STUDY, load::StudyError, load::load_str};
 
 const CASES: u64 = 300;
 

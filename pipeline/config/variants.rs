@@ -414,8 +414,8 @@ fn culprit(overrides: &[(String, Value, YamlPath)], param: &YamlPath) -> Option<
 mod tests {
     use super::*;
 
-    fn load(text: &str) -> Result<super::super::Loaded, super::super::StudyError> {
-        super::super::load_str(text, "t.yaml", Path::new("."))
+    fn load(text: &str) -> Result<crate::config::load::Loaded, crate::config::load::StudyError> {
+        crate::config::load::load_str(text, "t.yaml", Path::new("."))
     }
 
     const HEAD: &str = "version: 1\nname: t\ntracker: {format: fastrak_ascii, stations: [1, 2], units: in}\nobject:\n  stations:\n    - {station: 1, position_mm: [0, 0, 0], euler_deg: [0, 0, 0]}\n    - {station: 2, position_mm: [100, 0, 0], euler_deg: [0, 0, 0]}\nsessions: [{id: a, role: calibration, file: a.log}]\n";
@@ -468,7 +468,7 @@ mod tests {
             "{HEAD}variants:\n  - set: {{fit.degre: 3}}\n  - set: {{fit.degree: 9}}\nsweeps:\n  - name: s\n    over: [{{param: fit.method, values: [difference, gradiant]}}]\n"
         );
         let e = load(&text).unwrap_err();
-        let super::super::StudyError::Invalid { problems, .. } = e else {
+        let crate::config::load::StudyError::Invalid { problems, .. } = e else {
             panic!()
         };
         let paths: Vec<String> = problems.iter().map(|p| p.path.to_string()).collect();
@@ -493,7 +493,7 @@ mod tests {
         let text = format!(
             "{HEAD}sweeps:\n  - {{name: s, over: [{{param: fit.degree, values: [2, 3]}}], repeat: 2}}\nreference:\n  source: thesis\n  rows:\n    s_degree=2: {{distance_mm: [6.0, 2.9]}}\n    s_degree=3_r1: {{rotation_deg: [0.5, 0.1]}}\n    s_degre=3: {{distance_mm: [1, 1]}}\n"
         );
-        let Err(super::super::StudyError::Invalid { problems, .. }) = load(&text) else {
+        let Err(crate::config::load::StudyError::Invalid { problems, .. }) = load(&text) else {
             panic!("accepted")
         };
         assert_eq!(problems.len(), 1, "{problems:?}");

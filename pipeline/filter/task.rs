@@ -4,7 +4,7 @@
 use crate::config::raw::RawRole;
 use crate::config::study::NoObject;
 use crate::config::variants::Variant;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::filter::config::FilterParams;
 use crate::filter::rules::{self, FilterInput, FilterReport};
 use crate::filter::{partition, selection};

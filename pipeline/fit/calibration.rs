@@ -4,7 +4,7 @@
 
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::object::MissingStation;
-use crate::config::Session;
+use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::fit::data::FitData;
 use crate::io::error::IoError;

@@ -10,7 +10,7 @@ use crate::common::geometry::{Vec3, angle_deg, canonical, quat_from_fastrak_eule
 use crate::common::object::{MissingStation, Object};
 use crate::common::zones::Straddling;
 use crate::config::variants::Variant;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::fit::config::FitParams;
 use crate::fit::config::RawReferencePose;
 use crate::io::error::IoError;

@@ -273,7 +273,7 @@ pub(crate) mod tests {
     use nalgebra::UnitQuaternion;
 
     pub(crate) fn tetra() -> Object {
-        crate::simulate::tetrahedron(200.0)
+        crate::simulate::session::tetrahedron(200.0)
     }
 
     /// A model with given zones, in the file format (for evaluation).

@@ -9,7 +9,7 @@
 use crate::config::study::NoObject;
 
 use crate::config::variants::Variant;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::fit::calibration::{self, Calibration, CalibrationError};
 use crate::fit::config::FitParams;
 use crate::fit::config::Method;

@@ -16,7 +16,7 @@ use crate::formats::fastrak_binary::BinaryReader;
 use crate::formats::output_list::{Encoding, Layout};
 use crate::formats::records::RecordBuf;
 use crate::formats::table::{GroupSettings, TableOrientation, TableReader, TableSettings, TimeUnit};
-use crate::simulate::{Defects, Output, Protocol, Scene, SessionSpec};
+use crate::simulate::{session::Defects, session::Output, session::Protocol, session::Scene, session::SessionSpec};
 
 /// Cases per property.
 const CASES: u64 = 150;
@@ -37,8 +37,10 @@ fn valid_log(format: RawFormat, list: &[u16], seed: u64) -> Vec<u8> {
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let records = crate::simulate::simulate_records(&Scene::default_scene(), &spec);
-    crate::simulate::write_log(&records, &spec).expect("a valid log").0
+    let records = crate::simulate::session::simulate_records(&Scene::default_scene(), &spec);
+    crate::simulate::session::write_log(&records, &spec)
+        .expect("a valid log")
+        .0
 }
 
 /// Random bytes, biased towards what the readers look at (digits, headers, spaces, line
@@ -271,7 +273,7 @@ fn optical_recordings_never_panic() {
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let traj = crate::simulate::trajectory(&scene, &spec);
+    let traj = crate::simulate::session::trajectory(&scene, &spec);
     let o = crate::simulate::optical::simulate(&traj, &crate::simulate::optical::OpticalSpec::default_for(4));
     let csv = crate::formats::optical::vicon_csv::write(&o).into_bytes();
     let c3d = crate::formats::optical::c3d::write(&o);

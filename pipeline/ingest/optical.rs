@@ -9,7 +9,7 @@ use crate::common::geometry::Vec3;
 use crate::common::object::{MissingStation, Object};
 use crate::common::provenance::Provenance;
 use crate::config::study::OpticalSetup;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::formats::optical::Optical;
 use crate::io::error::IoError;
 use crate::io::json::write_json;

@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::common::provenance::Provenance;
-use crate::config::Session;
 use crate::config::raw::RawFormat;
+use crate::config::study::Session;
 use crate::formats::diagnostics::{self, Diagnostic, Reason, count_by_reason};
 use crate::formats::fastrak::FastrakSettings;
 use crate::formats::fastrak_ascii::{AsciiReader, length_hint};

@@ -3,7 +3,7 @@
 
 use crate::common::object::MissingStation;
 use crate::config::study::NoObject;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::io::error::IoError;
 use crate::io::parquet::{ParquetError, write_table};
 use crate::layout;

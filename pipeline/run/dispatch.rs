@@ -2,7 +2,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::run::plan::Plan;
 use crate::run::report::{Observer, TaskError, TaskOutput};
 use crate::run::task::Task;

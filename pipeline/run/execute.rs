@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::config::Study;
+use crate::config::study::Study;
 use crate::run::dispatch::{self, Context};
 use crate::run::inputs::{Checked, check};
 use crate::run::plan::Plan;

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use crate::config::Study;
+use crate::config::study::Study;
 use crate::run::stamps::{self, Stamp};
 use crate::run::task::Task;
 

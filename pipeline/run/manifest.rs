@@ -61,7 +61,7 @@ pub struct Manifest {
 }
 
 /// The manifest of a finished run.
-pub fn of_run(study: &crate::config::Study, report: &RunReport, started: f64, jobs: usize) -> Manifest {
+pub fn of_run(study: &crate::config::study::Study, report: &RunReport, started: f64, jobs: usize) -> Manifest {
     let tasks = report
         .tasks
         .iter()

@@ -18,8 +18,8 @@
 
 use std::collections::BTreeSet;
 
-use crate::config::Study;
 use crate::config::raw::RawRole;
+use crate::config::study::Study;
 use crate::pairs::config::AlignMode;
 use crate::run::task::Task;
 
@@ -127,7 +127,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut yaml = format!(
             "version: 1\nname: t\ntracker: {{format: fastrak_ascii, stations: [1, 2, 3, 4], units: in}}\n{}sessions:\n",
-            crate::simulate::tetrahedron_yaml(200.0)
+            crate::simulate::session::tetrahedron_yaml(200.0)
         );
         for (id, role) in sessions {
             std::fs::write(dir.path().join(format!("{id}.log")), b"").unwrap();
@@ -135,7 +135,7 @@ mod tests {
         }
         yaml.push_str(stages);
         yaml.push_str(variants);
-        crate::config::load_str(&yaml, "t.yaml", dir.path())
+        crate::config::load::load_str(&yaml, "t.yaml", dir.path())
             .expect("valid")
             .study
     }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use crate::apply::task::{ApplyError, ApplyOutcome};
-use crate::config::Study;
+use crate::config::study::Study;
 use crate::filter::rules::FilterReport;
 use crate::filter::task::FilterError;
 use crate::fit::task::{FitOutcome, FitTaskError};

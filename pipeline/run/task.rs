@@ -1,7 +1,7 @@
 //! One unit of work: a stage applied to exactly what it needs (a session, a variant, both,
 //! an alignment mode), as an enum whose variants hold their own keys.
 
-use crate::config::Study;
+use crate::config::study::Study;
 use crate::pairs::config::AlignMode;
 use crate::run::stage::Stage;
 

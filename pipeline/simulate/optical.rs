@@ -96,7 +96,10 @@ pub fn simulate(traj: &Trajectory, spec: &OpticalSpec) -> Optical {
 mod tests {
     use super::*;
     use crate::formats::optical::{c3d, read, vicon_csv};
-    use crate::simulate::{Defects, Output, Protocol, Scene, SessionSpec, simulate_records, trajectory};
+    use crate::simulate::{
+        session::Defects, session::Output, session::Protocol, session::Scene, session::SessionSpec,
+        session::simulate_records, session::trajectory,
+    };
 
     fn session() -> (Scene, SessionSpec) {
         let spec = SessionSpec {

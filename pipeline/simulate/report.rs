@@ -2,7 +2,7 @@
 //! cause (the stations' sampling skew, the distortion, and what the tracker reports).
 
 use crate::common::metrics::pair_errors;
-use crate::simulate::{SLAB_Z_MM, Scene, SimRecord};
+use crate::simulate::{session::SLAB_Z_MM, session::Scene, session::SimRecord};
 
 /// What `--report` measures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -9,7 +9,7 @@ use serde_json::Value;
 
 use crate::config::variants::Variant;
 use crate::figures::canvas::Canvas;
-use crate::figures::{GREYISH, LinePanel, PALETTE, Series, line_chart};
+use crate::figures::{charts::GREYISH, charts::LinePanel, charts::PALETTE, charts::Series, charts::line_chart};
 use crate::study_tables::rows::VariantRow;
 use crate::summarize::tables::{POOLED, mean_sd};
 

@@ -13,7 +13,7 @@
 //! every variant.
 
 use crate::common::provenance::Provenance;
-use crate::config::Study;
+use crate::config::study::Study;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::json::write_text;
@@ -89,7 +89,7 @@ pub fn run(study: &Study, variants: &[&Variant], ws: &Workspace) -> Result<Study
     for sw in sweeps {
         if let Some(c) = figures::sweep_figure(&study.name, sw, variants, &rows) {
             let p = layout::figure(&layout::study_dir(out), &format!("sweep-{sw}"));
-            crate::figures::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))?;
+            crate::figures::charts::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))?;
         }
     }
     let (md, tex) = headline::headline_tables(&study.name, &rows, &repeats, study.raw.reference.as_ref());

@@ -11,7 +11,9 @@
 //! The study's sweep figures are `crate::study_tables::figures`'.
 
 use crate::figures::canvas::Canvas;
-use crate::figures::{LinePanel, PALETTE, ScatterPanel, Series, line_chart, scatter_chart};
+use crate::figures::{
+    charts::LinePanel, charts::PALETTE, charts::ScatterPanel, charts::Series, charts::line_chart, charts::scatter_chart,
+};
 use crate::summarize::tables::{POOLED, SummaryRow, mean_sd};
 
 /// `(lower, upper)` of a bin label `"100-200 mm"`.

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use crate::common::columns::NamedTable;
-use crate::config::Session;
+use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::parquet::read_columns;

@@ -10,7 +10,7 @@
 use crate::common::provenance::Provenance;
 use crate::config::raw::RawRole;
 use crate::config::variants::Variant;
-use crate::config::{Session, Study};
+use crate::config::{study::Session, study::Study};
 use crate::figures::canvas::Canvas;
 use crate::io::error::IoError;
 use crate::io::json::write_text;
@@ -170,7 +170,7 @@ fn draw_figures(
     let dir = layout::variant_dir(ws.out(), &variant.name);
     let draw = |c: Canvas, stem: &str| {
         let p = layout::figure(&dir, stem);
-        crate::figures::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))
+        crate::figures::charts::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))
     };
     let title = format!(
         "{}, variant {}: pair errors by distance from the transmitter",
