@@ -54,7 +54,7 @@ pub enum InspectError {
     #[error("{}: {source}", path.display())]
     Read { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
-    Parquet(#[from] crate::io::parquet::ParquetError),
+    Parquet(#[from] crate::io::parquet::error::ParquetError),
     #[error("{}: {source}", path.display())]
     Optical {
         path: PathBuf,
@@ -389,7 +389,7 @@ fn describe_diagnostics(out: &mut String, diags: &[Diagnostic]) {
 }
 
 fn parquet(path: &std::path::Path) -> Result<String, InspectError> {
-    let t = crate::io::parquet::read_table(path)?;
+    let t = crate::io::parquet::read::read_table(path)?;
     let mut out = String::new();
     let _ = writeln!(
         out,

@@ -17,7 +17,7 @@ use crate::formats::records::RecordBuf;
 use crate::io::cache::ReadCache;
 use crate::io::error::IoError;
 use crate::io::json::read_json;
-use crate::io::parquet::{read_columns, read_table};
+use crate::io::parquet::{read::read_columns, read::read_table};
 use crate::layout;
 use crate::pairs::config::AlignMode;
 use crate::pairs::errors::PairErrorTable;

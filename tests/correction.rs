@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use pipeline::common::columns::ColumnData;
-use pipeline::io::parquet::read_table;
+use pipeline::io::parquet::read::read_table;
 
 use crate::util::{Run, pipeline, repo};
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use pipeline::common::columns::ColumnData;
 use pipeline::common::geometry::{angle_deg, quat_wxyz};
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
-use pipeline::io::parquet::read_table;
+use pipeline::io::parquet::read::read_table;
 use pipeline::simulate::session::{Defects, Protocol};
 
 use crate::util::{assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree};

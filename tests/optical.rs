@@ -2,7 +2,7 @@
 //! frame, drops counted, bad setups refused.
 
 use pipeline::common::columns::ColumnData;
-use pipeline::io::parquet::read_table;
+use pipeline::io::parquet::read::read_table;
 
 use crate::util::{pipeline, repo};
 
@@ -199,7 +199,7 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
     assert_eq!(json("out/variants/direct/model.json")["constants"]["method"], "direct");
     // the absolute errors, pooled validation sensors: corrected far below measured, and
     // the object-only fit within 20% of the direct fit (issue 5)
-    let rows = pipeline::io::parquet::read_table(&d.join("out/study/variants.parquet")).unwrap();
+    let rows = pipeline::io::parquet::read::read_table(&d.join("out/study/variants.parquet")).unwrap();
     let s = |n: &str| match rows.column(n) {
         Some(ColumnData::Str(v)) => v.clone(),
         Some(ColumnData::ConstStr(v, k)) => vec![v.clone(); *k],

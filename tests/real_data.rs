@@ -2,7 +2,7 @@
 //! shipped in `configs/`: the counts FORMATS.md and the issue give.
 
 use pipeline::common::columns::ColumnData;
-use pipeline::io::parquet::read_table;
+use pipeline::io::parquet::read::read_table;
 
 use crate::util::{pipeline, real_data, repo};
 

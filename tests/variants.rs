@@ -2,7 +2,7 @@
 //! variant's failure isolated, `--variant`.
 
 use pipeline::common::columns::ColumnData;
-use pipeline::io::parquet::read_table;
+use pipeline::io::parquet::read::read_table;
 
 use crate::util::{pipeline, repo};
 

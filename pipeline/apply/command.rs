@@ -21,7 +21,7 @@ use crate::config::tracker::tracker_from_raw;
 use crate::ingest::config::Ingest;
 use crate::ingest::task::IngestError;
 use crate::io::error::IoError;
-use crate::io::parquet::ParquetError;
+use crate::io::parquet::error::ParquetError;
 use crate::layout;
 use crate::model::file::Model;
 
@@ -204,7 +204,7 @@ fn correct_file(
         .with("model", args.model.display().to_string())
         .with("model_hash", model.provenance.config_hash.clone());
     let path = layout::session_corrected(&args.out, &id, "parquet");
-    crate::io::parquet::write_table(&path, &apply::spec(), table, &meta)?;
+    crate::io::parquet::write::write_table(&path, &apply::spec(), table, &meta)?;
     Ok(format!(
         "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box ({} defective lines) -> {}",
         file.display(),

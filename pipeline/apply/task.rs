@@ -14,7 +14,7 @@ use crate::filter::partition;
 use crate::filter::rules::fate_name;
 use crate::io::error::IoError;
 use crate::io::json::write_json;
-use crate::io::parquet::{ParquetError, write_table};
+use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::model::file::{CompiledModel, Model, ModelError};
 use crate::pairs::errors::{PairErrorTable, pair_table};

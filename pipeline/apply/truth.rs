@@ -12,7 +12,7 @@ use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::json::write_json;
-use crate::io::parquet::{ParquetError, write_table};
+use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::truth::absolute::{self, AbsoluteError, TruthReport};
 use crate::truth::registration::{Registration, register};

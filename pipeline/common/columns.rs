@@ -24,6 +24,37 @@ pub enum ColumnType {
     Utf8,
 }
 
+/// How a column is stored: its Parquet encoding and compression, chosen per kind of
+/// values by measurement (ARCHITECTURE.md, "Lean outputs", has the figures).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Storage {
+    /// Byte-stream split, zstd: floats that vary smoothly or regularly (times), and the
+    /// small tables' floats.
+    Smooth,
+    /// Byte-stream split, lz4: computed floats, whose low mantissa bytes are noise (zstd
+    /// saves 3 % of them at twice the time).
+    Computed,
+    /// Dictionary, zstd: floats read from decimal text (a few thousand distinct values per
+    /// row group: a third of their byte-stream-split size).
+    Reported,
+    /// Delta binary packed, zstd: indices and counters.
+    Delta,
+    /// Dictionary, zstd: labels (strings, stations, flags).
+    Dictionary,
+}
+
+impl Storage {
+    /// The storage of a column of type `ty` unless its spec says otherwise.
+    pub fn default_for(ty: ColumnType) -> Storage {
+        match ty {
+            ColumnType::F64 => Storage::Smooth,
+            ColumnType::U64 | ColumnType::U32 | ColumnType::I64 => Storage::Delta,
+            ColumnType::U8 | ColumnType::Bool | ColumnType::Utf8 => Storage::Dictionary,
+        }
+    }
+}
+
 /// One column of a table contract.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ColumnSpec {
@@ -34,6 +65,7 @@ pub struct ColumnSpec {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unit: Option<&'static str>,
     pub description: String,
+    pub storage: Storage,
 }
 
 impl ColumnSpec {
@@ -49,11 +81,17 @@ impl ColumnSpec {
             nullable: false,
             unit,
             description: description.into(),
+            storage: Storage::default_for(ty),
         }
     }
     /// The same column, allowed to hold nulls.
     pub fn nullable(mut self) -> Self {
         self.nullable = true;
+        self
+    }
+    /// The same column, stored as `storage`.
+    pub fn stored(mut self, storage: Storage) -> Self {
+        self.storage = storage;
         self
     }
 }
@@ -100,6 +138,9 @@ pub enum ColumnData {
     Char(Vec<u8>),
     /// The same string in every row (the session id), without materialising it per row.
     ConstStr(String, usize),
+    /// Strings from a few distinct values (pair names, statuses, zones): each row's index
+    /// into `values`. Written as a dictionary, read back so by [`NamedTable::labels`].
+    Labels(Vec<u16>, std::sync::Arc<[String]>),
 }
 
 impl ColumnData {
@@ -116,6 +157,7 @@ impl ColumnData {
             ColumnData::Str(v) => v.len(),
             ColumnData::Char(v) => v.len(),
             ColumnData::ConstStr(_, n) => *n,
+            ColumnData::Labels(k, _) => k.len(),
         }
     }
     pub fn is_empty(&self) -> bool {
@@ -211,6 +253,15 @@ impl NamedTable {
         match self.column(name) {
             Some(ColumnData::Str(v)) => Ok(v),
             _ => Err(Self::missing(name, "utf8")),
+        }
+    }
+
+    /// The label column `name` (a string column read as labels): each row's index into
+    /// the values.
+    pub fn labels(&self, name: &str) -> Result<(&[u16], &[String]), ColumnError> {
+        match self.column(name) {
+            Some(ColumnData::Labels(k, v)) => Ok((k, v)),
+            _ => Err(Self::missing(name, "labels")),
         }
     }
 

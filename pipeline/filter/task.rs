@@ -10,7 +10,7 @@ use crate::filter::rules::{self, FilterInput, FilterReport};
 use crate::filter::{partition, selection};
 use crate::io::error::IoError;
 use crate::io::json::write_json;
-use crate::io::parquet::{ParquetError, write_table};
+use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::workspace::Workspace;
 

@@ -8,7 +8,7 @@ use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::fit::data::FitData;
 use crate::io::error::IoError;
-use crate::io::parquet::read_metadata;
+use crate::io::parquet::read::read_metadata;
 use crate::layout;
 use crate::model::file::SourceSession;
 use crate::truth::registration::Registration;
@@ -33,7 +33,7 @@ pub enum CalibrationError {
     #[error(transparent)]
     Io(#[from] IoError),
     #[error(transparent)]
-    Metadata(#[from] crate::io::parquet::ParquetError),
+    Metadata(#[from] crate::io::parquet::error::ParquetError),
     #[error(transparent)]
     Stations(#[from] MissingStation),
     #[error("fit.method: direct needs an optical truth for every calibration session; {session} has {why}")]

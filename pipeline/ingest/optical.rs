@@ -13,7 +13,7 @@ use crate::config::{study::Session, study::Study};
 use crate::formats::optical::Optical;
 use crate::io::error::IoError;
 use crate::io::json::write_json;
-use crate::io::parquet::{ParquetError, write_table};
+use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::truth::clock::{self, ClockError, Offset};
 use crate::truth::registration::{IngestTruth, register};

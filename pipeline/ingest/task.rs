@@ -29,7 +29,7 @@ use crate::formats::source::{Source, SourceDigest, for_each_chunk};
 use crate::formats::table::{TableError, TableReader, TimeOrigin};
 use crate::ingest::config::Ingest;
 use crate::ingest::frames::{self, FrameAssembler, FrameBatch, FrameCounts};
-use crate::io::parquet::{ParquetError, TableWriter};
+use crate::io::parquet::{error::ParquetError, write::TableWriter};
 use crate::layout;
 
 /// Version of the ingest stage's output; bumped when the same input would give other rows.

@@ -57,6 +57,7 @@ pub fn to_csv(spec: &TableSpec, t: &Table) -> String {
                 ColumnData::Str(v) => write!(out, "{}", quote(&v[r])),
                 ColumnData::Char(v) => write!(out, "{}", quote(&(v[r] as char).to_string())),
                 ColumnData::ConstStr(s, _) => write!(out, "{}", quote(s)),
+                ColumnData::Labels(k, v) => write!(out, "{}", quote(&v[k[r] as usize])),
             };
         }
         out.push_str("\r\n");

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::common::columns::DecodeError;
-use crate::io::parquet::ParquetError;
+use crate::io::parquet::error::ParquetError;
 
 /// An output file that could not be read, decoded or written.
 #[derive(Debug, thiserror::Error)]

@@ -5,7 +5,7 @@ use crate::common::object::MissingStation;
 use crate::config::study::NoObject;
 use crate::config::{study::Session, study::Study};
 use crate::io::error::IoError;
-use crate::io::parquet::{ParquetError, write_table};
+use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::pairs::align;
 use crate::pairs::config::AlignMode;

@@ -400,7 +400,7 @@ pub enum SimulateError {
     #[error("{path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
-    Parquet(#[from] crate::io::parquet::ParquetError),
+    Parquet(#[from] crate::io::parquet::error::ParquetError),
 }
 
 /// Writes the records as a raw log; returns the bytes (uncompressed) and each record's fate.
@@ -571,7 +571,7 @@ pub fn write_session(scene: &Scene, spec: &SessionSpec, dir: &Path) -> Result<Ve
         )
         .with("tool_version", crate::common::provenance::TOOL_VERSION)
         .with("simulation", describe(scene, spec));
-    crate::io::parquet::write_table(&truth_path, &truth_spec(), truth_table(&spec.id, &records, &fates), &kv)?;
+    crate::io::parquet::write::write_table(&truth_path, &truth_spec(), truth_table(&spec.id, &records, &fates), &kv)?;
     Ok(vec![log_path, truth_path])
 }
 

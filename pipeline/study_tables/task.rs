@@ -17,7 +17,7 @@ use crate::config::study::Study;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::json::write_text;
-use crate::io::parquet::{ParquetError, read_table, write_table};
+use crate::io::parquet::{error::ParquetError, read::read_table, write::write_table};
 use crate::layout;
 use crate::study_tables::rows::{self, RepeatRow, VariantRow};
 use crate::study_tables::{figures, headline, tables};

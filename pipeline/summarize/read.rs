@@ -9,7 +9,7 @@ use crate::common::columns::NamedTable;
 use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
-use crate::io::parquet::read_columns;
+use crate::io::parquet::read::read_columns;
 use crate::layout;
 use crate::summarize::figures::{FramePoint, frame_points};
 use crate::summarize::tables::PairObs;

@@ -14,7 +14,7 @@ use crate::config::{study::Session, study::Study};
 use crate::figures::canvas::Canvas;
 use crate::io::error::IoError;
 use crate::io::json::write_text;
-use crate::io::parquet::{ParquetError, write_table};
+use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::summarize::figures::{self, FramePoint};
 use crate::summarize::pooled::{CAP, Pooled};

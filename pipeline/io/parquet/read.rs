@@ -1,0 +1,193 @@
+//! The Parquet reader: a file's footer read once ([`ParquetFile`]), then any of its row
+//! groups and columns, each read independently (so row groups decode in parallel).
+//!
+//! Decoding is most of a read's cost, and a string costs an allocation per row: callers
+//! name the columns they use, and the string columns they only compare (statuses, pairs,
+//! zones) come back as labels — indices into the column's few values.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::ProjectionMask;
+use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
+use parquet::file::metadata::KeyValue;
+
+use super::arrays::{append, empty, label_type};
+use super::error::ParquetError;
+use crate::common::columns::{ColumnData, NamedTable, Table};
+
+/// Rows decoded per batch.
+const BATCH_ROWS: usize = 1 << 16;
+
+/// A Parquet file whose footer has been read.
+#[derive(Clone)]
+pub struct ParquetFile {
+    path: PathBuf,
+    metadata: ArrowReaderMetadata,
+}
+
+/// What a Parquet file's footer says.
+#[derive(Clone, Debug)]
+pub struct FileMetadata {
+    pub kv: BTreeMap<String, String>,
+    pub schema: Arc<Schema>,
+    pub rows: u64,
+}
+
+fn kv_of(kv: Option<&Vec<KeyValue>>) -> BTreeMap<String, String> {
+    kv.map(|v| {
+        v.iter()
+            .filter_map(|k| Some((k.key.clone(), k.value.clone()?)))
+            .collect()
+    })
+    .unwrap_or_default()
+}
+
+impl ParquetFile {
+    /// Opens `path` and reads its footer.
+    pub fn open(path: &Path) -> Result<ParquetFile, ParquetError> {
+        let file = File::open(path).map_err(|source| ParquetError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let metadata =
+            ArrowReaderMetadata::load(&file, ArrowReaderOptions::new()).map_err(|source| ParquetError::Parquet {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(ParquetFile {
+            path: path.to_path_buf(),
+            metadata,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Row groups in the file.
+    pub fn row_groups(&self) -> usize {
+        self.metadata.metadata().num_row_groups()
+    }
+
+    /// Rows of row group `i`.
+    pub fn row_group_rows(&self, i: usize) -> usize {
+        self.metadata.metadata().row_group(i).num_rows() as usize
+    }
+
+    /// The footer: key-value metadata, Arrow schema, rows.
+    pub fn footer(&self) -> FileMetadata {
+        let md = self.metadata.metadata().file_metadata();
+        FileMetadata {
+            kv: kv_of(md.key_value_metadata()),
+            schema: self.metadata.schema().clone(),
+            rows: md.num_rows() as u64,
+        }
+    }
+
+    /// Reads the named columns (all of them with `None`) of the given row groups (all with
+    /// `None`), in file order; the string columns named in `labels` come back as
+    /// [`ColumnData::Labels`]. Columns not in the file are absent from the result
+    /// ([`NamedTable::column`] gives `None`).
+    pub fn read(
+        &self,
+        groups: Option<&[usize]>,
+        columns: Option<&[&str]>,
+        labels: &[&str],
+    ) -> Result<NamedTable, ParquetError> {
+        let path = &self.path;
+        let perr = |source| ParquetError::Parquet {
+            path: path.to_path_buf(),
+            source,
+        };
+        if let Some(&index) = groups.and_then(|g| g.iter().find(|&&i| i >= self.row_groups())) {
+            return Err(ParquetError::RowGroup {
+                path: path.clone(),
+                index,
+                groups: self.row_groups(),
+            });
+        }
+        let file = File::open(path).map_err(|source| ParquetError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let schema = self.metadata.schema().clone();
+        let wanted = |f: &Field| columns.is_none_or(|names| names.contains(&f.name().as_str()));
+        let as_label = |f: &Field| labels.contains(&f.name().as_str()) && f.data_type() == &DataType::Utf8;
+        let metadata = if schema.fields().iter().any(|f| wanted(f) && as_label(f)) {
+            // a schema hint: these strings as dictionaries
+            let hint = Schema::new_with_metadata(
+                schema
+                    .fields()
+                    .iter()
+                    .map(|f| {
+                        if as_label(f) {
+                            f.as_ref().clone().with_data_type(label_type())
+                        } else {
+                            f.as_ref().clone()
+                        }
+                    })
+                    .collect::<Vec<_>>(),
+                schema.metadata().clone(),
+            );
+            let options = ArrowReaderOptions::new().with_schema(Arc::new(hint));
+            ArrowReaderMetadata::try_new(self.metadata.metadata().clone(), options).map_err(perr)?
+        } else {
+            self.metadata.clone()
+        };
+        let mut b = ParquetRecordBatchReaderBuilder::new_with_metadata(file, metadata);
+        if let Some(g) = groups {
+            b = b.with_row_groups(g.to_vec());
+        }
+        let indices: Vec<usize> = (0..schema.fields().len())
+            .filter(|&i| wanted(&schema.fields()[i]))
+            .collect();
+        let mask = ProjectionMask::roots(b.parquet_schema(), indices.iter().copied());
+        let fields: Vec<Field> = indices.iter().map(|&i| schema.fields()[i].as_ref().clone()).collect();
+        let mut out: Vec<ColumnData> = fields
+            .iter()
+            .map(|f| empty(f.data_type(), f.is_nullable(), as_label(f)))
+            .collect();
+        let reader = b
+            .with_projection(mask)
+            .with_batch_size(BATCH_ROWS)
+            .build()
+            .map_err(perr)?;
+        for batch in reader {
+            let batch = batch.map_err(|source| ParquetError::Arrow {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            for (col, arr) in out.iter_mut().zip(batch.columns()) {
+                append(col, arr.as_ref()).map_err(|mismatch| ParquetError::Contract {
+                    path: path.to_path_buf(),
+                    mismatch,
+                })?;
+            }
+        }
+        Ok(NamedTable {
+            names: fields.iter().map(|f| f.name().clone()).collect(),
+            units: fields.iter().map(|f| f.metadata().get("unit").cloned()).collect(),
+            table: Table { columns: out },
+            metadata: self.footer().kv,
+        })
+    }
+}
+
+/// Reads the key-value metadata and schema of a Parquet file without its data.
+pub fn read_metadata(path: &Path) -> Result<FileMetadata, ParquetError> {
+    Ok(ParquetFile::open(path)?.footer())
+}
+
+/// Reads a whole Parquet file into memory (the small tables).
+pub fn read_table(path: &Path) -> Result<NamedTable, ParquetError> {
+    ParquetFile::open(path)?.read(None, None, &[])
+}
+
+/// Reads only the named columns of a whole file.
+pub fn read_columns(path: &Path, names: &[&str]) -> Result<NamedTable, ParquetError> {
+    ParquetFile::open(path)?.read(None, Some(names), &[])
+}
