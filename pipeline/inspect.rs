@@ -13,6 +13,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use crate::common::columns::ColumnData;
+use crate::common::frameset::FrameIndex;
 use crate::config::raw::RawLengthUnit;
 use crate::formats::diagnostics::Diagnostic;
 use crate::formats::fastrak::FastrakSettings;
@@ -21,7 +22,7 @@ use crate::formats::fastrak_binary::BinaryReader;
 use crate::formats::output_list::{COMMON_LISTS, Encoding, Layout};
 use crate::formats::records::RecordBuf;
 use crate::formats::source::{Source, for_each_chunk};
-use crate::ingest::frames::{FrameAssembler, FrameBatch};
+use crate::ingest::frames::FrameAssembler;
 
 /// What the file is (`Auto`: look at it).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -317,7 +318,7 @@ fn parse_and_describe(data: &[u8], binary: bool, settings: FastrakSettings, out:
         r.finish(&mut recs, &mut diags);
         Some(r.stats.lines)
     };
-    let mut frames = FrameBatch::new(&stations);
+    let mut frames = FrameIndex::new(&stations);
     let mut asm = FrameAssembler::new(&stations);
     asm.push(&recs, 0, &mut frames, &mut diags);
     asm.finish(&mut frames, &mut diags);

@@ -13,6 +13,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod apply;
+pub mod chunks;
 pub mod common;
 pub mod config;
 pub mod figures;

@@ -16,7 +16,12 @@ fn pretty<T: Serialize>(v: &T) -> String {
 pub fn all() -> Vec<(String, String)> {
     vec![
         ("study.schema.json".into(), pretty(&crate::config::raw::study_schema())),
-        ("records.columns.json".into(), pretty(&crate::formats::records::spec())),
+        (
+            "records.columns.json".into(),
+            pretty(&crate::formats::records::spec(
+                crate::common::columns::Storage::Reported,
+            )),
+        ),
         (
             "diagnostics.columns.json".into(),
             pretty(&crate::formats::diagnostics::spec()),

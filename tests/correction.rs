@@ -102,16 +102,24 @@ fn sample_validation_errors_drop_by_half_and_more() {
 fn pooled_rows_are_those_of_the_validation_pairs_together(out: &Path) {
     let mut values: Vec<[f64; 2]> = Vec::new();
     for s in ["val_a", "val_b", "val_cm"] {
-        let t = read_table(&out.join(format!("variants/default/sessions/{s}/pairs.parquet"))).unwrap();
+        // the errors before (pairs stage), after (apply) and each frame's fate (filter),
+        // joined on their row order: frame by frame, pair by pair
+        let read = |p: &str| read_table(&out.join(p)).unwrap();
+        let before = read(&format!("sessions/{s}/pair-errors-interpolate.parquet"));
+        let pairs = read(&format!("variants/default/sessions/{s}/pairs.parquet"));
+        let selection = read(&format!("variants/default/sessions/{s}/selection.parquet"));
         let (Some(ColumnData::Str(status)), Some(ColumnData::F64(before)), Some(ColumnData::F64(after))) = (
-            t.column("status"),
-            t.column("distance_error_mm"),
-            t.column("distance_error_after_mm"),
+            selection.column("status"),
+            before.column("distance_error_mm"),
+            pairs.column("distance_error_after_mm"),
         ) else {
             panic!("pairs columns")
         };
-        for i in 0..status.len() {
-            if status[i] != "alignment_gap" && !after[i].is_nan() {
+        assert_eq!(before.len(), after.len());
+        let np = after.len() / status.len();
+        assert_eq!(np * status.len(), after.len());
+        for i in 0..after.len() {
+            if status[i / np] != "alignment_gap" && !after[i].is_nan() {
                 values.push([before[i], after[i]]);
             }
         }
@@ -369,7 +377,7 @@ fn relative_metrics_do_not_depend_on_the_constants() {
     let object = study.object.clone().unwrap();
     let session = study.sessions.iter().find(|s| s.id == "val_a").unwrap();
     let aligned = pipeline::workspace::Workspace::new(out.path())
-        .aligned(session, pipeline::pairs::config::AlignMode::Interpolate)
+        .aligned_all(session, pipeline::pairs::config::AlignMode::Interpolate)
         .unwrap();
     let frames = &aligned.0;
     let model = pipeline::model::load::load(&out.path().join("variants/default/model.json")).unwrap();

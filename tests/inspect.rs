@@ -43,7 +43,7 @@ fn sample_log_and_parquet_outputs() {
     let r = pipeline(dir.path(), &["inspect", "out/sessions/s/records.parquet"]);
     assert_eq!(r.code, 0, "{}", r.all());
     for needle in [
-        "table: records (contract version 1)",
+        "table: records (contract version 2)",
         "x_mm [mm]: f64",
         "pipeline.source.blake3:",
         "station 4:",

@@ -11,6 +11,7 @@
 use std::path::PathBuf;
 
 use crate::apply::correct as apply;
+use crate::apply::task::{RecordsOut, correct_chunk};
 use crate::common::provenance::Provenance;
 use crate::config::paths::stem;
 use crate::config::paths::valid_id;
@@ -62,6 +63,8 @@ pub enum FileError {
     Io(#[from] IoError),
     #[error(transparent)]
     Write(#[from] ParquetError),
+    #[error(transparent)]
+    Apply(#[from] crate::apply::task::ApplyError),
 }
 
 /// Why the command could not run at all.
@@ -194,17 +197,25 @@ fn correct_file(
         optical: None,
     };
     let ing = crate::ingest::task::run(&session, params, &args.out, cancel, &|_| {})?;
-    let recs = crate::workspace::Workspace::new(&args.out).records(&session)?;
-    let (table, stats) = apply::correct_records(compiled, &id, &recs);
-    if args.csv {
-        let path = layout::session_corrected(&args.out, &id, "csv");
-        crate::io::csv::write_csv(&path, &apply::spec(), &table).map_err(|e| IoError::file(&path, e))?;
-    }
     let meta = Provenance::tool()
         .with("model", args.model.display().to_string())
         .with("model_hash", model.provenance.config_hash.clone());
     let path = layout::session_corrected(&args.out, &id, "parquet");
-    crate::io::parquet::write::write_table(&path, &apply::spec(), table, &meta)?;
+    let csv = layout::session_corrected(&args.out, &id, "csv");
+    let mut out = RecordsOut::create(&path, args.csv.then_some(csv.as_path()), &meta)?;
+    let ws = crate::workspace::Workspace::new(&args.out);
+    let t = ws.tables(&session)?;
+    let encoder = out.parquet.encoder();
+    let mut stats = apply::ApplyStats::default();
+    crate::chunks::map_ordered(
+        t.chunks(),
+        |j| correct_chunk(compiled, (&t, j), &encoder, args.csv),
+        |_, (enc, csv, s)| {
+            stats.add(&s);
+            out.append(enc, csv)
+        },
+    )?;
+    out.finish()?;
     Ok(format!(
         "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box ({} defective lines) -> {}",
         file.display(),

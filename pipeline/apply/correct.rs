@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 
 use crate::common::columns::{
-    ColumnData, ColumnSpec, ColumnType as T, PoseComponent, Table, TableSpec, col, pose_columns,
+    ColumnData, ColumnSpec, ColumnType as T, PoseComponent, Storage, Table, TableSpec, col, pose_columns,
 };
 use crate::common::frameset::FrameSet;
 use crate::common::geometry::{Quat, Vec3, quat_wxyz, wxyz};
@@ -33,6 +33,17 @@ pub struct ApplyStats {
 }
 
 impl ApplyStats {
+    /// Adds another chunk's counts.
+    pub fn add(&mut self, o: &ApplyStats) {
+        self.records += o.records;
+        self.corrected += o.corrected;
+        self.refused += o.refused;
+        self.outside_box += o.outside_box;
+        for (z, n) in &o.per_zone {
+            *self.per_zone.entry(z.clone()).or_insert(0) += n;
+        }
+    }
+
     /// Fraction of records outside the calibration box.
     pub fn outside_fraction(&self) -> f64 {
         self.outside_box as f64 / self.records.max(1) as f64
@@ -88,11 +99,56 @@ pub fn incompatibility(model: &TrackerInfo, session: &TrackerInfo) -> Option<Inc
     None
 }
 
-/// Corrected records: the input columns needed to identify a record, the measured and the
-/// corrected pose.
+/// The corrected pose columns, `corrected_*`, nullable (null when refused).
+fn corrected_columns() -> Vec<ColumnSpec> {
+    pose_columns("corrected_", |c| match c {
+        PoseComponent::Position('x') => "Corrected position x (null when refused).".into(),
+        PoseComponent::Position(a) => format!("Corrected position {a}."),
+        PoseComponent::Orientation('w') => "Corrected orientation w (w >= 0).".into(),
+        PoseComponent::Orientation(a) => format!("Corrected orientation {a}."),
+    })
+    .into_iter()
+    .map(|c| c.nullable().stored(Storage::Computed))
+    .collect()
+}
+
+fn flag_columns() -> [ColumnSpec; 3] {
+    [
+        col("zone", T::U8, None, "Zone of the measured position."),
+        col(
+            "outside_box",
+            T::Bool,
+            None,
+            "Outside the calibration data's box of its zone (extrapolation).",
+        ),
+        col("corrected", T::Bool, None, "False when refused (|f_q| >= 1)."),
+    ]
+}
+
+/// Corrected records: the record (join on `record` with `records.parquet` for its
+/// station, time and measured pose), the corrected pose, the zone and the flags.
 pub fn spec() -> TableSpec {
     TableSpec {
         name: "corrected",
+        version: 2,
+        description: "One row per record: the pose corrected by the model (the measured pose is in records.parquet, same `record`).",
+        columns: [
+            col("session", T::Utf8, None, "Session id."),
+            col("record", T::U64, None, "Index of the record in records.parquet."),
+        ]
+        .into_iter()
+        .chain(corrected_columns())
+        .chain(flag_columns())
+        .collect(),
+        per_station_pattern: None,
+    }
+}
+
+/// The CSV export of corrected records (`apply.csv`): self-contained for readers without
+/// Parquet, so it repeats the record's station, time and measured pose.
+pub fn csv_spec() -> TableSpec {
+    TableSpec {
+        name: "corrected_csv",
         version: 1,
         description: "One row per record: the measured pose and the pose corrected by the model.",
         columns: vec![
@@ -106,33 +162,28 @@ pub fn spec() -> TableSpec {
             PoseComponent::Position(a) => format!("Measured position {a}."),
             PoseComponent::Orientation(a) => format!("Measured orientation {a}."),
         }))
-        .chain(
-            pose_columns("corrected_", |c| match c {
-                PoseComponent::Position('x') => "Corrected position x (null when refused).".into(),
-                PoseComponent::Position(a) => format!("Corrected position {a}."),
-                PoseComponent::Orientation('w') => "Corrected orientation w (w >= 0).".into(),
-                PoseComponent::Orientation(a) => format!("Corrected orientation {a}."),
-            })
-            .into_iter()
-            .map(ColumnSpec::nullable),
-        )
-        .chain([
-            col("zone", T::U8, None, "Zone of the measured position."),
-            col(
-                "outside_box",
-                T::Bool,
-                None,
-                "Outside the calibration data's box of its zone (extrapolation).",
-            ),
-            col("corrected", T::Bool, None, "False when refused (|f_q| >= 1)."),
-        ])
+        .chain(corrected_columns())
+        .chain(flag_columns())
         .collect(),
         per_station_pattern: None,
     }
 }
 
-/// Corrects every record; returns the rows (matching [`spec`]) and the counts.
-pub fn correct_records(model: &CompiledModel, session: &str, recs: &RecordBuf) -> (Table, ApplyStats) {
+/// Corrected records, as tables of [`spec`] and (when asked) [`csv_spec`].
+pub struct CorrectedRecords {
+    pub table: Table,
+    pub csv: Option<Table>,
+    pub stats: ApplyStats,
+}
+
+/// Corrects every record of a chunk whose first record is `first` of the session.
+pub fn correct_records(
+    model: &CompiledModel,
+    session: &str,
+    first: u64,
+    recs: &RecordBuf,
+    csv: bool,
+) -> CorrectedRecords {
     let n = recs.len();
     let mut phi = vec![0.0; model.basis.len()];
     let mut out: [Vec<f64>; 7] = Default::default();
@@ -168,33 +219,33 @@ pub fn correct_records(model: &CompiledModel, session: &str, recs: &RecordBuf) -
         stats.outside_box += u64::from(c.outside_box);
     }
     stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
-    let [cx, cy, cz, cw, cqx, cqy, cqz] = out;
-    let table = Table {
-        columns: vec![
+    let head = || {
+        vec![
             ColumnData::ConstStr(session.to_string(), n),
-            ColumnData::U64((0..n as u64).collect()),
+            ColumnData::U64((first..first + n as u64).collect()),
+        ]
+    };
+    let flags = [ColumnData::U8(zone), ColumnData::Bool(outside), ColumnData::Bool(ok)];
+    let corrected = out.map(ColumnData::F64);
+    let csv = csv.then(|| {
+        let mut columns = head();
+        columns.extend([
             ColumnData::U8(recs.station.clone()),
             ColumnData::F64(recs.time_s.clone()),
-            ColumnData::F64(recs.pose.x.clone()),
-            ColumnData::F64(recs.pose.y.clone()),
-            ColumnData::F64(recs.pose.z.clone()),
-            ColumnData::F64(recs.pose.qw.clone()),
-            ColumnData::F64(recs.pose.qx.clone()),
-            ColumnData::F64(recs.pose.qy.clone()),
-            ColumnData::F64(recs.pose.qz.clone()),
-            ColumnData::F64(cx),
-            ColumnData::F64(cy),
-            ColumnData::F64(cz),
-            ColumnData::F64(cw),
-            ColumnData::F64(cqx),
-            ColumnData::F64(cqy),
-            ColumnData::F64(cqz),
-            ColumnData::U8(zone),
-            ColumnData::Bool(outside),
-            ColumnData::Bool(ok),
-        ],
-    };
-    (table, stats)
+        ]);
+        columns.extend(recs.pose.clone().into_data());
+        columns.extend(corrected.iter().cloned());
+        columns.extend(flags.iter().cloned());
+        Table { columns }
+    });
+    let mut columns = head();
+    columns.extend(corrected);
+    columns.extend(flags);
+    CorrectedRecords {
+        table: Table { columns },
+        csv,
+        stats,
+    }
 }
 
 /// Corrects every pose of a frame set; per frame, whether all its poses could be.

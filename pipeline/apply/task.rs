@@ -1,9 +1,16 @@
 //! The apply task: a session corrected with its variant's model → `corrected.parquet`
-//! (and `.csv`), `pairs.parquet` (the pair errors before and after correction, and each
-//! frame's fate) and `apply.json`; with an optical truth also `absolute.parquet` and the
-//! variant's `truth.json` ([`crate::apply::truth`]). Paths in [`crate::layout`].
+//! (and `.csv`), `pairs.parquet` (the pair errors after correction, each pair's zone) and
+//! `apply.json`; with an optical truth also `absolute.parquet` and the variant's
+//! `truth.json` ([`crate::apply::truth`]). Paths in [`crate::layout`].
+//!
+//! A chunk at a time, the chunks in parallel ([`crate::chunks`]): each chunk's records
+//! are corrected, and its aligned frames (which, like the fit's, are corrected on their
+//! own poses); what is summed over the session (the counts, the mean errors printed) is
+//! summed in order. A session with a truth is also gathered whole for its absolute
+//! errors (the optical sessions: short).
 
-use crate::apply::correct::{self, ApplyStats};
+use crate::apply::correct::{self, ApplyStats, CorrectedRecords};
+use crate::common::frameset::FrameSet;
 use crate::common::metrics::PairErrors;
 use crate::common::object::MissingStation;
 use crate::config::raw::RawRole;
@@ -11,19 +18,20 @@ use crate::config::study::NoObject;
 use crate::config::variants::Variant;
 use crate::config::{study::Session, study::Study};
 use crate::filter::partition;
-use crate::filter::rules::fate_name;
+use crate::io::csv::CsvWriter;
 use crate::io::error::IoError;
 use crate::io::json::write_json;
-use crate::io::parquet::{error::ParquetError, write::write_table};
+use crate::io::parquet::error::ParquetError;
+use crate::io::parquet::write::{EncodedRowGroup, RowGroupEncoder, TableWriter};
 use crate::layout;
 use crate::model::file::{CompiledModel, Model, ModelError};
 use crate::pairs::errors::{PairErrorTable, pair_table};
-use crate::pairs::tables::{self, PairRows};
+use crate::pairs::tables;
 use crate::truth::absolute::TruthReport;
-use crate::workspace::Workspace;
+use crate::workspace::{SessionTables, Workspace};
 
 /// Version of the apply stage's output.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// What the apply task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,6 +80,79 @@ pub fn model_for(variant: &Variant, ws: &Workspace) -> Result<Model, ModelError>
     Ok(m)
 }
 
+/// Where a session's corrected records go: `corrected.parquet` and, when asked, the
+/// CSV export (shared with `pipeline apply`).
+pub struct RecordsOut {
+    pub parquet: TableWriter,
+    pub csv: Option<(CsvWriter, std::path::PathBuf)>,
+}
+
+impl RecordsOut {
+    /// Starts the files.
+    pub fn create(
+        parquet: &std::path::Path,
+        csv: Option<&std::path::Path>,
+        meta: &crate::common::provenance::Provenance,
+    ) -> Result<RecordsOut, ApplyError> {
+        let csv = match csv {
+            Some(p) => Some((
+                CsvWriter::create(p, &correct::csv_spec()).map_err(|e| IoError::file(p, e))?,
+                p.to_path_buf(),
+            )),
+            None => None,
+        };
+        Ok(RecordsOut {
+            parquet: TableWriter::create(parquet, &correct::spec(), meta)?,
+            csv,
+        })
+    }
+
+    /// Appends a chunk's corrected records (encoded by `encoded`).
+    pub fn append(
+        &mut self,
+        encoded: EncodedRowGroup,
+        csv: Option<crate::common::columns::Table>,
+    ) -> Result<(), ApplyError> {
+        self.parquet.append(encoded)?;
+        if let (Some((w, p)), Some(t)) = (self.csv.as_mut(), csv) {
+            w.write(&t).map_err(|e| IoError::file(p, e))?;
+        }
+        Ok(())
+    }
+
+    /// Commits the files.
+    pub fn finish(self) -> Result<(), ApplyError> {
+        if let Some((w, p)) = self.csv {
+            w.finish().map_err(|e| IoError::file(&p, e))?;
+        }
+        self.parquet.finish()?;
+        Ok(())
+    }
+}
+
+/// A chunk's records corrected and encoded.
+pub fn correct_chunk(
+    compiled: &CompiledModel,
+    (t, j): (&SessionTables, usize),
+    encoder: &RowGroupEncoder,
+    csv: bool,
+) -> Result<(EncodedRowGroup, Option<crate::common::columns::Table>, ApplyStats), ApplyError> {
+    let recs = t.records(j)?;
+    let CorrectedRecords { table, csv, stats } =
+        correct::correct_records(compiled, &t.session.id, t.first_record(j), &recs, csv);
+    Ok((encoder.encode(table)?, csv, stats))
+}
+
+/// A chunk's frames corrected: their pair rows (encoded), the errors before and after
+/// for the means, and for sessions with a truth the frames themselves.
+struct FramesOut {
+    pairs: EncodedRowGroup,
+    /// `(before, after)` distance and rotation errors of every pair, in order.
+    means: [Vec<f64>; 4],
+    /// With a truth: the aligned frames, corrected frames, per frame ok.
+    whole: Option<(FrameSet, FrameSet, Vec<bool>)>,
+}
+
 /// Corrects a session with its variant's model.
 pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) -> Result<ApplyOutcome, ApplyError> {
     if variant.stages.apply.model.is_none() && !study.sessions.iter().any(|s| s.role == RawRole::Calibration) {
@@ -87,53 +168,125 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
         return Err(ApplyError::Incompatible(why));
     }
     let compiled = model.compile();
-    let recs = ws.records_cached(session)?;
-    let (table, stats) = correct::correct_records(&compiled, &session.id, &recs);
     let config = serde_json::json!({"stage": "apply", "variant": variant.name, "model": model.provenance.config_hash, "apply": variant.raw.apply});
     let meta = study.provenance(session, "apply", &config);
     let out = ws.out();
+    let t = ws.tables(session)?;
     let write_records = variant.stages.apply.records || session.role == RawRole::Measurement;
-    if write_records && variant.stages.apply.csv {
-        let path = layout::corrected_csv(out, &variant.name, &session.id);
-        crate::io::csv::write_csv(&path, &correct::spec(), &table).map_err(|e| IoError::file(&path, e))?;
-    }
-    if write_records {
-        write_table(
+    let csv_path = layout::corrected_csv(out, &variant.name, &session.id);
+    let mut records = if write_records {
+        Some(RecordsOut::create(
             &layout::corrected(out, &variant.name, &session.id),
-            &correct::spec(),
-            table,
+            variant.stages.apply.csv.then_some(csv_path.as_path()),
             &meta,
-        )?;
+        )?)
+    } else {
+        None
+    };
+    let frames = session.role != RawRole::Measurement;
+    let object = if frames { Some(study.object()?) } else { None };
+    let mut pairs_w = match frames {
+        true => Some(TableWriter::create(
+            &layout::pairs(out, &variant.name, &session.id),
+            &tables::spec(),
+            &meta,
+        )?),
+        false => None,
+    };
+    let record_enc = records.as_ref().map(|r| r.parquet.encoder());
+    let pairs_enc = pairs_w.as_ref().map(TableWriter::encoder);
+    let truth = frames && ws.has_truth(session);
+    let mut stats = ApplyStats::default();
+    let zero: f64 = std::iter::empty::<f64>().sum();
+    let mut sums = [(zero, 0usize); 4];
+    let mut whole = (
+        FrameSet::empty(&session.tracker.stations),
+        FrameSet::empty(&session.tracker.stations),
+        Vec::new(),
+    );
+    crate::chunks::map_ordered(
+        t.chunks(),
+        |j| -> Result<_, ApplyError> {
+            let recs = match &record_enc {
+                Some(enc) => {
+                    let (e, csv, s) = correct_chunk(&compiled, (&t, j), enc, variant.stages.apply.csv)?;
+                    (Some(e), csv, s)
+                }
+                None => {
+                    let r = t.records(j)?;
+                    let c = correct::correct_records(&compiled, &session.id, t.first_record(j), &r, false);
+                    (None, None, c.stats)
+                }
+            };
+            let fr = match (object, &pairs_enc) {
+                (Some(object), Some(enc)) => Some(correct_frames(variant, (&t, j), object, &compiled, enc, truth)?),
+                _ => None,
+            };
+            Ok((recs, fr))
+        },
+        |_, ((enc, csv, s), fr)| {
+            stats.add(&s);
+            if let (Some(r), Some(enc)) = (records.as_mut(), enc) {
+                r.append(enc, csv)?;
+            }
+            if let (Some(f), Some(w)) = (fr, pairs_w.as_mut()) {
+                w.append(f.pairs)?;
+                for ((sum, n), v) in sums.iter_mut().zip(f.means) {
+                    for x in v.into_iter().filter(|x| !x.is_nan()) {
+                        *sum += x;
+                        *n += 1;
+                    }
+                }
+                if let Some((a, c, ok)) = f.whole {
+                    whole.0.extend(a);
+                    whole.1.extend(c);
+                    whole.2.extend(ok);
+                }
+            }
+            Ok(())
+        },
+    )?;
+    if let Some(r) = records {
+        r.finish()?;
     }
-    let (mut means, mut truth) = (None, None);
-    if session.role != RawRole::Measurement {
-        let (m, t) = correct_pairs(study, variant, session, ws, &compiled, &meta)?;
-        (means, truth) = (Some(m), t);
+    let (mut means, mut truth_report) = (None, None);
+    if let Some(w) = pairs_w {
+        w.finish()?;
+        let m = sums.map(|(s, n)| s / n.max(1) as f64);
+        means = Some(([m[0], m[1]], [m[2], m[3]]));
+        if truth {
+            let input = crate::apply::truth::Corrected {
+                frames: &whole.0,
+                corrected: &whole.1,
+                ok: &whole.2,
+            };
+            let object = object.expect("frames");
+            truth_report = Some(crate::apply::truth::absolute_errors(
+                variant, session, object, &input, &meta, ws,
+            )?);
+        }
     }
     write_json(&layout::apply_report(out, &variant.name, &session.id), &stats)?;
-    Ok(ApplyOutcome { stats, means, truth })
+    Ok(ApplyOutcome {
+        stats,
+        means,
+        truth: truth_report,
+    })
 }
 
-/// What correcting a session's frames gave: the mean distance and rotation errors before
-/// and after, and the absolute errors' report with a truth.
-type FrameErrors = (([f64; 2], [f64; 2]), Option<TruthReport>);
-
-/// A calibration or validation session's frames corrected: `pairs.parquet`, and the
-/// absolute errors when the session has a truth.
-fn correct_pairs(
-    study: &Study,
+/// A chunk's aligned frames corrected, with their pair errors before and after.
+fn correct_frames(
     variant: &Variant,
-    session: &Session,
-    ws: &Workspace,
+    (t, j): (&SessionTables, usize),
+    object: &crate::common::object::Object,
     compiled: &CompiledModel,
-    meta: &crate::common::provenance::Provenance,
-) -> Result<FrameErrors, ApplyError> {
-    let object = study.object()?;
+    encoder: &RowGroupEncoder,
+    whole: bool,
+) -> Result<FramesOut, ApplyError> {
     let mode = variant.stages.align;
-    let aligned = ws.aligned(session, mode)?;
+    let aligned = t.aligned(mode, j)?;
     let frames = &aligned.0;
-    let before = ws.pair_errors(session, mode, object, frames)?;
-    let fates = ws.selection(&variant.name, session)?;
+    let before = t.pair_errors(mode, j, object, frames)?;
     let (corrected, ok) = correct::correct_frames(compiled, frames);
     let mut after = pair_table(object, &corrected)?;
     let np = after.pairs.len();
@@ -148,43 +301,18 @@ fn correct_pairs(
             }
         }
     }
-    let status: Vec<&'static str> = fates.iter().map(|f| fate_name(*f)).collect();
     let labels = partition::labels(frames, &variant.stages.fit.zones);
-    let rows = PairRows {
-        session: &session.id,
-        frames,
-        before: &before,
-        after: Some(&after),
-        status: &status,
-        zones: &labels,
-    };
-    write_table(
-        &layout::pairs(ws.out(), &variant.name, &session.id),
-        &tables::spec(),
-        tables::to_table(&rows),
-        meta,
-    )?;
-    let mean = |t: &PairErrorTable, g: fn(&PairErrors) -> f64| {
-        let v: Vec<f64> = t.errors.iter().map(g).filter(|x| !x.is_nan()).collect();
-        v.iter().sum::<f64>() / v.len().max(1) as f64
-    };
-    let means = (
-        [mean(&before, |e| e.distance_mm), mean(&before, |e| e.rotation_deg)],
-        [mean(&after, |e| e.distance_mm), mean(&after, |e| e.rotation_deg)],
-    );
-    let truth = if ws.has_truth(session) {
-        let kept: Vec<bool> = fates.iter().map(|f| f.is_none()).collect();
-        let input = crate::apply::truth::Corrected {
-            frames,
-            corrected: &corrected,
-            ok: &ok,
-            kept: &kept,
-        };
-        Some(crate::apply::truth::absolute_errors(
-            variant, session, object, &input, meta, ws,
-        )?)
-    } else {
-        None
-    };
-    Ok((means, truth))
+    let pairs = encoder.encode(tables::to_table(&t.session.id, frames, &after, &labels))?;
+    let col = |e: &PairErrorTable, g: fn(&PairErrors) -> f64| e.errors.iter().map(g).collect::<Vec<f64>>();
+    let means = [
+        col(&before, |e| e.distance_mm),
+        col(&before, |e| e.rotation_deg),
+        col(&after, |e| e.distance_mm),
+        col(&after, |e| e.rotation_deg),
+    ];
+    Ok(FramesOut {
+        pairs,
+        means,
+        whole: whole.then(|| (frames.clone(), corrected, ok)),
+    })
 }

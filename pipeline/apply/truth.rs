@@ -38,8 +38,6 @@ pub struct Corrected<'a> {
     pub corrected: &'a FrameSet,
     /// Per frame: every sensor could be corrected.
     pub ok: &'a [bool],
-    /// Per frame: kept by the variant's filters.
-    pub kept: &'a [bool],
 }
 
 /// Computes and writes the absolute errors of a corrected session.
@@ -79,7 +77,7 @@ pub fn absolute_errors(
     write_table(
         &layout::absolute(ws.out(), &variant.name, &session.id),
         &absolute::spec(),
-        absolute::to_table(&session.id, &errors, &frames.frame, &stations, c.kept),
+        absolute::to_table(&session.id, &errors, &frames.frame, &stations),
         meta,
     )?;
     let mean = |g: &dyn Fn(&AbsoluteError) -> f64| {

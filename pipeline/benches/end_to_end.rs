@@ -151,6 +151,46 @@ fn files(dir: &Path) -> Vec<(String, u64)> {
     out
 }
 
+/// Draws the calibration session's frames figure as the summarize task does (its frames'
+/// number, points spread over the volume) and prints the time and the sizes.
+fn draw_frames_figure(out: &Path, dir: &Path) {
+    use pipeline::summarize::figures::{FramePoint, FrameSample, frames_figure};
+    let frames_file = pipeline::io::parquet::read::ParquetFile::open(&out.join("sessions/cal/frames.parquet")).unwrap();
+    let n: usize = (0..frames_file.row_groups())
+        .map(|j| frames_file.row_group_rows(j))
+        .sum();
+    let mut rng = pipeline::common::random::Rng::new(7);
+    let points: Vec<FramePoint> = (0..n)
+        .map(|_| FramePoint {
+            centroid: [
+                rng.range(-700.0, 700.0),
+                rng.range(-700.0, 700.0),
+                rng.range(-300.0, 700.0),
+            ],
+            error_mm: rng.range(0.0, 20.0),
+        })
+        .collect();
+    let mut times = Vec::new();
+    let mut sizes = (0, 0);
+    for _ in 0..3 {
+        let t = Instant::now();
+        let mut sample = FrameSample::new(n);
+        sample.extend(&points);
+        let c = frames_figure("frames", "mean distance error before correction (mm)", &sample).unwrap();
+        let stem = dir.join("frames-figure");
+        pipeline::figures::charts::write(&c, &stem).unwrap();
+        times.push(t.elapsed().as_secs_f64());
+        let size = |e: &str| stem.with_extension(e).metadata().unwrap().len();
+        sizes = (size("svg"), size("png"));
+    }
+    println!(
+        "  frames figure of {n} frames (SVG and PNG, as summarize draws it): {} s, {:.2} MB SVG, {:.2} MB PNG",
+        range(&times),
+        sizes.0 as f64 / 1e6,
+        sizes.1 as f64 / 1e6
+    );
+}
+
 fn main() {
     let runs: usize = std::env::var("PIPELINE_E2E_RUNS")
         .ok()
@@ -212,6 +252,7 @@ fn main() {
     if let Some((p, b)) = figure {
         println!("  largest figure: {p}, {:.2} MB", *b as f64 / 1e6);
     }
+    draw_frames_figure(&out, dir.path());
     if std::env::var("PIPELINE_E2E_BIG").is_ok_and(|v| v == "0") {
         return;
     }

@@ -138,8 +138,8 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(recs.len() as u64));
     g.bench_function("degree4/records", |b| {
         b.iter(|| {
-            pipeline::apply::correct::correct_records(&model, "s", &recs)
-                .1
+            pipeline::apply::correct::correct_records(&model, "s", 0, &recs, false)
+                .stats
                 .corrected
         })
     });

@@ -6,13 +6,14 @@
 //! `cargo bench --bench parse`
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use pipeline::common::frameset::FrameIndex;
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
 use pipeline::formats::fastrak::FastrakSettings;
 use pipeline::formats::fastrak_ascii::AsciiReader;
 use pipeline::formats::fastrak_binary::BinaryReader;
 use pipeline::formats::output_list::{Encoding, Layout};
 use pipeline::formats::records::RecordBuf;
-use pipeline::ingest::frames::{FrameAssembler, FrameBatch};
+use pipeline::ingest::frames::FrameAssembler;
 use pipeline::simulate::session::{self, Defects, Output, Protocol, Scene, SessionSpec};
 
 /// About `mb` MB of log: a simulated 60 s sweep, repeated.
@@ -99,7 +100,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("frames", |b| {
         b.iter(|| {
             let mut a = FrameAssembler::new(&[1, 2, 3, 4]);
-            let mut f = FrameBatch::new(&[1, 2, 3, 4]);
+            let mut f = FrameIndex::new(&[1, 2, 3, 4]);
             let mut d = Vec::new();
             a.push(&recs, 0, &mut f, &mut d);
             a.finish(&mut f, &mut d);

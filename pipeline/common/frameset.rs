@@ -1,12 +1,43 @@
 //! The frames of a session as the numerical stages use them: for each of K stations, a
-//! pose per frame (`p` in mm, `q` a unit quaternion), plus the frame ids and times.
-//! Decoded from a frames table read back (or built directly, in tests and the simulator);
-//! stations are stored in ascending station number. Ingest writes frames in batches
-//! (`ingest::frames::FrameBatch`); every later stage reads them as a `FrameSet`.
+//! pose per frame (`p` in mm, `q` a unit quaternion), plus the frame ids and times
+//! ([`FrameSet`]); and what `frames.parquet` stores of them, each frame's record per
+//! station ([`FrameIndex`]: the poses are the records').
+//!
+//! Stations are in ascending station number. The ingest writes the index a chunk at a
+//! time; the later stages gather a chunk's frames from its records
+//! (`formats::records::RecordBuf::frames`), or read the aligned poses the pairs stage
+//! wrote.
 
-use crate::common::columns::ColumnData;
-use crate::common::columns::{DecodeError, NamedTable};
-use crate::common::geometry::{Quat, Vec3, quat_wxyz};
+use crate::common::geometry::{Quat, Vec3};
+
+/// Which record each station contributes to each frame: the contents of
+/// `frames.parquet`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameIndex {
+    pub stations: Vec<u8>,
+    /// Frame ids, from 0 over the session.
+    pub frame: Vec<u64>,
+    /// The mean of the stations' record times, s.
+    pub time_s: Vec<f64>,
+    /// `record[k][f]`: station `k`'s record (index in `records.parquet`) in frame `f`.
+    pub record: Vec<Vec<u64>>,
+}
+
+impl FrameIndex {
+    pub fn new(stations: &[u8]) -> FrameIndex {
+        FrameIndex {
+            stations: stations.to_vec(),
+            record: vec![Vec::new(); stations.len()],
+            ..FrameIndex::default()
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.frame.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.frame.is_empty()
+    }
+}
 
 /// K stations' poses over N frames.
 #[derive(Clone, Debug, PartialEq)]
@@ -88,63 +119,26 @@ impl FrameSet {
         }
     }
 
-    /// The frames as a table of the frames contract (`frames::spec`), for these stations.
-    pub fn to_table(&self, session: &str) -> crate::common::columns::Table {
-        let n = self.len();
-        let mut columns = vec![
-            ColumnData::ConstStr(session.to_string(), n),
-            ColumnData::U64(self.frame.clone()),
-            ColumnData::U64(self.cycle.clone()),
-            ColumnData::F64(self.time_s.clone()),
-        ];
-        for k in 0..self.stations.len() {
-            let w: Vec<[f64; 4]> = self.q[k].iter().map(crate::common::geometry::wxyz).collect();
-            columns.extend([
-                ColumnData::U64(self.record[k].clone()),
-                ColumnData::F64(self.record_time[k].clone()),
-                ColumnData::Char(self.status[k].clone()),
-                ColumnData::F64(self.p[k].iter().map(|p| p.x).collect()),
-                ColumnData::F64(self.p[k].iter().map(|p| p.y).collect()),
-                ColumnData::F64(self.p[k].iter().map(|p| p.z).collect()),
-                ColumnData::F64(w.iter().map(|q| q[0]).collect()),
-                ColumnData::F64(w.iter().map(|q| q[1]).collect()),
-                ColumnData::F64(w.iter().map(|q| q[2]).collect()),
-                ColumnData::F64(w.iter().map(|q| q[3]).collect()),
-            ]);
+    /// Appends `other`'s frames (the same stations), as when a session's chunks are put
+    /// together.
+    pub fn extend(&mut self, other: FrameSet) {
+        debug_assert_eq!(self.stations, other.stations);
+        self.frame.extend(other.frame);
+        self.cycle.extend(other.cycle);
+        self.time_s.extend(other.time_s);
+        for (k, (p, q)) in other.p.into_iter().zip(other.q).enumerate() {
+            self.p[k].extend(p);
+            self.q[k].extend(q);
         }
-        crate::common::columns::Table { columns }
-    }
-
-    /// Reads a frames table back (`frames.parquet`), for the given stations.
-    pub fn from_table(t: &NamedTable, stations: &[u8]) -> Result<FrameSet, DecodeError> {
-        let mut fs = FrameSet::empty(stations);
-        fs.frame = t.u64s("frame")?.to_vec();
-        fs.cycle = t.u64s("cycle")?.to_vec();
-        fs.time_s = t.f64s("time_s")?.to_vec();
-        for (k, &s) in stations.iter().enumerate() {
-            let c = |n: &str| format!("s{s}_{n}");
-            let (x, y, z) = (t.f64s(&c("x_mm"))?, t.f64s(&c("y_mm"))?, t.f64s(&c("z_mm"))?);
-            let (qw, qx, qy, qz) = (
-                t.f64s(&c("qw"))?,
-                t.f64s(&c("qx"))?,
-                t.f64s(&c("qy"))?,
-                t.f64s(&c("qz"))?,
-            );
-            fs.p[k] = (0..fs.frame.len()).map(|i| Vec3::new(x[i], y[i], z[i])).collect();
-            fs.q[k] = (0..fs.frame.len())
-                .map(|i| quat_wxyz(qw[i], qx[i], qy[i], qz[i]).unwrap_or_else(Quat::identity))
-                .collect();
-            if qw.iter().any(|w| w.is_nan()) || x.iter().any(|v| v.is_nan()) {
-                return Err(DecodeError::NoPose { station: s });
-            }
-            fs.status[k] = t
-                .strs(&c("status"))?
-                .iter()
-                .map(|s| s.bytes().next().unwrap_or(b' '))
-                .collect();
-            fs.record[k] = t.u64s(&c("record"))?.to_vec();
-            fs.record_time[k] = t.f64s(&c("time_s"))?.to_vec();
+        for (k, (s, (r, t))) in other
+            .status
+            .into_iter()
+            .zip(other.record.into_iter().zip(other.record_time))
+            .enumerate()
+        {
+            self.status[k].extend(s);
+            self.record[k].extend(r);
+            self.record_time[k].extend(t);
         }
-        Ok(fs)
     }
 }

@@ -27,6 +27,18 @@ pub fn quat_wxyz(w: f64, x: f64, y: f64, z: f64) -> Option<Quat> {
     Some(canonical(UnitQuaternion::new_unchecked(q / n)))
 }
 
+/// A quaternion as a tracker reported it, sign flipped so that `w >= 0` (exact): what
+/// `records.parquet` keeps for item 11. [`quat_wxyz`] of it is the unit quaternion
+/// [`quat_wxyz`] of the raw values gives, to the bit. `None` when the norm is zero or not
+/// finite.
+pub fn reported_wxyz(w: f64, x: f64, y: f64, z: f64) -> Option<[f64; 4]> {
+    let n = Quaternion::new(w, x, y, z).norm();
+    if !n.is_finite() || n == 0.0 {
+        return None;
+    }
+    Some(if w < 0.0 { [-w, -x, -y, -z] } else { [w, x, y, z] })
+}
+
 /// The same rotation with `w >= 0` (q and −q are the same rotation).
 pub fn canonical(q: Quat) -> Quat {
     if q.w < 0.0 {
@@ -100,6 +112,23 @@ pub fn slerp(a: &Quat, b: &Quat, s: f64) -> Quat {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reported_quaternion_normalises_to_the_bits_of_the_raw_one() {
+        let raw = [
+            [0.8705, 0.4752, -0.1166, 0.0524],
+            [-0.5786, 0.2529, -0.4194, 0.6522],
+            [-0.0, 0.6, 0.8, 0.0],
+        ];
+        for [w, x, y, z] in raw {
+            let r = reported_wxyz(w, x, y, z).unwrap();
+            assert!(r[0] >= 0.0 || r[0] == 0.0);
+            let a = wxyz(&quat_wxyz(w, x, y, z).unwrap());
+            let b = wxyz(&quat_wxyz(r[0], r[1], r[2], r[3]).unwrap());
+            assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+        }
+        assert_eq!(reported_wxyz(0.0, 0.0, 0.0, 0.0), None);
+    }
 
     fn rz(a: f64) -> Matrix3<f64> {
         let (s, c) = a.sin_cos();

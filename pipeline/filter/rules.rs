@@ -19,6 +19,7 @@
 use std::collections::BTreeMap;
 
 use crate::common::frameset::FrameSet;
+use crate::common::geometry::{Quat, Vec3};
 use crate::common::metrics::PairErrors;
 use crate::common::random::Rng;
 use crate::common::zones::{Straddling, Zones};
@@ -104,14 +105,8 @@ impl FilterReport {
     }
 }
 
-fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n.max(1.0);
-    let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-    (m, sd)
-}
-
-/// Everything the filters look at.
+/// Everything the frame-by-frame filters look at, in a chunk of frames (or a whole
+/// session in memory).
 pub struct FilterInput<'a> {
     pub frames: &'a FrameSet,
     /// Per frame: could it be aligned.
@@ -128,52 +123,67 @@ pub struct FilterInput<'a> {
 
 /// Applies the filters in order — data quality, volume and pair errors frame by frame,
 /// then the statistical filter over the survivors, straddling frames (with `drop`) and
-/// subsampling — and returns each frame's fate.
+/// subsampling — and returns each frame's fate: [`chunk_fates`], [`Sequence`] and
+/// [`session_filters`] over one chunk, the whole input.
 pub fn filter(inp: &FilterInput, params: &FilterParams) -> Vec<Fate> {
-    let fs = inp.frames;
-    let mut fate: Vec<Fate> = vec![None; fs.len()];
-    let mut prev: Option<usize> = None;
-    for f in 0..fs.len() {
-        let reason = frame_fate(inp, params, f, prev);
-        // time order and duplicates compare with the last frame that passed data quality
-        if !matches!(
-            reason,
-            Some(DropReason::AlignmentGap | DropReason::Flagged | DropReason::OutOfOrder | DropReason::Duplicate)
-        ) {
-            prev = Some(f);
-        }
-        fate[f] = reason;
-    }
-    if let Some(k) = params.sd_k {
-        statistical(inp, k, &mut fate);
-    }
-    if inp.straddling == Straddling::Drop {
-        for f in 0..fs.len() {
-            if fate[f].is_none() && straddles(inp.labels, f) {
-                fate[f] = Some(DropReason::Straddling);
-            }
-        }
-    }
-    if let Some(s) = params.subsample {
-        subsample(inp, &s, &mut fate);
-    }
-    fate
+    let c = chunk_fates(inp, params);
+    let mut fates = Sequence::default().fates(inp.frames, &c, params);
+    let chunks = std::slice::from_ref(&(0..fates.len())).to_vec();
+    let r: Result<(), std::convert::Infallible> = session_filters(
+        &SessionInput {
+            params,
+            straddling: inp.straddling,
+            stream: inp.stream,
+            chunks: &chunks,
+            straddles: &c.straddles,
+            zone: &c.zone,
+            zones: inp.zones.count(),
+        },
+        &mut fates,
+        |_| Ok(std::sync::Arc::new(inp.errors.clone())),
+    );
+    r.expect("infallible");
+    fates
 }
 
-/// Frame `f`'s fate by its own data (`prev`: the last frame that passed data quality).
-fn frame_fate(inp: &FilterInput, params: &FilterParams, f: usize, prev: Option<usize>) -> Fate {
+/// What a chunk of frames alone tells the filters: each frame's fate by its alignment and
+/// flags (`early`) and by its volume and pair errors (`late`), whether it straddles zones
+/// and its centroid's zone. Frames of different chunks are independent here.
+pub struct ChunkFates {
+    early: Vec<Fate>,
+    late: Vec<Fate>,
+    pub straddles: Vec<bool>,
+    pub zone: Vec<u8>,
+}
+
+/// The frame-by-frame filters that need no other frame.
+pub fn chunk_fates(inp: &FilterInput, params: &FilterParams) -> ChunkFates {
     let fs = inp.frames;
-    if !inp.aligned[f] {
-        Some(DropReason::AlignmentGap)
-    } else if params.drop_flagged && fs.status.iter().any(|s| s[f] != b' ') {
-        Some(DropReason::Flagged)
-    } else if prev.is_some_and(|p| fs.time_s[f] <= fs.time_s[p]) {
-        Some(DropReason::OutOfOrder)
-    } else if params.drop_duplicates
-        && prev.is_some_and(|p| (0..fs.stations.len()).all(|k| fs.p[k][f] == fs.p[k][p] && fs.q[k][f] == fs.q[k][p]))
-    {
-        Some(DropReason::Duplicate)
-    } else if params
+    let n = fs.len();
+    let early = (0..n)
+        .map(|f| {
+            if !inp.aligned[f] {
+                Some(DropReason::AlignmentGap)
+            } else if params.drop_flagged && fs.status.iter().any(|s| s[f] != b' ') {
+                Some(DropReason::Flagged)
+            } else {
+                None
+            }
+        })
+        .collect();
+    let late = (0..n).map(|f| late_fate(inp, params, f)).collect();
+    ChunkFates {
+        early,
+        late,
+        straddles: (0..n).map(|f| straddles(inp.labels, f)).collect(),
+        zone: (0..n).map(|f| frame_zone(fs, inp.zones, f) as u8).collect(),
+    }
+}
+
+/// Frame `f`'s fate by its volume and pair errors.
+fn late_fate(inp: &FilterInput, params: &FilterParams, f: usize) -> Fate {
+    let fs = inp.frames;
+    if params
         .max_radius_mm
         .is_some_and(|r| fs.p.iter().any(|ps| ps[f].norm() > r))
     {
@@ -205,44 +215,160 @@ fn frame_fate(inp: &FilterInput, params: &FilterParams, f: usize, prev: Option<u
     }
 }
 
-/// Annex VI's statistical filter: per metric, the mean and SD over the surviving frames'
-/// pairs; a frame with a pair above mean + k·SD is dropped.
-fn statistical(inp: &FilterInput, k: f64, fate: &mut [Fate]) {
-    let survivors: Vec<usize> = (0..fate.len()).filter(|&f| fate[f].is_none()).collect();
-    let collect = |g: fn(&PairErrors) -> f64| {
-        let v: Vec<f64> = survivors
-            .iter()
-            .flat_map(|&f| inp.errors.frame(f).iter().map(g))
-            .collect();
-        mean_sd(&v)
-    };
-    let stats = [
-        collect(|e| e.distance_mm),
-        collect(|e| e.vector_mm),
-        collect(|e| e.rotation_deg),
-    ];
-    for &f in &survivors {
-        let over = inp.errors.frame(f).iter().any(|x| {
-            [x.distance_mm, x.vector_mm, x.rotation_deg]
-                .iter()
-                .zip(&stats)
-                .any(|(v, (m, sd))| *v > m + k * sd)
-        });
-        if over {
-            fate[f] = Some(DropReason::Statistical);
+/// Data quality in the frames' order, chunk after chunk: time order and duplicates
+/// compare a frame with the last frame that passed data quality, maybe in an earlier
+/// chunk.
+#[derive(Default)]
+pub struct Sequence {
+    /// The last frame that passed data quality: its time and poses.
+    prev: Option<(f64, Vec<Vec3>, Vec<Quat>)>,
+}
+
+impl Sequence {
+    /// The fates of a chunk's frames (the next chunk in order).
+    pub fn fates(&mut self, fs: &FrameSet, c: &ChunkFates, params: &FilterParams) -> Vec<Fate> {
+        let k = fs.stations.len();
+        (0..fs.len())
+            .map(|f| {
+                let reason = if c.early[f].is_some() {
+                    c.early[f]
+                } else if self.prev.as_ref().is_some_and(|(t, _, _)| fs.time_s[f] <= *t) {
+                    Some(DropReason::OutOfOrder)
+                } else if params.drop_duplicates
+                    && self
+                        .prev
+                        .as_ref()
+                        .is_some_and(|(_, p, q)| (0..k).all(|s| fs.p[s][f] == p[s] && fs.q[s][f] == q[s]))
+                {
+                    Some(DropReason::Duplicate)
+                } else {
+                    c.late[f]
+                };
+                if !matches!(
+                    reason,
+                    Some(
+                        DropReason::AlignmentGap | DropReason::Flagged | DropReason::OutOfOrder | DropReason::Duplicate
+                    )
+                ) {
+                    self.prev = Some((
+                        fs.time_s[f],
+                        (0..k).map(|s| fs.p[s][f]).collect(),
+                        (0..k).map(|s| fs.q[s][f]).collect(),
+                    ));
+                }
+                reason
+            })
+            .collect()
+    }
+}
+
+/// What the filters over a whole session's survivors need besides the pair errors.
+pub struct SessionInput<'a> {
+    pub params: &'a FilterParams,
+    pub straddling: Straddling,
+    /// Label of the random stream (the session id).
+    pub stream: &'a str,
+    /// The frames of each chunk (indices into the fates).
+    pub chunks: &'a [std::ops::Range<usize>],
+    /// Per frame: does it straddle zones.
+    pub straddles: &'a [bool],
+    /// Per frame: its centroid's zone.
+    pub zone: &'a [u8],
+    /// Zones of the partition.
+    pub zones: usize,
+}
+
+/// The filters after the frame-by-frame ones, over the whole session: the statistical
+/// filter (annex VI: `errors(j)` gives chunk `j`'s pair errors, read in order, three
+/// times), straddling frames with `drop`, seeded subsampling. `fates` holds every frame's
+/// fate (one byte a frame: what these filters keep of a session).
+pub fn session_filters<E>(
+    s: &SessionInput,
+    fates: &mut [Fate],
+    errors: impl Fn(usize) -> Result<std::sync::Arc<PairErrorTable>, E>,
+) -> Result<(), E> {
+    if let Some(k) = s.params.sd_k {
+        statistical(s.chunks, k, fates, errors)?;
+    }
+    if s.straddling == Straddling::Drop {
+        for f in 0..fates.len() {
+            if fates[f].is_none() && s.straddles[f] {
+                fates[f] = Some(DropReason::Straddling);
+            }
         }
     }
+    if let Some(sub) = s.params.subsample {
+        subsample(s, &sub, fates);
+    }
+    Ok(())
+}
+
+/// The metrics of a pair, in the statistical filter's order.
+fn metrics(e: &PairErrors) -> [f64; 3] {
+    [e.distance_mm, e.vector_mm, e.rotation_deg]
+}
+
+/// Annex VI's statistical filter: per metric, the mean and SD over the surviving frames'
+/// pairs (summed in the frames' order, as over the survivors' values in memory); a frame
+/// with a pair above mean + k·SD is dropped.
+fn statistical<E>(
+    chunks: &[std::ops::Range<usize>],
+    k: f64,
+    fate: &mut [Fate],
+    errors: impl Fn(usize) -> Result<std::sync::Arc<PairErrorTable>, E>,
+) -> Result<(), E> {
+    let zero: f64 = std::iter::empty::<f64>().sum();
+    // pass over the survivors' pairs, in order
+    let pass = |fate: &[Fate], each: &mut dyn FnMut(usize, &[PairErrors])| -> Result<(), E> {
+        for (j, range) in chunks.iter().enumerate() {
+            let e = errors(j)?;
+            for f in range.clone().filter(|&f| fate[f].is_none()) {
+                each(f, e.frame(f - range.start));
+            }
+        }
+        Ok(())
+    };
+    let (mut n, mut sum) = (0usize, [zero; 3]);
+    pass(fate, &mut |_, e| {
+        for x in e {
+            n += 1;
+            for (s, v) in sum.iter_mut().zip(metrics(x)) {
+                *s += v;
+            }
+        }
+    })?;
+    let nf = n as f64;
+    let mean = sum.map(|s| s / nf.max(1.0));
+    let mut dev = [zero; 3];
+    pass(fate, &mut |_, e| {
+        for x in e {
+            for ((d, v), m) in dev.iter_mut().zip(metrics(x)).zip(mean) {
+                *d += (v - m) * (v - m);
+            }
+        }
+    })?;
+    let sd = dev.map(|d| (d / (nf - 1.0).max(1.0)).sqrt());
+    let mut over = Vec::new();
+    pass(fate, &mut |f, e| {
+        if e.iter().any(|x| (0..3).any(|m| metrics(x)[m] > mean[m] + k * sd[m])) {
+            over.push(f);
+        }
+    })?;
+    for f in over {
+        fate[f] = Some(DropReason::Statistical);
+    }
+    Ok(())
 }
 
 /// Keeps `s.frames` surviving frames chosen at random (or that many per zone), seeded by
 /// the subsample's seed and the session's stream.
-fn subsample(inp: &FilterInput, s: &crate::filter::config::Subsample, fate: &mut [Fate]) {
+fn subsample(inp: &SessionInput, s: &crate::filter::config::Subsample, fate: &mut [Fate]) {
     let n = fate.len();
     let mut rng = Rng::derived(s.seed, inp.stream);
     let groups: Vec<Vec<usize>> = if s.per_zone {
-        let mut g = vec![Vec::new(); inp.zones.count()];
+        let mut g = vec![Vec::new(); inp.zones];
         for f in (0..n).filter(|&f| fate[f].is_none()) {
-            g[frame_zone(inp.frames, inp.zones, f)].push(f);
+            g[inp.zone[f] as usize].push(f);
         }
         g
     } else {

@@ -1,16 +1,23 @@
 //! The filter task: a variant's filters and zones applied to a session's aligned frames
 //! → `selection.parquet` and `filter.json` (paths in [`crate::layout`]).
+//!
+//! The frame-by-frame filters run on the session's chunks in parallel, then in order
+//! (data quality compares each frame with the last that passed it, [`rules::Sequence`]);
+//! the filters over the whole session's survivors (statistical, straddling, subsampling)
+//! follow with one byte per frame in memory, reading the pair errors again when the
+//! statistical filter needs them.
 
 use crate::config::raw::RawRole;
 use crate::config::study::NoObject;
 use crate::config::variants::Variant;
 use crate::config::{study::Session, study::Study};
 use crate::filter::config::FilterParams;
-use crate::filter::rules::{self, FilterInput, FilterReport};
+use crate::filter::rules::{self, FilterInput, FilterReport, SessionInput};
 use crate::filter::{partition, selection};
 use crate::io::error::IoError;
 use crate::io::json::write_json;
-use crate::io::parquet::{error::ParquetError, write::write_table};
+use crate::io::parquet::error::ParquetError;
+use crate::io::parquet::write::TableWriter;
 use crate::layout;
 use crate::workspace::Workspace;
 
@@ -41,21 +48,53 @@ pub fn role_filter(variant: &Variant, role: RawRole) -> &FilterParams {
 pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) -> Result<FilterReport, FilterError> {
     let object = study.object()?;
     let mode = variant.stages.align;
-    let aligned = ws.aligned(session, mode)?;
-    let (frames, ok) = (&aligned.0, &aligned.1);
-    let errors = ws.pair_errors(session, mode, object, frames)?;
+    let t = ws.tables(session)?;
     let zones = &variant.stages.fit.zones;
-    let labels = partition::labels(frames, zones);
-    let input = FilterInput {
-        frames,
-        aligned: ok,
-        errors: &errors,
-        zones,
-        labels: &labels,
-        straddling: variant.stages.fit.straddling,
+    let straddling = variant.stages.fit.straddling;
+    let params = role_filter(variant, session.role);
+    let mut sequence = rules::Sequence::default();
+    let (mut fates, mut straddles, mut zone, mut chunks) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    crate::chunks::map_ordered(
+        t.chunks(),
+        |j| -> Result<_, FilterError> {
+            let aligned = t.aligned(mode, j)?;
+            let (frames, ok) = (&aligned.0, &aligned.1);
+            let errors = t.pair_errors(mode, j, object, frames)?;
+            let labels = partition::labels(frames, zones);
+            let input = FilterInput {
+                frames,
+                aligned: ok,
+                errors: &errors,
+                zones,
+                labels: &labels,
+                straddling,
+                stream: &session.id,
+            };
+            let c = rules::chunk_fates(&input, params);
+            Ok((aligned.clone(), c))
+        },
+        |_, (aligned, c)| {
+            let f = sequence.fates(&aligned.0, &c, params);
+            chunks.push(fates.len()..fates.len() + f.len());
+            fates.extend(f);
+            straddles.extend(c.straddles);
+            zone.extend(c.zone);
+            Ok(())
+        },
+    )?;
+    let input = SessionInput {
+        params,
+        straddling,
         stream: &session.id,
+        chunks: &chunks,
+        straddles: &straddles,
+        zone: &zone,
+        zones: zones.count(),
     };
-    let fates = rules::filter(&input, role_filter(variant, session.role));
+    rules::session_filters(&input, &mut fates, |j| -> Result<_, FilterError> {
+        let aligned = t.aligned(mode, j)?;
+        Ok(t.pair_errors(mode, j, object, &aligned.0)?)
+    })?;
     let report = FilterReport::of(&fates);
     let calibration = session.role == RawRole::Calibration;
     let config = serde_json::json!({
@@ -68,12 +107,19 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     });
     let meta = study.provenance(session, "filter", &config);
     let out = ws.out();
-    write_table(
+    let mut w = TableWriter::create(
         &layout::selection(out, &variant.name, &session.id),
         &selection::spec(),
-        selection::to_table(&session.id, frames, &fates),
         &meta,
     )?;
+    for range in &chunks {
+        w.write_row_group(selection::to_table(
+            &session.id,
+            range.start as u64,
+            &fates[range.clone()],
+        ))?;
+    }
+    w.finish()?;
     write_json(&layout::filter_report(out, &variant.name, &session.id), &report)?;
     Ok(report)
 }

@@ -56,39 +56,11 @@ pub fn gather(
         ..Calibration::default()
     };
     for s in sessions {
-        let aligned = ws.aligned(s, variant.stages.align)?;
-        let frames = &aligned.0;
-        let fates = ws.selection(&variant.name, s)?;
-        let map = object.station_map(&frames.stations)?;
-        let mut kept: Vec<usize> = (0..frames.len()).filter(|&f| fates[f].is_none()).collect();
-        if direct {
-            if !ws.has_truth(s) {
-                return Err(CalibrationError::NoTruth {
-                    session: s.id.clone(),
-                    why: if s.optical.is_none() {
-                        "no `optical` recording"
-                    } else {
-                        "an optical recording whose clock or registration could not be estimated (see its ingest)"
-                    },
-                });
-            }
-            let truth = ws.sensor_truth(s, object, frames)?;
-            let reg = Registration::from_ingest(&truth.ingest);
-            kept.retain(|&f| truth.poses[f].is_some());
-            for &f in &kept {
-                for (p, q) in truth.poses[f].as_ref().expect("kept") {
-                    let (p, q) = reg.map(p, q);
-                    c.truth_p.push(p);
-                    c.truth_q.push(q);
-                }
-            }
-        }
-        for &f in &kept {
-            for &i in &map {
-                c.data.p.push(frames.p[i][f]);
-                c.data.q.push(frames.q[i][f]);
-            }
-        }
+        let kept = if direct {
+            gather_direct(ws, variant, s, object, &mut c)?
+        } else {
+            gather_kept(ws, variant, s, object, &mut c)?
+        };
         let md = read_metadata(&layout::records(ws.out(), &s.id))?.kv;
         c.sources.push(SourceSession {
             id: s.id.clone(),
@@ -98,8 +70,89 @@ pub fn gather(
                 .get("pipeline.source.bytes")
                 .and_then(|b| b.parse().ok())
                 .unwrap_or(0),
-            frames_used: kept.len(),
+            frames_used: kept,
         });
     }
     Ok(c)
+}
+
+/// Appends a session's kept frames (the object's stations in object order) to the fit's
+/// data, chunk by chunk; returns how many.
+fn gather_kept(
+    ws: &Workspace,
+    variant: &Variant,
+    s: &Session,
+    object: &crate::common::object::Object,
+    c: &mut Calibration,
+) -> Result<usize, CalibrationError> {
+    let t = ws.tables(s)?;
+    let mut kept = 0;
+    crate::chunks::map_ordered(
+        t.chunks(),
+        |j| -> Result<(Vec<Vec3>, Vec<Quat>), CalibrationError> {
+            let aligned = t.aligned(variant.stages.align, j)?;
+            let frames = &aligned.0;
+            let fates = t.selection(&variant.name, j)?;
+            let map = object.station_map(&frames.stations)?;
+            let (mut p, mut q) = (Vec::new(), Vec::new());
+            for f in (0..frames.len()).filter(|&f| fates[f].is_none()) {
+                for &i in &map {
+                    p.push(frames.p[i][f]);
+                    q.push(frames.q[i][f]);
+                }
+            }
+            Ok((p, q))
+        },
+        |_, (p, q)| {
+            kept += p.len() / object.stations.len().max(1);
+            c.data.p.extend(p);
+            c.data.q.extend(q);
+            Ok(())
+        },
+    )?;
+    Ok(kept)
+}
+
+/// Appends a session's kept frames that have a truth, and their truth, to the direct
+/// fit's data (sessions with an optical recording: held whole); returns how many.
+fn gather_direct(
+    ws: &Workspace,
+    variant: &Variant,
+    s: &Session,
+    object: &crate::common::object::Object,
+    c: &mut Calibration,
+) -> Result<usize, CalibrationError> {
+    if !ws.has_truth(s) {
+        return Err(CalibrationError::NoTruth {
+            session: s.id.clone(),
+            why: if s.optical.is_none() {
+                "no `optical` recording"
+            } else {
+                "an optical recording whose clock or registration could not be estimated (see its ingest)"
+            },
+        });
+    }
+    let aligned = ws.aligned_all(s, variant.stages.align)?;
+    let frames = &aligned.0;
+    let fates = ws.selection_all(&variant.name, s)?;
+    let map = object.station_map(&frames.stations)?;
+    let truth = ws.sensor_truth(s, object, frames)?;
+    let reg = Registration::from_ingest(&truth.ingest);
+    let kept: Vec<usize> = (0..frames.len())
+        .filter(|&f| fates[f].is_none() && truth.poses[f].is_some())
+        .collect();
+    for &f in &kept {
+        for (p, q) in truth.poses[f].as_ref().expect("kept") {
+            let (p, q) = reg.map(p, q);
+            c.truth_p.push(p);
+            c.truth_q.push(q);
+        }
+    }
+    for &f in &kept {
+        for &i in &map {
+            c.data.p.push(frames.p[i][f]);
+            c.data.q.push(frames.q[i][f]);
+        }
+    }
+    Ok(kept.len())
 }

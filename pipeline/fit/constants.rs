@@ -96,9 +96,9 @@ pub fn from_truth(
     let compiled = model.compile();
     let (mut from, mut to) = (Vec::new(), Vec::new());
     for s in sessions {
-        let aligned = ws.aligned(s, variant.stages.align)?;
+        let aligned = ws.aligned_all(s, variant.stages.align)?;
         let frames = &aligned.0;
-        let fates = ws.selection(&variant.name, s)?;
+        let fates = ws.selection_all(&variant.name, s)?;
         let map = object.station_map(&frames.stations)?;
         let truth = ws.sensor_truth(s, object, frames)?;
         let reg = Registration::from_ingest(&truth.ingest);

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 
 use super::fields::Scale;
 use super::output_list::{Field, Layout, OrientationSource, Precision};
-use crate::common::geometry::{Vec3, quat_from_axes, quat_from_fastrak_euler_deg, quat_wxyz, wxyz};
+use crate::common::geometry::{Vec3, quat_from_axes, quat_from_fastrak_euler_deg, reported_wxyz, wxyz};
 use crate::formats::records::{Record, RecordBuf};
 
 /// Settings a FASTRAK reader needs, resolved from the study.
@@ -34,6 +34,15 @@ pub struct FastrakSettings {
 }
 
 impl FastrakSettings {
+    /// The stations whose quaternion (item 11) the readers keep as reported.
+    pub fn reported_quaternions(&self) -> Vec<u8> {
+        self.layouts
+            .iter()
+            .filter(|(_, l)| matches!(l.orientation, OrientationSource::Quaternion(_)))
+            .map(|(&s, _)| s)
+            .collect()
+    }
+
     /// Each active station's layout, indexed by station number (for the readers' hot path).
     pub fn layout_table(&self) -> [Option<Layout>; 10] {
         let mut table: [Option<Layout>; 10] = Default::default();
@@ -250,7 +259,8 @@ pub fn decode_body<N: NumberReader>(
             if !(0.9..=1.1).contains(&norm) {
                 return Err(BodyError::Value(format!("quaternion norm {norm:.4}, expected 1")));
             }
-            wxyz(&quat_wxyz(v[0], v[1], v[2], v[3]).expect("norm checked"))
+            // kept as reported (normalised when read back: `RecordBuf::normalise`)
+            reported_wxyz(v[0], v[1], v[2], v[3]).expect("norm checked")
         }
         OrientationSource::Euler(f) => {
             let [az, el, roll] = three(f)?;

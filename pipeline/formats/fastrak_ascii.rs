@@ -319,13 +319,18 @@ mod tests {
 
     #[test]
     fn real_boardlab_line() {
-        let (out, d, _) = read_all(settings(&[1], &[0, 2, 0, 0, 11, 1], 10.0), REAL, 4096);
+        let (mut out, d, _) = read_all(settings(&[1], &[0, 2, 0, 0, 11, 1], 10.0), REAL, 4096);
         assert!(d.is_empty(), "{d:?}");
         assert_eq!(out.len(), 1);
         let r = out.get(0);
         assert_eq!(r.p, [-247.4, 142.3, 167.8]);
+        // the quaternion as reported (its four decimals are what the records store) ...
+        assert_eq!(r.q, [0.5225, -0.7601, -0.2656, 0.2805]);
+        // ... and as the stages use it, a unit quaternion
+        out.normalise(&[1]);
+        let q = out.get(0).q;
         let n = (0.5225f64 * 0.5225 + 0.7601 * 0.7601 + 0.2656 * 0.2656 + 0.2805 * 0.2805).sqrt();
-        assert!((r.q[0] - 0.5225 / n).abs() < 1e-12 && (r.q[1] + 0.7601 / n).abs() < 1e-12);
+        assert!((q[0] - 0.5225 / n).abs() < 1e-12 && (q[1] + 0.7601 / n).abs() < 1e-12);
         assert_eq!(r.status, b' ');
         assert_eq!(r.line, 1);
     }

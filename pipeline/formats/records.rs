@@ -1,22 +1,44 @@
 //! The records table: one row per accepted tracker record (one station, one instant).
 //!
-//! Positions are in millimetres in the transmitter frame, orientations unit quaternions
-//! `(w, x, y, z)` with `w >= 0` (METHOD.md section 1), whatever the raw item was.
+//! Positions are in millimetres in the transmitter frame, orientations quaternions
+//! `(w, x, y, z)` with `w >= 0` (METHOD.md section 1). A station whose output list has the
+//! quaternion item (11) keeps it *as reported* — the four printed decimals, sign flipped
+//! when `w < 0`, their norm within 10 % of 1 — and is listed in the file's
+//! `pipeline.quaternion_reported`; the other items (Euler angles, direction cosines) become
+//! the unit quaternion they describe. Kept as reported, a quaternion is lossless and a
+//! third of the size (four decimals take a few thousand distinct values: dictionary
+//! encoding); [`RecordBuf::normalise`] makes it the unit quaternion every stage uses, the
+//! same to the bit as normalising at ingest.
+//!
 //! `time_s` is the nominal time of the record's slot in the tracker cycle for FASTRAK
 //! logs (which carry no clock), or the host time a table provides, relative to the first
 //! record (`pipeline.time_origin` in the file metadata gives the origin).
+//!
+//! The file's row groups are the session's *chunks*: runs of whole tracker cycles of about
+//! [`CHUNK_RECORDS`] records, the same in every per-session table (frame `f`'s records are
+//! in the row group of index `j` of `records.parquet` when frame `f` is in row group `j` of
+//! `frames.parquet`), so that every stage reads, computes and writes a session chunk by
+//! chunk, in parallel.
 
 use crate::common::columns::{
-    ColumnData, ColumnSpec, ColumnType as T, DecodeError, PoseColumns, PoseComponent, Table, TableSpec, col,
+    ColumnData, ColumnType as T, DecodeError, NamedTable, PoseColumns, PoseComponent, Storage, Table, TableSpec, col,
     pose_columns,
 };
+use crate::common::frameset::{FrameIndex, FrameSet};
+use crate::common::geometry::{Quat, Vec3, quat_wxyz, wxyz};
+
+/// Records per chunk, at least (a chunk ends with the cycle in progress): large enough
+/// for a dictionary of reported values to pay, small enough for two threads to share a
+/// long session evenly.
+pub const CHUNK_RECORDS: usize = 1 << 16;
 
 /// Columnar buffer of records, filled by the readers and drained in batches.
 ///
 /// Absent values (a list without an orientation item) are NaN.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RecordBuf {
-    /// 1-based line of the source (0 for binary logs, which have no lines).
+    /// 1-based line of the source (0 for binary logs, which have no lines); empty in
+    /// records read back without it.
     pub line: Vec<u64>,
     /// Byte offset of the record in the (decompressed) source.
     pub byte_offset: Vec<u64>,
@@ -40,7 +62,8 @@ pub struct Record {
     pub time_s: f64,
     /// Millimetres; NaN when the list has no position.
     pub p: [f64; 3],
-    /// `(w, x, y, z)`; NaN when the list has no orientation.
+    /// `(w, x, y, z)`, as reported (item 11) or unit; NaN when the list has no
+    /// orientation.
     pub q: [f64; 4],
 }
 
@@ -65,8 +88,8 @@ impl RecordBuf {
     pub fn get(&self, i: usize) -> Record {
         let (p, q) = self.pose.get(i);
         Record {
-            line: self.line[i],
-            byte_offset: self.byte_offset[i],
+            line: self.line.get(i).copied().unwrap_or(0),
+            byte_offset: self.byte_offset.get(i).copied().unwrap_or(0),
             station: self.station[i],
             status: self.status[i],
             cycle: self.cycle[i],
@@ -85,6 +108,69 @@ impl RecordBuf {
         self.status.clear();
         self.time_s.clear();
         self.pose.clear();
+    }
+
+    /// Appends records `range` of `other`.
+    pub fn extend_from(&mut self, other: &RecordBuf, range: std::ops::Range<usize>) {
+        if other.line.len() == other.len() {
+            self.line.extend_from_slice(&other.line[range.clone()]);
+            self.byte_offset.extend_from_slice(&other.byte_offset[range.clone()]);
+        }
+        self.station.extend_from_slice(&other.station[range.clone()]);
+        self.status.extend_from_slice(&other.status[range.clone()]);
+        self.cycle.extend_from_slice(&other.cycle[range.clone()]);
+        self.time_s.extend_from_slice(&other.time_s[range.clone()]);
+        let (p, o) = (&mut self.pose, &other.pose);
+        for (a, b) in [
+            (&mut p.x, &o.x),
+            (&mut p.y, &o.y),
+            (&mut p.z, &o.z),
+            (&mut p.qw, &o.qw),
+            (&mut p.qx, &o.qx),
+            (&mut p.qy, &o.qy),
+            (&mut p.qz, &o.qz),
+        ] {
+            a.extend_from_slice(&b[range.clone()]);
+        }
+    }
+
+    /// Splits the buffer at record `at`: `self` keeps the first records, the rest is
+    /// returned.
+    pub fn split_off(&mut self, at: usize) -> RecordBuf {
+        let p = &mut self.pose;
+        RecordBuf {
+            line: self.line.split_off(at),
+            byte_offset: self.byte_offset.split_off(at),
+            station: self.station.split_off(at),
+            status: self.status.split_off(at),
+            cycle: self.cycle.split_off(at),
+            time_s: self.time_s.split_off(at),
+            pose: PoseColumns {
+                x: p.x.split_off(at),
+                y: p.y.split_off(at),
+                z: p.z.split_off(at),
+                qw: p.qw.split_off(at),
+                qx: p.qx.split_off(at),
+                qy: p.qy.split_off(at),
+                qz: p.qz.split_off(at),
+            },
+        }
+    }
+
+    /// Makes the reported quaternions of `stations` unit quaternions (`q / |q|`, `w >= 0`).
+    pub fn normalise(&mut self, stations: &[u8]) {
+        if stations.is_empty() {
+            return;
+        }
+        let p = &mut self.pose;
+        for i in 0..self.station.len() {
+            if !stations.contains(&self.station[i]) {
+                continue;
+            }
+            if let Some(q) = quat_wxyz(p.qw[i], p.qx[i], p.qy[i], p.qz[i]) {
+                [p.qw[i], p.qx[i], p.qy[i], p.qz[i]] = wxyz(&q);
+            }
+        }
     }
 
     /// Moves the rows out as a [`Table`] matching [`spec`], numbering records from
@@ -106,49 +192,115 @@ impl RecordBuf {
         Table { columns }
     }
 
-    /// Rebuilds a buffer from a table read back from a records file.
-    pub fn from_table(t: &Table) -> Result<RecordBuf, DecodeError> {
-        let u64s = |i: usize| match &t.columns.get(i)? {
-            ColumnData::U64(v) => Some(v.clone()),
-            _ => None,
+    /// Rebuilds a buffer from records read back (the columns [`READ`] names; `line` and
+    /// `byte_offset` stay empty when not read), the quaternions of the `reported` stations
+    /// normalised.
+    pub fn from_table(t: &NamedTable, reported: &[u8]) -> Result<RecordBuf, DecodeError> {
+        let opt_u64 = |name: &str| t.u64s(name).map_or_else(|_| Vec::new(), <[u64]>::to_vec);
+        let status = match t.column("status") {
+            Some(ColumnData::Labels(k, v)) => k
+                .iter()
+                .map(|&i| v[i as usize].bytes().next().unwrap_or(b' '))
+                .collect(),
+            Some(ColumnData::Str(v)) => v.iter().map(|s| s.bytes().next().unwrap_or(b' ')).collect(),
+            _ => {
+                return Err(crate::common::columns::ColumnError {
+                    name: "status".into(),
+                    expected: "utf8",
+                }
+                .into());
+            }
         };
-        let u8s = |i: usize| match &t.columns.get(i)? {
-            ColumnData::U8(v) | ColumnData::Char(v) => Some(v.clone()),
-            ColumnData::Str(v) => Some(v.iter().map(|s| s.bytes().next().unwrap_or(b' ')).collect()),
-            _ => None,
+        let station = match t.column("station") {
+            Some(ColumnData::U8(v)) => v.clone(),
+            _ => {
+                return Err(crate::common::columns::ColumnError {
+                    name: "station".into(),
+                    expected: "u8",
+                }
+                .into());
+            }
         };
-        let f64s = |i: usize| match &t.columns.get(i)? {
-            ColumnData::F64(v) => Some(v.clone()),
-            _ => None,
+        let f = |name: &str| t.f64s(name).map(<[f64]>::to_vec);
+        let mut r = RecordBuf {
+            line: opt_u64("line"),
+            byte_offset: opt_u64("byte_offset"),
+            station,
+            status,
+            cycle: t.u64s("cycle")?.to_vec(),
+            time_s: f("time_s")?,
+            pose: PoseColumns {
+                x: f("x_mm")?,
+                y: f("y_mm")?,
+                z: f("z_mm")?,
+                qw: f("qw")?,
+                qx: f("qx")?,
+                qy: f("qy")?,
+                qz: f("qz")?,
+            },
         };
-        let decoded = (|| {
-            Some(RecordBuf {
-                line: u64s(2)?,
-                byte_offset: u64s(3)?,
-                station: u8s(4)?,
-                status: u8s(5)?,
-                cycle: u64s(6)?,
-                time_s: f64s(7)?,
-                pose: PoseColumns {
-                    x: f64s(8)?,
-                    y: f64s(9)?,
-                    z: f64s(10)?,
-                    qw: f64s(11)?,
-                    qx: f64s(12)?,
-                    qy: f64s(13)?,
-                    qz: f64s(14)?,
-                },
-            })
-        })();
-        decoded.ok_or(DecodeError::NotTable("records"))
+        r.normalise(reported);
+        Ok(r)
+    }
+
+    /// The frames of `index` whose records are these, the first being record
+    /// `first_record` of the session: each station's pose, status and time in each frame.
+    /// Fails if a station has no pose (its output list lacks position or orientation) or
+    /// a record is not here.
+    pub fn frames(&self, first_record: u64, index: &FrameIndex) -> Result<FrameSet, DecodeError> {
+        let mut fs = FrameSet::empty(&index.stations);
+        fs.frame = index.frame.clone();
+        fs.time_s = index.time_s.clone();
+        let n = self.len() as u64;
+        let at = |r: u64| {
+            r.checked_sub(first_record)
+                .filter(|&i| i < n)
+                .map(|i| i as usize)
+                .ok_or(DecodeError::NotTable("records of these frames"))
+        };
+        let p = &self.pose;
+        for (k, &s) in index.stations.iter().enumerate() {
+            let recs = &index.record[k];
+            let mut pk = Vec::with_capacity(recs.len());
+            let mut qk = Vec::with_capacity(recs.len());
+            let (mut st, mut tk) = (Vec::with_capacity(recs.len()), Vec::with_capacity(recs.len()));
+            for &r in recs {
+                let i = at(r)?;
+                if p.x[i].is_nan() || p.qw[i].is_nan() {
+                    return Err(DecodeError::NoPose { station: s });
+                }
+                pk.push(Vec3::new(p.x[i], p.y[i], p.z[i]));
+                // normalised again, as every reader of frames always has (the same bits)
+                qk.push(quat_wxyz(p.qw[i], p.qx[i], p.qy[i], p.qz[i]).unwrap_or_else(Quat::identity));
+                st.push(self.status[i]);
+                tk.push(self.time_s[i]);
+            }
+            fs.p[k] = pk;
+            fs.q[k] = qk;
+            fs.status[k] = st;
+            fs.record_time[k] = tk;
+            fs.record[k] = recs.clone();
+        }
+        // every record was found above
+        fs.cycle = index.record[0]
+            .iter()
+            .map(|&r| self.cycle[(r - first_record) as usize])
+            .collect();
+        Ok(fs)
     }
 }
 
-/// The contract of `records.parquet`.
-pub fn spec() -> TableSpec {
+/// The columns of `records.parquet` the stages read.
+pub const READ: [&str; 11] = [
+    "station", "status", "cycle", "time_s", "x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz",
+];
+
+/// The contract of `records.parquet`, its poses stored as `pose` (ARCHITECTURE.md,
+/// "Lean outputs": `reported` for text, `smooth` for the float32 values of binary logs).
+pub fn spec(pose: Storage) -> TableSpec {
     TableSpec {
         name: "records",
-        version: 1,
+        version: 2,
         description: "One row per accepted tracker record, in source order.",
         columns: vec![
             col("session", T::Utf8, None, "Session id from the study."),
@@ -189,11 +341,11 @@ pub fn spec() -> TableSpec {
         .chain(
             pose_columns("", |c| match c {
                 PoseComponent::Position(a) => format!("Position {a} in the transmitter frame."),
-                PoseComponent::Orientation('w') => "Orientation quaternion, scalar part (w >= 0).".into(),
+                PoseComponent::Orientation('w') => "Orientation quaternion, scalar part (w >= 0): as reported for the stations in pipeline.quaternion_reported (normalise before use), else unit.".into(),
                 PoseComponent::Orientation(a) => format!("Orientation quaternion, {a}."),
             })
             .into_iter()
-            .map(ColumnSpec::nullable),
+            .map(|c| c.nullable().stored(pose)),
         )
         .collect(),
         per_station_pattern: None,

@@ -7,118 +7,61 @@
 //! The assembler is streaming: it keeps only the cycle in progress between batches.
 //!
 //! A frame's `time_s` is the mean of its records' times (for FASTRAK, the middle of the
-//! cycle); each station's own time is kept too, since the stations are sampled 1/120 s
-//! apart (the skew that station alignment removes).
+//! cycle); each station's own time is its record's, since the stations are sampled 1/120 s
+//! apart (the skew that station alignment removes). The file holds, per frame, the record
+//! of each station: the poses are read from `records.parquet` by that index.
 
-use crate::common::columns::{
-    ColumnData, ColumnSpec, ColumnType as T, PoseColumns, PoseComponent, Table, TableSpec, col, pose_columns,
-};
+use crate::common::columns::{ColumnData, ColumnType as T, DecodeError, NamedTable, Table, TableSpec, col};
+use crate::common::frameset::FrameIndex;
 use crate::formats::diagnostics::{Diagnostic, Reason};
 use crate::formats::records::{Record, RecordBuf};
 
-/// Per-station columns of a frame buffer.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct StationColumns {
-    pub record: Vec<u64>,
-    pub time_s: Vec<f64>,
-    pub status: Vec<u8>,
-    pub pose: PoseColumns,
+/// The frames as a table of [`spec`] for the same stations; the index is left empty.
+pub fn take_table(index: &mut FrameIndex, session: &str) -> Table {
+    let n = index.len();
+    let t = std::mem::replace(index, FrameIndex::new(&index.stations));
+    let mut columns = vec![
+        ColumnData::ConstStr(session.to_string(), n),
+        ColumnData::U64(t.frame),
+        ColumnData::F64(t.time_s),
+    ];
+    columns.extend(t.record.into_iter().map(ColumnData::U64));
+    Table { columns }
 }
 
-/// Columnar frames.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct FrameBatch {
-    pub stations: Vec<u8>,
-    pub frame: Vec<u64>,
-    pub cycle: Vec<u64>,
-    pub time_s: Vec<f64>,
-    pub per_station: Vec<StationColumns>,
+/// Reads a frames table back, for the given stations.
+pub fn from_table(t: &NamedTable, stations: &[u8]) -> Result<FrameIndex, DecodeError> {
+    let mut index = FrameIndex::new(stations);
+    index.frame = t.u64s("frame")?.to_vec();
+    index.time_s = t.f64s("time_s")?.to_vec();
+    for (k, s) in stations.iter().enumerate() {
+        index.record[k] = t.u64s(&format!("s{s}_record"))?.to_vec();
+    }
+    Ok(index)
 }
 
-impl FrameBatch {
-    pub fn new(stations: &[u8]) -> FrameBatch {
-        FrameBatch {
-            stations: stations.to_vec(),
-            per_station: vec![StationColumns::default(); stations.len()],
-            ..Default::default()
-        }
-    }
-    pub fn len(&self) -> usize {
-        self.frame.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.frame.is_empty()
-    }
-
-    /// Moves the rows out as a [`Table`] matching [`spec`] for the same stations; the
-    /// buffer is left empty.
-    pub fn take_table(&mut self, session: &str) -> Table {
-        let n = self.len();
-        let t = std::mem::replace(self, FrameBatch::new(&self.stations));
-        let mut columns = vec![
-            ColumnData::ConstStr(session.to_string(), n),
-            ColumnData::U64(t.frame),
-            ColumnData::U64(t.cycle),
-            ColumnData::F64(t.time_s),
-        ];
-        for s in t.per_station {
-            columns.extend([
-                ColumnData::U64(s.record),
-                ColumnData::F64(s.time_s),
-                ColumnData::Char(s.status),
-            ]);
-            columns.extend(s.pose.into_data());
-        }
-        Table { columns }
-    }
-}
-
-/// The contract of `frames.parquet` for the given stations.
+/// The contract of `frames.parquet` for the given stations: which record each station
+/// contributes to each frame (their poses, times and statuses are the records').
 pub fn spec(stations: &[u8]) -> TableSpec {
     let mut columns = vec![
         col("session", T::Utf8, None, "Session id from the study."),
         col("frame", T::U64, None, "Index of the frame in the session, from 0."),
-        col("cycle", T::U64, None, "Tracker cycle of the frame."),
         col("time_s", T::F64, Some("s"), "Mean of the stations' record times."),
     ];
     for s in stations {
-        let p = format!("s{s}_");
-        columns.extend([
-            col(
-                format!("{p}record"),
-                T::U64,
-                None,
-                format!("Station {s}: index of its record in records.parquet."),
-            ),
-            col(
-                format!("{p}time_s"),
-                T::F64,
-                Some("s"),
-                format!("Station {s}: time of its record."),
-            ),
-            col(
-                format!("{p}status"),
-                T::Utf8,
-                None,
-                format!("Station {s}: tracker status byte."),
-            ),
-        ]);
-        columns.extend(
-            pose_columns(&p, |c| match c {
-                PoseComponent::Position(a) => format!("Station {s}: position {a}."),
-                PoseComponent::Orientation('w') => format!("Station {s}: quaternion w (w >= 0)."),
-                PoseComponent::Orientation(a) => format!("Station {s}: quaternion {a}."),
-            })
-            .into_iter()
-            .map(ColumnSpec::nullable),
-        );
+        columns.push(col(
+            format!("s{s}_record"),
+            T::U64,
+            None,
+            format!("Station {s}: index of its record in records.parquet (join on `record` for its pose)."),
+        ));
     }
     TableSpec {
         name: "frames",
-        version: 1,
-        description: "One row per complete tracker cycle: every active station's record side by side.",
+        version: 2,
+        description: "One row per complete tracker cycle: each active station's record in it.",
         columns,
-        per_station_pattern: Some("s{station}_{record,time_s,status,x_mm,y_mm,z_mm,qw,qx,qy,qz}"),
+        per_station_pattern: Some("s{station}_record"),
     }
 }
 
@@ -157,7 +100,7 @@ impl FrameAssembler {
     }
 
     /// Consumes a batch of records numbered from `first_record`.
-    pub fn push(&mut self, recs: &RecordBuf, first_record: u64, out: &mut FrameBatch, diags: &mut Vec<Diagnostic>) {
+    pub fn push(&mut self, recs: &RecordBuf, first_record: u64, out: &mut FrameIndex, diags: &mut Vec<Diagnostic>) {
         for i in 0..recs.len() {
             let r = recs.get(i);
             if self.open.first().is_some_and(|(_, o)| o.cycle != r.cycle) {
@@ -168,13 +111,13 @@ impl FrameAssembler {
     }
 
     /// Closes the last cycle.
-    pub fn finish(&mut self, out: &mut FrameBatch, diags: &mut Vec<Diagnostic>) {
+    pub fn finish(&mut self, out: &mut FrameIndex, diags: &mut Vec<Diagnostic>) {
         if !self.open.is_empty() {
             self.close(out, diags);
         }
     }
 
-    fn close(&mut self, out: &mut FrameBatch, diags: &mut Vec<Diagnostic>) {
+    fn close(&mut self, out: &mut FrameIndex, diags: &mut Vec<Diagnostic>) {
         let group = std::mem::take(&mut self.open);
         let mut seen: Vec<Option<usize>> = vec![None; self.stations.len()];
         let mut repeated = Vec::new();
@@ -220,15 +163,10 @@ impl FrameAssembler {
         let mut t_sum = 0.0;
         for (k, idx) in seen.iter().enumerate() {
             let (rec_index, r) = group[idx.expect("complete")];
-            let s = &mut out.per_station[k];
-            s.record.push(rec_index);
-            s.time_s.push(r.time_s);
-            s.status.push(r.status);
-            s.pose.push(&r.p, &r.q);
+            out.record[k].push(rec_index);
             t_sum += r.time_s;
         }
         out.frame.push(self.next_frame);
-        out.cycle.push(first.cycle);
         out.time_s.push(t_sum / self.stations.len() as f64);
         self.next_frame += 1;
         self.counts.frames += 1;
@@ -256,7 +194,7 @@ mod tests {
     fn complete_and_incomplete_cycles_across_batches() {
         let seq = [(1, 0), (2, 0), (1, 1), (1, 2), (2, 2), (2, 3), (2, 3), (1, 4), (2, 4)];
         let mut a = FrameAssembler::new(&[1, 2]);
-        let mut out = FrameBatch::new(&[1, 2]);
+        let mut out = FrameIndex::new(&[1, 2]);
         let mut d = Vec::new();
         // fed in two batches, split inside cycle 2
         let mut b1 = RecordBuf::default();
@@ -270,9 +208,9 @@ mod tests {
         a.push(&b1, 0, &mut out, &mut d);
         a.push(&b2, 4, &mut out, &mut d);
         a.finish(&mut out, &mut d);
-        assert_eq!(out.cycle, vec![0, 2, 4]);
         assert_eq!(out.frame, vec![0, 1, 2]);
-        assert_eq!(out.per_station[1].record, vec![1, 4, 8]);
+        assert_eq!(out.record[0], vec![0, 3, 7]);
+        assert_eq!(out.record[1], vec![1, 4, 8]);
         assert!((out.time_s[0] - 0.5 / 120.0).abs() < 1e-15);
         assert_eq!(
             a.counts,

@@ -1,11 +1,13 @@
 //! The `ingest` stage: one raw file → `records.parquet`, `frames.parquet` and
 //! `diagnostics.parquet` in the session's folder.
 //!
-//! This is the one stage that streams: the file is read in 1 MiB chunks through the
-//! decompressor and the blake3 hasher, the pure reader state machines of
-//! [`crate::formats`] turn the bytes into records, and every 64 Ki records the batch goes
-//! to the frame assembler and both Parquet writers. Memory stays bounded by the batch and
-//! the row group being encoded, whatever the size of the log.
+//! The file is read in 1 MiB pieces through the decompressor and the blake3 hasher, the
+//! pure reader state machines of [`crate::formats`] turn the bytes into records, and the
+//! records are cut into the session's chunks (whole tracker cycles, about
+//! [`CHUNK_RECORDS`] records: the row groups of every per-session table), each assembled
+//! into frames. A chunk is encoded (both tables' row groups) while the next is read
+//! (`rayon::join`: on two threads at once when there are two), then appended to the
+//! files in order. Memory stays bounded by two chunks, whatever the size of the log.
 //!
 //! A session fails — with an error naming the file and what to check — when the file is
 //! missing or empty, when no record can be read (with the record lengths seen and the
@@ -17,6 +19,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::common::columns::Storage;
+use crate::common::frameset::FrameIndex;
 use crate::common::provenance::Provenance;
 use crate::config::raw::RawFormat;
 use crate::config::study::Session;
@@ -24,18 +28,17 @@ use crate::formats::diagnostics::{self, Diagnostic, Reason, count_by_reason};
 use crate::formats::fastrak::FastrakSettings;
 use crate::formats::fastrak_ascii::{AsciiReader, length_hint};
 use crate::formats::fastrak_binary::BinaryReader;
-use crate::formats::records::{self, RecordBuf};
-use crate::formats::source::{Source, SourceDigest, for_each_chunk};
+use crate::formats::records::{self, CHUNK_RECORDS, RecordBuf};
+use crate::formats::source::{Source, SourceDigest};
 use crate::formats::table::{TableError, TableReader, TimeOrigin};
 use crate::ingest::config::Ingest;
-use crate::ingest::frames::{self, FrameAssembler, FrameBatch, FrameCounts};
-use crate::io::parquet::{error::ParquetError, write::TableWriter};
+use crate::ingest::frames::{self, FrameAssembler, FrameCounts};
+use crate::io::parquet::error::ParquetError;
+use crate::io::parquet::write::{EncodedRowGroup, RowGroupEncoder, TableWriter};
 use crate::layout;
 
 /// Version of the ingest stage's output; bumped when the same input would give other rows.
-pub const STAGE_VERSION: u32 = 1;
-/// Records per batch handed to the writers.
-const BATCH: usize = 1 << 16;
+pub const STAGE_VERSION: u32 = 2;
 /// Bytes per read.
 const CHUNK: usize = 1 << 20;
 /// Lines read without a single record before giving up on a file.
@@ -126,42 +129,6 @@ fn fastrak_settings(session: &Session, params: &Ingest) -> FastrakSettings {
     }
 }
 
-/// Where batches of records go: the frame assembler and the two streaming writers.
-struct Sink {
-    session: String,
-    records: TableWriter,
-    frames: TableWriter,
-    assembler: FrameAssembler,
-    frame_batch: FrameBatch,
-    written: u64,
-    per_station: BTreeMap<u8, u64>,
-}
-
-impl Sink {
-    /// Assembles the batch's frames and writes both tables; `buf` is left empty.
-    fn flush(&mut self, buf: &mut RecordBuf, diags: &mut Vec<Diagnostic>) -> Result<(), IngestError> {
-        if buf.is_empty() {
-            return Ok(());
-        }
-        for &s in &buf.station {
-            *self.per_station.entry(s).or_insert(0) += 1;
-        }
-        self.assembler.push(buf, self.written, &mut self.frame_batch, diags);
-        let n = buf.len() as u64;
-        self.records.write(buf.take_table(&self.session, self.written))?;
-        self.frames.write(self.frame_batch.take_table(&self.session))?;
-        self.written += n;
-        Ok(())
-    }
-
-    /// Closes the last cycle.
-    fn finish_frames(&mut self, diags: &mut Vec<Diagnostic>) -> Result<(), IngestError> {
-        self.assembler.finish(&mut self.frame_batch, diags);
-        self.frames.write(self.frame_batch.take_table(&self.session))?;
-        Ok(())
-    }
-}
-
 impl Reader {
     fn new(session: &Session, params: &Ingest) -> Reader {
         match session.tracker.format {
@@ -211,83 +178,234 @@ pub fn run(
     params: &Ingest,
     out: &Path,
     cancel: &AtomicBool,
-    progress: &dyn Fn(u64),
+    progress: &(dyn Fn(u64) + Sync),
 ) -> Result<IngestOutcome, IngestError> {
+    let settings = match session.tracker.format {
+        RawFormat::Table => None,
+        _ => Some(fastrak_settings(session, params)),
+    };
+    let reported = settings
+        .as_ref()
+        .map(FastrakSettings::reported_quaternions)
+        .unwrap_or_default();
     let kv = Provenance::tool()
         .session(&session.id)
         .with("role", session.role.name())
         .with("source.path", session.file.clone())
+        .with(
+            "quaternion_reported",
+            serde_json::to_string(&reported).expect("serialisable"),
+        )
         .config(&config_of(session, params));
     let s = stream(session, params, (out, &kv), cancel, progress)?;
     let (by_reason, defective) = verdict(&session.path, &s, params)?;
     commit(session, out, s, &kv, (by_reason, defective))
 }
 
+/// One chunk of a session as read: its records, numbered from `first`, and their frames.
+struct Chunk {
+    first: u64,
+    records: RecordBuf,
+    frames: FrameIndex,
+}
+
+/// The raw file read through the reader, cut into chunks of whole cycles and assembled
+/// into frames.
+struct Chunker<'a> {
+    path: PathBuf,
+    stations: Vec<u8>,
+    source: Source,
+    reader: Reader,
+    piece: Vec<u8>,
+    /// Records read and not yet in a chunk.
+    buf: RecordBuf,
+    eof: bool,
+    assembler: FrameAssembler,
+    diags: Vec<Diagnostic>,
+    next_record: u64,
+    per_station: BTreeMap<u8, u64>,
+    bytes_read: u64,
+    cancel: &'a AtomicBool,
+    progress: &'a (dyn Fn(u64) + Sync),
+}
+
+impl Chunker<'_> {
+    /// Reads the next piece of the file into the reader.
+    fn read_piece(&mut self) -> Result<(), IngestError> {
+        use std::io::Read as _;
+        crate::io::fault::point(crate::io::fault::Point::Chunk);
+        if self.cancel.load(Ordering::Relaxed) {
+            return Err(IngestError::Interrupted);
+        }
+        let read_err = |source| IngestError::Read {
+            path: self.path.clone(),
+            source,
+        };
+        let mut filled = 0;
+        while filled < self.piece.len() {
+            match self.source.read(&mut self.piece[filled..]) {
+                Ok(0) => break,
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(read_err(e)),
+            }
+        }
+        (self.progress)(self.source.position());
+        self.bytes_read += filled as u64;
+        let table_err = |source| IngestError::Table {
+            path: self.path.clone(),
+            source,
+        };
+        if filled > 0 {
+            self.reader
+                .feed(&self.piece[..filled], &mut self.buf, &mut self.diags)
+                .map_err(table_err)?;
+        }
+        if filled < self.piece.len() {
+            self.reader.finish(&mut self.buf, &mut self.diags).map_err(table_err)?;
+            self.eof = true;
+        }
+        if self.next_record + (self.buf.len() as u64) == 0 && self.reader.lines() >= EARLY_ABORT_LINES {
+            return Err(no_records(&self.path, &self.reader, &self.diags));
+        }
+        Ok(())
+    }
+
+    /// Where the records read end a chunk: the first cycle boundary at or after
+    /// [`CHUNK_RECORDS`] records.
+    fn cut(&self) -> Option<usize> {
+        let c = &self.buf.cycle;
+        (CHUNK_RECORDS.max(1)..c.len()).find(|&i| c[i] != c[i - 1])
+    }
+
+    /// The next chunk, `None` at the end of the file.
+    fn next_chunk(&mut self) -> Result<Option<Chunk>, IngestError> {
+        let at = loop {
+            if let Some(at) = self.cut() {
+                break at;
+            }
+            if self.eof {
+                break self.buf.len();
+            }
+            self.read_piece()?;
+        };
+        if at == 0 {
+            return Ok(None);
+        }
+        let rest = self.buf.split_off(at);
+        let records = std::mem::replace(&mut self.buf, rest);
+        for &s in &records.station {
+            *self.per_station.entry(s).or_insert(0) += 1;
+        }
+        let mut frames = FrameIndex::new(&self.stations);
+        let first = self.next_record;
+        self.assembler.push(&records, first, &mut frames, &mut self.diags);
+        // the chunk ends a cycle: the next record (if any) starts another
+        self.assembler.finish(&mut frames, &mut self.diags);
+        self.next_record += records.len() as u64;
+        Ok(Some(Chunk { first, records, frames }))
+    }
+}
+
 /// A session's file read through: the reader, the writers (not committed yet), the
 /// diagnostics and the source's digest.
 struct Streamed {
     reader: Reader,
-    sink: Sink,
+    records: TableWriter,
+    frames: TableWriter,
+    written: u64,
+    per_station: BTreeMap<u8, u64>,
+    frame_counts: FrameCounts,
     diags: Vec<Diagnostic>,
     digest: SourceDigest,
     bytes_read: u64,
 }
 
-/// Streams the file through the reader into the frame assembler and the writers.
+/// A chunk's row groups of `records.parquet` and `frames.parquet`.
+fn encode(
+    (records_enc, frames_enc): (&RowGroupEncoder, &RowGroupEncoder),
+    session: &str,
+    c: Chunk,
+) -> Result<(EncodedRowGroup, EncodedRowGroup), ParquetError> {
+    let Chunk {
+        first,
+        mut records,
+        mut frames,
+    } = c;
+    let r = records_enc.encode(records.take_table(session, first))?;
+    let f = frames_enc.encode(frames::take_table(&mut frames, session))?;
+    Ok((r, f))
+}
+
+/// Streams the file through the reader, the frame assembler and the writers, a chunk
+/// being encoded while the next is read.
 fn stream(
     session: &Session,
     params: &Ingest,
     (out, kv): (&Path, &Provenance),
     cancel: &AtomicBool,
-    progress: &dyn Fn(u64),
+    progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Streamed, IngestError> {
     let path = session.path.clone();
-    let read_err = |source| IngestError::Read {
+    let source = Source::open(&path).map_err(|source| IngestError::Read {
         path: path.clone(),
         source,
-    };
-    let table_err = |source| IngestError::Table {
-        path: path.clone(),
-        source,
-    };
-    let mut source = Source::open(&path).map_err(read_err)?;
-    let mut reader = Reader::new(session, params);
-    let stations = &session.tracker.stations;
-    let mut sink = Sink {
-        session: session.id.clone(),
-        records: TableWriter::create(&layout::records(out, &session.id), &records::spec(), kv)?,
-        frames: TableWriter::create(&layout::frames(out, &session.id), &frames::spec(stations), kv)?,
-        assembler: FrameAssembler::new(stations),
-        frame_batch: FrameBatch::new(stations),
-        written: 0,
-        per_station: stations.iter().map(|&s| (s, 0)).collect(),
-    };
-    let mut buf = RecordBuf::default();
-    let mut diags: Vec<Diagnostic> = Vec::new();
-    let mut bytes_read: u64 = 0;
-    for_each_chunk(&mut source, CHUNK, read_err, |chunk, position| {
-        crate::io::fault::point(crate::io::fault::Point::Chunk);
-        if cancel.load(Ordering::Relaxed) {
-            return Err(IngestError::Interrupted);
-        }
-        progress(position);
-        bytes_read += chunk.len() as u64;
-        reader.feed(chunk, &mut buf, &mut diags).map_err(table_err)?;
-        if sink.written + (buf.len() as u64) == 0 && reader.lines() >= EARLY_ABORT_LINES {
-            return Err(no_records(&path, &reader, &diags));
-        }
-        if buf.len() >= BATCH {
-            sink.flush(&mut buf, &mut diags)?;
-        }
-        Ok(())
     })?;
-    reader.finish(&mut buf, &mut diags).map_err(table_err)?;
-    sink.flush(&mut buf, &mut diags)?;
-    sink.finish_frames(&mut diags)?;
-    let digest = source.finish().map_err(read_err)?;
+    let stations = &session.tracker.stations;
+    // ASCII and table values are decimal text (a dictionary of them is small); binary
+    // logs hold float32 values
+    let pose = match session.tracker.format {
+        RawFormat::FastrakBinary => Storage::Smooth,
+        _ => Storage::Reported,
+    };
+    let mut records = TableWriter::create(&layout::records(out, &session.id), &records::spec(pose), kv)?;
+    let mut frames_w = TableWriter::create(&layout::frames(out, &session.id), &frames::spec(stations), kv)?;
+    let encoders = (records.encoder(), frames_w.encoder());
+    let mut chunker = Chunker {
+        path: path.clone(),
+        stations: stations.clone(),
+        source,
+        reader: Reader::new(session, params),
+        piece: vec![0; CHUNK],
+        buf: RecordBuf::default(),
+        eof: false,
+        assembler: FrameAssembler::new(stations),
+        diags: Vec::new(),
+        next_record: 0,
+        per_station: stations.iter().map(|&s| (s, 0)).collect(),
+        bytes_read: 0,
+        cancel,
+        progress,
+    };
+    let mut next = chunker.next_chunk()?;
+    while let Some(c) = next {
+        let (following, encoded) = rayon::join(
+            || chunker.next_chunk(),
+            || encode((&encoders.0, &encoders.1), &session.id, c),
+        );
+        let (r, f) = encoded?;
+        records.append(r)?;
+        frames_w.append(f)?;
+        next = following?;
+    }
+    let Chunker {
+        reader,
+        source,
+        diags,
+        next_record,
+        per_station,
+        bytes_read,
+        assembler,
+        ..
+    } = chunker;
+    let digest = source.finish().map_err(|source| IngestError::Read { path, source })?;
     Ok(Streamed {
         reader,
-        sink,
+        records,
+        frames: frames_w,
+        written: next_record,
+        per_station,
+        frame_counts: assembler.counts,
         diags,
         digest,
         bytes_read,
@@ -298,15 +416,15 @@ fn stream(
 /// few enough defective lines); returns the diagnostics by reason and the defective lines.
 fn verdict(path: &Path, s: &Streamed, params: &Ingest) -> Result<(BTreeMap<&'static str, u64>, u64), IngestError> {
     let path = path.to_path_buf();
-    let (reader, sink, diags) = (&s.reader, &s.sink, &s.diags);
+    let (reader, diags) = (&s.reader, &s.diags);
     if s.bytes_read == 0 {
         return Err(IngestError::Empty { path });
     }
-    if sink.written == 0 {
+    if s.written == 0 {
         return Err(no_records(&path, reader, diags));
     }
-    if let Some((&station, _)) = sink.per_station.iter().find(|(_, n)| **n == 0) {
-        let seen: Vec<String> = sink.per_station.iter().map(|(s, n)| format!("{s}: {n}")).collect();
+    if let Some((&station, _)) = s.per_station.iter().find(|(_, n)| **n == 0) {
+        let seen: Vec<String> = s.per_station.iter().map(|(s, n)| format!("{s}: {n}")).collect();
         return Err(IngestError::StationAbsent {
             path,
             station,
@@ -315,7 +433,7 @@ fn verdict(path: &Path, s: &Streamed, params: &Ingest) -> Result<(BTreeMap<&'sta
     }
     let by_reason = count_by_reason(diags);
     let defective = diags.iter().filter(|d| d.reason.is_defect()).count() as u64;
-    let lines = reader.lines().max(sink.written);
+    let lines = reader.lines().max(s.written);
     let max = params.max_defective_fraction;
     if defective as f64 > max * lines as f64 {
         let detail = match reader {
@@ -346,15 +464,19 @@ fn commit(
 ) -> Result<IngestOutcome, IngestError> {
     let Streamed {
         reader,
-        mut sink,
+        mut records,
+        frames: mut frames_w,
+        written,
+        per_station,
+        frame_counts,
         diags,
         digest,
         ..
     } = s;
     let parse_counts = serde_json::json!({
         "lines": reader.lines(),
-        "records": sink.written,
-        "records_per_station": sink.per_station,
+        "records": written,
+        "records_per_station": per_station,
         "defective_lines": defective,
         "diagnostics": by_reason,
     });
@@ -365,27 +487,26 @@ fn commit(
         ("pipeline.parse_counts", parse_counts.to_string()),
         (
             "pipeline.frame_counts",
-            serde_json::to_string(&sink.assembler.counts).expect("serialisable"),
+            serde_json::to_string(&frame_counts).expect("serialisable"),
         ),
         ("pipeline.time_origin", reader.time_origin()),
     ];
     let id = &session.id;
     let mut diag_w = TableWriter::create(&layout::diagnostics(out, id), &diagnostics::spec(), kv)?;
     for (k, v) in &end_kv {
-        sink.records.metadata(k, v.clone());
-        sink.frames.metadata(k, v.clone());
+        records.metadata(k, v.clone());
+        frames_w.metadata(k, v.clone());
         diag_w.metadata(k, v.clone());
     }
     diag_w.write(diagnostics::to_table(&session.id, &diags))?;
-    let frames = sink.assembler.counts.clone();
-    sink.records.finish()?;
-    sink.frames.finish()?;
+    records.finish()?;
+    frames_w.finish()?;
     diag_w.finish()?;
     Ok(IngestOutcome {
         lines: reader.lines(),
-        records: sink.written,
-        records_per_station: sink.per_station,
-        frames,
+        records: written,
+        records_per_station: per_station,
+        frames: frame_counts,
         diagnostics: by_reason,
         defective,
         source: digest,

@@ -29,10 +29,19 @@ fn quote(s: &str) -> String {
 
 /// The table as CSV text.
 pub fn to_csv(spec: &TableSpec, t: &Table) -> String {
-    let mut out = String::new();
+    let mut out = header(spec);
+    rows(&mut out, spec, t);
+    out
+}
+
+/// The header line.
+fn header(spec: &TableSpec) -> String {
     let names: Vec<String> = spec.columns.iter().map(|c| quote(&c.name)).collect();
-    out.push_str(&names.join(","));
-    out.push_str("\r\n");
+    format!("{}\r\n", names.join(","))
+}
+
+/// The rows of `t`, appended to `out`.
+fn rows(out: &mut String, spec: &TableSpec, t: &Table) {
     for r in 0..t.rows() {
         for (i, (c, d)) in spec.columns.iter().zip(&t.columns).enumerate() {
             if i > 0 {
@@ -62,7 +71,38 @@ pub fn to_csv(spec: &TableSpec, t: &Table) -> String {
         }
         out.push_str("\r\n");
     }
-    out
+}
+
+/// A CSV file written a table at a time, atomically (committed by [`CsvWriter::finish`]).
+pub struct CsvWriter {
+    file: super::atomic::AtomicFile,
+    spec: TableSpec,
+}
+
+impl CsvWriter {
+    /// Starts `path` with the header of `spec`.
+    pub fn create(path: &Path, spec: &TableSpec) -> std::io::Result<CsvWriter> {
+        use std::io::Write as _;
+        let mut file = super::atomic::AtomicFile::create(path)?;
+        file.write_all(header(spec).as_bytes())?;
+        Ok(CsvWriter {
+            file,
+            spec: spec.clone(),
+        })
+    }
+
+    /// Appends the rows of `t`.
+    pub fn write(&mut self, t: &Table) -> std::io::Result<()> {
+        use std::io::Write as _;
+        let mut out = String::new();
+        rows(&mut out, &self.spec, t);
+        self.file.write_all(out.as_bytes())
+    }
+
+    /// Renames the file into place.
+    pub fn finish(self) -> std::io::Result<()> {
+        self.file.commit()
+    }
 }
 
 /// Writes the table as CSV, atomically.

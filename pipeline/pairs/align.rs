@@ -39,13 +39,17 @@ fn lagrange(t: [f64; 4], x: f64) -> [f64; 4] {
     w
 }
 
-/// Aligns `frames` using the session's `records`. Returns the aligned frames (same frames,
-/// same order, `time_s` the common time and every station's `record_time` equal to it) and,
-/// per frame, whether it could be aligned (frames that could not keep their raw poses).
-pub fn align(frames: &FrameSet, records: &RecordBuf) -> (FrameSet, Vec<bool>) {
+/// Aligns `frames` using the session's records around them: `records`, the first being
+/// record `first_record` of the session (a chunk's records with those of the cycles next
+/// to it: the four samples around a frame's time lie within two cycles of it). Returns the
+/// aligned frames (same frames, same order, every station's `record_time` the frame's
+/// common time) and, per frame, whether it could be aligned (frames that could not keep
+/// their raw poses).
+pub fn align(frames: &FrameSet, first_record: u64, records: &RecordBuf) -> (FrameSet, Vec<bool>) {
     let n_rec = records.len();
     let mut series: Vec<Series> = Vec::with_capacity(frames.stations.len());
     let mut position = vec![u32::MAX; n_rec];
+    let pose = &records.pose;
     for &s in &frames.stations {
         let mut se = Series {
             time: Vec::new(),
@@ -54,13 +58,13 @@ pub fn align(frames: &FrameSet, records: &RecordBuf) -> (FrameSet, Vec<bool>) {
             q: Vec::new(),
         };
         for i in (0..n_rec).filter(|&i| records.station[i] == s) {
-            let r = records.get(i);
             position[i] = se.time.len() as u32;
-            se.time.push(r.time_s);
-            se.cycle.push(r.cycle);
-            se.p.push(Vec3::from(r.p));
+            se.time.push(records.time_s[i]);
+            se.cycle.push(records.cycle[i]);
+            se.p.push(Vec3::new(pose.x[i], pose.y[i], pose.z[i]));
             se.q.push(
-                crate::common::geometry::quat_wxyz(r.q[0], r.q[1], r.q[2], r.q[3]).unwrap_or_else(Quat::identity),
+                crate::common::geometry::quat_wxyz(pose.qw[i], pose.qx[i], pose.qy[i], pose.qz[i])
+                    .unwrap_or_else(Quat::identity),
             );
         }
         series.push(se);
@@ -71,7 +75,10 @@ pub fn align(frames: &FrameSet, records: &RecordBuf) -> (FrameSet, Vec<bool>) {
         let t_common = frames.time_s[f];
         let mut poses = Vec::with_capacity(frames.stations.len());
         for (k, se) in series.iter().enumerate() {
-            let pos = position.get(frames.record[k][f] as usize).copied().unwrap_or(u32::MAX);
+            let pos = frames.record[k][f]
+                .checked_sub(first_record)
+                .and_then(|i| position.get(i as usize).copied())
+                .unwrap_or(u32::MAX);
             if pos == u32::MAX {
                 ok[f] = false;
                 break;
@@ -155,35 +162,44 @@ mod tests {
     }
 
     fn frames_of(r: &RecordBuf, stations: &[u8]) -> FrameSet {
-        let mut fb = crate::ingest::frames::FrameBatch::new(stations);
+        let mut index = crate::common::frameset::FrameIndex::new(stations);
         let mut a = crate::ingest::frames::FrameAssembler::new(stations);
         let mut d = Vec::new();
-        a.push(r, 0, &mut fb, &mut d);
-        a.finish(&mut fb, &mut d);
-        let t = fb.take_table("s");
-        let names: Vec<String> = crate::ingest::frames::spec(stations)
-            .columns
-            .iter()
-            .map(|c| c.name.clone())
-            .collect();
-        let read = crate::common::columns::NamedTable {
-            names,
-            table: crate::common::columns::Table {
-                columns: t
-                    .columns
-                    .into_iter()
-                    .map(|c| match c {
-                        crate::common::columns::ColumnData::Char(v) => crate::common::columns::ColumnData::Str(
-                            v.iter().map(|b| (*b as char).to_string()).collect(),
-                        ),
-                        other => other,
-                    })
-                    .collect(),
-            },
-            metadata: Default::default(),
-            units: vec![],
+        a.push(r, 0, &mut index, &mut d);
+        a.finish(&mut index, &mut d);
+        r.frames(0, &index).unwrap()
+    }
+
+    /// Aligning a session chunk by chunk, each with the records of the cycles next to it,
+    /// gives what aligning it whole gives.
+    #[test]
+    fn chunks_with_their_neighbouring_cycles_align_as_the_whole() {
+        let spin = |t: f64| UnitQuaternion::from_scaled_axis(Vec3::new(0.3, -0.2, 0.9).normalize() * (0.7 * t));
+        let motion = |t: f64| (Vec3::new(40.0 * t.powi(3) - 20.0 * t, 100.0 * t * t, 5.0), spin(t));
+        let r = session(3, 60, motion, &[(20, 2), (29, 1), (30, 3)]);
+        let fs = frames_of(&r, &[1, 2, 3]);
+        let (whole, ok) = align(&fs, 0, &r);
+        // cut between frames 25 and 26: each part with four cycles of the other's records
+        let cut = 26;
+        let first_rec = fs.record[0][cut];
+        let part = |idx: std::ops::Range<usize>, recs: std::ops::Range<usize>| {
+            let mut sub = RecordBuf::default();
+            for i in recs.clone() {
+                sub.push(&r.get(i));
+            }
+            let frames = fs.select(&idx.collect::<Vec<_>>());
+            align(&frames, recs.start as u64, &sub)
         };
-        FrameSet::from_table(&read, stations).unwrap()
+        let c = r.cycle[first_rec as usize];
+        let lo = (0..r.len()).find(|&i| r.cycle[i] + 4 >= c).unwrap();
+        let hi = (0..r.len()).rfind(|&i| r.cycle[i] <= c + 4).unwrap() + 1;
+        let (a, oka) = part(0..cut, 0..hi);
+        let (b, okb) = part(cut..fs.len(), lo..r.len());
+        assert_eq!([oka, okb].concat(), ok);
+        for k in 0..3 {
+            assert_eq!([a.p[k].clone(), b.p[k].clone()].concat(), whole.p[k]);
+            assert_eq!([a.q[k].clone(), b.q[k].clone()].concat(), whole.q[k]);
+        }
     }
 
     #[test]
@@ -192,7 +208,7 @@ mod tests {
         let motion = |t: f64| (Vec3::new(40.0 * t.powi(3) - 20.0 * t, 100.0 * t * t, 5.0), spin(t));
         let r = session(4, 40, motion, &[]);
         let fs = frames_of(&r, &[1, 2, 3, 4]);
-        let (al, ok) = align(&fs, &r);
+        let (al, ok) = align(&fs, 0, &r);
         // the cubic needs two samples on each side: the first two and last two frames go
         assert!(!ok[0] && !ok[1] && !ok[38] && !ok[39] && ok[2..38].iter().all(|&b| b));
         for f in 2..38 {
@@ -216,7 +232,7 @@ mod tests {
         // station 2 loses its record of cycle 10: cycles 8..12 need it as a neighbour
         let r = session(2, 20, still, &[(10, 2)]);
         let fs = frames_of(&r, &[1, 2]);
-        let (_, ok) = align(&fs, &r);
+        let (_, ok) = align(&fs, 0, &r);
         let dropped: Vec<u64> = fs
             .frame
             .iter()

@@ -1,19 +1,29 @@
-//! The pairs task: a session's frames → `aligned-MODE.parquet` and
-//! `pair-errors-MODE.parquet` (paths in [`crate::layout`]).
+//! The pairs task: a session's frames → `pair-errors-MODE.parquet` and, when aligning,
+//! `aligned-MODE.parquet` (paths in [`crate::layout`]), a chunk at a time, the chunks in
+//! parallel ([`crate::chunks`]). Aligning a chunk needs the records of the cycles next to
+//! it ([`HALO_CYCLES`] on each side), read from its neighbours (through the run's cache).
 
-use crate::common::object::MissingStation;
+use crate::common::frameset::FrameSet;
+use crate::common::object::{MissingStation, Object};
 use crate::config::study::NoObject;
 use crate::config::{study::Session, study::Study};
+use crate::formats::records::RecordBuf;
 use crate::io::error::IoError;
-use crate::io::parquet::{error::ParquetError, write::write_table};
+use crate::io::parquet::error::ParquetError;
+use crate::io::parquet::write::{EncodedRowGroup, TableWriter};
 use crate::layout;
 use crate::pairs::align;
 use crate::pairs::config::AlignMode;
 use crate::pairs::{errors, tables};
+use crate::workspace::SessionTables;
 use crate::workspace::Workspace;
 
 /// Version of the pairs stage's output; bumped when the same input would give other rows.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
+
+/// Cycles of a chunk's neighbours its alignment reads: the four samples of a station
+/// around a frame's time lie within two cycles of it (more would be a gap).
+pub const HALO_CYCLES: u64 = 4;
 
 /// What the pairs task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,41 +47,114 @@ pub enum PairsError {
     Scale(#[from] crate::pairs::scale::ScaleError),
 }
 
+/// Chunk `j`'s records with those of the last and first [`HALO_CYCLES`] cycles of its
+/// neighbours; the session's index of the first.
+fn records_around(t: &SessionTables, j: usize) -> Result<(u64, RecordBuf), IoError> {
+    let own = t.records(j)?;
+    let (Some(&c0), Some(&c1)) = (own.cycle.first(), own.cycle.last()) else {
+        return Ok((t.first_record(j), (*own).clone()));
+    };
+    let mut out = RecordBuf::default();
+    let mut first = t.first_record(j);
+    if j > 0 {
+        let prev = t.records(j - 1)?;
+        let from = prev.cycle.partition_point(|&c| c + HALO_CYCLES < c0);
+        out.extend_from(&prev, from..prev.len());
+        first -= (prev.len() - from) as u64;
+    }
+    out.extend_from(&own, 0..own.len());
+    if j + 1 < t.chunks() {
+        let next = t.records(j + 1)?;
+        let to = next.cycle.partition_point(|&c| c <= c1 + HALO_CYCLES);
+        out.extend_from(&next, 0..to);
+    }
+    Ok((first, out))
+}
+
+/// A chunk's aligned frames and flags, and their pair errors' row group (and aligned
+/// row group).
+struct ChunkOut {
+    frames: usize,
+    aligned: usize,
+    errors: EncodedRowGroup,
+    aligned_rows: Option<EncodedRowGroup>,
+}
+
 /// Aligns a session's frames and computes their pair errors.
 pub fn run(study: &Study, session: &Session, mode: AlignMode, ws: &Workspace) -> Result<PairsOutcome, PairsError> {
     let object = study.object()?;
-    let frames = ws.frames(session)?;
-    // a wrong declared unit shows in the object's distances: say so here, by name
+    let t = ws.tables(session)?;
+    if t.chunks() > 0 {
+        scale_check(object, session, &*t.frames(0)?)?;
+    }
+    let config = serde_json::json!({"stage": "pairs", "stage_version": STAGE_VERSION, "align": mode.name(), "object": study.raw.object});
+    let meta = study.provenance(session, "pairs", &config);
+    let out = ws.out();
+    let mut errors_w = TableWriter::create(
+        &layout::pair_errors(out, &session.id, mode),
+        &tables::pair_errors_spec(),
+        &meta,
+    )?;
+    let mut aligned_w = match mode {
+        AlignMode::None => None,
+        AlignMode::Interpolate => Some(TableWriter::create(
+            &layout::aligned(out, &session.id, mode),
+            &tables::aligned_spec(&session.tracker.stations),
+            &meta,
+        )?),
+    };
+    let (errors_enc, aligned_enc) = (errors_w.encoder(), aligned_w.as_ref().map(TableWriter::encoder));
+    let mut outcome = PairsOutcome { frames: 0, aligned: 0 };
+    crate::chunks::map_ordered(
+        t.chunks(),
+        |j| -> Result<ChunkOut, PairsError> {
+            let frames = t.frames(j)?;
+            let (aligned, ok, rows) = match mode {
+                AlignMode::None => (None, vec![true; frames.len()], None),
+                AlignMode::Interpolate => {
+                    let (first, recs) = records_around(&t, j)?;
+                    let (a, ok) = align::align(&frames, first, &recs);
+                    let table = tables::aligned_table(&session.id, &a, &ok);
+                    let enc = aligned_enc.as_ref().expect("aligning").encode(table)?;
+                    (Some(a), ok, Some(enc))
+                }
+            };
+            let aligned = aligned.as_ref().unwrap_or(&frames);
+            let e = errors::pair_table(object, aligned)?;
+            Ok(ChunkOut {
+                frames: aligned.len(),
+                aligned: ok.iter().filter(|b| **b).count(),
+                errors: errors_enc.encode(tables::pair_errors_table(&session.id, aligned, &e))?,
+                aligned_rows: rows,
+            })
+        },
+        |_, c| {
+            errors_w.append(c.errors)?;
+            if let (Some(w), Some(rows)) = (aligned_w.as_mut(), c.aligned_rows) {
+                w.append(rows)?;
+            }
+            outcome.frames += c.frames;
+            outcome.aligned += c.aligned;
+            Ok(())
+        },
+    )?;
+    if let Some(w) = aligned_w {
+        w.finish()?;
+    }
+    errors_w.finish()?;
+    Ok(outcome)
+}
+
+/// A wrong declared unit shows in the object's distances: say so here, by name (on the
+/// session's first chunk, some sixteen thousand frames).
+fn scale_check(object: &Object, session: &Session, frames: &FrameSet) -> Result<(), PairsError> {
     let map = object.station_map(&frames.stations)?;
-    if let Some(ratio) = crate::pairs::scale::distance_ratio(object, &frames, &map) {
+    if let Some(ratio) = crate::pairs::scale::distance_ratio(object, frames, &map) {
         let declared = match &session.tracker.table {
             None => session.tracker.units,
             Some(_) => None,
         };
         crate::pairs::scale::check(&session.id, ratio, declared)?;
     }
-    let (aligned, ok) = match mode {
-        AlignMode::None => (frames.clone(), vec![true; frames.len()]),
-        AlignMode::Interpolate => align::align(&frames, &ws.records(session)?),
-    };
-    let errors = errors::pair_table(object, &aligned)?;
-    let config = serde_json::json!({"stage": "pairs", "stage_version": STAGE_VERSION, "align": mode.name(), "object": study.raw.object});
-    let meta = study.provenance(session, "pairs", &config);
-    let out = ws.out();
-    write_table(
-        &layout::aligned(out, &session.id, mode),
-        &tables::aligned_spec(&session.tracker.stations),
-        tables::aligned_table(&session.id, &aligned, &ok),
-        &meta,
-    )?;
-    write_table(
-        &layout::pair_errors(out, &session.id, mode),
-        &tables::pair_errors_spec(),
-        tables::pair_errors_table(&session.id, &aligned, &errors),
-        &meta,
-    )?;
-    Ok(PairsOutcome {
-        frames: aligned.len(),
-        aligned: ok.iter().filter(|b| **b).count(),
-    })
+    Ok(())
 }

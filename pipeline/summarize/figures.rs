@@ -124,14 +124,72 @@ pub fn frame_points(frame: &[u64], mid: [&[f64]; 3], distance: &[f64]) -> Vec<Fr
     out
 }
 
+/// Frames a frames figure draws at most: a scatter of hundreds of thousands of frames is
+/// tens of MB and seconds to draw, and shows no more than a few thousand do.
+pub const FIGURE_FRAMES: usize = 5000;
+
+/// Seed of the frames figures' subsample (a constant: the figure of a session is the same
+/// run after run, and says which subsample it shows).
+pub const FIGURE_SEED: u64 = 0x05ee_df16;
+
+/// The frames of a frames figure: every frame's error (the colour scale and the outlier
+/// threshold are those of all the frames) and the points drawn, every frame or, beyond
+/// [`FIGURE_FRAMES`], a seeded random subsample of about that many.
+pub struct FrameSample {
+    pub errors: Vec<f64>,
+    pub shown: Vec<FramePoint>,
+    /// The chance of a frame to be drawn.
+    keep: f64,
+    rng: crate::common::random::Rng,
+}
+
+impl FrameSample {
+    /// A sample of a session of at most `frames` frames (pushed in order).
+    pub fn new(frames: usize) -> FrameSample {
+        FrameSample {
+            errors: Vec::new(),
+            shown: Vec::new(),
+            keep: if frames <= FIGURE_FRAMES {
+                1.0
+            } else {
+                FIGURE_FRAMES as f64 / frames as f64
+            },
+            rng: crate::common::random::Rng::new(FIGURE_SEED),
+        }
+    }
+
+    /// Every point of a whole session.
+    pub fn of(points: &[FramePoint]) -> FrameSample {
+        let mut s = FrameSample::new(points.len());
+        s.extend(points);
+        s
+    }
+
+    /// The session's next frames.
+    pub fn extend(&mut self, points: &[FramePoint]) {
+        for p in points {
+            self.errors.push(p.error_mm);
+            if self.keep >= 1.0 || self.rng.uniform() < self.keep {
+                self.shown.push(*p);
+            }
+        }
+    }
+
+    /// Whether only some frames are drawn.
+    pub fn subsampled(&self) -> bool {
+        self.shown.len() < self.errors.len()
+    }
+}
+
 /// The calibration frames on the frontal and lateral planes, coloured by `what` (a mean
-/// error before correction, mm), outliers (above mean + 1 SD, annex VI) ringed.
-pub fn frames_figure(title: &str, what: &str, frames: &[FramePoint]) -> Option<Canvas> {
-    if frames.is_empty() {
+/// error before correction, mm), outliers (above mean + 1 SD of every frame's, annex VI)
+/// ringed; a subsample says so in the caption.
+pub fn frames_figure(title: &str, what: &str, frames: &FrameSample) -> Option<Canvas> {
+    if frames.errors.is_empty() {
         return None;
     }
-    let errors: Vec<f64> = frames.iter().map(|f| f.error_mm).collect();
-    let (m, sd) = mean_sd(&errors);
+    let errors = &frames.errors;
+    let (m, sd) = mean_sd(errors);
     let threshold = m + if sd.is_finite() { sd } else { 0.0 };
     let mut sorted = errors.clone();
     sorted.sort_by(f64::total_cmp);
@@ -142,9 +200,19 @@ pub fn frames_figure(title: &str, what: &str, frames: &[FramePoint]) -> Option<C
         x_label: xl.to_string(),
         y_label: "z (mm)".to_string(),
         points: frames
+            .shown
             .iter()
             .map(|f| (f.centroid[a], f.centroid[2], f.error_mm, f.error_mm > threshold))
             .collect(),
+    };
+    let shown = if frames.subsampled() {
+        format!(
+            "{} of {} frames drawn (a random subsample, seed {FIGURE_SEED:#x})",
+            frames.shown.len(),
+            errors.len()
+        )
+    } else {
+        format!("{} frames", errors.len())
     };
     Some(scatter_chart(
         title,
@@ -152,8 +220,7 @@ pub fn frames_figure(title: &str, what: &str, frames: &[FramePoint]) -> Option<C
         &[panel("frontal plane", 0, "x (mm)"), panel("lateral plane", 1, "y (mm)")],
         vmax,
         &format!(
-            "{} frames; ringed: {outliers} above mean + 1 SD = {threshold:.2} mm; colours clipped at the 99th percentile ({vmax:.2} mm); transmitter frame",
-            frames.len()
+            "{shown}; ringed: {outliers} above mean + 1 SD = {threshold:.2} mm; colours clipped at the 99th percentile ({vmax:.2} mm); transmitter frame"
         ),
     ))
 }
@@ -173,5 +240,31 @@ mod tests {
         assert_eq!(f[0].error_mm, 2.0);
         assert_eq!(f[1].error_mm, 5.0);
         assert_eq!(bin_range("100-200 mm"), Some((100.0, 200.0)));
+    }
+
+    #[test]
+    fn long_sessions_are_drawn_as_a_seeded_subsample_of_stated_size() {
+        let points: Vec<FramePoint> = (0..200_000)
+            .map(|i| FramePoint {
+                centroid: [i as f64, 0.0, 1.0],
+                error_mm: (i % 97) as f64,
+            })
+            .collect();
+        let mut s = FrameSample::new(points.len());
+        for chunk in points.chunks(7777) {
+            s.extend(chunk);
+        }
+        assert_eq!(s.errors.len(), 200_000);
+        assert!(s.subsampled());
+        assert!((4500..5500).contains(&s.shown.len()), "{}", s.shown.len());
+        let again = FrameSample::of(&points);
+        assert_eq!(again.shown, s.shown);
+        let c = frames_figure("t", "e", &s).unwrap();
+        let svg = c.to_svg();
+        assert!(svg.len() < 2_000_000, "{} bytes", svg.len());
+        assert!(svg.contains(&format!("{} of 200000 frames drawn", s.shown.len())));
+        let short = FrameSample::of(&points[..100]);
+        assert_eq!(short.shown.len(), 100);
+        assert!(!short.subsampled());
     }
 }

@@ -1,26 +1,36 @@
-//! What the summaries read of a variant's sessions: each session's pair errors before and
-//! after correction (`pairs.parquet`), its absolute errors when it has a truth
-//! (`absolute.parquet`) and, for the figures, its frames. Read a few sessions at a time,
-//! so that the memory does not grow with the number of sessions.
+//! What the summaries read of a variant's sessions, a chunk at a time: each pair's errors
+//! before correction (`pair-errors-MODE.parquet`, midpoints from the aligned frames), after
+//! correction and its zone (`pairs.parquet`), its frame's fate (`selection.parquet`); the
+//! absolute errors when the session has a truth (`absolute.parquet`, short sessions) and,
+//! for the figures, each frame's centroid and mean error.
 
 use std::path::Path;
 
 use crate::common::columns::NamedTable;
+use crate::common::object::Object;
 use crate::config::study::Session;
 use crate::config::variants::Variant;
 use crate::io::error::IoError;
-use crate::io::parquet::read::read_columns;
+use crate::io::parquet::read::{ParquetFile, read_columns};
 use crate::layout;
 use crate::summarize::figures::{FramePoint, frame_points};
 use crate::summarize::tables::PairObs;
+use crate::workspace::{SessionTables, Workspace};
 
-/// What the summaries read of one session of a variant.
-pub struct SessionObs {
+/// The columns of `pairs.parquet` the summaries read.
+const AFTER: [&str; 4] = [
+    "zone",
+    "distance_error_after_mm",
+    "vector_error_after_mm",
+    "rotation_error_after_deg",
+];
+
+/// One chunk of a session's observations.
+pub struct ChunkObs {
+    /// The pairs of frames that could be aligned and corrected, in order.
     pub pairs: Vec<PairObs>,
-    /// The absolute errors, with an optical truth.
-    pub absolute: Option<Vec<PairObs>>,
-    /// The frames, coloured by error (calibration sessions' figures).
-    pub frames: Option<Vec<FramePoint>>,
+    /// With figures: every frame's centroid and mean distance error before correction.
+    pub frames: Vec<FramePoint>,
 }
 
 /// The f64 column `name` of a table read from `path`.
@@ -28,138 +38,155 @@ fn f64s<'a>(t: &'a NamedTable, path: &Path, name: &str) -> Result<&'a [f64], IoE
     t.f64s(name).map_err(|e| IoError::decode(path, e))
 }
 
-/// A session's absolute errors (`absolute.parquet`) as observations: position and
-/// orientation, by the sensor's distance from the transmitter.
-fn absolute_obs(path: &Path) -> Result<Vec<PairObs>, IoError> {
+/// A session's chunks as the summaries read them.
+pub struct SessionReader<'w> {
+    tables: SessionTables<'w>,
+    pairs: ParquetFile,
+    variant: &'w Variant,
+    object: &'w Object,
+}
+
+impl<'w> SessionReader<'w> {
+    pub fn open(
+        ws: &'w Workspace,
+        variant: &'w Variant,
+        object: &'w Object,
+        session: &'w Session,
+    ) -> Result<SessionReader<'w>, IoError> {
+        let tables = ws.tables(session)?;
+        let pairs = ParquetFile::open(&layout::pairs(ws.out(), &variant.name, &session.id))?;
+        Ok(SessionReader {
+            tables,
+            pairs,
+            variant,
+            object,
+        })
+    }
+
+    pub fn chunks(&self) -> usize {
+        self.tables.chunks()
+    }
+
+    /// The session's frames, from the footers.
+    pub fn frames(&self) -> usize {
+        self.tables.frames_per_chunk().iter().sum()
+    }
+
+    /// Chunk `j`'s observations (with `figure`, its frame points too).
+    pub fn chunk(&self, j: usize, figure: bool) -> Result<ChunkObs, IoError> {
+        let mode = self.variant.stages.align;
+        let aligned = self.tables.aligned(mode, j)?;
+        let before = self.tables.pair_errors(mode, j, self.object, &aligned.0)?;
+        let fates = self.tables.selection(&self.variant.name, j)?;
+        let path = self.pairs.path();
+        let t = self.pairs.read(Some(&[j]), Some(&AFTER), &["zone"])?;
+        let (zone_key, zone_names) = t.labels("zone").map_err(|e| IoError::decode(path, e))?;
+        let zone_of: Vec<Option<usize>> = zone_names.iter().map(|z| z.parse().ok()).collect();
+        let after = [
+            f64s(&t, path, AFTER[1])?,
+            f64s(&t, path, AFTER[2])?,
+            f64s(&t, path, AFTER[3])?,
+        ];
+        let np = before.pairs.len();
+        if after[0].len() != before.errors.len() || fates.len() * np != before.errors.len() {
+            return Err(IoError::decode(
+                path,
+                crate::common::columns::DecodeError::NotTable("pairs chunked as their frames"),
+            ));
+        }
+        let pairs = (0..before.errors.len())
+            .filter(|&i| fates[i / np] != Some(crate::filter::rules::DropReason::AlignmentGap) && !after[0][i].is_nan())
+            .map(|i| {
+                let b = &before.errors[i];
+                PairObs {
+                    mid_r_mm: before.midpoint[i].norm(),
+                    zone: zone_of[zone_key[i] as usize],
+                    before: [b.distance_mm, b.vector_mm, b.rotation_deg],
+                    after: [after[0][i], after[1][i], after[2][i]],
+                    kept: fates[i / np].is_none(),
+                }
+            })
+            .collect();
+        let frames = if figure {
+            let frame: Vec<u64> = (0..before.errors.len()).map(|i| (i / np) as u64).collect();
+            let mid = |a: usize| -> Vec<f64> { before.midpoint.iter().map(|m| m[a]).collect() };
+            let d: Vec<f64> = before.errors.iter().map(|e| e.distance_mm).collect();
+            frame_points(&frame, [&mid(0), &mid(1), &mid(2)], &d)
+        } else {
+            Vec::new()
+        };
+        Ok(ChunkObs { pairs, frames })
+    }
+}
+
+/// A session's absolute errors against its truth (`absolute.parquet`): as observations
+/// (position and orientation, by the sensor's distance from the transmitter, kept by the
+/// frame's fate) and, per frame, its sensors' centroid and mean position error before
+/// correction; `None` without a truth. The measured positions are the aligned frames',
+/// gathered whole: sessions with an optical truth are short.
+#[allow(clippy::type_complexity)]
+pub fn absolute(
+    ws: &Workspace,
+    variant: &Variant,
+    s: &Session,
+) -> Result<Option<(Vec<PairObs>, Vec<FramePoint>)>, IoError> {
+    let path = layout::absolute(ws.out(), &variant.name, &s.id);
+    if !path.exists() {
+        return Ok(None);
+    }
     let t = read_columns(
-        path,
+        &path,
         &[
-            "r_mm",
+            "frame",
+            "station",
             "position_error_mm",
             "orientation_error_deg",
             "position_error_after_mm",
             "orientation_error_after_deg",
-            "kept",
         ],
     )?;
-    let kept = t.bools("kept").map_err(|e| IoError::decode(path, e))?;
-    let (r, pb, ob) = (
-        f64s(&t, path, "r_mm")?,
-        f64s(&t, path, "position_error_mm")?,
-        f64s(&t, path, "orientation_error_deg")?,
+    let frame = t.u64s("frame").map_err(|e| IoError::decode(&path, e))?;
+    let station = match t.column("station") {
+        Some(crate::common::columns::ColumnData::U8(v)) => v,
+        _ => {
+            return Err(IoError::decode(
+                &path,
+                crate::common::columns::DecodeError::NotTable("a u8 station column"),
+            ));
+        }
+    };
+    let (pb, ob) = (
+        f64s(&t, &path, "position_error_mm")?,
+        f64s(&t, &path, "orientation_error_deg")?,
     );
     let (pa, oa) = (
-        f64s(&t, path, "position_error_after_mm")?,
-        f64s(&t, path, "orientation_error_after_deg")?,
+        f64s(&t, &path, "position_error_after_mm")?,
+        f64s(&t, &path, "orientation_error_after_deg")?,
     );
-    Ok((0..r.len())
+    let (frames, _) = ws.aligned_all(s, variant.stages.align)?;
+    let fates = ws.selection_all(&variant.name, s)?;
+    // each row's frame index and position, joined on frame and station
+    let mut at = Vec::with_capacity(frame.len());
+    for i in 0..frame.len() {
+        let (Ok(f), Some(k)) = (frames.frame.binary_search(&frame[i]), frames.station_index(station[i])) else {
+            return Err(IoError::decode(
+                &path,
+                crate::common::columns::DecodeError::NotTable("frames and stations of the aligned frames"),
+            ));
+        };
+        at.push((f, frames.p[k][f]));
+    }
+    let obs = (0..frame.len())
         .filter(|&i| !pa[i].is_nan())
         .map(|i| PairObs {
-            mid_r_mm: r[i],
+            mid_r_mm: at[i].1.norm(),
             zone: None,
             before: [pb[i], ob[i], f64::NAN],
             after: [pa[i], oa[i], f64::NAN],
-            kept: kept[i],
-        })
-        .collect())
-}
-
-/// Reads a session's pairs (and absolute errors, and with `frames` its frame points).
-pub fn session_obs(out: &Path, variant: &Variant, s: &Session, frames: bool) -> Result<SessionObs, IoError> {
-    let path = layout::pairs(out, &variant.name, &s.id);
-    let mut columns = vec![
-        "mid_r_mm",
-        "zone",
-        "status",
-        "distance_error_mm",
-        "vector_error_mm",
-        "rotation_error_deg",
-        "distance_error_after_mm",
-        "vector_error_after_mm",
-        "rotation_error_after_deg",
-    ];
-    if frames {
-        columns.extend(["frame", "mid_x_mm", "mid_y_mm", "mid_z_mm"]);
-    }
-    let t = read_columns(&path, &columns)?;
-    let f = |name: &str| f64s(&t, &path, name);
-    let st = |name: &str| t.strs(name).map_err(|e| IoError::decode(&path, e));
-    let (r, zone, status) = (f("mid_r_mm")?, st("zone")?, st("status")?);
-    let before = [f("distance_error_mm")?, f("vector_error_mm")?, f("rotation_error_deg")?];
-    let after = [
-        f("distance_error_after_mm")?,
-        f("vector_error_after_mm")?,
-        f("rotation_error_after_deg")?,
-    ];
-    let pairs = (0..r.len())
-        .filter(|&i| status[i] != "alignment_gap" && !after[0][i].is_nan())
-        .map(|i| PairObs {
-            mid_r_mm: r[i],
-            zone: zone[i].parse().ok(),
-            before: [before[0][i], before[1][i], before[2][i]],
-            after: [after[0][i], after[1][i], after[2][i]],
-            kept: status[i] == "kept",
+            kept: fates[at[i].0].is_none(),
         })
         .collect();
-    let frames = if frames {
-        let frame = t.u64s("frame").map_err(|e| IoError::decode(&path, e))?;
-        let (x, y, z) = (f("mid_x_mm")?, f("mid_y_mm")?, f("mid_z_mm")?);
-        Some(frame_points(frame, [x, y, z], before[0]))
-    } else {
-        None
-    };
-    let absolute = layout::absolute(out, &variant.name, &s.id);
-    let absolute = if absolute.exists() {
-        Some(absolute_obs(&absolute)?)
-    } else {
-        None
-    };
-    Ok(SessionObs {
-        pairs,
-        absolute,
-        frames,
-    })
-}
-
-/// A calibration session's frames coloured by their absolute error before correction
-/// (`absolute.parquet`), if it has a truth.
-pub fn absolute_frame_points(out: &Path, variant: &Variant, s: &Session) -> Result<Option<Vec<FramePoint>>, IoError> {
-    let path = layout::absolute(out, &variant.name, &s.id);
-    if !path.exists() {
-        return Ok(None);
-    }
-    let t = read_columns(&path, &["frame", "x_mm", "y_mm", "z_mm", "position_error_mm"])?;
-    let frame = t.u64s("frame").map_err(|e| IoError::decode(&path, e))?;
-    let f = |name: &str| f64s(&t, &path, name);
-    let (x, y, z, e) = (f("x_mm")?, f("y_mm")?, f("z_mm")?, f("position_error_mm")?);
-    Ok(Some(frame_points(frame, [x, y, z], e)))
-}
-
-/// Reads `sessions` a few at a time (as many as there are threads, in parallel, with
-/// `prepare` of each) and hands each to `each` in order: memory bounded whatever the number
-/// of sessions.
-pub fn for_each_session<T: Send, E: From<IoError> + Send>(
-    out: &Path,
-    variant: &Variant,
-    sessions: &[&Session],
-    frames: impl Fn(&Session) -> bool + Sync,
-    prepare: impl Fn(&Session, &SessionObs) -> T + Sync,
-    mut each: impl FnMut(&Session, SessionObs, T) -> Result<(), E>,
-) -> Result<(), E> {
-    use rayon::prelude::*;
-    for chunk in sessions.chunks(rayon::current_num_threads().max(1)) {
-        let read: Vec<Result<(SessionObs, T), IoError>> = chunk
-            .par_iter()
-            .map(|s| {
-                let o = session_obs(out, variant, s, frames(s))?;
-                let t = prepare(s, &o);
-                Ok((o, t))
-            })
-            .collect();
-        for (s, r) in chunk.iter().zip(read) {
-            let (o, t) = r?;
-            each(s, o, t)?;
-        }
-    }
-    Ok(())
+    let coord = |a: usize| -> Vec<f64> { at.iter().map(|(_, p)| p[a]).collect() };
+    let points = frame_points(frame, [&coord(0), &coord(1), &coord(2)], pb);
+    Ok(Some((obs, points)))
 }

@@ -1,11 +1,12 @@
 //! The summarize task: a variant's sessions → `summary.{parquet,csv,md,tex}` and its
 //! figures (paths in [`crate::layout`]).
 //!
-//! Each session's rows come from its observations in memory; the pooled rows (every
-//! validation session together, the study tables' headline figures) from
-//! [`crate::summarize::pooled::Pooled`], reading the validation sessions again for as many
-//! passes as its exact quantiles need, so the memory does not grow with the number of
-//! sessions.
+//! A session at a time, its chunks read in parallel and consumed in order: each session's
+//! rows come from its observations held as columns ([`crate::summarize::columns`], about
+//! 60 bytes a pair); the pooled rows (every validation session together, the study tables'
+//! headline figures) from [`crate::summarize::pooled::Pooled`], fed a chunk at a time and
+//! reading the validation sessions again for as many passes as its exact quantiles need,
+//! so the memory does not grow with the number of sessions.
 
 use crate::common::provenance::Provenance;
 use crate::config::raw::RawRole;
@@ -16,9 +17,10 @@ use crate::io::error::IoError;
 use crate::io::json::write_text;
 use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
-use crate::summarize::figures::{self, FramePoint};
+use crate::summarize::columns::ObsColumns;
+use crate::summarize::figures::{self, FrameSample};
 use crate::summarize::pooled::{CAP, Pooled};
-use crate::summarize::read::{self, SessionObs};
+use crate::summarize::read::{self, SessionReader};
 use crate::summarize::tables::{self, ABSOLUTE_METRICS, METRICS, POOLED, SummaryRow};
 use crate::workspace::Workspace;
 
@@ -32,26 +34,37 @@ pub enum SummarizeError {
     Io(#[from] IoError),
     #[error(transparent)]
     Write(#[from] ParquetError),
+    #[error(transparent)]
+    NoObject(#[from] crate::config::study::NoObject),
 }
 
 /// The summary of a variant: its tables and figures; returns the headline text.
 pub fn run(study: &Study, variant: &Variant, sessions: &[&Session], ws: &Workspace) -> Result<String, SummarizeError> {
-    let (rows, calibration_frames) = rows(variant, sessions, ws)?;
+    let (rows, frames) = rows(study, variant, sessions, ws)?;
     write_tables(study, variant, &rows, ws)?;
     if variant.stages.figures {
-        draw_figures(study, variant, sessions, &rows, &calibration_frames, ws)?;
+        draw_figures(study, variant, &rows, &frames, ws)?;
     }
     Ok(tables::headline(&rows))
 }
 
+/// The calibration sessions' frames the figures draw: coloured by their pair errors, and by
+/// their absolute errors (sessions with a truth).
+#[derive(Default)]
+struct FrameFigures {
+    pairs: Vec<(String, FrameSample)>,
+    absolute: Vec<(String, FrameSample)>,
+}
+
 /// Every session's rows and the pooled validation rows; the calibration sessions' frames
 /// for the figures.
-#[allow(clippy::type_complexity)]
 fn rows(
+    study: &Study,
     variant: &Variant,
     sessions: &[&Session],
     ws: &Workspace,
-) -> Result<(Vec<SummaryRow>, Vec<(String, Vec<FramePoint>)>), SummarizeError> {
+) -> Result<(Vec<SummaryRow>, FrameFigures), SummarizeError> {
+    let object = study.object()?;
     let zones = &variant.stages.fit.zones;
     let labels: Vec<String> = (0..zones.count()).map(|z| zones.label(z)).collect();
     let bin_mm = variant.stages.bin_mm;
@@ -59,68 +72,65 @@ fn rows(
     let mut pooled = Pooled::new(bin_mm, &labels, &pair_metrics, CAP);
     let mut pooled_absolute = Pooled::new(bin_mm, &[], &ABSOLUTE_METRICS, CAP);
     let mut rows: Vec<SummaryRow> = Vec::new();
-    let mut calibration_frames = Vec::new();
-    let figures = |s: &Session| s.role == RawRole::Calibration && variant.stages.figures;
-    // each session's rows, computed as its tables are read
-    let session_rows = |s: &Session, o: &SessionObs| {
-        let mut rows = tables::session_rows(&s.id, s.role.name(), &o.pairs, bin_mm, &labels);
-        if let Some(absolute) = &o.absolute {
-            rows.extend(tables::grouped_rows(
-                &s.id,
-                s.role.name(),
-                absolute,
-                bin_mm,
-                &[],
-                &ABSOLUTE_METRICS,
-            ));
-        }
-        rows
-    };
-    let feed = |pooled: &mut Pooled, pooled_absolute: &mut Pooled, o: &SessionObs| {
-        pooled.feed(&o.pairs);
-        if let Some(absolute) = &o.absolute {
-            pooled_absolute.feed(absolute);
-        }
-    };
-    read::for_each_session(
-        ws.out(),
-        variant,
-        sessions,
-        figures,
-        session_rows,
-        |s, o, session_rows| {
-            rows.extend(session_rows);
-            if s.role == RawRole::Validation {
-                feed(&mut pooled, &mut pooled_absolute, &o);
-            }
-            if let Some(frames) = o.frames {
-                calibration_frames.push((s.id.clone(), frames));
-            }
-            Ok::<(), SummarizeError>(())
-        },
-    )?;
-    let validation: Vec<&Session> = sessions
-        .iter()
-        .copied()
-        .filter(|s| s.role == RawRole::Validation)
-        .collect();
-    while !(pooled.end_pass() & pooled_absolute.end_pass()) {
-        read::for_each_session(
-            ws.out(),
-            variant,
-            &validation,
-            |_| false,
-            |_, _| (),
-            |_, o, ()| {
-                feed(&mut pooled, &mut pooled_absolute, &o);
-                Ok::<(), SummarizeError>(())
+    let mut figures = FrameFigures::default();
+    for s in sessions {
+        let reader = SessionReader::open(ws, variant, object, s)?;
+        let figure = s.role == RawRole::Calibration && variant.stages.figures;
+        let validation = s.role == RawRole::Validation;
+        let mut columns = ObsColumns::new(pair_metrics.len());
+        let mut sample = figure.then(|| FrameSample::new(reader.frames()));
+        crate::chunks::map_ordered(
+            reader.chunks(),
+            |j| reader.chunk(j, figure),
+            |_, c| {
+                columns.extend(&c.pairs, bin_mm);
+                if validation {
+                    pooled.feed(&c.pairs);
+                }
+                if let Some(sample) = sample.as_mut() {
+                    sample.extend(&c.frames);
+                }
+                Ok::<(), IoError>(())
             },
         )?;
+        rows.extend(columns.rows(&s.id, s.role.name(), bin_mm, &labels, &pair_metrics));
+        drop(columns);
+        if let Some((absolute, points)) = read::absolute(ws, variant, s)? {
+            if figure {
+                figures.absolute.push((s.id.clone(), FrameSample::of(&points)));
+            }
+            let mut columns = ObsColumns::new(ABSOLUTE_METRICS.len());
+            columns.extend(&absolute, bin_mm);
+            rows.extend(columns.rows(&s.id, s.role.name(), bin_mm, &[], &ABSOLUTE_METRICS));
+            if validation {
+                pooled_absolute.feed(&absolute);
+            }
+        }
+        if let Some(sample) = sample {
+            figures.pairs.push((s.id.clone(), sample));
+        }
+    }
+    // the pooled rows' further passes, over the validation sessions again
+    while !(pooled.end_pass() & pooled_absolute.end_pass()) {
+        for s in sessions.iter().filter(|s| s.role == RawRole::Validation) {
+            let reader = SessionReader::open(ws, variant, object, s)?;
+            crate::chunks::map_ordered(
+                reader.chunks(),
+                |j| reader.chunk(j, false),
+                |_, c| {
+                    pooled.feed(&c.pairs);
+                    Ok::<(), IoError>(())
+                },
+            )?;
+            if let Some((absolute, _)) = read::absolute(ws, variant, s)? {
+                pooled_absolute.feed(&absolute);
+            }
+        }
     }
     let role = RawRole::Validation.name();
     rows.extend(pooled.rows(POOLED, role));
     rows.extend(pooled_absolute.rows(POOLED, role));
-    Ok((rows, calibration_frames))
+    Ok((rows, figures))
 }
 
 /// `summary.{csv,parquet,md,tex}`.
@@ -162,9 +172,8 @@ fn write_tables(study: &Study, variant: &Variant, rows: &[SummaryRow], ws: &Work
 fn draw_figures(
     study: &Study,
     variant: &Variant,
-    sessions: &[&Session],
     rows: &[SummaryRow],
-    calibration_frames: &[(String, Vec<FramePoint>)],
+    frames: &FrameFigures,
     ws: &Workspace,
 ) -> Result<(), SummarizeError> {
     let dir = layout::variant_dir(ws.out(), &variant.name);
@@ -179,24 +188,20 @@ fn draw_figures(
     if let Some(c) = figures::distance_figure(&title, rows) {
         draw(c, "error-vs-distance")?;
     }
-    for (id, frames) in calibration_frames {
+    for (id, sample) in &frames.pairs {
         let title = format!("{}, calibration session {id}: frames coloured by error", study.name);
-        if let Some(c) = figures::frames_figure(&title, "mean distance error before correction (mm)", frames) {
+        if let Some(c) = figures::frames_figure(&title, "mean distance error before correction (mm)", sample) {
             draw(c, &format!("frames-{id}"))?;
         }
     }
     // annex VI's map on the absolute error, for calibration sessions with a truth
-    for s in sessions.iter().filter(|s| s.role == RawRole::Calibration) {
-        let Some(points) = read::absolute_frame_points(ws.out(), variant, s)? else {
-            continue;
-        };
+    for (id, sample) in &frames.absolute {
         let title = format!(
-            "{}, calibration session {}: frames coloured by absolute error",
-            study.name, s.id
+            "{}, calibration session {id}: frames coloured by absolute error",
+            study.name
         );
-        if let Some(c) = figures::frames_figure(&title, "mean absolute position error before correction (mm)", &points)
-        {
-            draw(c, &format!("absolute-frames-{}", s.id))?;
+        if let Some(c) = figures::frames_figure(&title, "mean absolute position error before correction (mm)", sample) {
+            draw(c, &format!("absolute-frames-{id}"))?;
         }
     }
     Ok(())

@@ -86,16 +86,12 @@ pub fn spec() -> crate::common::columns::TableSpec {
     use crate::common::columns::{ColumnType as T, col};
     crate::common::columns::TableSpec {
         name: "absolute",
-        version: 1,
-        description: "Absolute errors of every sensor against the optical truth, per frame, before and after correction.",
+        version: 2,
+        description: "Absolute errors of every sensor against the optical truth, per frame, before and after correction (the measured pose: the aligned frames'; the frame's fate: selection.parquet).",
         columns: vec![
             col("session", T::Utf8, None, "Session id."),
             col("frame", T::U64, None, "Frame id, as in frames.parquet."),
             col("station", T::U8, None, "Station number."),
-            col("x_mm", T::F64, Some("mm"), "Measured position, x (transmitter frame)."),
-            col("y_mm", T::F64, Some("mm"), "Measured position, y."),
-            col("z_mm", T::F64, Some("mm"), "Measured position, z."),
-            col("r_mm", T::F64, Some("mm"), "Measured distance of the sensor from the transmitter."),
             col(
                 "position_error_mm",
                 T::F64,
@@ -122,7 +118,6 @@ pub fn spec() -> crate::common::columns::TableSpec {
                 "Angle of corrected ⊗ truthᵀ, same registration (null without a corrected pose).",
             )
             .nullable(),
-            col("kept", T::Bool, None, "The frame is kept by its role's filters."),
         ],
         per_station_pattern: None,
     }
@@ -134,7 +129,6 @@ pub fn to_table(
     errors: &[AbsoluteError],
     frame_ids: &[u64],
     stations: &[u8],
-    kept: &[bool],
 ) -> crate::common::columns::Table {
     use crate::common::columns::ColumnData as C;
     let f = |g: &dyn Fn(&AbsoluteError) -> f64| C::F64(errors.iter().map(g).collect());
@@ -143,15 +137,10 @@ pub fn to_table(
             C::ConstStr(session.to_string(), errors.len()),
             C::U64(errors.iter().map(|e| frame_ids[e.frame]).collect()),
             C::U8(errors.iter().map(|e| stations[e.sensor]).collect()),
-            f(&|e| e.p.x),
-            f(&|e| e.p.y),
-            f(&|e| e.p.z),
-            f(&|e| e.r_mm),
             f(&|e| e.position_mm[0]),
             f(&|e| e.orientation_deg[0]),
             f(&|e| e.position_mm[1]),
             f(&|e| e.orientation_deg[1]),
-            C::Bool(errors.iter().map(|e| kept[e.frame]).collect()),
         ],
     }
 }

@@ -1,0 +1,237 @@
+//! A session's pair observations held as columns, and their summary rows computed a value
+//! column at a time.
+//!
+//! A long session has millions of pairs: held as [`PairObs`] (80 bytes each) and grouped by
+//! index lists, they cost hundreds of MB. Here each pair costs its group keys (distance bin,
+//! zone, kept: 11 bytes) and its values (8 bytes per metric, before and after), and the rows
+//! are computed one value column at a time (in parallel over the columns): the column's
+//! values of a scope are scattered by group with a stable counting sort, so each group's
+//! values stay in the session's order and [`stats`] sums them in that order — the same
+//! figures, to the bit, as [`crate::summarize::tables::grouped_rows`] of the observations.
+
+use std::collections::BTreeMap;
+
+use crate::summarize::tables::{Group, PairObs, SCOPES, Stats, SummaryRow, stats};
+
+/// `zone` of a pair whose sensors are in different zones.
+const STRADDLING: u16 = u16::MAX;
+
+/// A session's observations, column by column.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObsColumns {
+    /// `⌊r / bin⌋` of the pair midpoint's distance `r` from the transmitter.
+    pub bin: Vec<i64>,
+    /// The pair's zone, or [`STRADDLING`].
+    pub zone: Vec<u16>,
+    pub kept: Vec<bool>,
+    /// Per metric `m`: the values before (`2m`) and after (`2m + 1`) correction.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// The rows of one scope falling in each group of one kind (distance bins or zones), as
+/// contiguous runs of a stably sorted order.
+struct Partition {
+    /// Each selected row's slot, or `None` when it belongs to no group of the kind.
+    slot: Vec<Option<u32>>,
+    /// Where each slot's run starts in the sorted order (one more entry than slots).
+    starts: Vec<usize>,
+    groups: Vec<Group>,
+}
+
+impl Partition {
+    fn new(slot: Vec<Option<u32>>, groups: Vec<Group>) -> Partition {
+        let mut starts = vec![0usize; groups.len() + 1];
+        for s in slot.iter().flatten() {
+            starts[*s as usize + 1] += 1;
+        }
+        for k in 1..starts.len() {
+            starts[k] += starts[k - 1];
+        }
+        Partition { slot, starts, groups }
+    }
+
+    /// `values` (one per selected row) sorted by slot, each slot's values in their order.
+    fn scatter(&self, values: &[f64]) -> Vec<f64> {
+        let mut next = self.starts.clone();
+        let mut out = vec![0.0; *self.starts.last().unwrap_or(&0)];
+        for (v, s) in values.iter().zip(&self.slot) {
+            if let Some(s) = s {
+                out[next[*s as usize]] = *v;
+                next[*s as usize] += 1;
+            }
+        }
+        out
+    }
+
+    /// Each non-empty group with its values (from [`Self::scatter`]).
+    fn runs<'a>(&'a self, sorted: &'a [f64]) -> impl Iterator<Item = (Group, &'a [f64])> + 'a {
+        self.groups
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| self.starts[k + 1] > self.starts[*k])
+            .map(move |(k, g)| (*g, &sorted[self.starts[k]..self.starts[k + 1]]))
+    }
+}
+
+impl ObsColumns {
+    /// Empty columns for `metrics` metrics.
+    pub fn new(metrics: usize) -> ObsColumns {
+        ObsColumns {
+            values: vec![Vec::new(); 2 * metrics],
+            ..ObsColumns::default()
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.kept.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.kept.is_empty()
+    }
+
+    /// Appends observations (their first `values.len() / 2` metrics).
+    pub fn extend(&mut self, obs: &[PairObs], bin_mm: f64) {
+        let m = self.values.len() / 2;
+        for o in obs {
+            self.bin.push((o.mid_r_mm / bin_mm).floor() as i64);
+            self.zone.push(
+                o.zone
+                    .map_or(STRADDLING, |z| u16::try_from(z).unwrap_or(STRADDLING - 1)),
+            );
+            self.kept.push(o.kept);
+            for k in 0..m {
+                self.values[2 * k].push(o.before[k]);
+                self.values[2 * k + 1].push(o.after[k]);
+            }
+        }
+    }
+
+    /// The observations' summary rows, named `session` and `role`, for `metrics` (as
+    /// many as the columns hold), in the order of [`crate::summarize::tables::groups`].
+    pub fn rows(
+        &self,
+        session: &str,
+        role: &str,
+        bin_mm: f64,
+        zone_labels: &[String],
+        metrics: &[&str],
+    ) -> Vec<SummaryRow> {
+        use rayon::prelude::*;
+        let zones = zone_labels.len();
+        let mut by_group: BTreeMap<(usize, Group), Vec<Stats>> = BTreeMap::new();
+        for (scope, (_, keep)) in SCOPES.iter().enumerate() {
+            let sel: Vec<u32> = (0..self.len() as u32)
+                .filter(|&i| !keep || self.kept[i as usize])
+                .collect();
+            if sel.is_empty() {
+                continue;
+            }
+            let mut bins: Vec<i64> = sel.iter().map(|&i| self.bin[i as usize]).collect();
+            bins.sort_unstable();
+            bins.dedup();
+            let slot = sel
+                .iter()
+                .map(|&i| Some(bins.binary_search(&self.bin[i as usize]).expect("a bin of the scope") as u32))
+                .collect();
+            let mut kinds = vec![Partition::new(slot, bins.iter().map(|b| Group::Bin(*b)).collect())];
+            if zones > 1 {
+                let slot = sel
+                    .iter()
+                    .map(|&i| match self.zone[i as usize] {
+                        STRADDLING => Some(zones as u32),
+                        z if (z as usize) < zones => Some(z as u32),
+                        _ => None,
+                    })
+                    .collect();
+                let groups = (0..zones).map(Group::Zone).chain([Group::Straddling]).collect();
+                kinds.push(Partition::new(slot, groups));
+            }
+            let per_column: Vec<Vec<(Group, Stats)>> = self.values[..2 * metrics.len()]
+                .par_iter()
+                .map(|column| {
+                    let v: Vec<f64> = sel.iter().map(|&i| column[i as usize]).collect();
+                    let mut out = vec![(Group::Overall, stats(&v))];
+                    for p in &kinds {
+                        let sorted = p.scatter(&v);
+                        out.extend(p.runs(&sorted).map(|(g, run)| (g, stats(run))));
+                    }
+                    out
+                })
+                .collect();
+            for column in per_column {
+                for (g, s) in column {
+                    by_group.entry((scope, g)).or_default().push(s);
+                }
+            }
+        }
+        let mut rows = Vec::new();
+        for ((scope, group), s) in by_group {
+            let (group, value) = group.name(bin_mm, zone_labels);
+            for (m, metric) in metrics.iter().enumerate() {
+                rows.push(SummaryRow {
+                    session: session.into(),
+                    role: role.into(),
+                    scope: SCOPES[scope].0.into(),
+                    group: group.clone(),
+                    group_value: value.clone(),
+                    metric: (*metric).into(),
+                    before: s[2 * m],
+                    after: s[2 * m + 1],
+                });
+            }
+        }
+        rows
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::common::random::Rng;
+    use crate::summarize::tables::grouped_rows;
+
+    #[test]
+    fn rows_from_columns_are_those_of_the_observations_to_the_bit() {
+        let mut rng = Rng::new(11);
+        let labels: Vec<String> = vec!["0".into(), "1".into()];
+        let obs: Vec<PairObs> = (0..5000)
+            .map(|_| {
+                let e = rng.range(0.0, 9.0);
+                PairObs {
+                    mid_r_mm: rng.range(50.0, 780.0),
+                    zone: match rng.range(0.0, 3.0) as usize {
+                        0 => Some(0),
+                        1 => Some(1),
+                        _ => None,
+                    },
+                    before: [e, e * 1.1, e / 3.0],
+                    after: [e / 4.0, rng.range(0.0, 2.0), if e > 8.5 { f64::NAN } else { e / 9.0 }],
+                    kept: rng.range(0.0, 1.0) < 0.7,
+                }
+            })
+            .collect();
+        let names = ["distance", "vector", "rotation"];
+        let want = grouped_rows("s", "validation", &obs, 100.0, &labels, &names);
+        let mut c = ObsColumns::new(3);
+        c.extend(&obs[..1234], 100.0);
+        c.extend(&obs[1234..], 100.0);
+        let got = c.rows("s", "validation", 100.0, &labels, &names);
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(
+                (&g.scope, &g.group, &g.group_value, &g.metric),
+                (&w.scope, &w.group, &w.group_value, &w.metric)
+            );
+            for (a, b) in [(g.before, w.before), (g.after, w.after)] {
+                assert_eq!(a.n, b.n);
+                for (x, y) in a.values().iter().zip(b.values()) {
+                    assert_eq!(x.to_bits(), y.to_bits(), "{} {} {}", g.group, g.group_value, g.metric);
+                }
+            }
+        }
+        // one zone: no zone rows
+        let one = c.rows("s", "validation", 100.0, &labels[..1], &names);
+        assert!(one.iter().all(|r| r.group != "zone"));
+    }
+}
