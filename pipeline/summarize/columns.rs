@@ -28,21 +28,24 @@ pub struct ObsColumns {
     pub values: Vec<Vec<f64>>,
 }
 
+/// `slot` of a row in no group of a kind.
+const NO_GROUP: u32 = u32::MAX;
+
 /// The rows of one scope falling in each group of one kind (distance bins or zones), as
 /// contiguous runs of a stably sorted order.
 struct Partition {
-    /// Each selected row's slot, or `None` when it belongs to no group of the kind.
-    slot: Vec<Option<u32>>,
+    /// Each selected row's slot, or [`NO_GROUP`].
+    slot: Vec<u32>,
     /// Where each slot's run starts in the sorted order (one more entry than slots).
     starts: Vec<usize>,
     groups: Vec<Group>,
 }
 
 impl Partition {
-    fn new(slot: Vec<Option<u32>>, groups: Vec<Group>) -> Partition {
+    fn new(slot: Vec<u32>, groups: Vec<Group>) -> Partition {
         let mut starts = vec![0usize; groups.len() + 1];
-        for s in slot.iter().flatten() {
-            starts[*s as usize + 1] += 1;
+        for &s in slot.iter().filter(|&&s| s != NO_GROUP) {
+            starts[s as usize + 1] += 1;
         }
         for k in 1..starts.len() {
             starts[k] += starts[k - 1];
@@ -50,14 +53,38 @@ impl Partition {
         Partition { slot, starts, groups }
     }
 
+    /// The distance bins of `bins` (one per selected row), slots in the bins' order.
+    fn bins(bins: &[i64]) -> Partition {
+        let (lo, hi) = bins
+            .iter()
+            .fold((i64::MAX, i64::MIN), |(lo, hi), &b| (lo.min(b), hi.max(b)));
+        if bins.is_empty() {
+            return Partition::new(Vec::new(), Vec::new());
+        }
+        // bins span a few dozen values: slot = b - lo, the empty ones left out by `runs`
+        let span = hi.abs_diff(lo);
+        if span < 1 << 16 {
+            let slot = bins.iter().map(|&b| (b - lo) as u32).collect();
+            return Partition::new(slot, (lo..=hi).map(Group::Bin).collect());
+        }
+        let mut present = bins.to_vec();
+        present.sort_unstable();
+        present.dedup();
+        let slot = bins
+            .iter()
+            .map(|b| present.binary_search(b).expect("a bin of the rows") as u32)
+            .collect();
+        Partition::new(slot, present.into_iter().map(Group::Bin).collect())
+    }
+
     /// `values` (one per selected row) sorted by slot, each slot's values in their order.
     fn scatter(&self, values: &[f64]) -> Vec<f64> {
         let mut next = self.starts.clone();
         let mut out = vec![0.0; *self.starts.last().unwrap_or(&0)];
-        for (v, s) in values.iter().zip(&self.slot) {
-            if let Some(s) = s {
-                out[next[*s as usize]] = *v;
-                next[*s as usize] += 1;
+        for (v, &s) in values.iter().zip(&self.slot) {
+            if s != NO_GROUP {
+                out[next[s as usize]] = *v;
+                next[s as usize] += 1;
             }
         }
         out
@@ -70,6 +97,14 @@ impl Partition {
             .enumerate()
             .filter(|(k, _)| self.starts[k + 1] > self.starts[*k])
             .map(move |(k, g)| (*g, &sorted[self.starts[k]..self.starts[k + 1]]))
+    }
+}
+
+/// The `sel` rows of `column` (every row without a selection).
+fn pick<T: Copy>(sel: &Option<Vec<u32>>, column: &[T]) -> Vec<T> {
+    match sel {
+        Some(sel) => sel.iter().map(|&i| column[i as usize]).collect(),
+        None => column.to_vec(),
     }
 }
 
@@ -88,6 +123,16 @@ impl ObsColumns {
 
     pub fn is_empty(&self) -> bool {
         self.kept.is_empty()
+    }
+
+    /// Room for `n` more observations (a session's pairs: its columns are not regrown).
+    pub fn reserve(&mut self, n: usize) {
+        self.bin.reserve(n);
+        self.zone.reserve(n);
+        self.kept.reserve(n);
+        for v in &mut self.values {
+            v.reserve(n);
+        }
     }
 
     /// Appends observations (their first `values.len() / 2` metrics).
@@ -121,27 +166,21 @@ impl ObsColumns {
         let zones = zone_labels.len();
         let mut by_group: BTreeMap<(usize, Group), Vec<Stats>> = BTreeMap::new();
         for (scope, (_, keep)) in SCOPES.iter().enumerate() {
-            let sel: Vec<u32> = (0..self.len() as u32)
-                .filter(|&i| !keep || self.kept[i as usize])
-                .collect();
-            if sel.is_empty() {
+            // the scope's rows: every row, or those kept
+            let sel: Option<Vec<u32>> =
+                keep.then(|| (0..self.len() as u32).filter(|&i| self.kept[i as usize]).collect());
+            let rows = sel.as_ref().map_or(self.len(), Vec::len);
+            if rows == 0 {
                 continue;
             }
-            let mut bins: Vec<i64> = sel.iter().map(|&i| self.bin[i as usize]).collect();
-            bins.sort_unstable();
-            bins.dedup();
-            let slot = sel
-                .iter()
-                .map(|&i| Some(bins.binary_search(&self.bin[i as usize]).expect("a bin of the scope") as u32))
-                .collect();
-            let mut kinds = vec![Partition::new(slot, bins.iter().map(|b| Group::Bin(*b)).collect())];
+            let mut kinds = vec![Partition::bins(&pick(&sel, &self.bin))];
             if zones > 1 {
-                let slot = sel
-                    .iter()
-                    .map(|&i| match self.zone[i as usize] {
-                        STRADDLING => Some(zones as u32),
-                        z if (z as usize) < zones => Some(z as u32),
-                        _ => None,
+                let slot = pick(&sel, &self.zone)
+                    .into_iter()
+                    .map(|z| match z {
+                        STRADDLING => zones as u32,
+                        z if (z as usize) < zones => z as u32,
+                        _ => NO_GROUP,
                     })
                     .collect();
                 let groups = (0..zones).map(Group::Zone).chain([Group::Straddling]).collect();
@@ -150,7 +189,10 @@ impl ObsColumns {
             let per_column: Vec<Vec<(Group, Stats)>> = self.values[..2 * metrics.len()]
                 .par_iter()
                 .map(|column| {
-                    let v: Vec<f64> = sel.iter().map(|&i| column[i as usize]).collect();
+                    let v: std::borrow::Cow<[f64]> = match &sel {
+                        Some(sel) => sel.iter().map(|&i| column[i as usize]).collect::<Vec<f64>>().into(),
+                        None => column[..].into(),
+                    };
                     let mut out = vec![(Group::Overall, stats(&v))];
                     for p in &kinds {
                         let sorted = p.scatter(&v);

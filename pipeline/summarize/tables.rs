@@ -34,20 +34,34 @@ pub struct Stats {
 
 /// Linear-interpolation quantile (type 7) of `v`, which it reorders: the two order
 /// statistics around `q` are found by selection, in linear time.
+#[cfg(test)]
 fn quantile(v: &mut [f64], q: f64) -> f64 {
+    quantiles(v, [q, q])[0]
+}
+
+/// The quantiles `q[0] <= q[1]` of `v` (as [`quantile`] gives each), the second selected
+/// among the values above the first's order statistic: the same order statistics, so the
+/// same values, in about half the time.
+fn quantiles(v: &mut [f64], q: [f64; 2]) -> [f64; 2] {
     if v.is_empty() {
-        return f64::NAN;
+        return [f64::NAN; 2];
     }
-    let h = (v.len() - 1) as f64 * q;
-    let lo = h.floor() as usize;
-    let (_, a, right) = v.select_nth_unstable_by(lo, f64::total_cmp);
+    let n = v.len();
+    let h = q.map(|q| (n - 1) as f64 * q);
+    let lo = h.map(|h| h.floor() as usize);
+    let (_, a, right) = v.select_nth_unstable_by(lo[0], f64::total_cmp);
     let a = *a;
-    let b = if h > lo as f64 {
-        right.iter().copied().fold(f64::INFINITY, f64::min)
+    let min = |s: &[f64]| s.iter().copied().fold(f64::INFINITY, f64::min);
+    let b = if h[0] > lo[0] as f64 { min(right) } else { a };
+    let first = a + (h[0] - lo[0] as f64) * (b - a);
+    let (a2, right2) = if lo[1] == lo[0] {
+        (a, right)
     } else {
-        a
+        let (_, a2, r2) = right.select_nth_unstable_by(lo[1] - lo[0] - 1, f64::total_cmp);
+        (*a2, r2)
     };
-    a + (h - lo as f64) * (b - a)
+    let b2 = if h[1] > lo[1] as f64 { min(right2) } else { a2 };
+    [first, a2 + (h[1] - lo[1] as f64) * (b2 - a2)]
 }
 
 /// The statistics of `v` (NaN values are ignored).
@@ -63,8 +77,7 @@ pub fn stats(v: &[f64]) -> Stats {
     };
     let rms = (s.iter().map(|x| x * x).sum::<f64>() / nf).sqrt();
     let max = s.iter().copied().fold(f64::NAN, f64::max);
-    let median = quantile(&mut s, 0.5);
-    let p95 = quantile(&mut s, 0.95);
+    let [median, p95] = quantiles(&mut s, [0.5, 0.95]);
     Stats {
         n,
         mean,
@@ -551,6 +564,10 @@ mod tests {
                 let want = sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]);
                 let got = quantile(&mut v.clone(), q);
                 assert!((got - want).abs() < 1e-12, "n {n} q {q}: {got} vs {want}");
+                // with the median first, the same bits
+                let [m, p] = quantiles(&mut v.clone(), [0.5, q.max(0.5)]);
+                assert_eq!(m.to_bits(), quantile(&mut v.clone(), 0.5).to_bits());
+                assert_eq!(p.to_bits(), quantile(&mut v.clone(), q.max(0.5)).to_bits());
             }
         }
     }

@@ -78,6 +78,7 @@ fn rows(
         let figure = s.role == RawRole::Calibration && variant.stages.figures;
         let validation = s.role == RawRole::Validation;
         let mut columns = ObsColumns::new(pair_metrics.len());
+        columns.reserve(reader.frames() * object.pairs().len());
         let mut sample = figure.then(|| FrameSample::new(reader.frames()));
         crate::chunks::map_ordered(
             reader.chunks(),
