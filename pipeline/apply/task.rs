@@ -147,8 +147,8 @@ pub fn correct_chunk(
 /// for the means, and for sessions with a truth the frames themselves.
 struct FramesOut {
     pairs: EncodedRowGroup,
-    /// `(before, after)` distance and rotation errors of every pair, in order.
-    means: [Vec<f64>; 4],
+    /// The distance and rotation errors after correction of every pair, in order.
+    means: [Vec<f64>; 2],
     /// With a truth: the aligned frames, corrected frames, per frame ok.
     whole: Option<(FrameSet, FrameSet, Vec<bool>)>,
 }
@@ -198,7 +198,7 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     let truth = frames && ws.has_truth(session);
     let mut stats = ApplyStats::default();
     let zero: f64 = std::iter::empty::<f64>().sum();
-    let mut sums = [(zero, 0usize); 4];
+    let mut sums = [(zero, 0usize); 2];
     let mut whole = (
         FrameSet::empty(&session.tracker.stations),
         FrameSet::empty(&session.tracker.stations),
@@ -253,7 +253,7 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     if let Some(w) = pairs_w {
         w.finish()?;
         let m = sums.map(|(s, n)| s / n.max(1) as f64);
-        means = Some(([m[0], m[1]], [m[2], m[3]]));
+        means = Some((before_means(ws, variant, session)?, m));
         if truth {
             let input = crate::apply::truth::Corrected {
                 frames: &whole.0,
@@ -274,7 +274,26 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     })
 }
 
-/// A chunk's aligned frames corrected, with their pair errors before and after.
+/// The session's mean distance and rotation errors before correction, from the sums the
+/// pairs task kept in `pair-errors-MODE.parquet`'s metadata.
+fn before_means(ws: &Workspace, variant: &Variant, session: &Session) -> Result<[f64; 2], ApplyError> {
+    use crate::pairs::task::ErrorSums;
+    let path = layout::pair_errors(ws.out(), &session.id, variant.stages.align);
+    let footer = crate::io::parquet::read::read_metadata(&path)?;
+    let sums: ErrorSums = footer
+        .kv
+        .get(ErrorSums::KEY)
+        .and_then(|v| serde_json::from_str(v).ok())
+        .ok_or_else(|| {
+            IoError::decode(
+                &path,
+                crate::common::columns::DecodeError::NotTable("pair errors with their sums (pipeline.error_sums)"),
+            )
+        })?;
+    Ok(sums.means())
+}
+
+/// A chunk's aligned frames corrected, with their pair errors after correction.
 fn correct_frames(
     variant: &Variant,
     (t, j): (&SessionTables, usize),
@@ -286,7 +305,6 @@ fn correct_frames(
     let mode = variant.stages.align;
     let aligned = t.aligned(mode, j)?;
     let frames = &aligned.0;
-    let before = t.pair_errors(mode, j, object, frames)?;
     let (corrected, ok) = correct::correct_frames(compiled, frames);
     let mut after = pair_table(object, &corrected)?;
     let np = after.pairs.len();
@@ -304,12 +322,7 @@ fn correct_frames(
     let labels = partition::labels(frames, &variant.stages.fit.zones);
     let pairs = encoder.encode(tables::to_table(&t.session.id, frames, &after, &labels))?;
     let col = |e: &PairErrorTable, g: fn(&PairErrors) -> f64| e.errors.iter().map(g).collect::<Vec<f64>>();
-    let means = [
-        col(&before, |e| e.distance_mm),
-        col(&before, |e| e.rotation_deg),
-        col(&after, |e| e.distance_mm),
-        col(&after, |e| e.rotation_deg),
-    ];
+    let means = [col(&after, |e| e.distance_mm), col(&after, |e| e.rotation_deg)];
     Ok(FramesOut {
         pairs,
         means,

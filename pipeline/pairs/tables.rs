@@ -261,19 +261,32 @@ pub fn spec() -> TableSpec {
 pub fn zone_labels(e: &PairErrorTable, zones: &[Vec<usize>]) -> (Vec<u16>, Arc<[String]>) {
     let ix = &e.station_index;
     let mut labels: Vec<String> = Vec::new();
+    // the (zone, zone) pairs seen, in order of appearance: a handful
+    let mut seen: Vec<((usize, usize), u16)> = Vec::new();
     let mut keys = Vec::with_capacity(e.errors.len());
     for f in 0..e.n_frames {
         for p in &e.pairs {
-            let (zi, zj) = (zones[ix[p.i]][f], zones[ix[p.j]][f]);
-            let label = if zi == zj { zi.to_string() } else { format!("{zi}/{zj}") };
-            let k = match labels.iter().position(|l| *l == label) {
-                Some(k) => k,
+            let z = (zones[ix[p.i]][f], zones[ix[p.j]][f]);
+            let k = match seen.iter().find(|(s, _)| *s == z) {
+                Some((_, k)) => *k,
                 None => {
-                    labels.push(label);
-                    labels.len() - 1
+                    let label = if z.0 == z.1 {
+                        z.0.to_string()
+                    } else {
+                        format!("{}/{}", z.0, z.1)
+                    };
+                    let k = match labels.iter().position(|l| *l == label) {
+                        Some(k) => k,
+                        None => {
+                            labels.push(label);
+                            labels.len() - 1
+                        }
+                    } as u16;
+                    seen.push((z, k));
+                    k
                 }
             };
-            keys.push(k as u16);
+            keys.push(k);
         }
     }
     (keys, labels.into())

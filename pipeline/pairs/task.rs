@@ -19,7 +19,7 @@ use crate::workspace::SessionTables;
 use crate::workspace::Workspace;
 
 /// Version of the pairs stage's output; bumped when the same input would give other rows.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// Cycles of a chunk's neighbours its alignment reads: the four samples of a station
 /// around a frame's time lie within two cycles of it (more would be a gap).
@@ -76,6 +76,9 @@ fn records_around(t: &SessionTables, j: usize) -> Result<(u64, RecordBuf), IoErr
 struct ChunkOut {
     frames: usize,
     aligned: usize,
+    /// Every pair's distance and rotation errors, for [`ErrorSums`].
+    distance: Vec<f64>,
+    rotation: Vec<f64>,
     errors: EncodedRowGroup,
     aligned_rows: Option<EncodedRowGroup>,
 }
@@ -105,6 +108,7 @@ pub fn run(study: &Study, session: &Session, mode: AlignMode, ws: &Workspace) ->
     };
     let (errors_enc, aligned_enc) = (errors_w.encoder(), aligned_w.as_ref().map(TableWriter::encoder));
     let mut outcome = PairsOutcome { frames: 0, aligned: 0 };
+    let mut sums = ErrorSums::default();
     crate::chunks::map_ordered(
         t.chunks(),
         |j| -> Result<ChunkOut, PairsError> {
@@ -124,6 +128,8 @@ pub fn run(study: &Study, session: &Session, mode: AlignMode, ws: &Workspace) ->
             Ok(ChunkOut {
                 frames: aligned.len(),
                 aligned: ok.iter().filter(|b| **b).count(),
+                distance: e.errors.iter().map(|e| e.distance_mm).collect(),
+                rotation: e.errors.iter().map(|e| e.rotation_deg).collect(),
                 errors: errors_enc.encode(tables::pair_errors_table(&session.id, aligned, &e))?,
                 aligned_rows: rows,
             })
@@ -135,14 +141,64 @@ pub fn run(study: &Study, session: &Session, mode: AlignMode, ws: &Workspace) ->
             }
             outcome.frames += c.frames;
             outcome.aligned += c.aligned;
+            sums.add(&c.distance, &c.rotation);
             Ok(())
         },
     )?;
     if let Some(w) = aligned_w {
         w.finish()?;
     }
+    errors_w.metadata(ErrorSums::KEY, serde_json::to_string(&sums).expect("serialisable"));
     errors_w.finish()?;
     Ok(outcome)
+}
+
+/// The sums of a session's pair errors before correction (NaN left out), summed in the
+/// rows' order, kept in `pair-errors-MODE.parquet`'s metadata (`pipeline.error_sums`):
+/// the apply task's means before correction, without reading the errors again.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ErrorSums {
+    pub distance_mm: f64,
+    pub distance_n: u64,
+    pub rotation_deg: f64,
+    pub rotation_n: u64,
+}
+
+impl Default for ErrorSums {
+    fn default() -> Self {
+        // the empty sum (-0.0), as `Iterator::sum` starts
+        let zero: f64 = std::iter::empty::<f64>().sum();
+        ErrorSums {
+            distance_mm: zero,
+            distance_n: 0,
+            rotation_deg: zero,
+            rotation_n: 0,
+        }
+    }
+}
+
+impl ErrorSums {
+    pub const KEY: &'static str = "pipeline.error_sums";
+
+    /// Adds the next pairs' errors, in order.
+    pub fn add(&mut self, distance: &[f64], rotation: &[f64]) {
+        for &x in distance.iter().filter(|x| !x.is_nan()) {
+            self.distance_mm += x;
+            self.distance_n += 1;
+        }
+        for &x in rotation.iter().filter(|x| !x.is_nan()) {
+            self.rotation_deg += x;
+            self.rotation_n += 1;
+        }
+    }
+
+    /// The means (distance, rotation); 0 / 1 without errors.
+    pub fn means(&self) -> [f64; 2] {
+        [
+            self.distance_mm / self.distance_n.max(1) as f64,
+            self.rotation_deg / self.rotation_n.max(1) as f64,
+        ]
+    }
 }
 
 /// A wrong declared unit shows in the object's distances: say so here, by name (on the
@@ -157,4 +213,25 @@ fn scale_check(object: &Object, session: &Session, frames: &FrameSet) -> Result<
         crate::pairs::scale::check(&session.id, ratio, declared)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_sums_skip_nan_keep_their_order_and_survive_json() {
+        let mut s = ErrorSums::default();
+        assert_eq!(s.means(), [0.0, 0.0]);
+        s.add(&[1.0, f64::NAN, 0.1], &[2.0, 4.0, f64::NAN]);
+        s.add(&[0.2], &[]);
+        // in order: (1.0 + 0.1) + 0.2, not 1.0 + (0.1 + 0.2)
+        assert_eq!(s.distance_mm.to_bits(), ((1.0f64 + 0.1) + 0.2).to_bits());
+        assert_eq!((s.distance_n, s.rotation_n), (3, 2));
+        assert_eq!(s.means()[1], 3.0);
+        let back: ErrorSums = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!(back, s);
+        let empty: ErrorSums = serde_json::from_str(&serde_json::to_string(&ErrorSums::default()).unwrap()).unwrap();
+        assert!(empty.distance_mm == 0.0 && empty.distance_mm.is_sign_negative());
+    }
 }

@@ -71,9 +71,10 @@ fn properties(spec: &TableSpec, kv: Vec<KeyValue>) -> WriterProperties {
         .set_key_value_metadata(Some(kv));
     for c in &spec.columns {
         let path = ColumnPath::from(c.name.as_str());
-        // no min/max statistics on floats: nothing reads them, and they cost 4 % of
-        // ingest; the integer indices keep theirs (row-group pruning on frame, record)
-        if c.ty == ColumnType::F64 {
+        // no min/max statistics on floats and strings: nothing reads them, and they cost
+        // 4 % of ingest (floats) and of apply (the pair and zone labels, compared value by
+        // value); the integer indices keep theirs (row-group pruning on frame, record)
+        if matches!(c.ty, ColumnType::F64 | ColumnType::Utf8) {
             b = b.set_column_statistics_enabled(path.clone(), EnabledStatistics::None);
         }
         b = match c.storage {
