@@ -153,8 +153,9 @@ struct FramesOut {
     whole: Option<(FrameSet, FrameSet, Vec<bool>)>,
 }
 
-/// Corrects a session with its variant's model.
-pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) -> Result<ApplyOutcome, ApplyError> {
+/// The model the variant applies to `session`, if there is one and it fits the session's
+/// tracker settings.
+fn checked_model(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) -> Result<Model, ApplyError> {
     if variant.stages.apply.model.is_none() && !study.sessions.iter().any(|s| s.role == RawRole::Calibration) {
         return Err(ApplyError::NoModel {
             role: session.role.name(),
@@ -167,6 +168,12 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     {
         return Err(ApplyError::Incompatible(why));
     }
+    Ok(model)
+}
+
+/// Corrects a session with its variant's model.
+pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) -> Result<ApplyOutcome, ApplyError> {
+    let model = checked_model(study, variant, session, ws)?;
     let compiled = model.compile();
     let config = serde_json::json!({"stage": "apply", "variant": variant.name, "model": model.provenance.config_hash, "apply": variant.raw.apply});
     let meta = study.provenance(session, "apply", &config);

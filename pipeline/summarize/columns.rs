@@ -117,6 +117,12 @@ impl ObsColumns {
         }
     }
 
+    /// Empty columns holding the group keys only (the values come to
+    /// [`Self::rows_from`]).
+    pub fn keys_only() -> ObsColumns {
+        ObsColumns::default()
+    }
+
     pub fn len(&self) -> usize {
         self.kept.len()
     }
@@ -162,15 +168,34 @@ impl ObsColumns {
         zone_labels: &[String],
         metrics: &[&str],
     ) -> Vec<SummaryRow> {
+        let held = |i: usize| Ok::<_, std::convert::Infallible>(std::borrow::Cow::Borrowed(&self.values[i][..]));
+        match self.rows_from(session, role, bin_mm, zone_labels, metrics, &held) {
+            Ok(rows) => rows,
+            Err(e) => match e {},
+        }
+    }
+
+    /// [`Self::rows`] with the value columns (`2m` before, `2m + 1` after, one value per
+    /// observation) from `column`, called once each, in parallel: a long session's
+    /// columns need not be held at once.
+    #[allow(clippy::type_complexity)]
+    pub fn rows_from<'c, E: Send>(
+        &self,
+        session: &str,
+        role: &str,
+        bin_mm: f64,
+        zone_labels: &[String],
+        metrics: &[&str],
+        column: &(dyn Fn(usize) -> Result<std::borrow::Cow<'c, [f64]>, E> + Sync),
+    ) -> Result<Vec<SummaryRow>, E> {
         use rayon::prelude::*;
         let zones = zone_labels.len();
-        let mut by_group: BTreeMap<(usize, Group), Vec<Stats>> = BTreeMap::new();
+        // per scope: its rows (every row, or those kept) and their groups of each kind
+        let mut scopes = Vec::new();
         for (scope, (_, keep)) in SCOPES.iter().enumerate() {
-            // the scope's rows: every row, or those kept
             let sel: Option<Vec<u32>> =
                 keep.then(|| (0..self.len() as u32).filter(|&i| self.kept[i as usize]).collect());
-            let rows = sel.as_ref().map_or(self.len(), Vec::len);
-            if rows == 0 {
+            if sel.as_ref().map_or(self.len(), Vec::len) == 0 {
                 continue;
             }
             let mut kinds = vec![Partition::bins(&pick(&sel, &self.bin))];
@@ -186,25 +211,31 @@ impl ObsColumns {
                 let groups = (0..zones).map(Group::Zone).chain([Group::Straddling]).collect();
                 kinds.push(Partition::new(slot, groups));
             }
-            let per_column: Vec<Vec<(Group, Stats)>> = self.values[..2 * metrics.len()]
-                .par_iter()
-                .map(|column| {
-                    let v: std::borrow::Cow<[f64]> = match &sel {
+            scopes.push((scope, sel, kinds));
+        }
+        let per_column: Vec<Result<Vec<(usize, Group, Stats)>, E>> = (0..2 * metrics.len())
+            .into_par_iter()
+            .map(|i| {
+                let column = column(i)?;
+                let mut out = Vec::new();
+                for (scope, sel, kinds) in &scopes {
+                    let v: std::borrow::Cow<[f64]> = match sel {
                         Some(sel) => sel.iter().map(|&i| column[i as usize]).collect::<Vec<f64>>().into(),
                         None => column[..].into(),
                     };
-                    let mut out = vec![(Group::Overall, stats(&v))];
-                    for p in &kinds {
+                    out.push((*scope, Group::Overall, stats(&v)));
+                    for p in kinds {
                         let sorted = p.scatter(&v);
-                        out.extend(p.runs(&sorted).map(|(g, run)| (g, stats(run))));
+                        out.extend(p.runs(&sorted).map(|(g, run)| (*scope, g, stats(run))));
                     }
-                    out
-                })
-                .collect();
-            for column in per_column {
-                for (g, s) in column {
-                    by_group.entry((scope, g)).or_default().push(s);
                 }
+                Ok(out)
+            })
+            .collect();
+        let mut by_group: BTreeMap<(usize, Group), Vec<Stats>> = BTreeMap::new();
+        for column in per_column {
+            for (scope, g, s) in column? {
+                by_group.entry((scope, g)).or_default().push(s);
             }
         }
         let mut rows = Vec::new();
@@ -223,7 +254,7 @@ impl ObsColumns {
                 });
             }
         }
-        rows
+        Ok(rows)
     }
 }
 
@@ -272,6 +303,15 @@ mod tests {
                 }
             }
         }
+        // the keys held, the values handed over a column at a time: the same rows
+        let mut keys = ObsColumns::keys_only();
+        keys.extend(&obs, 100.0);
+        assert!(keys.values.is_empty() && keys.len() == obs.len());
+        let column = |i: usize| Ok::<_, ()>(std::borrow::Cow::Owned(c.values[i].clone()));
+        let streamed = keys
+            .rows_from("s", "validation", 100.0, &labels, &names, &column)
+            .unwrap();
+        assert_eq!(streamed, got);
         // one zone: no zone rows
         let one = c.rows("s", "validation", 100.0, &labels[..1], &names);
         assert!(one.iter().all(|r| r.group != "zone"));

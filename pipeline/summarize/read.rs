@@ -25,10 +25,15 @@ const AFTER: [&str; 4] = [
     "rotation_error_after_deg",
 ];
 
+/// The columns of `pair-errors-MODE.parquet` the summaries read.
+const BEFORE: [&str; 3] = ["distance_error_mm", "vector_error_mm", "rotation_error_deg"];
+
 /// One chunk of a session's observations.
 pub struct ChunkObs {
     /// The pairs of frames that could be aligned and corrected, in order.
     pub pairs: Vec<PairObs>,
+    /// Per pair row of the chunk: whether it is one of `pairs`.
+    pub included: Vec<bool>,
     /// With figures: every frame's centroid and mean distance error before correction.
     pub frames: Vec<FramePoint>,
 }
@@ -42,6 +47,7 @@ fn f64s<'a>(t: &'a NamedTable, path: &Path, name: &str) -> Result<&'a [f64], IoE
 pub struct SessionReader<'w> {
     tables: SessionTables<'w>,
     pairs: ParquetFile,
+    pair_errors: ParquetFile,
     variant: &'w Variant,
     object: &'w Object,
 }
@@ -55,9 +61,11 @@ impl<'w> SessionReader<'w> {
     ) -> Result<SessionReader<'w>, IoError> {
         let tables = ws.tables(session)?;
         let pairs = ParquetFile::open(&layout::pairs(ws.out(), &variant.name, &session.id))?;
+        let pair_errors = ParquetFile::open(&layout::pair_errors(ws.out(), &session.id, variant.stages.align))?;
         Ok(SessionReader {
             tables,
             pairs,
+            pair_errors,
             variant,
             object,
         })
@@ -94,8 +102,11 @@ impl<'w> SessionReader<'w> {
                 crate::common::columns::DecodeError::NotTable("pairs chunked as their frames"),
             ));
         }
+        let included: Vec<bool> = (0..before.errors.len())
+            .map(|i| fates[i / np] != Some(crate::filter::rules::DropReason::AlignmentGap) && !after[0][i].is_nan())
+            .collect();
         let pairs = (0..before.errors.len())
-            .filter(|&i| fates[i / np] != Some(crate::filter::rules::DropReason::AlignmentGap) && !after[0][i].is_nan())
+            .filter(|&i| included[i])
             .map(|i| {
                 let b = &before.errors[i];
                 PairObs {
@@ -115,7 +126,38 @@ impl<'w> SessionReader<'w> {
         } else {
             Vec::new()
         };
-        Ok(ChunkObs { pairs, frames })
+        Ok(ChunkObs {
+            pairs,
+            included,
+            frames,
+        })
+    }
+}
+
+impl SessionReader<'_> {
+    /// Value column `i` of the session's observations (metric `i / 2`, before correction
+    /// for even `i`, after for odd), the rows of `included` (every chunk's, in order), read
+    /// again from the files a chunk at a time.
+    pub fn column(&self, i: usize, included: &[bool]) -> Result<Vec<f64>, IoError> {
+        let (file, name) = match i % 2 {
+            0 => (&self.pair_errors, BEFORE[i / 2]),
+            _ => (&self.pairs, AFTER[1 + i / 2]),
+        };
+        let mut out = Vec::with_capacity(included.iter().filter(|b| **b).count());
+        let mut at = 0;
+        for j in 0..self.chunks() {
+            let t = file.read(Some(&[j]), Some(&[name]), &[])?;
+            let v = f64s(&t, file.path(), name)?;
+            let mask = included.get(at..at + v.len()).ok_or_else(|| {
+                IoError::decode(
+                    file.path(),
+                    crate::common::columns::DecodeError::NotTable("pairs chunked as their frames"),
+                )
+            })?;
+            out.extend(v.iter().zip(mask).filter(|(_, m)| **m).map(|(x, _)| *x));
+            at += v.len();
+        }
+        Ok(out)
     }
 }
 

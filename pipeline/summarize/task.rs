@@ -77,14 +77,19 @@ fn rows(
         let reader = SessionReader::open(ws, variant, object, s)?;
         let figure = s.role == RawRole::Calibration && variant.stages.figures;
         let validation = s.role == RawRole::Validation;
-        let mut columns = ObsColumns::new(pair_metrics.len());
-        columns.reserve(reader.frames() * object.pairs().len());
+        // the pairs' group keys (and the figure's frames, the pooled rows' first pass) a
+        // chunk at a time; then each value column, read again, one or two at a time
+        let mut columns = ObsColumns::keys_only();
+        let rows_upper = reader.frames() * object.pairs().len();
+        columns.reserve(rows_upper);
+        let mut included = Vec::with_capacity(rows_upper);
         let mut sample = figure.then(|| FrameSample::new(reader.frames()));
         crate::chunks::map_ordered(
             reader.chunks(),
             |j| reader.chunk(j, figure),
             |_, c| {
                 columns.extend(&c.pairs, bin_mm);
+                included.extend_from_slice(&c.included);
                 if validation {
                     pooled.feed(&c.pairs);
                 }
@@ -94,7 +99,8 @@ fn rows(
                 Ok::<(), IoError>(())
             },
         )?;
-        rows.extend(columns.rows(&s.id, s.role.name(), bin_mm, &labels, &pair_metrics));
+        let column = |i: usize| reader.column(i, &included).map(std::borrow::Cow::Owned);
+        rows.extend(columns.rows_from(&s.id, s.role.name(), bin_mm, &labels, &pair_metrics, &column)?);
         drop(columns);
         if let Some((absolute, points)) = read::absolute(ws, variant, s)? {
             if figure {
