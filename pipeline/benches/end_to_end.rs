@@ -8,9 +8,11 @@
 //!
 //! Printed: the wall time of a first run at `--jobs 1` and `--jobs 2` (`PIPELINE_E2E_RUNS`
 //! runs each, default 3: the range), the time of each task, the peak memory (the run's
-//! own `VmHWM`), the outputs' size against the log's, the largest figure and the time to
-//! draw each figure kind; then the peak memory of the same study on a ~400 MB log
-//! (`PIPELINE_E2E_BIG=0` skips it).
+//! own `VmHWM`), the outputs' size against the log's, the largest files and figure, and
+//! the time to draw the long session's frames figure as the summarize task does (the one
+//! figure whose input grows with the session: the distance figure has a point per bin);
+//! then the time and peak memory of the same study on a ~400 MB log (`PIPELINE_E2E_BIG=0`
+//! skips it).
 //!
 //! `cargo bench --bench end_to_end`.
 
