@@ -38,6 +38,9 @@ pub struct Workspace {
     cache: ReadCache,
 }
 
+/// A chunk's frames with their positions only ([`SessionTables::positions`]).
+pub struct Positions(pub FrameSet);
+
 /// A chunk of a session's aligned frames and, per frame, whether it could be aligned.
 pub type Aligned = (FrameSet, Vec<bool>);
 
@@ -255,6 +258,46 @@ impl<'w> SessionTables<'w> {
                 recs.frames(self.first[j], &index).map_err(|e| IoError::decode(path, e))
             },
             frameset_bytes,
+        )
+    }
+
+    /// Chunk `j`'s frames with their positions only, from three of its records' columns:
+    /// for readers of midpoints and distances (the summaries). `q`, `status`,
+    /// `record_time` and `cycle` are left empty (a reader of them fails loudly).
+    pub fn positions(&self, j: usize) -> Result<Arc<Positions>, IoError> {
+        let path = self.records.path();
+        self.ws.cache.get_or_load(
+            (path, j),
+            || {
+                let index = self.index(j)?;
+                let t = self.records.read(Some(&[j]), Some(&["x_mm", "y_mm", "z_mm"]), &[])?;
+                let col = |n: &str| t.f64s(n).map_err(|e| IoError::decode(path, e));
+                let (x, y, z) = (col("x_mm")?, col("y_mm")?, col("z_mm")?);
+                let first = self.first[j];
+                let mut fs = FrameSet::empty(&index.stations);
+                for (k, recs) in index.record.iter().enumerate() {
+                    let mut pk = Vec::with_capacity(recs.len());
+                    for &r in recs {
+                        let i = r
+                            .checked_sub(first)
+                            .map(|i| i as usize)
+                            .filter(|&i| i < x.len())
+                            .ok_or_else(|| {
+                                IoError::decode(
+                                    path,
+                                    crate::common::columns::DecodeError::NotTable("records of these frames"),
+                                )
+                            })?;
+                        pk.push(Vec3::new(x[i], y[i], z[i]));
+                    }
+                    fs.p[k] = pk;
+                }
+                fs.record = index.record;
+                fs.frame = index.frame;
+                fs.time_s = index.time_s;
+                Ok(Positions(fs))
+            },
+            |p| p.0.len() * (16 + p.0.stations.len() * 32),
         )
     }
 

@@ -16,6 +16,9 @@
 //!
 //! `cargo bench --bench end_to_end`.
 
+#[path = "support.rs"]
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -102,12 +105,7 @@ fn run(study: &Path, out: &Path, jobs: usize) -> (f64, f64, Vec<String>) {
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{stdout}\n{stderr}");
-    let mem = stdout
-        .lines()
-        .find_map(|l| l.strip_prefix("peak memory: "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(f64::NAN);
+    let mem = support::peak_memory_mib(&stdout);
     let tasks = stderr
         .lines()
         .filter(|l| l.contains(" ok "))

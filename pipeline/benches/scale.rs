@@ -7,6 +7,9 @@
 //! `cargo bench --bench scale` (N = 50; `PIPELINE_SCALE_SESSIONS=500` for more). The
 //! sessions are simulated once into target/bench-data/scale (zstd logs, about 0.7 MB each).
 
+#[path = "support.rs"]
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -83,12 +86,7 @@ fn run(dir: &Path, study: &Path) -> (f64, f64, String) {
     let dt = t.elapsed().as_secs_f64();
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    let mem = stdout
-        .lines()
-        .find_map(|l| l.strip_prefix("peak memory: "))
-        .and_then(|l| l.split_whitespace().next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(f64::NAN);
+    let mem = support::peak_memory_mib(&stdout);
     let summary = stdout
         .lines()
         .find(|l| l.contains("task(s) ok"))

@@ -13,6 +13,7 @@ use crate::config::variants::Variant;
 use crate::io::error::IoError;
 use crate::io::parquet::read::{ParquetFile, read_columns};
 use crate::layout;
+use crate::pairs::config::AlignMode;
 use crate::summarize::figures::{FramePoint, frame_points};
 use crate::summarize::tables::PairObs;
 use crate::workspace::{SessionTables, Workspace};
@@ -82,9 +83,19 @@ impl<'w> SessionReader<'w> {
 
     /// Chunk `j`'s observations (with `figure`, its frame points too).
     pub fn chunk(&self, j: usize, figure: bool) -> Result<ChunkObs, IoError> {
+        // the pairs' midpoints: without alignment the frames' positions (three columns
+        // of the records), with it the aligned frames
         let mode = self.variant.stages.align;
-        let aligned = self.tables.aligned(mode, j)?;
-        let before = self.tables.pair_errors(mode, j, self.object, &aligned.0)?;
+        let before = match mode {
+            AlignMode::None => {
+                let p = self.tables.positions(j)?;
+                self.tables.pair_errors(mode, j, self.object, &p.0)?
+            }
+            AlignMode::Interpolate => {
+                let aligned = self.tables.aligned(mode, j)?;
+                self.tables.pair_errors(mode, j, self.object, &aligned.0)?
+            }
+        };
         let fates = self.tables.selection(&self.variant.name, j)?;
         let path = self.pairs.path();
         let t = self.pairs.read(Some(&[j]), Some(&AFTER), &["zone"])?;
