@@ -3,8 +3,10 @@
 //!
 //! A long session has millions of pairs: held as [`PairObs`] (80 bytes each) and grouped by
 //! index lists, they cost hundreds of MB. Here each pair costs its group keys (distance bin,
-//! zone, kept: 11 bytes) and its values (8 bytes per metric, before and after), and the rows
-//! are computed one value column at a time (in parallel over the columns): the column's
+//! zone, kept: 11 bytes) and, when the values are held ([`ObsColumns::new`], for short
+//! samples), 8 bytes per metric before and after; otherwise ([`ObsColumns::keys_only`])
+//! each value column is handed over when its statistics are computed
+//! ([`ObsColumns::rows_from`], in parallel over the columns): the column's
 //! values of a scope are scattered by group with a stable counting sort, so each group's
 //! values stay in the session's order and [`stats`] sums them in that order — the same
 //! figures, to the bit, as [`crate::summarize::tables::grouped_rows`] of the observations.
@@ -14,7 +16,7 @@ use std::collections::BTreeMap;
 use crate::summarize::tables::{Group, PairObs, SCOPES, Stats, SummaryRow, stats};
 
 /// `zone` of a pair whose sensors are in different zones.
-const STRADDLING: u16 = u16::MAX;
+pub const STRADDLING: u16 = u16::MAX;
 
 /// A session's observations, column by column.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -4,10 +4,10 @@
 //! - **Outputs** (`OUT/variants/V/`): `summary.{parquet,csv,md,tex}` ([`tables`]) and
 //!   `figures/` ([`figures`]).
 //! - **Core**: [`tables`] (N, mean, SD, RMS, median, P95, max before and after, per
-//!   session, scope, metric and group), [`columns`] (the same rows from a session held
-//!   as columns, a value column at a time: a long session's pairs in 11 + 48 bytes each),
-//!   [`pooled`] (the same of every validation session
-//!   together, exactly, in bounded memory), [`figures`]. **Shell**: [`task`], which reads
+//!   session, scope, metric and group), [`columns`] (the same rows from a session's
+//!   pairs held as their group keys, the values handed over a column at a time),
+//!   [`pooled`] (the same of every validation session together, exactly, in bounded
+//!   memory), [`figures`]. **Shell**: [`task`], which reads
 //!   the sessions a chunk at a time ([`read`]).
 //! - **Tests**: unit tests in `tables` and `pooled`; end to end `tests/correction.rs`.
 

@@ -2,8 +2,8 @@
 //! figures (paths in [`crate::layout`]).
 //!
 //! A session at a time, its chunks read in parallel and consumed in order: each session's
-//! rows come from its observations held as columns ([`crate::summarize::columns`], about
-//! 60 bytes a pair); the pooled rows (every validation session together, the study tables'
+//! rows come from its pairs' group keys ([`crate::summarize::columns`], 12 bytes a
+//! pair) and each value column read again when its statistics are computed; the pooled rows (every validation session together, the study tables'
 //! headline figures) from [`crate::summarize::pooled::Pooled`], fed a chunk at a time and
 //! reading the validation sessions again for as many passes as its exact quantiles need,
 //! so the memory does not grow with the number of sessions.
