@@ -272,12 +272,29 @@ impl Prepared {
         let (factor, singular_values, n) = match solver {
             Solver::Qr => {
                 let mut qr = TallQr::new(ncols, block.frames.len() * per_frame + ridge_rows.len() / ncols);
-                let mut buf = Vec::with_capacity(DESIGN_BLOCK * ncols);
+                // the next block's rows are built while this one is factored (on another
+                // thread when there is one): the same rows, pushed in the same order
+                let chunks: Vec<&[usize]> = block.frames.chunks(DESIGN_BLOCK.div_ceil(per_frame)).collect();
+                let (mut cur, mut next) = (
+                    Vec::with_capacity(DESIGN_BLOCK * ncols),
+                    Vec::with_capacity(DESIGN_BLOCK * ncols),
+                );
                 let mut phi = Vec::new();
-                for chunk in block.frames.chunks(DESIGN_BLOCK.div_ceil(per_frame)) {
-                    buf.clear();
-                    emit(chunk, &mut buf, &mut phi);
-                    qr.push(&buf);
+                if let Some(first) = chunks.first() {
+                    emit(first, &mut cur, &mut phi);
+                }
+                for i in 0..chunks.len() {
+                    next.clear();
+                    let following = chunks.get(i + 1);
+                    rayon::join(
+                        || qr.push(&cur),
+                        || {
+                            if let Some(c) = following {
+                                emit(c, &mut next, &mut phi);
+                            }
+                        },
+                    );
+                    std::mem::swap(&mut cur, &mut next);
                 }
                 qr.push(&ridge_rows);
                 let sv = qr.r().singular_values().map_err(|e| numerical(&e))?;
