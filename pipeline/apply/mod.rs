@@ -4,8 +4,9 @@
 //! - **Keys**: `stages.apply` ([`config`]: `model`, `blend_mm`, `csv`,
 //!   `allow_other_tracker_settings`, `records`).
 //! - **Outputs** (`OUT/variants/V/sessions/ID/`): `corrected.parquet` (and `.csv`;
-//!   [`correct::spec`]), `pairs.parquet` (the pair errors before and after correction and
-//!   each frame's fate: `crate::pairs::tables::spec`), `apply.json`; with an optical
+//!   [`correct::spec`]), `pairs.parquet` (each pair's zone and errors after correction;
+//!   before: `pair-errors-MODE.parquet`, the fate: `selection.parquet`;
+//!   `crate::pairs::tables::spec`), `apply.json`; with an optical
 //!   truth `absolute.parquet` and `truth.json` ([`truth`]).
 //! - **Core**: [`correct`] (records and frames in memory, tracker settings compared).
 //!   **Shell**: [`task`]; [`command`] is `pipeline apply`.

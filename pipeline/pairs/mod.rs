@@ -2,8 +2,8 @@
 //! per session and alignment mode some variant uses (METHOD.md sections 2–3).
 //!
 //! - **Keys**: `stages.pairs` ([`config`]: `align`).
-//! - **Outputs** (`OUT/sessions/ID/`): `aligned-MODE.parquet` and
-//!   `pair-errors-MODE.parquet` ([`tables`], which also holds `pairs.parquet`'s contract,
+//! - **Outputs** (`OUT/sessions/ID/`): `pair-errors-MODE.parquet` and,
+//!   when aligning, `aligned-interpolate.parquet` ([`tables`], which also holds `pairs.parquet`'s contract,
 //!   written by apply).
 //! - **Core**: [`align`] (cubic positions, spherical orientations), [`errors`] (the pair
 //!   errors of every frame), [`scale`] (a wrong declared unit, named). **Shell**: [`task`].
