@@ -13,7 +13,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::summarize::tables::{Group, PairObs, SCOPES, Stats, SummaryRow, stats};
+use crate::summarize::tables::{Group, PairObs, SCOPES, Stats, SummaryRow, group_rows, stats};
 
 /// `zone` of a pair whose sensors are in different zones.
 pub const STRADDLING: u16 = u16::MAX;
@@ -242,19 +242,13 @@ impl ObsColumns {
         }
         let mut rows = Vec::new();
         for ((scope, group), s) in by_group {
-            let (group, value) = group.name(bin_mm, zone_labels);
-            for (m, metric) in metrics.iter().enumerate() {
-                rows.push(SummaryRow {
-                    session: session.into(),
-                    role: role.into(),
-                    scope: SCOPES[scope].0.into(),
-                    group: group.clone(),
-                    group_value: value.clone(),
-                    metric: (*metric).into(),
-                    before: s[2 * m],
-                    after: s[2 * m + 1],
-                });
-            }
+            rows.extend(group_rows(
+                (session, role),
+                (scope, group),
+                (bin_mm, zone_labels),
+                metrics,
+                |m| (s[2 * m], s[2 * m + 1]),
+            ));
         }
         Ok(rows)
     }

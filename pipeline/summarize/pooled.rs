@@ -397,19 +397,13 @@ impl Pooled {
     pub fn rows(&self, session: &str, role: &str) -> Vec<SummaryRow> {
         let mut rows = Vec::new();
         for ((scope, group), stats) in &self.groups {
-            let (group, value) = group.name(self.bin_mm, &self.zone_labels);
-            for (m, metric) in self.metrics.iter().enumerate() {
-                rows.push(SummaryRow {
-                    session: session.into(),
-                    role: role.into(),
-                    scope: crate::summarize::tables::SCOPES[*scope].0.into(),
-                    group: group.clone(),
-                    group_value: value.clone(),
-                    metric: metric.clone(),
-                    before: stats[2 * m].stats(),
-                    after: stats[2 * m + 1].stats(),
-                });
-            }
+            rows.extend(crate::summarize::tables::group_rows(
+                (session, role),
+                (*scope, *group),
+                (self.bin_mm, &self.zone_labels),
+                &self.metrics,
+                |m| (stats[2 * m].stats(), stats[2 * m + 1].stats()),
+            ));
         }
         rows
     }

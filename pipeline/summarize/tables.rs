@@ -235,23 +235,47 @@ pub fn grouped_rows(
 ) -> Vec<SummaryRow> {
     let mut rows = Vec::new();
     for (scope, group, idx) in groups(obs, bin_mm, zone_labels.len()) {
-        let (group, value) = group.name(bin_mm, zone_labels);
-        for (m, name) in metrics.iter().enumerate() {
-            let before: Vec<f64> = idx.iter().map(|&i| obs[i as usize].before[m]).collect();
-            let after: Vec<f64> = idx.iter().map(|&i| obs[i as usize].after[m]).collect();
-            rows.push(SummaryRow {
+        rows.extend(group_rows(
+            (session, role),
+            (scope, group),
+            (bin_mm, zone_labels),
+            metrics,
+            |m| {
+                let before: Vec<f64> = idx.iter().map(|&i| obs[i as usize].before[m]).collect();
+                let after: Vec<f64> = idx.iter().map(|&i| obs[i as usize].after[m]).collect();
+                (stats(&before), stats(&after))
+            },
+        ));
+    }
+    rows
+}
+
+/// The rows of one scope (index into [`SCOPES`]) and group of a session (`(session,
+/// role)`), a row per metric, in order; `stats(m)` gives metric `m`'s statistics before and
+/// after correction.
+pub fn group_rows<M: AsRef<str>>(
+    (session, role): (&str, &str),
+    (scope, group): (usize, Group),
+    (bin_mm, zone_labels): (f64, &[String]),
+    metrics: &[M],
+    mut stats: impl FnMut(usize) -> (Stats, Stats),
+) -> Vec<SummaryRow> {
+    let (group, value) = group.name(bin_mm, zone_labels);
+    (0..metrics.len())
+        .map(|m| {
+            let (before, after) = stats(m);
+            SummaryRow {
                 session: session.into(),
                 role: role.into(),
                 scope: SCOPES[scope].0.into(),
                 group: group.clone(),
                 group_value: value.clone(),
-                metric: (*name).into(),
-                before: stats(&before),
-                after: stats(&after),
-            });
-        }
-    }
-    rows
+                metric: metrics[m].as_ref().into(),
+                before,
+                after,
+            }
+        })
+        .collect()
 }
 
 /// The statistics columns before and after correction and the reduction, as every summary
