@@ -82,6 +82,10 @@ stages:
   summarize:
     bin_mm: 100
     figures: false              # 66 variants: the study's sweep figures are enough
+    # A sweep of deliberately weak variants (tiny calibrations, cut volumes): their
+    # validation errors are meant to exceed their calibration's. The calibration health
+    # check (for nightly runs of one calibration) would flag them all and exit 5.
+    health: {enabled: false}
 
 sweeps:
   - name: frames

@@ -134,6 +134,18 @@ pub fn stamp(out: &Path, task: &str) -> PathBuf {
 pub fn study_table(out: &Path, name: &str, ext: &str) -> PathBuf {
     study_dir(out).join(format!("{name}.{ext}"))
 }
+/// The calibration health history of every run (`history.parquet`).
+pub fn history(out: &Path) -> PathBuf {
+    out.join("history.parquet")
+}
+/// Where a corrupt history is set aside (`history.corrupt-UNIX.parquet`).
+pub fn history_set_aside(out: &Path, unix_s: u64) -> PathBuf {
+    out.join(format!("history.corrupt-{unix_s}.parquet"))
+}
+/// The study's report page (`study/report.html`).
+pub fn report_page(out: &Path) -> PathBuf {
+    study_dir(out).join("report.html")
+}
 /// A figure's stem (`.svg` and `.png` are added) in a variant's or the study's folder.
 pub fn figure(dir: &Path, stem: &str) -> PathBuf {
     figures_dir(dir).join(stem)

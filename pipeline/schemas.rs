@@ -62,6 +62,7 @@ pub fn all() -> Vec<(String, String)> {
             "study-repeats.columns.json".into(),
             pretty(&crate::study_tables::tables::repeats_spec()),
         ),
+        ("history.columns.json".into(), pretty(&crate::health::history::spec())),
         ("model.schema.json".into(), pretty(&crate::model::file::model_schema())),
     ]
 }

@@ -82,7 +82,9 @@ fn sample_validation_errors_drop_by_half_and_more() {
     assert!(md.contains("| val_a | validation | all |"), "{md}");
     let tex = std::fs::read_to_string(out.path().join("variants/default/summary.tex")).unwrap();
     assert!(
-        tex.contains("\\toprule") && tex.contains("Rotation error after correction"),
+        tex.contains("\\toprule")
+            && tex.contains("Rotation error ($^\\circ$)")
+            && tex.contains("val\\_cm & validation"),
         "{tex}"
     );
     let model: serde_json::Value =
@@ -250,7 +252,9 @@ fn joint_zones_leave_no_jump_and_drop_reproduces_the_thesis() {
             d,
             name,
             &format!(
-                "  filter:\n    calibration: {VOLUME}\n    validation: {VOLUME}\n  partition:\n    boundaries_mm: [450]\n    straddling: {straddling}\n"
+                // (dropping the straddling frames leaves validation pairs near the boundary
+                // uncorrected: the health check would flag the drop variant, exit 5)
+                "  filter:\n    calibration: {VOLUME}\n    validation: {VOLUME}\n  partition:\n    boundaries_mm: [450]\n    straddling: {straddling}\n  summarize:\n    health: {{enabled: false}}\n"
             ),
             None,
         );
@@ -291,7 +295,8 @@ fn ridge_keeps_a_25_frame_fit_useful_and_few_frames_are_refused_without_it() {
         d,
         "ridge",
         &format!(
-            "  filter:\n    calibration: {}\n  fit:\n    ridge: {{position: 1, orientation: 1e-3, degree_weighted: true}}\n",
+            // a 25-frame fit validates at several times its own residual: no health check
+            "  filter:\n    calibration: {}\n  fit:\n    ridge: {{position: 1, orientation: 1e-3, degree_weighted: true}}\n  summarize:\n    health: {{enabled: false}}\n",
             sub(25)
         ),
         None,

@@ -6,15 +6,7 @@ use crate::util::{pipeline, repo, tree};
 /// The default study with `sessions` (the default's session list replaced) in `dir`,
 /// writing to `dir/out`.
 fn study(dir: &std::path::Path, sessions: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(repo().join("configs/default.yaml")).unwrap();
-    let start = text.find("\nsessions:").unwrap();
-    let end = text.find("\nstages:").unwrap();
-    let text = format!("{}\nsessions:\n{sessions}{}", &text[..start], &text[end..])
-        .replace("output: ../out", "output: out")
-        .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap());
-    let path = dir.join("study.yaml");
-    std::fs::write(&path, edit(text)).unwrap();
-    path
+    crate::util::default_study(dir, sessions, edit)
 }
 
 const CAL_VAL_A: &str = "  - {id: cal, role: calibration, file: ../sample_sessions/cal.log.zst}\n  - {id: val_a, role: validation, file: ../sample_sessions/val_a.log.zst}\n";

@@ -240,7 +240,7 @@ fn absolute_errors_against_the_truth_object_only_and_direct() {
     assert!(
         std::fs::read_to_string(d.join("out/variants/direct/summary.tex"))
             .unwrap()
-            .contains("Absolute position error")
+            .contains("absolute errors against the optical truth")
     );
 }
 

@@ -114,10 +114,12 @@ pub fn short_session(dir: &Path, id: &str, seed: u64) -> PathBuf {
 }
 
 /// A study file in `dir` with the default tetrahedron and `sessions` (YAML list items,
-/// already indented by two spaces) and the factory tracker settings.
+/// already indented by two spaces) and the factory tracker settings; the calibration
+/// health check off (these small synthetic calibrations validate at several times their
+/// own residual: it would flag them, exit 5).
 pub fn study(dir: &Path, name: &str, sessions: &str) -> PathBuf {
     let text = format!(
-        "version: 1\nname: {name}\noutput: out\ntracker:\n  format: fastrak_ascii\n  stations: [1, 2, 3, 4]\n  output_list: [2, 4, 1]\n  units: in\n{}sessions:\n{sessions}",
+        "version: 1\nname: {name}\noutput: out\ntracker:\n  format: fastrak_ascii\n  stations: [1, 2, 3, 4]\n  output_list: [2, 4, 1]\n  units: in\n{}sessions:\n{sessions}stages:\n  summarize:\n    health: {{enabled: false}}\n",
         session::tetrahedron_yaml(200.0)
     );
     let p = dir.join(format!("{name}.yaml"));
@@ -125,13 +127,34 @@ pub fn study(dir: &Path, name: &str, sessions: &str) -> PathBuf {
     p
 }
 
-/// Every file under `dir`, by relative path, with its bytes.
-/// The outputs under `dir` (path → bytes), without the run manifests (`manifest.json`,
-/// `runs/`), the one place that records times and the host.
+/// The outputs under `dir` (path → bytes), without the records of the runs, which hold
+/// times and the host: the manifests (`manifest.json`, `runs/`), the stamps, the health
+/// history (`history.parquet`: each run's start) and the report page (its run date;
+/// `tests/report.rs` checks it is otherwise the same).
 pub fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut t = all_files(dir);
-    t.retain(|k, _| k != "manifest.json" && !k.starts_with("runs/") && !k.starts_with("stamps/"));
+    t.retain(|k, _| {
+        k != "manifest.json"
+            && !k.starts_with("runs/")
+            && !k.starts_with("stamps/")
+            && !k.starts_with("history.")
+            && k != "study/report.html"
+    });
     t
+}
+
+/// `configs/default.yaml` with `sessions` (YAML list items, `../sample_sessions/` paths
+/// resolved to the repository's), its output `out`, edited by `edit`, as `dir/study.yaml`.
+pub fn default_study(dir: &std::path::Path, sessions: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(repo().join("configs/default.yaml")).unwrap();
+    let start = text.find("\nsessions:").unwrap();
+    let end = text.find("\nstages:").unwrap();
+    let text = format!("{}\nsessions:\n{sessions}{}", &text[..start], &text[end..])
+        .replace("output: ../out", "output: out")
+        .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap());
+    let path = dir.join("study.yaml");
+    std::fs::write(&path, edit(text)).unwrap();
+    path
 }
 
 /// Every file under `dir` (path → bytes).

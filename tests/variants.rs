@@ -113,7 +113,8 @@ fn a_sweep_shares_ingest_and_pairs_and_tabulates_every_variant() {
     }
     let tex = std::fs::read_to_string(d.join("out/study/study.tex")).unwrap();
     assert!(
-        tex.contains("frames\\_frames=60\\_r1") && tex.contains("\\toprule"),
+        // a repeated variant once, as its mean ± SD across repeats
+        tex.contains("frames\\_frames=60 & ") && !tex.contains("frames\\_frames=60\\_r1") && tex.contains("\\toprule"),
         "{tex}"
     );
 }

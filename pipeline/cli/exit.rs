@@ -9,6 +9,8 @@ pub const FAILURE: u8 = 1;
 pub const USAGE: u8 = 2;
 pub const INVALID_STUDY: u8 = 3;
 pub const SESSIONS_FAILED: u8 = 4;
+/// The run finished, but the calibration health check flagged a validation session.
+pub const RECALIBRATE: u8 = 5;
 pub const INTERRUPTED: u8 = 130;
 
 /// Prints an error and its chain of causes.

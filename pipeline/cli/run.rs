@@ -9,6 +9,7 @@ use std::sync::atomic::AtomicBool;
 
 use pipeline::config::study::Study;
 use pipeline::config::variants::Variant;
+use pipeline::health::record::Recorded;
 use pipeline::run::execute::{self, Force, Options, Selection};
 use pipeline::run::report::{RunReport, TaskError, TaskOutput, TaskReport};
 use pipeline::run::stage::Stage;
@@ -152,12 +153,12 @@ pub fn exec(args: &RunArgs) -> ExitCode {
             shard: args.shard,
         },
     };
-    let report = match locked_run(s, &out_dir, &options, args.progress) {
+    let (report, health) = match locked_run(s, &out_dir, &options, args.progress) {
         Ok(r) => r,
         Err(code) => return code,
     };
     print_tables(s, &report);
-    finish(&report)
+    finish(&report, &health)
 }
 
 /// `--dry-run`: what would run and why.
@@ -180,8 +181,14 @@ fn dry_run(s: &Study, out_dir: &Path, force: &Force) -> ExitCode {
 }
 
 /// Takes the lock, sweeps a killed run's temporaries, runs the plan with Ctrl-C handled
-/// and writes the manifest.
-fn locked_run(s: &Study, out_dir: &Path, options: &Options, progress: ProgressMode) -> Result<RunReport, ExitCode> {
+/// and writes the manifest; then (not in a shard) the calibration health history and the
+/// report page.
+fn locked_run(
+    s: &Study,
+    out_dir: &Path,
+    options: &Options,
+    progress: ProgressMode,
+) -> Result<(RunReport, Recorded), ExitCode> {
     // shards of one study run at once: each holds its own lock and latest manifest
     let shard = options.select.shard;
     let _lock = match pipeline::run::lock::lock(out_dir, shard) {
@@ -240,7 +247,24 @@ fn locked_run(s: &Study, out_dir: &Path, options: &Options, progress: ProgressMo
     if let Err(e) = pipeline::run::manifest::write(out_dir, &manifest, shard) {
         eprintln!("warning: the run manifest could not be written: {e}");
     }
-    Ok(report)
+    if shard.is_some() {
+        // the run without --shard that follows the shards checks and reports
+        return Ok((report, Recorded::default()));
+    }
+    let health = match pipeline::health::record::record(s, &report, started) {
+        Ok(h) => h,
+        Err(e) => {
+            eprintln!("warning: the calibration history could not be updated: {e}");
+            Recorded::default()
+        }
+    };
+    for w in &health.warnings {
+        eprintln!("{w}");
+    }
+    if let Err(e) = pipeline::page::write(s, &report, &manifest, &health) {
+        eprintln!("warning: the report page could not be written: {e}");
+    }
+    Ok((report, health))
 }
 
 /// The study table (more than three variants) or each variant's headline table, also
@@ -285,8 +309,9 @@ fn peak_memory_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-/// The run's last lines, and its exit code.
-fn finish(report: &RunReport) -> ExitCode {
+/// The run's last lines, and its exit code: 130 interrupted, 4 a task failed, 5 a
+/// validation session flagged by the health check, else 0.
+fn finish(report: &RunReport, health: &Recorded) -> ExitCode {
     let ok = report.tasks.iter().filter(|t| t.result.is_ok()).count();
     let skipped = report
         .tasks
@@ -322,6 +347,10 @@ fn finish(report: &RunReport) -> ExitCode {
             println!("  FAILED {}: {e}", f.label);
         }
     }
+    let flagged: Vec<_> = health.flagged().collect();
+    for r in &flagged {
+        println!("  {}", r.warning());
+    }
     if report.interrupted {
         let done: Vec<&str> = report
             .tasks
@@ -339,9 +368,16 @@ fn finish(report: &RunReport) -> ExitCode {
         );
         return ExitCode::from(exit::INTERRUPTED);
     }
-    if failed.is_empty() && skipped == 0 {
-        ExitCode::SUCCESS
-    } else {
+    if !(failed.is_empty() && skipped == 0) {
         ExitCode::from(exit::SESSIONS_FAILED)
+    } else if !flagged.is_empty() {
+        println!(
+            "{} validation session(s) flagged by the calibration health check: recalibrate (exit {})",
+            flagged.len(),
+            exit::RECALIBRATE
+        );
+        ExitCode::from(exit::RECALIBRATE)
+    } else {
+        ExitCode::SUCCESS
     }
 }

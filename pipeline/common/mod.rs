@@ -1,13 +1,15 @@
 //! Types every stage shares and that import nothing from the stages: geometry and
 //! rotation conventions, the calibration object and its pair relations, the pair metrics,
-//! seeded random streams, column contracts, and a session's frames as the numerical
+//! seeded random streams, column contracts, dates, LaTeX tables, and a session's frames as the numerical
 //! stages use them.
 
 pub mod columns;
 pub mod frameset;
 pub mod geometry;
+pub mod latex;
 pub mod metrics;
 pub mod object;
 pub mod provenance;
 pub mod random;
+pub mod time;
 pub mod zones;

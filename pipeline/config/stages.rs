@@ -61,6 +61,8 @@ pub struct Stages {
     pub bin_mm: f64,
     /// Draw the variant's figures.
     pub figures: bool,
+    /// The calibration health check (`crate::health`).
+    pub health: crate::health::config::RawHealth,
 }
 
 /// Validates the stage parameters written at `at` (`stages`, or a variant's); `base_dir`
@@ -86,5 +88,6 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
         apply,
         bin_mm: raw.summarize.bin_mm,
         figures: raw.summarize.figures,
+        health: raw.summarize.health.clone(),
     }
 }

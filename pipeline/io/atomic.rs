@@ -160,6 +160,11 @@ pub fn remove(path: &Path) -> io::Result<()> {
     }
 }
 
+/// Moves a file aside (a corrupt history kept for inspection, not deleted).
+pub fn set_aside(path: &Path, to: &Path) -> io::Result<()> {
+    fs::rename(path, to)
+}
+
 /// Removes temporaries left by processes that were killed, under `dir` (recursively).
 /// Returns how many were removed.
 pub fn remove_stale_temporaries(dir: &Path) -> io::Result<usize> {

@@ -4,6 +4,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::config::problem::{Findings, Problem, YamlPath};
+use crate::health::config::RawHealth;
 
 /// Parameters of the summaries.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
@@ -17,6 +18,10 @@ pub struct RawSummarize {
     /// always drawn.
     #[serde(default = "crate::config::defaults::yes")]
     pub figures: bool,
+    /// The calibration health check of the validation sessions (`crate::health`): on by
+    /// default, `max_ratio: 2`, `baseline: calibration`.
+    #[serde(default, skip_serializing_if = "RawHealth::is_default")]
+    pub health: RawHealth,
 }
 
 fn default_bin() -> f64 {
@@ -28,6 +33,7 @@ impl Default for RawSummarize {
         RawSummarize {
             bin_mm: default_bin(),
             figures: true,
+            health: RawHealth::default(),
         }
     }
 }
@@ -38,4 +44,5 @@ pub fn validate(raw: &RawSummarize, at: &YamlPath, f: &mut Findings) {
         f.errors
             .push(Problem::error(at.key("bin_mm"), "must be positive").found(raw.bin_mm.to_string()));
     }
+    crate::health::config::validate(&raw.health, &at.key("health"), f);
 }

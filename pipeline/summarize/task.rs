@@ -149,7 +149,12 @@ fn write_tables(study: &Study, variant: &Variant, rows: &[SummaryRow], ws: &Work
         &layout::summary(out, &variant.name, "csv"),
         &crate::io::csv::to_csv(&spec, &table),
     )?;
-    let config = serde_json::json!({"stage": "summarize", "variant": variant.name, "summarize": variant.raw.summarize});
+    // the health check reads the summaries, it does not change them
+    let summarize = crate::summarize::config::RawSummarize {
+        health: Default::default(),
+        ..variant.raw.summarize.clone()
+    };
+    let config = serde_json::json!({"stage": "summarize", "variant": variant.name, "summarize": summarize});
     let meta = Provenance::tool().study(&study.name).config_hash(&config);
     write_table(&layout::summary(out, &variant.name, "parquet"), &spec, table, &meta)?;
     let title = format!("{} — variant {}", study.name, variant.name);
@@ -157,7 +162,8 @@ fn write_tables(study: &Study, variant: &Variant, rows: &[SummaryRow], ws: &Work
         &layout::summary(out, &variant.name, "md"),
         &tables::markdown(&title, rows),
     )?;
-    let mut tex = String::new();
+    let mut tex =
+        crate::common::latex::preamble_comment(&format!("{}, variant {}: pair errors", study.name, variant.name));
     for (scope, what) in [("all", "all frames"), ("filtered", "frames kept by the filters")] {
         tex.push_str(&tables::latex(
             &format!(
