@@ -9,7 +9,6 @@ use crate::health::history;
 use crate::io::error::IoError;
 use crate::layout;
 use crate::run::report::RunReport;
-use crate::run::stage::Stage;
 use crate::workspace::Workspace;
 
 /// What a run added to the history.
@@ -49,12 +48,7 @@ fn model_blake3(study: &Study, out: &Path, variant: usize) -> String {
 pub fn record(study: &Study, report: &RunReport, started_unix_s: f64) -> Result<Recorded, IoError> {
     let out = report.out_dir.as_path();
     let ws = Workspace::new(out);
-    let summarized: Vec<usize> = report
-        .tasks
-        .iter()
-        .filter(|t| t.task.stage() == Stage::Summarize && t.result.is_ok())
-        .filter_map(|t| t.task.variant())
-        .collect();
+    let summarized = report.summarized_variants();
     let (mut all, warning) = history::read_or_set_aside(out, started_unix_s as u64);
     let mut rec = Recorded {
         warnings: warning.into_iter().collect(),

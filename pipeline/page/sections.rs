@@ -1,5 +1,5 @@
 //! The report page's sections, in the order a morning reader wants them (pure: from
-//! [`PageData`], gathered by [`crate::page::write`]).
+//! [`PageData`], which the page's shell gathers from the run's files).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

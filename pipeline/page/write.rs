@@ -13,7 +13,6 @@ use crate::layout;
 use crate::page::sections::{self, FilterCounts, PageData, SessionStatus, VariantInfo};
 use crate::run::manifest::Manifest;
 use crate::run::report::{RunReport, TaskReport};
-use crate::run::stage::Stage;
 use crate::workspace::Workspace;
 
 /// Variants shown in full (tables, models, figures); the others are in the headline.
@@ -112,12 +111,7 @@ pub fn write(study: &Study, report: &RunReport, manifest: &Manifest, health: &Re
         .filter(|t| t.task.session().is_none())
         .filter_map(error_of)
         .collect();
-    let summarized: Vec<usize> = report
-        .tasks
-        .iter()
-        .filter(|t| t.task.stage() == Stage::Summarize && t.result.is_ok())
-        .filter_map(|t| t.task.variant())
-        .collect();
+    let summarized = report.summarized_variants();
     let chosen: Vec<&crate::config::variants::Variant> = summarized.iter().map(|&i| &study.variants[i]).collect();
     let rows = crate::study_tables::task::read_rows(&ws, &chosen)?;
     let shown = &summarized[..summarized.len().min(MAX_VARIANTS)];

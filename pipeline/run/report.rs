@@ -110,6 +110,15 @@ pub struct RunReport {
 }
 
 impl RunReport {
+    /// The variants whose summary this run made or reused, in plan order.
+    pub fn summarized_variants(&self) -> Vec<usize> {
+        self.tasks
+            .iter()
+            .filter(|t| t.task.stage() == crate::run::stage::Stage::Summarize && t.result.is_ok())
+            .filter_map(|t| t.task.variant())
+            .collect()
+    }
+
     /// Tasks that failed (not those skipped because of a failure, nor interrupted ones).
     pub fn failed(&self) -> impl Iterator<Item = &TaskReport> {
         self.tasks.iter().filter(|t| {
