@@ -300,13 +300,8 @@ pub fn models(d: &PageData) -> String {
             let frames: Vec<String> = z.iter().map(|z| text(z, "/frames")).collect();
             rows.push(vec!["frames per zone".into(), frames.join(", ")]);
         }
-        for (key, label) in [
-            ("select", "selection (cross-validation)"),
-            ("object_refined", "object refinement"),
-        ] {
-            if let Some(x) = m.get(key).or_else(|| m.pointer(&format!("/fit/{key}"))) {
-                rows.push(vec![label.into(), format!("<code>{}</code>", esc(&x.to_string()))]);
-            }
+        if let Some(x) = m.get("object_refined").or_else(|| m.pointer("/fit/object_refined")) {
+            rows.push(vec!["object refinement".into(), format!("<code>{}</code>", esc(&x.to_string()))]);
         }
         if let Some(w) = m.pointer("/fit/warnings").and_then(|w| w.as_array())
             && !w.is_empty()
@@ -315,8 +310,43 @@ pub fn models(d: &PageData) -> String {
             rows.push(vec!["warnings".into(), all.join("<br>")]);
         }
         let _ = write!(s, "<h3>Variant {}</h3>\n{}", esc(&v.name), table(&["", ""], &rows));
+        if let Some(sel) = m.pointer("/fit/selection") {
+            s.push_str(&selection(sel));
+        }
     }
     s
+}
+
+/// The model selection's candidates and scores (`fit.selection` of the model file).
+fn selection(sel: &serde_json::Value) -> String {
+    let body: Vec<Vec<String>> = sel
+        .get("candidates")
+        .and_then(|c| c.as_array())
+        .map_or(&[][..], Vec::as_slice)
+        .iter()
+        .map(|c| {
+            let ridge = c.get("ridge").map_or("none".to_string(), |r| {
+                format!("{} / {}", text(r, "/position"), text(r, "/orientation"))
+            });
+            vec![
+                text(c, "/degree"),
+                ridge,
+                num(c, "/score", 4),
+                num(c, "/distance_ratio", 4),
+                num(c, "/rotation_ratio", 4),
+            ]
+        })
+        .collect();
+    format!(
+        "<p>Selection by cross-validation ({} folds; chosen degree {}): {}</p>\n{}",
+        text(sel, "/folds"),
+        text(sel, "/chosen_degree"),
+        text(sel, "/method"),
+        table(
+            &["degree", "ridge (position / orientation)", "score", "distance after/before", "rotation after/before"],
+            &body
+        )
+    )
 }
 
 /// Per variant shown, the frames each session's filters dropped, by reason.
@@ -430,4 +460,26 @@ pub fn page(d: &PageData) -> String {
     }
     s.push_str("</main>\n</body>\n</html>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_selection_table_lists_every_candidate_and_the_choice() {
+        let sel = serde_json::json!({
+            "method": "5 contiguous blocks",
+            "folds": 5,
+            "chosen_degree": 4,
+            "candidates": [
+                {"degree": 2, "score": 0.52849, "distance_ratio": 0.5, "rotation_ratio": 0.55},
+                {"degree": 4, "ridge": {"position": 0.01, "orientation": 1e-5}, "score": 0.31, "distance_ratio": 0.3, "rotation_ratio": 0.32}
+            ]
+        });
+        let t = selection(&sel);
+        assert!(t.contains("5 folds; chosen degree 4"), "{t}");
+        assert!(t.contains("<td>2</td><td class=\"n\">none</td><td class=\"n\">0.5285</td>"), "{t}");
+        assert!(t.contains("0.01 / 0.00001"), "{t}");
+    }
 }
