@@ -301,7 +301,10 @@ pub fn models(d: &PageData) -> String {
             rows.push(vec!["frames per zone".into(), frames.join(", ")]);
         }
         if let Some(x) = m.get("object_refined").or_else(|| m.pointer("/fit/object_refined")) {
-            rows.push(vec!["object refinement".into(), format!("<code>{}</code>", esc(&x.to_string()))]);
+            rows.push(vec![
+                "object refinement".into(),
+                format!("<code>{}</code>", esc(&x.to_string())),
+            ]);
         }
         if let Some(w) = m.pointer("/fit/warnings").and_then(|w| w.as_array())
             && !w.is_empty()
@@ -343,7 +346,13 @@ fn selection(sel: &serde_json::Value) -> String {
         text(sel, "/chosen_degree"),
         text(sel, "/method"),
         table(
-            &["degree", "ridge (position / orientation)", "score", "distance after/before", "rotation after/before"],
+            &[
+                "degree",
+                "ridge (position / orientation)",
+                "score",
+                "distance after/before",
+                "rotation after/before"
+            ],
             &body
         )
     )
@@ -479,7 +488,10 @@ mod tests {
         });
         let t = selection(&sel);
         assert!(t.contains("5 folds; chosen degree 4"), "{t}");
-        assert!(t.contains("<td>2</td><td class=\"n\">none</td><td class=\"n\">0.5285</td>"), "{t}");
+        assert!(
+            t.contains("<td>2</td><td class=\"n\">none</td><td class=\"n\">0.5285</td>"),
+            "{t}"
+        );
         assert!(t.contains("0.01 / 0.00001"), "{t}");
     }
 }
