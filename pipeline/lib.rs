@@ -16,6 +16,7 @@ pub mod apply;
 pub mod chunks;
 pub mod common;
 pub mod config;
+pub mod export;
 pub mod figures;
 pub mod filter;
 pub mod fit;

@@ -3,6 +3,7 @@
 mod check;
 mod configs;
 mod correction;
+mod export;
 mod golden;
 mod health;
 mod incremental;

@@ -185,20 +185,20 @@ pub fn assert_no_temporaries(dir: &Path) {
     assert!(left.is_empty(), "temporaries left behind: {left:?}");
 }
 
-/// A `python3` command that can import pyarrow and polars: installed once into
-/// `target/pydeps` with pip when the interpreter lacks them.
+/// A `python3` command that can import pyarrow, polars, numpy and nrrd (pynrrd):
+/// installed once into `target/pydeps` with pip when the interpreter lacks them.
 pub fn python() -> Command {
     static DEPS: OnceLock<Option<PathBuf>> = OnceLock::new();
     let deps = DEPS.get_or_init(|| {
         let probe = Command::new("python3")
-            .args(["-c", "import pyarrow, polars, numpy"])
+            .args(["-c", "import pyarrow, polars, numpy, nrrd"])
             .output();
         if probe.is_ok_and(|o| o.status.success()) {
             return None;
         }
         let target = repo().join("target/pydeps");
         let probe = Command::new("python3")
-            .args(["-c", "import pyarrow, polars, numpy"])
+            .args(["-c", "import pyarrow, polars, numpy, nrrd"])
             .env("PYTHONPATH", &target)
             .output();
         if probe.is_ok_and(|o| o.status.success()) {
@@ -214,10 +214,13 @@ pub fn python() -> Command {
                 "--target",
             ])
             .arg(&target)
-            .args(["pyarrow", "polars", "numpy"])
+            .args(["pyarrow", "polars", "numpy", "pynrrd"])
             .status()
             .expect("python3 -m pip");
-        assert!(st.success(), "could not install pyarrow, polars and numpy with pip");
+        assert!(
+            st.success(),
+            "could not install pyarrow, polars, numpy and pynrrd with pip"
+        );
         Some(target)
     });
     let mut c = Command::new("python3");
@@ -225,4 +228,34 @@ pub fn python() -> Command {
         c.env("PYTHONPATH", d);
     }
     c
+}
+
+/// A `python3` command that can import `module` (pip package `package`), installed once
+/// into `target/pydeps-PACKAGE`; `None`, said on stderr, where pip cannot install it (a
+/// large optional reader, as SimpleITK: its checks are then skipped, visibly).
+pub fn python_with(module: &str, package: &str) -> Option<Command> {
+    let target = repo().join(format!("target/pydeps-{package}"));
+    let import = format!("import {module}");
+    let ok = |c: &mut Command| c.args(["-c", &import]).output().is_ok_and(|o| o.status.success());
+    if !ok(Command::new("python3").env("PYTHONPATH", &target)) {
+        let st = Command::new("python3")
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--target",
+            ])
+            .arg(&target)
+            .arg(package)
+            .status();
+        if !st.is_ok_and(|s| s.success()) || !ok(Command::new("python3").env("PYTHONPATH", &target)) {
+            eprintln!("NOTE: SKIPPED the {package} checks: pip could not install {package}");
+            return None;
+        }
+    }
+    let mut c = Command::new("python3");
+    c.env("PYTHONPATH", &target);
+    Some(c)
 }

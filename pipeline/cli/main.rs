@@ -9,6 +9,7 @@
 //! | 2 | bad usage (unknown option, missing argument) — clap's own code |
 //! | 3 | the study file is invalid (`check` found problems) |
 //! | 4 | the run finished but some sessions failed |
+//! | 5 | the run finished, but the calibration health check flagged a validation session |
 //! | 130 | interrupted (Ctrl-C) |
 
 use std::process::ExitCode;
@@ -18,6 +19,7 @@ use clap::{Parser, Subcommand};
 mod apply;
 mod check;
 mod exit;
+mod export_field;
 mod inspect;
 mod lines;
 mod progress;
@@ -43,7 +45,8 @@ enum Command {
     /// sessions) for the per-session work and the corrections, single jobs for the fits
     /// and the summaries, each after the previous (`afterok`).
     Slurm(slurm::SlurmArgs),
-    /// What the latest run of a study did (its manifest): tasks ok, failed, skipped.
+    /// What the latest run of a study did (its manifest): tasks ok, failed, skipped; and
+    /// the calibration health history.
     Status(status::StatusArgs),
     /// Validate a study without reading any data; report every problem.
     Check(check::CheckArgs),
@@ -51,6 +54,8 @@ enum Command {
     Simulate(Box<simulate::SimulateArgs>),
     /// Correct recordings with a model file (outside any study).
     Apply(apply::ApplyArgs),
+    /// Export a model's correction on a regular grid as NRRD (3D Slicer, ITK, pynrrd).
+    ExportField(export_field::ExportFieldArgs),
     /// Describe a raw log or one of the pipeline's Parquet files.
     Inspect(inspect::InspectArgs),
     /// Write the JSON Schemas of the study file and of the tables into a folder.
@@ -67,5 +72,6 @@ fn main() -> ExitCode {
         Command::Inspect(args) => inspect::exec(&args),
         Command::Apply(args) => apply::exec(&args),
         Command::Schemas(args) => schemas::exec(&args),
+        Command::ExportField(args) => export_field::exec(&args),
     }
 }
