@@ -190,3 +190,27 @@ fn the_page_renders_in_headless_chromium_with_every_figure_decoded() {
         "the probe misses a broken image"
     );
 }
+
+/// A run that lost a session says so first: the verdict counts it and names its file's
+/// error; the other sessions' tables are there.
+#[test]
+fn the_verdict_names_a_failed_session_and_its_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("broken.log"), b"this is not a FASTRAK log\r\n").unwrap();
+    crate::util::default_study(
+        d,
+        "  - {id: cal, role: calibration, file: ../sample_sessions/cal.log.zst}\n  - {id: val_a, role: validation, file: ../sample_sessions/val_a.log.zst}\n  - {id: broken, role: validation, file: broken.log}\n",
+        |t| t,
+    );
+    let r = pipeline(d, &["run", "study.yaml", "--progress", "none"]);
+    assert_eq!(r.code, 4, "{}", r.all());
+    let page = std::fs::read_to_string(d.join("out/study/report.html")).unwrap();
+    assert!(page.contains("verdict bad"), "the verdict is not marked bad");
+    assert!(page.contains("2 of 3 session(s) ok</strong>, 1 failed"), "verdict");
+    assert!(
+        page.contains("session broken (validation): ingest broken:"),
+        "the error is not named"
+    );
+    assert!(page.contains("<td>val_a</td>"), "the other sessions' tables");
+}
