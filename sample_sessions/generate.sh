@@ -18,3 +18,11 @@ sim --id val150 --protocol validation  --seed 12 --seconds 60 --output-list 2,4,
 # 0.1 mm noise, a lab frame and a clock offset (pipeline::simulate::optical).
 sim --id cal_optical --protocol calibration --seed 31 --dwell 2 --transition 1 --output-list 2,4,1 --units in --optical csv --register-dwell 5
 sim --id val_optical --protocol validation --seed 32 --seconds 60 --output-list 2,4,1 --units in --optical c3d --register-dwell 5
+# Issue 14: the sensors' own errors and a mis-mounted object, against the same short
+# protocol without them (48 sub-volumes x 5 s; configs/errors-{none,coil,mounting}.yaml).
+sim --id cal5       --protocol calibration --seed 41 --dwell 5 --output-list 2,4,1 --units in
+sim --id val5       --protocol validation  --seed 42 --seconds 60 --output-list 2,4,1 --units in
+sim --id cal5_coil  --protocol calibration --seed 41 --dwell 5 --output-list 2,4,1 --units in --receiver-error 0.003
+sim --id val5_coil  --protocol validation  --seed 42 --seconds 60 --output-list 2,4,1 --units in --receiver-error 0.003
+sim --id cal5_mount --protocol calibration --seed 41 --dwell 5 --output-list 2,4,1 --units in --object-error 1,0.5
+sim --id val5_mount --protocol validation  --seed 42 --seconds 60 --output-list 2,4,1 --units in --object-error 1,0.5

@@ -137,12 +137,58 @@ fn sample_specs() -> Vec<(SessionSpec, f64)> {
     v
 }
 
+/// A session's receiver error and object mounting error (mm, degrees).
+type SensorErrors = (f64, Option<(f64, f64)>);
+
+/// The sessions of sample_sessions/generate.sh with the sensors' own errors or a
+/// mis-mounted object (issue 14), and those without them.
+fn sensor_error_specs() -> Vec<(SessionSpec, SensorErrors)> {
+    let spec = |id: &str, seed, protocol| SessionSpec {
+        id: id.into(),
+        seed,
+        protocol,
+        output: Output {
+            format: RawFormat::FastrakAscii,
+            output_list: vec![2, 4, 1],
+            units: RawLengthUnit::Inch,
+            compression: Some("zst"),
+        },
+        defects: Defects::realistic(),
+        rate_hz: 120.0,
+        register_s: 0.0,
+    };
+    let cal = Protocol::Calibration {
+        dwell_s: 5.0,
+        transition_s: 1.5,
+    };
+    let val = Protocol::Validation { seconds: 60.0 };
+    let mut v = Vec::new();
+    for (suffix, coil, mount) in [
+        ("", 0.0, None),
+        ("_coil", 0.003, None),
+        ("_mount", 0.0, Some((1.0, 0.5))),
+    ] {
+        v.push((spec(&format!("cal5{suffix}"), 41, cal.clone()), (coil, mount)));
+        v.push((spec(&format!("val5{suffix}"), 42, val.clone()), (coil, mount)));
+    }
+    v
+}
+
 #[test]
 fn committed_sample_sessions_are_what_the_simulator_writes() {
     let script = std::fs::read_to_string(repo().join("sample_sessions/generate.sh")).unwrap();
-    for (spec, edge) in sample_specs() {
+    let plain = sample_specs().into_iter().map(|(s, edge)| (s, edge, 0.0, None));
+    let with_errors = sensor_error_specs()
+        .into_iter()
+        .map(|(s, (coil, mount))| (s, 200.0, coil, mount));
+    for (spec, edge, coil, mount) in plain.chain(with_errors) {
         let mut scene = Scene::default_scene();
         scene.object = session::tetrahedron(edge);
+        scene.receiver_error = coil;
+        if let Some((mm, deg)) = mount {
+            // --object-seed 1, the default
+            scene.object = session::mounted_with_errors(&scene.object, mm, deg, 1);
+        }
         assert!(
             script.contains(&format!("--id {} ", spec.id)),
             "generate.sh and this test disagree on {}",
@@ -218,4 +264,59 @@ fn errors_explode_near_the_slab() {
         near > 5.0 * mid && near > 20.0,
         "mid-volume {mid} mm, 5 cm above the slab {near} mm"
     );
+}
+
+/// `--object-error MM,DEG` moves the sensors the log sees; a malformed value is refused.
+#[test]
+fn object_mounting_errors_change_what_the_sensors_see() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sim = |id: &str, extra: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "--out",
+            ".",
+            "--id",
+            id,
+            "--protocol",
+            "validation",
+            "--seconds",
+            "2",
+        ];
+        args.extend(extra);
+        pipeline(d, &args)
+    };
+    assert_eq!(sim("plain", &[]).code, 0);
+    let r = sim("mounted", &["--object-error", "1,0.5"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let (a, b) = (
+        std::fs::read(d.join("plain.log")).unwrap(),
+        std::fs::read(d.join("mounted.log")).unwrap(),
+    );
+    assert_eq!(a.len(), b.len());
+    // station 1 (the object frame) is where it was; the others moved
+    let lines = |t: &[u8]| {
+        String::from_utf8_lossy(t)
+            .lines()
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    let (la, lb) = (lines(&a), lines(&b));
+    let first = |s: &str| {
+        la.iter()
+            .zip(&lb)
+            .filter(|(x, _)| x.starts_with(s))
+            .all(|(x, y)| x == y)
+    };
+    assert!(first("01"), "station 1 moved");
+    assert!(!first("02"), "station 2 did not move");
+    for bad in ["1", "1,x", "-1,0.5"] {
+        let r = sim("bad", &["--object-error", bad]);
+        assert_eq!(r.code, 2, "{bad}: {}", r.all());
+        assert!(
+            r.stderr.contains("MM,DEG") || r.stderr.contains("not a number"),
+            "{}",
+            r.stderr
+        );
+    }
 }

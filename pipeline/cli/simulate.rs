@@ -121,9 +121,23 @@ pub struct SimulateArgs {
     /// the default scene's; `--field none` still wins.
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// RMS coil gain/orthogonality error of each receiver (0: ideal receivers).
+    /// RMS coil gain/orthogonality error of each receiver (0: ideal receivers): each
+    /// sensor's measured coupling is `(I + N) S`, `N` a 3×3 matrix of that RMS drawn from
+    /// `--sensor-seed`.
     #[arg(long, default_value_t = 0.0)]
     pub receiver_error: f64,
+    /// Seed of the sensors' own errors: sessions recorded with the same sensors share it.
+    #[arg(long, default_value_t = 2009)]
+    pub sensor_seed: u64,
+    /// Mounting errors of the object, `MM,DEG`: stations 2–4 (every station but the first,
+    /// which fixes the object frame) sit `MM` away and `DEG` turned from where the nominal
+    /// object (`--print-object`, the study's `object:` block) says, in directions drawn
+    /// from `--object-seed`. The truth file records the true station poses.
+    #[arg(long, value_name = "MM,DEG", value_parser = parse_object_error, allow_hyphen_values = true)]
+    pub object_error: Option<(f64, f64)>,
+    /// Seed of the mounting errors' directions.
+    #[arg(long, default_value_t = 1)]
+    pub object_seed: u64,
     /// Print the pair error statistics of the session (inside 75 cm and 30 cm above the
     /// slab, and everywhere).
     #[arg(long)]
@@ -140,6 +154,20 @@ pub struct SimulateArgs {
     /// smallest) before the protocol: a registration dwell for the optical truth.
     #[arg(long, default_value_t = 0.0)]
     pub register_dwell: f64,
+}
+
+/// `MM,DEG`: two non-negative numbers.
+fn parse_object_error(s: &str) -> Result<(f64, f64), String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("{x:?} is not a number")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [mm, deg] if mm >= 0.0 && deg >= 0.0 && mm.is_finite() && deg.is_finite() => Ok((mm, deg)),
+        _ => Err(format!(
+            "expected MM,DEG (two non-negative numbers, as 1,0.5), found {s:?}"
+        )),
+    }
 }
 
 /// The optical recording's file format.
@@ -162,6 +190,9 @@ impl SimulateArgs {
     fn scene(&self) -> Result<Scene, SceneError> {
         let mut s = Scene::default_scene();
         s.object = pipeline::simulate::session::tetrahedron(self.edge_mm);
+        if let Some((mm, deg)) = self.object_error {
+            s.object = pipeline::simulate::session::mounted_with_errors(&s.object, mm, deg, self.object_seed);
+        }
         if let Some(path) = &self.scene {
             s.field = pipeline::io::json::read_json(path)?;
         }
@@ -176,6 +207,7 @@ impl SimulateArgs {
             s.noise = Noise::none();
         }
         s.receiver_error = self.receiver_error;
+        s.receiver_seed = self.sensor_seed;
         Ok(s)
     }
 

@@ -187,6 +187,22 @@ pub fn tetrahedron(edge_mm: f64) -> Object {
     }
 }
 
+/// The object as built rather than as drawn: every station but the first (whose pose
+/// fixes the object frame) moved by exactly `mm` in a random direction and turned by
+/// exactly `deg` about a random axis, seeded by `seed` (issue 14: mounting errors the
+/// study's nominal `object:` block does not know).
+pub fn mounted_with_errors(nominal: &Object, mm: f64, deg: f64, seed: u64) -> Object {
+    let mut rng = Rng::derived(seed, "object mounting errors");
+    let mut o = nominal.clone();
+    for st in o.stations.iter_mut().skip(1) {
+        let d = Vec3::from(rng.unit_vector());
+        let axis = Vec3::from(rng.unit_vector());
+        st.t += d * mm;
+        st.r = UnitQuaternion::from_scaled_axis(axis * deg.to_radians()) * st.r;
+    }
+    o
+}
+
 /// Euler angles of the tetrahedron's sensors, for printing the study's `object:` block.
 pub const TETRAHEDRON_EULER_DEG: [[f64; 3]; 4] = [
     [0.0, 0.0, 0.0],
@@ -646,7 +662,31 @@ pub fn describe(scene: &Scene, spec: &SessionSpec) -> String {
         "noise": scene.noise,
         "defects": spec.defects,
         "receiver_error": scene.receiver_error,
+        "receiver_seed": scene.receiver_seed,
         "object": scene.object.name,
+        "object_stations": scene.object.stations.iter().map(|st| serde_json::json!({
+            "station": st.station,
+            "position_mm": [st.t.x, st.t.y, st.t.z],
+            "quaternion_wxyz": crate::common::geometry::wxyz(&st.r),
+        })).collect::<Vec<_>>(),
     })
     .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mounting_errors_move_every_station_but_the_first_by_exactly_the_amounts() {
+        let nominal = tetrahedron(200.0);
+        let built = mounted_with_errors(&nominal, 1.0, 0.5, 7);
+        assert_eq!(built.stations[0], nominal.stations[0]);
+        for (b, n) in built.stations.iter().zip(&nominal.stations).skip(1) {
+            assert!(((b.t - n.t).norm() - 1.0).abs() < 1e-12);
+            assert!((b.r.angle_to(&n.r).to_degrees() - 0.5).abs() < 1e-9);
+        }
+        assert_eq!(built, mounted_with_errors(&nominal, 1.0, 0.5, 7), "seeded");
+        assert_ne!(built, mounted_with_errors(&nominal, 1.0, 0.5, 8));
+    }
 }
