@@ -34,9 +34,9 @@ fn same_seed_same_bytes() {
     assert_eq!(tree(a.path()), tree(b.path()));
 }
 
-/// The parameters of sample_sessions/generate.sh, with the object's edge (mm).
-fn sample_specs() -> Vec<(SessionSpec, f64)> {
-    let spec = |id: &str, seed, protocol, list: &[u16], units| SessionSpec {
+/// A sample session's parameters: FASTRAK ASCII, zstd, realistic defects, 120 Hz.
+fn spec(id: &str, seed: u64, protocol: Protocol, list: &[u16], units: RawLengthUnit) -> SessionSpec {
+    SessionSpec {
         id: id.into(),
         seed,
         protocol,
@@ -49,7 +49,11 @@ fn sample_specs() -> Vec<(SessionSpec, f64)> {
         defects: Defects::realistic(),
         rate_hz: 120.0,
         register_s: 0.0,
-    };
+    }
+}
+
+/// The parameters of sample_sessions/generate.sh, with the object's edge (mm).
+fn sample_specs() -> Vec<(SessionSpec, f64)> {
     let mut v: Vec<(SessionSpec, f64)> = vec![
         spec(
             "cal",
@@ -143,20 +147,7 @@ type SensorErrors = (f64, Option<(f64, f64)>);
 /// The sessions of sample_sessions/generate.sh with the sensors' own errors or a
 /// mis-mounted object (issue 14), and those without them.
 fn sensor_error_specs() -> Vec<(SessionSpec, SensorErrors)> {
-    let spec = |id: &str, seed, protocol| SessionSpec {
-        id: id.into(),
-        seed,
-        protocol,
-        output: Output {
-            format: RawFormat::FastrakAscii,
-            output_list: vec![2, 4, 1],
-            units: RawLengthUnit::Inch,
-            compression: Some("zst"),
-        },
-        defects: Defects::realistic(),
-        rate_hz: 120.0,
-        register_s: 0.0,
-    };
+    let inch = |id: &str, seed, protocol| spec(id, seed, protocol, &[2, 4, 1], RawLengthUnit::Inch);
     let cal = Protocol::Calibration {
         dwell_s: 5.0,
         transition_s: 1.5,
@@ -168,8 +159,8 @@ fn sensor_error_specs() -> Vec<(SessionSpec, SensorErrors)> {
         ("_coil", 0.003, None),
         ("_mount", 0.0, Some((1.0, 0.5))),
     ] {
-        v.push((spec(&format!("cal5{suffix}"), 41, cal.clone()), (coil, mount)));
-        v.push((spec(&format!("val5{suffix}"), 42, val.clone()), (coil, mount)));
+        v.push((inch(&format!("cal5{suffix}"), 41, cal.clone()), (coil, mount)));
+        v.push((inch(&format!("val5{suffix}"), 42, val.clone()), (coil, mount)));
     }
     v
 }

@@ -204,21 +204,8 @@ pub fn python() -> Command {
         if probe.is_ok_and(|o| o.status.success()) {
             return Some(target);
         }
-        let st = Command::new("python3")
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "--quiet",
-                "--disable-pip-version-check",
-                "--target",
-            ])
-            .arg(&target)
-            .args(["pyarrow", "polars", "numpy", "pynrrd"])
-            .status()
-            .expect("python3 -m pip");
         assert!(
-            st.success(),
+            pip_into(&target, &["pyarrow", "polars", "numpy", "pynrrd"]),
             "could not install pyarrow, polars, numpy and pynrrd with pip"
         );
         Some(target)
@@ -230,6 +217,23 @@ pub fn python() -> Command {
     c
 }
 
+/// Installs `packages` into `target` with pip; whether it could.
+fn pip_into(target: &Path, packages: &[&str]) -> bool {
+    Command::new("python3")
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--target",
+        ])
+        .arg(target)
+        .args(packages)
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
 /// A `python3` command that can import `module` (pip package `package`), installed once
 /// into `target/pydeps-PACKAGE`; `None`, said on stderr, where pip cannot install it (a
 /// large optional reader, as SimpleITK: its checks are then skipped, visibly).
@@ -237,23 +241,11 @@ pub fn python_with(module: &str, package: &str) -> Option<Command> {
     let target = repo().join(format!("target/pydeps-{package}"));
     let import = format!("import {module}");
     let ok = |c: &mut Command| c.args(["-c", &import]).output().is_ok_and(|o| o.status.success());
-    if !ok(Command::new("python3").env("PYTHONPATH", &target)) {
-        let st = Command::new("python3")
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "--quiet",
-                "--disable-pip-version-check",
-                "--target",
-            ])
-            .arg(&target)
-            .arg(package)
-            .status();
-        if !st.is_ok_and(|s| s.success()) || !ok(Command::new("python3").env("PYTHONPATH", &target)) {
-            eprintln!("NOTE: SKIPPED the {package} checks: pip could not install {package}");
-            return None;
-        }
+    let present = |t: &Path| ok(Command::new("python3").env("PYTHONPATH", t));
+    let installed = present(&target) || (pip_into(&target, &[package]) && present(&target));
+    if !installed {
+        eprintln!("NOTE: SKIPPED the {package} checks: pip could not install {package}");
+        return None;
     }
     let mut c = Command::new("python3");
     c.env("PYTHONPATH", &target);
