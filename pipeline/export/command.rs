@@ -71,8 +71,7 @@ pub fn mask_path(out: &Path) -> PathBuf {
 
 /// Exports the field `req` asks for.
 pub fn export(req: &ExportRequest) -> Result<Exported, ExportError> {
-    let text = std::fs::read(&req.model).map_err(|e| IoError::file(&req.model, e))?;
-    let model = crate::model::load::load(&req.model)?;
+    let (model, text) = crate::model::load::load_with_text(&req.model)?;
     let calibration = Box3::calibration(&model);
     let mut warnings = Vec::new();
     let bounds = match req.bounds {
@@ -107,7 +106,7 @@ pub fn export(req: &ExportRequest) -> Result<Exported, ExportError> {
         format!(
             "model: {} (blake3 {})",
             req.model.display(),
-            blake3::hash(&text).to_hex()
+            blake3::hash(text.as_bytes()).to_hex()
         ),
     ];
     crate::io::atomic::write_atomic(&req.out, &nrrd::vector_file(&grid, &sampled.values, &comments))

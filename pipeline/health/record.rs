@@ -9,6 +9,7 @@ use crate::health::history;
 use crate::io::error::IoError;
 use crate::layout;
 use crate::run::report::RunReport;
+use crate::study_tables::rows::VariantRow;
 use crate::workspace::Workspace;
 
 /// What a run added to the history.
@@ -20,6 +21,9 @@ pub struct Recorded {
     pub history: Vec<HealthRow>,
     /// To print (a corrupt history set aside).
     pub warnings: Vec<String>,
+    /// The overall summary rows of the summarized variants, read once here and shown by
+    /// the report page.
+    pub summaries: Vec<VariantRow>,
 }
 
 impl Recorded {
@@ -64,9 +68,11 @@ pub fn record(study: &Study, report: &RunReport, started_unix_s: f64) -> Result<
         .filter(|r| r.run_started_unix_s < started_unix_s)
         .cloned()
         .collect();
+    let variants: Vec<&crate::config::variants::Variant> = summarized.iter().map(|&i| &study.variants[i]).collect();
+    rec.summaries = crate::study_tables::task::read_rows(&ws, &variants)?;
     for i in summarized {
         let v = &study.variants[i];
-        let rows = crate::study_tables::task::read_rows(&ws, &[v])?;
+        let rows: Vec<VariantRow> = rec.summaries.iter().filter(|r| r.variant == v.name).cloned().collect();
         let model = model_blake3(study, out, i);
         let run = RunInfo {
             started_unix_s,

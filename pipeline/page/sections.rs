@@ -45,7 +45,7 @@ pub struct PageData<'a> {
     pub sessions: Vec<SessionStatus>,
     /// Other failures (the fit, the summaries), `label: error`.
     pub other_errors: Vec<String>,
-    pub rows: Vec<VariantRow>,
+    pub rows: &'a [VariantRow],
     pub variants: Vec<VariantInfo>,
     /// Variants beyond those shown in full (their tables and figures stay in their folders).
     pub more_variants: usize,
@@ -167,8 +167,8 @@ fn variant_names(rows: &[VariantRow]) -> Vec<&str> {
 /// frames; the first calibration session when there is no validation session).
 pub fn headline(d: &PageData) -> String {
     let mut body = Vec::new();
-    for v in variant_names(&d.rows) {
-        let session = if find(&d.rows, v, POOLED, "filtered", "distance").is_some() {
+    for v in variant_names(d.rows) {
+        let session = if find(d.rows, v, POOLED, "filtered", "distance").is_some() {
             POOLED.to_string()
         } else {
             match d.rows.iter().find(|r| r.variant == v && r.role == "calibration") {
@@ -177,8 +177,8 @@ pub fn headline(d: &PageData) -> String {
             }
         };
         let (Some(dr), Some(or)) = (
-            find(&d.rows, v, &session, "filtered", "distance"),
-            find(&d.rows, v, &session, "filtered", "rotation"),
+            find(d.rows, v, &session, "filtered", "distance"),
+            find(d.rows, v, &session, "filtered", "rotation"),
         ) else {
             continue;
         };
@@ -209,8 +209,8 @@ pub fn per_session(d: &PageData) -> String {
         keys.dedup();
         for (role, session, scope) in keys {
             let (Some(dr), Some(or)) = (
-                find(&d.rows, &v.name, session, scope, "distance"),
-                find(&d.rows, &v.name, session, scope, "rotation"),
+                find(d.rows, &v.name, session, scope, "distance"),
+                find(d.rows, &v.name, session, scope, "rotation"),
             ) else {
                 continue;
             };

@@ -1,5 +1,6 @@
-//! The report page's shell: reads what the run wrote (summaries, models, filter reports,
-//! diagnostics, figures), builds [`PageData`] and writes `study/report.html` atomically.
+//! The report page's shell: reads what the run wrote (models, filter reports, diagnostics,
+//! figures; the summaries the health record has read), builds [`PageData`] and writes
+//! `study/report.html` atomically.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -13,7 +14,6 @@ use crate::layout;
 use crate::page::sections::{self, FilterCounts, PageData, SessionStatus, VariantInfo};
 use crate::run::manifest::Manifest;
 use crate::run::report::{RunReport, TaskReport};
-use crate::workspace::Workspace;
 
 /// Variants shown in full (tables, models, figures); the others are in the headline.
 pub const MAX_VARIANTS: usize = 8;
@@ -89,7 +89,6 @@ fn variant_info(study: &Study, out: &Path, i: usize) -> VariantInfo {
 /// Writes `OUT/study/report.html` for the run `report` of `study`.
 pub fn write(study: &Study, report: &RunReport, manifest: &Manifest, health: &Recorded) -> Result<(), IoError> {
     let out = report.out_dir.as_path();
-    let ws = Workspace::new(out);
     let sessions = study
         .sessions
         .iter()
@@ -112,8 +111,6 @@ pub fn write(study: &Study, report: &RunReport, manifest: &Manifest, health: &Re
         .filter_map(error_of)
         .collect();
     let summarized = report.summarized_variants();
-    let chosen: Vec<&crate::config::variants::Variant> = summarized.iter().map(|&i| &study.variants[i]).collect();
-    let rows = crate::study_tables::task::read_rows(&ws, &chosen)?;
     let shown = &summarized[..summarized.len().min(MAX_VARIANTS)];
     let mut figures = Vec::new();
     for &i in shown {
@@ -136,7 +133,7 @@ pub fn write(study: &Study, report: &RunReport, manifest: &Manifest, health: &Re
         manifest,
         sessions,
         other_errors,
-        rows,
+        rows: &health.summaries,
         variants: shown.iter().map(|&i| variant_info(study, out, i)).collect(),
         more_variants: summarized.len() - shown.len(),
         diagnostics: diags,
