@@ -70,6 +70,10 @@ pub fn apply_report(out: &Path, variant: &str, id: &str) -> PathBuf {
 pub fn summary(out: &Path, variant: &str, ext: &str) -> PathBuf {
     variant_dir(out, variant).join(format!("summary.{ext}"))
 }
+/// A variant's coverage of the pair bounds, `coverage.EXT`.
+pub fn coverage(out: &Path, variant: &str, ext: &str) -> PathBuf {
+    variant_dir(out, variant).join(format!("coverage.{ext}"))
+}
 pub fn study_dir(out: &Path) -> PathBuf {
     out.join("study")
 }

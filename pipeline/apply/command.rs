@@ -50,6 +50,8 @@ pub struct ApplyRequest {
     /// Apply the model even if the units or output lists differ from its calibration
     /// sessions'.
     pub allow_other_tracker_settings: bool,
+    /// The extrapolation distance, mm.
+    pub extrapolation_mm: f64,
 }
 
 /// Why one file could not be corrected (the others go on).
@@ -70,6 +72,8 @@ pub enum FileError {
 /// Why the command could not run at all.
 #[derive(Debug, thiserror::Error)]
 pub enum ApplyCommandError {
+    #[error("--extrapolation-mm {0}: expected a distance more than 0 and at most 1000 mm")]
+    Extrapolation(f64),
     #[error(transparent)]
     Model(#[from] crate::model::file::ModelError),
     #[error("tracker settings: tables need a column mapping: use a study with stages.apply.model instead")]
@@ -151,7 +155,16 @@ pub fn run(args: &ApplyRequest) -> Result<ApplyCommandReport, ApplyCommandError>
     {
         return Err(ApplyCommandError::Incompatible(why));
     }
-    let compiled = model.compile();
+    if !(args.extrapolation_mm.is_finite() && args.extrapolation_mm > 0.0 && args.extrapolation_mm <= 1000.0) {
+        return Err(ApplyCommandError::Extrapolation(args.extrapolation_mm));
+    }
+    let compiled = model
+        .compile()
+        .with_reach(args.extrapolation_mm)
+        .map_err(|e| crate::model::file::ModelError::Invalid {
+            path: args.model.display().to_string(),
+            source: e.into(),
+        })?;
     let params = Ingest {
         resplit_fused_lines: true,
         max_defective_fraction: 0.5,
@@ -217,12 +230,13 @@ fn correct_file(
     )?;
     out.finish()?;
     Ok(format!(
-        "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box ({} defective lines) -> {}",
+        "{}: {} records, {} corrected, {} refused, {:.1}% outside the calibration box, {:.1}% extrapolated ({} defective lines) -> {}",
         file.display(),
         ing.records,
         stats.corrected,
         stats.refused,
         100.0 * stats.outside_fraction(),
+        100.0 * stats.extrapolated as f64 / stats.records.max(1) as f64,
         ing.defective,
         path.display()
     ))

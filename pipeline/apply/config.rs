@@ -32,6 +32,18 @@ pub struct RawApply {
     /// always written.
     #[serde(default = "crate::config::defaults::yes")]
     pub records: bool,
+    /// A record is `extrapolated` when no calibration sensor position lies within this
+    /// distance of it, mm (to the 10 mm cells of the model's coverage).
+    #[serde(default = "default_extrapolation_mm")]
+    pub extrapolation_mm: f64,
+}
+
+/// The default of `extrapolation_mm`: a little more than the distance between the
+/// calibration object's neighbouring sensors' sweeps (ARCHITECTURE.md says why).
+pub const DEFAULT_EXTRAPOLATION_MM: f64 = 30.0;
+
+fn default_extrapolation_mm() -> f64 {
+    DEFAULT_EXTRAPOLATION_MM
 }
 
 impl Default for RawApply {
@@ -42,6 +54,7 @@ impl Default for RawApply {
             csv: false,
             allow_other_tracker_settings: false,
             records: true,
+            extrapolation_mm: DEFAULT_EXTRAPOLATION_MM,
         }
     }
 }
@@ -56,6 +69,7 @@ pub struct ApplyParams {
     pub allow_other_tracker_settings: bool,
     /// Write the corrected records of calibration and validation sessions.
     pub records: bool,
+    pub extrapolation_mm: f64,
 }
 
 /// `stages.apply` validated (`boundaries` are the zones'; the model file is resolved
@@ -75,6 +89,15 @@ pub fn validate(ap: &RawApply, b: &[f64], base_dir: &Path, at: &YamlPath, f: &mu
             .found(ap.blend_mm.to_string()),
         );
     }
+    if !(ap.extrapolation_mm.is_finite() && ap.extrapolation_mm > 0.0 && ap.extrapolation_mm <= 1000.0) {
+        f.errors.push(
+            Problem::error(
+                at.key("extrapolation_mm"),
+                "the extrapolation distance must be more than 0 and at most 1000 mm",
+            )
+            .found(ap.extrapolation_mm.to_string()),
+        );
+    }
     let model = ap.model.as_ref().map(|m| {
         let p = clean_path(&base_dir.join(m));
         if !p.is_file() {
@@ -89,5 +112,6 @@ pub fn validate(ap: &RawApply, b: &[f64], base_dir: &Path, at: &YamlPath, f: &mu
         csv: ap.csv,
         allow_other_tracker_settings: ap.allow_other_tracker_settings,
         records: ap.records,
+        extrapolation_mm: ap.extrapolation_mm,
     }
 }

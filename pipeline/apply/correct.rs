@@ -18,6 +18,8 @@ use crate::common::frameset::FrameSet;
 use crate::common::geometry::{Quat, Vec3, quat_wxyz, wxyz};
 use crate::formats::records::RecordBuf;
 use crate::model::file::{CompiledModel, Model, TrackerInfo};
+use crate::model::uncertainty::Sensor;
+use crate::pairs::errors::PairErrorTable;
 
 /// Counts of a correction.
 #[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -28,6 +30,9 @@ pub struct ApplyStats {
     pub refused: u64,
     /// Records outside the calibration data's box of their zone.
     pub outside_box: u64,
+    /// Records with no calibration sensor position within the extrapolation distance.
+    #[serde(default)]
+    pub extrapolated: u64,
     /// Records per zone.
     pub per_zone: BTreeMap<String, u64>,
 }
@@ -39,6 +44,7 @@ impl ApplyStats {
         self.corrected += o.corrected;
         self.refused += o.refused;
         self.outside_box += o.outside_box;
+        self.extrapolated += o.extrapolated;
         for (z, n) in &o.per_zone {
             *self.per_zone.entry(z.clone()).or_insert(0) += n;
         }
@@ -112,16 +118,38 @@ fn corrected_columns() -> Vec<ColumnSpec> {
     .collect()
 }
 
-fn flag_columns() -> [ColumnSpec; 3] {
+fn flag_columns() -> [ColumnSpec; 6] {
     [
         col("zone", T::U8, None, "Zone of the measured position."),
         col(
             "outside_box",
             T::Bool,
             None,
-            "Outside the calibration data's box of its zone (extrapolation).",
+            "Outside the calibration data's box of its zone.",
         ),
         col("corrected", T::Bool, None, "False when refused (|f_q| >= 1)."),
+        col(
+            "position_uncertainty_mm",
+            T::F64,
+            Some("mm"),
+            "95% bound of the correction's own position error at this pose (model.json uncertainty; null without one, as for a direct fit).",
+        )
+        .nullable()
+        .stored(Storage::Computed),
+        col(
+            "orientation_uncertainty_deg",
+            T::F64,
+            Some("deg"),
+            "95% bound of the correction's own rotation error at this pose.",
+        )
+        .nullable()
+        .stored(Storage::Computed),
+        col(
+            "extrapolated",
+            T::Bool,
+            None,
+            "No calibration sensor position within stages.apply.extrapolation_mm (10 mm cells).",
+        ),
     ]
 }
 
@@ -130,7 +158,7 @@ fn flag_columns() -> [ColumnSpec; 3] {
 pub fn spec() -> TableSpec {
     TableSpec {
         name: "corrected",
-        version: 2,
+        version: 3,
         description: "One row per record: the pose corrected by the model (the measured pose is in records.parquet, same `record`).",
         columns: [
             col("session", T::Utf8, None, "Session id."),
@@ -149,7 +177,7 @@ pub fn spec() -> TableSpec {
 pub fn csv_spec() -> TableSpec {
     TableSpec {
         name: "corrected_csv",
-        version: 1,
+        version: 2,
         description: "One row per record: the measured pose and the pose corrected by the model.",
         columns: vec![
             col("session", T::Utf8, None, "Session id."),
@@ -191,6 +219,8 @@ pub fn correct_records(
         v.reserve(n);
     }
     let (mut zone, mut outside, mut ok) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut pos_u, mut rot_u, mut extrapolated) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut white = Sensor::default();
     let mut stats = ApplyStats {
         records: n as u64,
         ..Default::default()
@@ -210,6 +240,10 @@ pub fn correct_records(
         for (col, v) in out.iter_mut().zip(vals) {
             col.push(v);
         }
+        let (bp, bq) = model.record_bounds(c.zone, &p, &mut phi, &mut white);
+        pos_u.push(bp);
+        rot_u.push(bq);
+        extrapolated.push(c.extrapolated);
         zone.push(c.zone as u8);
         outside.push(c.outside_box);
         ok.push(c.ok);
@@ -217,6 +251,7 @@ pub fn correct_records(
         stats.corrected += u64::from(c.ok);
         stats.refused += u64::from(!c.ok);
         stats.outside_box += u64::from(c.outside_box);
+        stats.extrapolated += u64::from(c.extrapolated);
     }
     stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
     let head = || {
@@ -225,7 +260,14 @@ pub fn correct_records(
             ColumnData::U64((first..first + n as u64).collect()),
         ]
     };
-    let flags = [ColumnData::U8(zone), ColumnData::Bool(outside), ColumnData::Bool(ok)];
+    let flags = [
+        ColumnData::U8(zone),
+        ColumnData::Bool(outside),
+        ColumnData::Bool(ok),
+        ColumnData::F64(pos_u),
+        ColumnData::F64(rot_u),
+        ColumnData::Bool(extrapolated),
+    ];
     let corrected = out.map(ColumnData::F64);
     let csv = csv.then(|| {
         let mut columns = head();
@@ -262,6 +304,34 @@ pub fn correct_frames(model: &CompiledModel, frames: &FrameSet) -> (FrameSet, Ve
         }
     }
     (out, ok)
+}
+
+/// The 95 % prediction bounds of the errors after correction of every pair of `frames`
+/// (their measured poses; pairs as in `e`, the table of their errors): `[distance mm,
+/// rotation deg]`, NaN when the model has no covariance
+/// ([`crate::model::uncertainty::Evaluator::pair`]).
+pub fn pair_bounds(model: &CompiledModel, frames: &FrameSet, e: &PairErrorTable) -> Vec<[f64; 2]> {
+    let mut out = Vec::with_capacity(e.errors.len());
+    let Some(ev) = model.uncertainty.as_ref().filter(|u| u.has_covariance()) else {
+        out.resize(e.errors.len(), [f64::NAN; 2]);
+        return out;
+    };
+    let mut phi = vec![0.0; model.basis.len()];
+    let mut white = vec![Sensor::default(); frames.stations.len()];
+    for f in 0..frames.len() {
+        for (k, w) in white.iter_mut().enumerate() {
+            let p = frames.p[k][f];
+            model.sensor(model.zone(&p), &p, &mut phi, w);
+        }
+        for (pi, pr) in e.pairs.iter().enumerate() {
+            let (i, j) = (e.station_index[pr.i], e.station_index[pr.j]);
+            let d = frames.p[j][f] - frames.p[i][f];
+            let dir = d / d.norm().max(1e-300);
+            let (bd, br) = ev.pair(&white[i], &white[j], &dir, e.midpoint[f * e.pairs.len() + pi].norm());
+            out.push([bd, br]);
+        }
+    }
+    out
 }
 
 /// Applies a global rigid transform to a model's correction: the corrected poses become

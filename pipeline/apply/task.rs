@@ -31,7 +31,7 @@ use crate::truth::absolute::TruthReport;
 use crate::workspace::{SessionTables, Workspace};
 
 /// Version of the apply stage's output.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// What the apply task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -69,12 +69,17 @@ pub enum ApplyError {
     Truth(#[from] crate::apply::truth::TruthError),
 }
 
-/// The model a variant applies: its own fit, or the study's `stages.apply.model`.
-pub fn model_for(variant: &Variant, ws: &Workspace) -> Result<Model, ModelError> {
-    let path = match &variant.stages.apply.model {
+/// Where the model a variant applies is.
+fn model_path(variant: &Variant, ws: &Workspace) -> std::path::PathBuf {
+    match &variant.stages.apply.model {
         Some(p) => p.clone(),
         None => layout::model(ws.out(), &variant.name),
-    };
+    }
+}
+
+/// The model a variant applies: its own fit, or the study's `stages.apply.model`.
+pub fn model_for(variant: &Variant, ws: &Workspace) -> Result<Model, ModelError> {
+    let path = model_path(variant, ws);
     let mut m = crate::model::load::load(&path)?;
     m.blend_mm = variant.stages.apply.blend_mm;
     Ok(m)
@@ -174,7 +179,13 @@ fn checked_model(study: &Study, variant: &Variant, session: &Session, ws: &Works
 /// Corrects a session with its variant's model.
 pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) -> Result<ApplyOutcome, ApplyError> {
     let model = checked_model(study, variant, session, ws)?;
-    let compiled = model.compile();
+    let compiled = model
+        .compile()
+        .with_reach(variant.stages.apply.extrapolation_mm)
+        .map_err(|e| ModelError::Invalid {
+            path: model_path(variant, ws).display().to_string(),
+            source: e.into(),
+        })?;
     let config = serde_json::json!({"stage": "apply", "variant": variant.name, "model": model.provenance.config_hash, "apply": variant.raw.apply});
     let meta = study.provenance(session, "apply", &config);
     let out = ws.out();
@@ -327,7 +338,8 @@ fn correct_frames(
         }
     }
     let labels = partition::labels(frames, &variant.stages.fit.zones);
-    let pairs = encoder.encode(tables::to_table(&t.session.id, frames, &after, &labels))?;
+    let bounds = correct::pair_bounds(compiled, frames, &after);
+    let pairs = encoder.encode(tables::to_table(&t.session.id, frames, &after, &labels, &bounds))?;
     let col = |e: &PairErrorTable, g: fn(&PairErrors) -> f64| e.errors.iter().map(g).collect::<Vec<f64>>();
     let means = [col(&after, |e| e.distance_mm), col(&after, |e| e.rotation_deg)];
     Ok(FramesOut {

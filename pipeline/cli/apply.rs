@@ -43,6 +43,10 @@ pub struct ApplyArgs {
     /// Apply the model even if the units or output lists differ from its calibration sessions'.
     #[arg(long)]
     allow_other_tracker_settings: bool,
+    /// A record is `extrapolated` when no calibration sensor position is within this
+    /// distance, mm (as `stages.apply.extrapolation_mm`).
+    #[arg(long, default_value_t = pipeline::apply::config::DEFAULT_EXTRAPOLATION_MM)]
+    extrapolation_mm: f64,
 }
 
 pub fn exec(args: &ApplyArgs) -> ExitCode {
@@ -57,6 +61,7 @@ pub fn exec(args: &ApplyArgs) -> ExitCode {
         rate_hz: args.rate_hz,
         csv: args.csv,
         allow_other_tracker_settings: args.allow_other_tracker_settings,
+        extrapolation_mm: args.extrapolation_mm,
     };
     match pipeline::apply::command::run(&request) {
         Ok(r) => {

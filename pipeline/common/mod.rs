@@ -3,6 +3,7 @@
 //! seeded random streams, column contracts, dates, LaTeX tables, and a session's frames as the numerical
 //! stages use them.
 
+pub mod base64;
 pub mod columns;
 pub mod frameset;
 pub mod geometry;

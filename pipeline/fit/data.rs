@@ -3,6 +3,7 @@
 
 use crate::common::geometry::{Quat, Vec3};
 use crate::model::file::{ModelZone, StageReport};
+use crate::model::uncertainty::BlockCovariance;
 
 /// Calibration frames: `k` sensors per frame (the object's stations, in object order),
 /// frame-major.
@@ -80,4 +81,13 @@ pub struct Fitted {
     pub frames: usize,
     pub pairs: usize,
     pub warnings: Vec<String>,
+    /// The fields' estimation covariance (object-only fits; none for the direct fit).
+    pub covariance: Option<FieldCovariance>,
+}
+
+/// Per fitted block, each field's estimation covariance.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FieldCovariance {
+    pub orientation: Vec<BlockCovariance>,
+    pub position: Vec<BlockCovariance>,
 }

@@ -59,6 +59,9 @@ pub(crate) struct Design {
     reductions: Vec<Vec<Vec<f64>>>,
     sqrt_w: Option<Vec<f64>>,
     rows: usize,
+    /// The jackknife folds' Gram matrices of this design, once computed (both stages use
+    /// the same when they share the design).
+    pub(crate) fold_grams: std::cell::OnceCell<Vec<Vec<f64>>>,
 }
 
 enum Factor {
@@ -325,6 +328,7 @@ impl Prepared {
             reductions,
             sqrt_w,
             rows: n,
+            fold_grams: std::cell::OnceCell::new(),
         })
     }
 
@@ -388,7 +392,159 @@ impl Prepared {
     }
 }
 
+impl Prepared {
+    /// The scores `Σ w · rowᵀ y` of a block's frames at residual targets `y` (pair weights
+    /// `weights`, none: all 1), summed over `per_block` consecutive frames at a time:
+    /// `columns × 3` values per time block. For difference rows they are those of the
+    /// pairs' unreduced rows `φ(u_j) − φ(u_i)`, which the reduction leaves unchanged
+    /// (`(√W Δ)ᵀ P = (√W Δ)ᵀ` for `P` the projection on its range).
+    pub(crate) fn scores(
+        &self,
+        block: &Block,
+        method: Method,
+        weights: Option<&[f64]>,
+        y: &[Vec3],
+        per_block: usize,
+    ) -> Vec<Vec<[f64; 3]>> {
+        let (k, r, np, ncols) = (self.k, self.r, self.npairs(), block.ncols);
+        let w = |f: usize, pi: usize| weights.map_or(1.0, |w| w[f * np + pi]);
+        let mut rows = Rows {
+            prep: self,
+            block,
+            reduced: false,
+            sqrt_w: None,
+            shared: None,
+            grad: vec![0.0; r],
+        };
+        let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
+        block
+            .frames
+            .chunks(per_block.max(1))
+            .map(|frames| {
+                let mut g = vec![[0.0; 3]; ncols];
+                if method == Method::Difference {
+                    self.basis_of_frames(frames, &mut phi);
+                }
+                for (fi, &f) in frames.iter().enumerate() {
+                    let yf = &y[f * np..(f + 1) * np];
+                    if method == Method::Difference {
+                        let mut h = vec![[0.0; 3]; k];
+                        for (pi, pr) in self.pairs.iter().enumerate() {
+                            for c in 0..3 {
+                                h[pr.i][c] -= w(f, pi) * yf[pi][c];
+                                h[pr.j][c] += w(f, pi) * yf[pi][c];
+                            }
+                        }
+                        for (s, hs) in h.iter().enumerate() {
+                            let z = self.zone[f * k + s];
+                            let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                            let ph = &phi[(fi * k + s) * r..(fi * k + s + 1) * r];
+                            for t in sk..r {
+                                for c in 0..3 {
+                                    g[off + t - sk][c] += ph[t] * hs[c];
+                                }
+                            }
+                        }
+                    } else {
+                        buf.iter_mut().for_each(|x| *x = 0.0);
+                        rows.emit_gradients(f, &mut buf);
+                        for (pi, row) in buf.chunks_exact(ncols).enumerate() {
+                            for (gt, a) in g.iter_mut().zip(row) {
+                                for c in 0..3 {
+                                    gt[c] += w(f, pi) * a * yf[pi][c];
+                                }
+                            }
+                        }
+                    }
+                }
+                g
+            })
+            .collect()
+    }
+}
+
+impl Prepared {
+    /// The Gram matrix `A_fᵀ A_f` (`columns²` values, row-major) of each fold's rows of the
+    /// block's design (the same rows [`Prepared::design`] factors, for these pair weights).
+    pub(crate) fn fold_grams(
+        &self,
+        block: &Block,
+        method: Method,
+        weights: Option<&[f64]>,
+        folds: &[&[usize]],
+    ) -> Vec<Vec<f64>> {
+        let (k, r, n) = (self.k, self.r, block.ncols);
+        let reduced = method == Method::Difference;
+        let sqrt_w: Option<Vec<f64>> = weights.map(|w| w.iter().map(|x| x.sqrt()).collect());
+        let shared = (reduced && sqrt_w.is_none() && !block.frames.is_empty()).then(|| {
+            let mm = self.incidence(block.frames[0], None);
+            combine(&reduce(&mm, k), &mm, k)
+        });
+        let mut rows = Rows {
+            prep: self,
+            block,
+            reduced,
+            sqrt_w: sqrt_w.as_deref(),
+            shared,
+            grad: vec![0.0; r],
+        };
+        let (mut buf, mut phi, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
+        folds
+            .iter()
+            .map(|frames| {
+                let mut g = vec![0.0; n * n];
+                for chunk in frames.chunks(DESIGN_BLOCK.div_ceil(rows.per_frame())) {
+                    buf.clear();
+                    if reduced {
+                        self.basis_of_frames(chunk, &mut phi);
+                    }
+                    for (fi, &f) in chunk.iter().enumerate() {
+                        scratch.clear();
+                        rows.emit(f, phi.get(fi * k * r..(fi + 1) * k * r).unwrap_or(&[]), &mut buf, &mut scratch);
+                    }
+                    for row in buf.chunks_exact(n) {
+                        for (a, &ra) in row.iter().enumerate() {
+                            if ra != 0.0 {
+                                for (gb, &rb) in g[a * n..(a + 1) * n].iter_mut().zip(row).skip(a) {
+                                    *gb += ra * rb;
+                                }
+                            }
+                        }
+                    }
+                }
+                // the lower triangle from the upper
+                for a in 0..n {
+                    for b in 0..a {
+                        g[a * n + b] = g[b * n + a];
+                    }
+                }
+                g
+            })
+            .collect()
+    }
+}
+
 impl Design {
+    /// The triangular factor `R` of the design (`RᵀR = AᵀA`, ridge rows included).
+    pub(crate) fn r_factor(&self) -> Mat<f64> {
+        match &self.factor {
+            Factor::Qr(qr) => qr.r(),
+            Factor::Svd { s, v, .. } => {
+                // R of diag(s) Vᵀ: the same Gram matrix V S² Vᵀ
+                let n = v.nrows();
+                let mut rows = vec![0.0; s.len() * n];
+                for (i, si) in s.iter().enumerate() {
+                    for j in 0..n {
+                        rows[i * n + j] = si * v[(j, i)];
+                    }
+                }
+                let mut qr = TallQr::new(n, s.len());
+                qr.push(&rows);
+                qr.r()
+            }
+        }
+    }
+
     pub(crate) fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
         match &self.factor {
             Factor::Qr(qr) => qr.solve(b),

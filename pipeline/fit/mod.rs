@@ -6,7 +6,8 @@
 //! - **Core**: [`solve`] (orientation then position: [`prepare`] the sensors and the
 //!   blocks, [`design`] and [`qr`] the least-squares problems, [`field`] the fields and
 //!   residual targets, [`stage`] the iterations; and the direct fit), [`select`] (degree
-//!   and ridge by cross-validation), [`data`] (the input and output types, the refusals).
+//!   and ridge by cross-validation), [`data`] (the input and output types, the refusals),
+//!   [`uncertainty`] (the fields' covariance, the noise by distance, the coverage).
 //!   **Shell**: [`task`] gathers the kept calibration frames ([`calibration`]), fits,
 //!   fixes the constants ([`constants`]) and writes the model.
 //! - **Tests**: unit tests in `solve` (known fields recovered, hand-solvable cases),
@@ -25,3 +26,4 @@ pub mod select;
 pub mod solve;
 pub mod stage;
 pub mod task;
+pub mod uncertainty;

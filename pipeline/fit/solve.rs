@@ -44,7 +44,7 @@ use faer::linalg::solvers::SolveLstsq;
 use crate::common::geometry::{Quat, Vec3, angle_deg, canonical};
 use crate::common::object::Object;
 use crate::fit::config::{FitParams, Method};
-use crate::fit::data::{FitData, FitError, Fitted};
+use crate::fit::data::{FieldCovariance, FitData, FitError, Fitted};
 use crate::fit::field::Target;
 use crate::fit::prepare::{Prepared, blocks, frame_count_rule, prepare};
 use crate::fit::stage::{self, FieldCoefs, merge};
@@ -72,14 +72,18 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
     let same_design = params.huber_k.is_none() && params.ridge.is_none_or(|r| r.position == r.orientation);
     let mut reports_q = Vec::new();
     let mut designs = Vec::new();
+    let mut covariance = FieldCovariance::default();
     for b in &blocks {
-        let (report, design) = stage::run(&prep, data, b, Target::Orientation, params, &mut coefs, None)?;
+        let (report, design, cov) = stage::run(&prep, data, b, Target::Orientation, params, &mut coefs, None)?;
         reports_q.push(report);
         designs.push(same_design.then_some(design));
+        covariance.orientation.push(cov);
     }
     let mut reports_p = Vec::new();
     for (b, d) in blocks.iter().zip(designs) {
-        reports_p.push(stage::run(&prep, data, b, Target::Position, params, &mut coefs, d)?.0);
+        let (report, _, cov) = stage::run(&prep, data, b, Target::Position, params, &mut coefs, d)?;
+        reports_p.push(report);
+        covariance.position.push(cov);
     }
     let mut zones = prep.zones.clone();
     for (z, zone) in zones.iter_mut().enumerate() {
@@ -96,6 +100,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
         frames: used,
         pairs: used * prep.npairs(),
         warnings,
+        covariance: Some(covariance),
     })
 }
 
@@ -164,6 +169,7 @@ pub fn fit_direct(
         frames: data.frames(),
         pairs: 0,
         warnings: Vec::new(),
+        covariance: None,
     })
 }
 

@@ -9,7 +9,9 @@ use crate::fit::data::{FitData, FitError};
 use crate::fit::design::{Coefs, Design};
 use crate::fit::field::{Target, field_values, targets};
 use crate::fit::prepare::{Block, Prepared};
+use crate::fit::uncertainty::block_covariance;
 use crate::model::file::StageReport;
+use crate::model::uncertainty::BlockCovariance;
 
 fn huber_weights(res: &[f64], k: f64) -> Vec<f64> {
     let mut s = res.to_vec();
@@ -185,7 +187,7 @@ fn check_rank(design: &Design, block: &Block, which: Target) -> Result<usize, Fi
 }
 
 /// Runs one stage (orientation or position) on one block; `reuse` is a design already
-/// factored for the same matrix.
+/// factored for the same matrix. Also the stage's estimation covariance at its result.
 pub(crate) fn run(
     prep: &Prepared,
     data: &FitData,
@@ -194,7 +196,7 @@ pub(crate) fn run(
     params: &FitParams,
     coefs: &mut FieldCoefs,
     reuse: Option<Design>,
-) -> Result<(StageReport, Design), FitError> {
+) -> Result<(StageReport, Design, BlockCovariance), FitError> {
     let np = prep.npairs();
     let ridge = params.ridge.map(|r| {
         let lambda = match which {
@@ -287,7 +289,8 @@ pub(crate) fn run(
         smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
         largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
     };
-    Ok((report, design))
+    let cov = block_covariance(prep, block, params.method, &design, &y, (!uniform).then_some(&weights[..]));
+    Ok((report, design, cov))
 }
 
 /// The reports of a stage's blocks as one.

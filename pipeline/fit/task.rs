@@ -14,17 +14,19 @@ use crate::fit::calibration::{self, Calibration, CalibrationError};
 use crate::fit::config::FitParams;
 use crate::fit::config::Method;
 use crate::fit::constants::{self, ConstantsError};
-use crate::fit::data::FitError;
-use crate::fit::data::Fitted;
+use crate::common::object::Object;
+use crate::fit::data::{FitData, FitError, Fitted};
 use crate::fit::solve;
+use crate::fit::uncertainty::{FOLDS, coverage, noise_model};
 use crate::io::error::IoError;
 use crate::io::json::write_json;
 use crate::layout;
 use crate::model::file::{FitReport, Model, Provenance, RidgeReport, SelectionReport};
+use crate::model::uncertainty::{CONFIDENCE, Uncertainty};
 use crate::workspace::Workspace;
 
 /// Version of the fit stage's output.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -88,7 +90,11 @@ pub fn run(
         selection,
         warnings,
     };
+    let mut bare = Model::bare(&fit.params.shape(), fit.fitted.zones.clone());
+    bare.blend_mm = variant.stages.apply.blend_mm;
+    let uncertainty = uncertainty_of(object, &bare, &cal.data, &fit.fitted);
     let mut model = assemble(study, variant, sessions, cal, &fit);
+    model.uncertainty = uncertainty;
     let Fit { fitted, warnings, .. } = fit;
     if let (false, Some(rp)) = (direct, &variant.stages.reference_pose) {
         model.constants = constants::from_reference(study, ws, &model, rp)?;
@@ -104,6 +110,28 @@ pub fn run(
         warnings,
     })
 }
+
+/// What the model knows of its own error (`crate::model::uncertainty`), from the fit's
+/// covariance, the calibration's own pair errors after correction and its positions.
+/// A direct fit has no covariance (its bounds are null) but its noise and coverage.
+fn uncertainty_of(object: &Object, model: &Model, data: &FitData, fitted: &Fitted) -> Option<Uncertainty> {
+    let (cov, method) = match fitted.covariance.clone() {
+        Some(c) => (c, UNCERTAINTY_METHOD),
+        None => (Default::default(), "Direct fit: no covariance (the bounds are null); the noise and the coverage only."),
+    };
+    Some(Uncertainty {
+        method: method.into(),
+        confidence: CONFIDENCE,
+        folds: FOLDS,
+        orientation: cov.orientation,
+        position: cov.position,
+        noise: noise_model(object, data, &model.compile()),
+        coverage: coverage(data),
+    })
+}
+
+/// What `uncertainty.method` says.
+const UNCERTAINTY_METHOD: &str = "Grouped jackknife of each field's coefficients over folds of consecutive calibration frames: leaving fold f out moves the solution by -(G - H_f)^-1 g_f (G the design's Gram matrix with the ridge, H_f and g_f the fold's Gram matrix and scores at the residuals), and Cov = (F-1)/F sum_f of their outer products; propagated to a pose through the basis, relative to the gauge (fields zero at the reference zone's centre). Pair bounds add, in quadrature, the calibration's own 95% pair errors after correction by distance of the pair midpoint from the transmitter. Bounds are 95%.";
 
 /// A fit's result: the parameters used (chosen by selection, if any), the fitted zones and
 /// diagnostics, the selection's report and the warnings.

@@ -21,11 +21,12 @@ use serde::{Deserialize, Serialize};
 use crate::common::geometry::{Quat, Vec3, canonical};
 use crate::common::zones::{Straddling, Zones};
 use crate::model::basis::{Basis, BasisKind};
+use crate::model::uncertainty::{Evaluator, Reach, Sensor, UncertaintyError};
 
 /// The value of `format` in every model file.
 pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
 /// The model file version this tool writes and reads.
-pub const MODEL_VERSION: u32 = 1;
+pub const MODEL_VERSION: u32 = 2;
 
 /// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -256,7 +257,7 @@ pub struct Provenance {
 pub struct Model {
     /// Always `pipeline-distortion-model`.
     pub format: String,
-    /// Model file version (this tool: 1).
+    /// Model file version (this tool: 2; version 1 had no `uncertainty`).
     pub version: u32,
     /// What the numbers mean.
     pub about: String,
@@ -275,6 +276,9 @@ pub struct Model {
     pub fit: FitReport,
     pub tracker: TrackerInfo,
     pub provenance: Provenance,
+    /// What the model knows of its own error (object-only fits; absent for the direct fit).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<crate::model::uncertainty::Uncertainty>,
 }
 
 /// What the `about` field says.
@@ -321,6 +325,8 @@ pub enum Inconsistent {
     },
     #[error("zone {zone}: scale_mm must be positive")]
     Scale { zone: usize },
+    #[error(transparent)]
+    Uncertainty(#[from] crate::model::uncertainty::UncertaintyError),
 }
 
 impl Model {
@@ -375,6 +381,7 @@ impl Model {
                 tool_version: env!("CARGO_PKG_VERSION").into(),
                 calibration_sessions: Vec::new(),
             },
+            uncertainty: None,
         }
     }
 
@@ -439,7 +446,16 @@ impl Model {
                 return Err(Inconsistent::Scale { zone: z.index });
             }
         }
+        self.evaluator().transpose()?;
         Ok(())
+    }
+
+    /// The evaluator of the model's uncertainty, if it has one.
+    fn evaluator(&self) -> Option<Result<Evaluator, crate::model::uncertainty::UncertaintyError>> {
+        let phi0 = Basis::new(self.basis, self.degree).at_zero();
+        self.uncertainty
+            .as_ref()
+            .map(|u| Evaluator::new(u, self.zones.len(), phi0))
     }
 
     /// A model ready to evaluate.
@@ -447,6 +463,10 @@ impl Model {
         CompiledModel {
             basis: Basis::new(self.basis, self.degree),
             frame: self.constants.frame.as_ref().map(RigidMotion::parts),
+            // a model that fails `check` here was built in code, not read: it has no usable
+            // uncertainty
+            uncertainty: self.evaluator().and_then(Result::ok),
+            reach: None,
             model: self.clone(),
         }
     }
@@ -460,6 +480,8 @@ pub struct Corrected {
     pub zone: usize,
     /// Outside the calibration data's box of its zone.
     pub outside_box: bool,
+    /// No calibration sensor position within the extrapolation distance.
+    pub extrapolated: bool,
     /// False when `|f_q| >= 1`: no corrected pose (`p`, `q` are the measured ones).
     pub ok: bool,
 }
@@ -470,10 +492,25 @@ pub struct CompiledModel {
     pub basis: Basis,
     /// `constants.frame`, parsed.
     pub frame: Option<(Quat, Vec3)>,
+    /// `uncertainty`, ready to evaluate.
+    pub uncertainty: Option<Evaluator>,
+    /// The calibration coverage dilated by the apply's extrapolation distance
+    /// ([`CompiledModel::with_reach`]); none: `extrapolated` is `outside_box`.
+    pub reach: Option<Reach>,
     pub model: Model,
 }
 
 impl CompiledModel {
+    /// The model with its coverage dilated by `extrapolation_mm` (a model without an
+    /// uncertainty keeps `extrapolated = outside_box`).
+    pub fn with_reach(mut self, extrapolation_mm: f64) -> Result<CompiledModel, UncertaintyError> {
+        self.reach = match &self.model.uncertainty {
+            Some(u) => Some(u.coverage.reach(extrapolation_mm)?),
+            None => None,
+        };
+        Ok(self)
+    }
+
     /// Zone of a measured position.
     pub fn zone(&self, p: &Vec3) -> usize {
         let r = p.norm();
@@ -524,12 +561,36 @@ impl CompiledModel {
         (fp, fq, z)
     }
 
+    /// What the uncertainty needs of a measured position `p` of zone `z` (the fields'
+    /// derivatives, into `w`; `phi` scratch of the basis' length); false when the model
+    /// has no covariance. The blending band is not propagated: the zone's own field's
+    /// uncertainty is used.
+    pub fn sensor(&self, z: usize, p: &Vec3, phi: &mut [f64], w: &mut Sensor) -> bool {
+        let Some(ev) = self.uncertainty.as_ref().filter(|e| e.has_covariance()) else {
+            return false;
+        };
+        let zone = &self.model.zones[z];
+        let u = [0, 1, 2].map(|a| (p[a] - zone.centre_mm[a]) / zone.scale_mm[a]);
+        self.basis.eval(u, phi);
+        ev.sensor(z, phi, w)
+    }
+
+    /// The 95 % bounds of the correction's own error at a measured position (position mm,
+    /// rotation degrees; NaN without a covariance).
+    pub fn record_bounds(&self, z: usize, p: &Vec3, phi: &mut [f64], w: &mut Sensor) -> (f64, f64) {
+        match self.sensor(z, p, phi, w) {
+            true => self.uncertainty.as_ref().expect("a covariance").record(w),
+            false => (f64::NAN, f64::NAN),
+        }
+    }
+
     /// Corrects a measured pose.
     #[inline]
     pub fn correct(&self, p: &Vec3, q: &Quat, phi: &mut [f64]) -> Corrected {
         let (fp, v, zone) = self.fields_at(p, phi);
         let zb = &self.model.zones[zone];
         let outside_box = (0..3).any(|a| p[a] < zb.box_min_mm[a] || p[a] > zb.box_max_mm[a]);
+        let extrapolated = self.reach.as_ref().map_or(outside_box, |r| r.extrapolated(p));
         let n2 = v.norm_squared();
         if n2.is_nan() || n2 >= 1.0 {
             return Corrected {
@@ -537,6 +598,7 @@ impl CompiledModel {
                 q: *q,
                 zone,
                 outside_box,
+                extrapolated,
                 ok: false,
             };
         }
@@ -550,6 +612,7 @@ impl CompiledModel {
             q: canonical(q),
             zone,
             outside_box,
+            extrapolated,
             ok: true,
         }
     }
@@ -683,9 +746,10 @@ mod tests {
         let model = linear(&[(0.01, 0.0)], vec![]);
         let text = serde_json::to_string(&model).unwrap();
         assert_eq!(Model::parse(&text, "m.json").unwrap(), model);
-        let other = text.replace("\"version\":1", "\"version\":2");
+        // a version-1 file (before the uncertainty) is refused with what to do
+        let other = text.replace("\"version\":2", "\"version\":1");
         let e = Model::parse(&other, "m.json").unwrap_err();
-        assert!(matches!(e, ModelError::Version { found: 2, .. }), "{e}");
+        assert!(matches!(e, ModelError::Version { found: 1, .. }), "{e}");
         assert!(e.to_string().contains("refit the model"), "{e}");
         let mut broken = model.clone();
         broken.boundaries_mm = vec![400.0];

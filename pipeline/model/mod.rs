@@ -7,7 +7,10 @@
 //! - [`basis`]: monomials and Legendre products of total degree ≤ r, pointwise and 8
 //!   sensors at a time.
 //! - [`load`]: reading a model file from disk.
+//! - [`uncertainty`]: what a model knows of its own error (covariance, noise by distance,
+//!   calibration coverage) and the 95 % bounds at a pose and a pair.
 
 pub mod basis;
 pub mod file;
 pub mod load;
+pub mod uncertainty;

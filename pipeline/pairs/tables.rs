@@ -215,7 +215,7 @@ pub fn pair_errors_from(t: &NamedTable, object: &Object, frames: &FrameSet) -> R
 pub fn spec() -> TableSpec {
     TableSpec {
         name: "pairs",
-        version: 2,
+        version: 3,
         description: "One row per frame and pair of the calibration object: the pair errors after correction and the pair's zone (the errors before are in pair-errors-MODE.parquet, the frame's fate in selection.parquet).",
         columns: vec![
             col("session", T::Utf8, None, "Session id."),
@@ -248,6 +248,22 @@ pub fn spec() -> TableSpec {
                 T::F64,
                 Some("deg"),
                 "Rotation error after correction.",
+            )
+            .nullable()
+            .stored(Storage::Computed),
+            col(
+                "distance_error_bound_mm",
+                T::F64,
+                Some("mm"),
+                "95% prediction bound of the distance error after correction: the calibration's own pair noise at this distance from the transmitter and the correction's uncertainty at both sensors (null without a covariance, as for a direct fit).",
+            )
+            .nullable()
+            .stored(Storage::Computed),
+            col(
+                "rotation_error_bound_deg",
+                T::F64,
+                Some("deg"),
+                "95% prediction bound of the rotation error after correction.",
             )
             .nullable()
             .stored(Storage::Computed),
@@ -292,12 +308,21 @@ pub fn zone_labels(e: &PairErrorTable, zones: &[Vec<usize>]) -> (Vec<u16>, Arc<[
     (keys, labels.into())
 }
 
-/// A chunk's pair rows after correction, as a [`Table`] matching [`spec`].
-pub fn to_table(session: &str, frames: &FrameSet, after: &PairErrorTable, zones: &[Vec<usize>]) -> Table {
+/// A chunk's pair rows after correction, as a [`Table`] matching [`spec`] (`bounds`: each
+/// pair's distance and rotation bounds).
+pub fn to_table(
+    session: &str,
+    frames: &FrameSet,
+    after: &PairErrorTable,
+    zones: &[Vec<usize>],
+    bounds: &[[f64; 2]],
+) -> Table {
     let (keys, labels) = zone_labels(after, zones);
     let mut columns = vec![ColumnData::ConstStr(session.to_string(), after.errors.len())];
     columns.extend(pair_columns(frames, after));
     columns.push(ColumnData::Labels(keys, labels));
     columns.extend(error_columns(after));
+    columns.push(ColumnData::F64(bounds.iter().map(|b| b[0]).collect()));
+    columns.push(ColumnData::F64(bounds.iter().map(|b| b[1]).collect()));
     Table { columns }
 }

@@ -1,8 +1,9 @@
 //! The `summarize` stage: a variant's statistics tables and figures.
 //!
 //! - **Keys**: `stages.summarize` ([`config`]: `bin_mm`, `figures`).
-//! - **Outputs** (`OUT/variants/V/`): `summary.{parquet,csv,md,tex}` ([`tables`]) and
-//!   `figures/` ([`figures`]).
+//! - **Outputs** (`OUT/variants/V/`): `summary.{parquet,csv,md,tex}` ([`tables`]),
+//!   `coverage.{parquet,csv}` (the pair bounds' coverage, [`coverage`]; also in
+//!   `summary.md` and `.tex`) and `figures/` ([`figures`]).
 //! - **Core**: [`tables`] (N, mean, SD, RMS, median, P95, max before and after, per
 //!   session, scope, metric and group), [`columns`] (the same rows from a session's
 //!   pairs held as their group keys, the values handed over a column at a time),
@@ -13,6 +14,7 @@
 
 pub mod columns;
 pub mod config;
+pub mod coverage;
 pub mod figures;
 pub mod pooled;
 pub mod read;

@@ -1,6 +1,6 @@
 //! What the summaries read of a variant's sessions, a chunk at a time: each pair's errors
 //! before correction (`pair-errors-MODE.parquet`, midpoints from the aligned frames), after
-//! correction and its zone (`pairs.parquet`), its frame's fate (`selection.parquet`); the
+//! correction, its zone and its bounds (`pairs.parquet`), its frame's fate (`selection.parquet`); the
 //! absolute errors when the session has a truth (`absolute.parquet`, short sessions) and,
 //! for the figures, each frame's centroid and mean error.
 
@@ -19,11 +19,13 @@ use crate::summarize::tables::PairObs;
 use crate::workspace::{SessionTables, Workspace};
 
 /// The columns of `pairs.parquet` the summaries read.
-const AFTER: [&str; 4] = [
+const AFTER: [&str; 6] = [
     "zone",
     "distance_error_after_mm",
     "vector_error_after_mm",
     "rotation_error_after_deg",
+    "distance_error_bound_mm",
+    "rotation_error_bound_deg",
 ];
 
 /// The columns of `pair-errors-MODE.parquet` the summaries read.
@@ -33,6 +35,8 @@ const BEFORE: [&str; 3] = ["distance_error_mm", "vector_error_mm", "rotation_err
 pub struct ChunkObs {
     /// The pairs of frames that could be aligned and corrected, in order.
     pub pairs: Vec<PairObs>,
+    /// Each of `pairs`' distance and rotation bounds.
+    pub bounds: Vec<[f64; 2]>,
     /// Per pair row of the chunk: whether it is one of `pairs`.
     pub included: Vec<bool>,
     /// With figures: every frame's centroid and mean distance error before correction.
@@ -106,6 +110,7 @@ impl<'w> SessionReader<'w> {
             f64s(&t, path, AFTER[2])?,
             f64s(&t, path, AFTER[3])?,
         ];
+        let bound = [f64s(&t, path, AFTER[4])?, f64s(&t, path, AFTER[5])?];
         let np = before.pairs.len();
         if after[0].len() != before.errors.len() || fates.len() * np != before.errors.len() {
             return Err(IoError::decode(
@@ -129,6 +134,10 @@ impl<'w> SessionReader<'w> {
                 }
             })
             .collect();
+        let bounds = (0..before.errors.len())
+            .filter(|&i| included[i])
+            .map(|i| [bound[0][i], bound[1][i]])
+            .collect();
         let frames = if figure {
             let frame: Vec<u64> = (0..before.errors.len()).map(|i| (i / np) as u64).collect();
             let mid = |a: usize| -> Vec<f64> { before.midpoint.iter().map(|m| m[a]).collect() };
@@ -139,6 +148,7 @@ impl<'w> SessionReader<'w> {
         };
         Ok(ChunkObs {
             pairs,
+            bounds,
             included,
             frames,
         })

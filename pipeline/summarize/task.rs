@@ -18,6 +18,7 @@ use crate::io::json::write_text;
 use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::summarize::columns::ObsColumns;
+use crate::summarize::coverage::{self, Coverage, CoverageRow};
 use crate::summarize::figures::{self, FrameSample};
 use crate::summarize::pooled::{CAP, Pooled};
 use crate::summarize::read::{self, SessionReader};
@@ -25,7 +26,7 @@ use crate::summarize::tables::{self, ABSOLUTE_METRICS, METRICS, POOLED, SummaryR
 use crate::workspace::Workspace;
 
 /// Version of the summarize stage's output.
-pub const STAGE_VERSION: u32 = 1;
+pub const STAGE_VERSION: u32 = 2;
 
 /// Why a variant's summary could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -40,8 +41,8 @@ pub enum SummarizeError {
 
 /// The summary of a variant: its tables and figures; returns the headline text.
 pub fn run(study: &Study, variant: &Variant, sessions: &[&Session], ws: &Workspace) -> Result<String, SummarizeError> {
-    let (rows, frames) = rows(study, variant, sessions, ws)?;
-    write_tables(study, variant, &rows, ws)?;
+    let (rows, frames, coverage) = rows(study, variant, sessions, ws)?;
+    write_tables(study, variant, &rows, &coverage, ws)?;
     if variant.stages.figures {
         draw_figures(study, variant, &rows, &frames, ws)?;
     }
@@ -63,7 +64,7 @@ fn rows(
     variant: &Variant,
     sessions: &[&Session],
     ws: &Workspace,
-) -> Result<(Vec<SummaryRow>, FrameFigures), SummarizeError> {
+) -> Result<(Vec<SummaryRow>, FrameFigures, Vec<CoverageRow>), SummarizeError> {
     let object = study.object()?;
     let zones = &variant.stages.fit.zones;
     let labels: Vec<String> = (0..zones.count()).map(|z| zones.label(z)).collect();
@@ -73,6 +74,7 @@ fn rows(
     let mut pooled_absolute = Pooled::new(bin_mm, &[], &ABSOLUTE_METRICS, CAP);
     let mut rows: Vec<SummaryRow> = Vec::new();
     let mut figures = FrameFigures::default();
+    let mut coverage = Coverage::new(bin_mm);
     for s in sessions {
         let reader = SessionReader::open(ws, variant, object, s)?;
         let figure = s.role == RawRole::Calibration && variant.stages.figures;
@@ -89,6 +91,7 @@ fn rows(
             |j| reader.chunk(j, figure),
             |_, c| {
                 columns.extend(&c.pairs, bin_mm);
+                coverage.feed(&s.id, s.role.name(), &c.pairs, &c.bounds);
                 included.extend_from_slice(&c.included);
                 if validation {
                     pooled.feed(&c.pairs);
@@ -137,11 +140,17 @@ fn rows(
     let role = RawRole::Validation.name();
     rows.extend(pooled.rows(POOLED, role));
     rows.extend(pooled_absolute.rows(POOLED, role));
-    Ok((rows, figures))
+    Ok((rows, figures, coverage.rows()))
 }
 
 /// `summary.{csv,parquet,md,tex}`.
-fn write_tables(study: &Study, variant: &Variant, rows: &[SummaryRow], ws: &Workspace) -> Result<(), SummarizeError> {
+fn write_tables(
+    study: &Study,
+    variant: &Variant,
+    rows: &[SummaryRow],
+    coverage: &[CoverageRow],
+    ws: &Workspace,
+) -> Result<(), SummarizeError> {
     let out = ws.out();
     let table = tables::to_table(&variant.name, rows);
     let spec = tables::spec();
@@ -157,10 +166,16 @@ fn write_tables(study: &Study, variant: &Variant, rows: &[SummaryRow], ws: &Work
     let config = serde_json::json!({"stage": "summarize", "variant": variant.name, "summarize": summarize});
     let meta = Provenance::tool().study(&study.name).config_hash(&config);
     write_table(&layout::summary(out, &variant.name, "parquet"), &spec, table, &meta)?;
+    let (cspec, ctable) = (coverage::spec(), coverage::to_table(&variant.name, coverage));
+    write_text(
+        &layout::coverage(out, &variant.name, "csv"),
+        &crate::io::csv::to_csv(&cspec, &ctable),
+    )?;
+    write_table(&layout::coverage(out, &variant.name, "parquet"), &cspec, ctable, &meta)?;
     let title = format!("{} — variant {}", study.name, variant.name);
     write_text(
         &layout::summary(out, &variant.name, "md"),
-        &tables::markdown(&title, rows),
+        &(tables::markdown(&title, rows) + &coverage::markdown(coverage)),
     )?;
     let mut tex =
         crate::common::latex::preamble_comment(&format!("{}, variant {}: pair errors", study.name, variant.name));
@@ -175,6 +190,17 @@ fn write_tables(study: &Study, variant: &Variant, rows: &[SummaryRow], ws: &Work
             scope,
         ));
         tex.push('\n');
+    }
+    if !coverage.is_empty() {
+        tex.push_str(&coverage::latex(
+            &format!(
+                "Coverage of the 95\\% prediction bounds of the pair errors after correction, frames kept by the filters ({}, variant {})",
+                crate::common::latex::escape(&study.name),
+                crate::common::latex::escape(&variant.name)
+            ),
+            &format!("tab:{}-{}-coverage", study.name, variant.name),
+            coverage,
+        ));
     }
     write_text(&layout::summary(out, &variant.name, "tex"), &tex)?;
     Ok(())

@@ -1,0 +1,274 @@
+//! The fit's knowledge of its own error (issue 13; the types and their evaluation are in
+//! [`crate::model::uncertainty`], the method and its assumptions in ARCHITECTURE.md, "The
+//! correction's own error").
+//!
+//! * [`block_covariance`]: after a stage has converged, the grouped jackknife over `F`
+//!   folds of consecutive calibration frames. Leaving fold `f` out of a least-squares fit
+//!   at its solution `x` (normal equations `G x = Aᵀy`, `G = RᵀR` with the ridge) moves
+//!   it by `δx_f = −(G − H_f)⁻¹ g_f`, where `H_f = A_fᵀA_f` is the fold's Gram matrix and
+//!   `g_f = A_fᵀ r_f` its scores at the residuals `r`: exact for a linear fit, one
+//!   Gauss–Newton step for the orientation's. Then `Cov(x) ≈ (F − 1)/F Σ_f δx_f δx_fᵀ`.
+//!   Folds of consecutive frames keep the residuals' correlation in time (the sweep is
+//!   slow; the model's misfit is smooth in space) within a fold, and a region the
+//!   calibration visited once is left out with its fold, so the variance grows where the
+//!   data is thin.
+//! * [`noise_model`]: the calibration's pair errors after correction, 95 % quantiles by the
+//!   distance of the pair's midpoint (measured) from the transmitter.
+//! * [`coverage`]: the calibration sensors' positions as occupied cells.
+
+use crate::common::geometry::{Quat, Vec3};
+use crate::common::metrics::pair_errors;
+use crate::common::object::Object;
+use crate::fit::config::Method;
+use crate::fit::data::FitData;
+use crate::fit::design::Design;
+use crate::fit::prepare::{Block, Prepared};
+use crate::model::file::CompiledModel;
+use crate::model::uncertainty::{BlockCovariance, BlockZone, Coverage, NoiseModel, quantile};
+
+/// Folds of the jackknife (ARCHITECTURE.md says how it was chosen).
+pub const FOLDS: usize = 10;
+/// Cell edge of the calibration coverage, mm.
+pub const COVERAGE_CELL_MM: f64 = 10.0;
+/// Width of the noise model's distance bins, mm, and the fewest pairs a bin holds (a
+/// thinner bin is merged with its neighbour).
+const NOISE_BIN_MM: f64 = 50.0;
+const NOISE_BIN_PAIRS: usize = 200;
+
+/// The Cholesky factor `L` (row-major lower) of `m` (`n × n`), in place; `None` when `m`
+/// is not positive definite relative to `scale` (the diagonal of the full problem's Gram
+/// matrix: a pivot below `1e-10` of it is a direction the fold alone determined).
+fn cholesky(m: &mut [f64], n: usize, scale: &[f64]) -> Option<()> {
+    for j in 0..n {
+        let mut d = m[j * n + j];
+        for k in 0..j {
+            d -= m[j * n + k] * m[j * n + k];
+        }
+        if !(d > 1e-10 * scale[j]) {
+            return None;
+        }
+        let d = d.sqrt();
+        m[j * n + j] = d;
+        for i in j + 1..n {
+            let mut v = m[i * n + j];
+            for k in 0..j {
+                v -= m[i * n + k] * m[j * n + k];
+            }
+            m[i * n + j] = v / d;
+        }
+    }
+    Some(())
+}
+
+/// `x` of `L Lᵀ x = b`, in place.
+fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= l[i * n + k] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..n {
+            v -= l[k * n + i] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+}
+
+/// One stage's covariance over one block, at its converged residual targets `y` (and
+/// pair weights: `None` when all 1): the scaled fold-out changes of its coefficients.
+pub(crate) fn block_covariance(
+    prep: &Prepared,
+    block: &Block,
+    method: Method,
+    design: &Design,
+    y: &[Vec3],
+    weights: Option<&[f64]>,
+) -> BlockCovariance {
+    let n = block.ncols;
+    let per = block.frames.len().div_ceil(FOLDS).max(1);
+    let folds: Vec<&[usize]> = block.frames.chunks(per).collect();
+    let scores = prep.scores(block, method, weights, y, per);
+    let grams = design
+        .fold_grams
+        .get_or_init(|| prep.fold_grams(block, method, weights, &folds));
+    let r = design.r_factor();
+    let mut g = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            g[i * n + j] = (0..=i.min(j)).map(|k| r[(k, i)] * r[(k, j)]).sum();
+        }
+    }
+    let diag: Vec<f64> = (0..n).map(|i| g[i * n + i]).collect();
+    let scale = ((folds.len().saturating_sub(1)) as f64 / folds.len().max(1) as f64).sqrt();
+    let mut out: [Vec<Vec<f64>>; 3] = Default::default();
+    let mut skipped = 0;
+    for (h, sc) in grams.iter().zip(&scores) {
+        let mut m: Vec<f64> = g.iter().zip(h).map(|(a, b)| a - b).collect();
+        if cholesky(&mut m, n, &diag).is_none() {
+            skipped += 1;
+            continue;
+        }
+        for (c, o) in out.iter_mut().enumerate() {
+            let mut d: Vec<f64> = sc.iter().map(|v| -v[c]).collect();
+            cholesky_solve(&m, n, &mut d);
+            o.push(d.into_iter().map(|x| x * scale).collect());
+        }
+    }
+    let zones = block
+        .zones
+        .iter()
+        .map(|&z| BlockZone {
+            zone: z,
+            offset: block.offset[z].expect("zone in block"),
+            skip: block.skip[z],
+        })
+        .collect();
+    let [x, y, z] = out;
+    BlockCovariance {
+        zones,
+        columns: n,
+        frames: block.frames.len(),
+        folds_skipped: skipped,
+        x,
+        y,
+        z,
+    }
+}
+
+/// The calibration's pair errors after correction by `model`, by distance bin.
+pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> NoiseModel {
+    let pairs = object.pairs();
+    let k = data.k;
+    let mut phi = vec![0.0; model.basis.len()];
+    // (mean distance, distance error, rotation error) of every calibration pair
+    let mut all: Vec<(f64, f64, f64)> = Vec::with_capacity(data.frames() * pairs.len());
+    let mut cp = vec![Vec3::zeros(); k];
+    let mut cq = vec![Quat::identity(); k];
+    for f in 0..data.frames() {
+        let mut ok = true;
+        for s in 0..k {
+            let c = model.correct(&data.p[f * k + s], &data.q[f * k + s], &mut phi);
+            ok &= c.ok;
+            (cp[s], cq[s]) = (c.p, c.q);
+        }
+        if !ok {
+            continue;
+        }
+        for pr in &pairs {
+            let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
+            let r = ((data.p[f * k + pr.i] + data.p[f * k + pr.j]) / 2.0).norm();
+            if e.distance_mm.is_finite() && e.rotation_deg.is_finite() {
+                all.push((r, e.distance_mm, e.rotation_deg));
+            }
+        }
+    }
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // bins of NOISE_BIN_MM, thin ones merged forward (the last into the one before)
+    let mut groups: Vec<(f64, f64, Vec<(f64, f64, f64)>)> = Vec::new();
+    let mut i = 0;
+    while i < all.len() {
+        let lo = (all[i].0 / NOISE_BIN_MM).floor() * NOISE_BIN_MM;
+        let mut hi = lo + NOISE_BIN_MM;
+        let mut j = i;
+        loop {
+            while j < all.len() && all[j].0 < hi {
+                j += 1;
+            }
+            if j - i >= NOISE_BIN_PAIRS || j == all.len() {
+                break;
+            }
+            hi += NOISE_BIN_MM;
+        }
+        groups.push((lo, hi, all[i..j].to_vec()));
+        i = j;
+    }
+    if groups.len() > 1 && groups.last().is_some_and(|g| g.2.len() < NOISE_BIN_PAIRS) {
+        let (_, hi, rest) = groups.pop().expect("two groups");
+        let prev = groups.last_mut().expect("one group");
+        prev.1 = hi;
+        prev.2.extend(rest);
+    }
+    let mut m = NoiseModel {
+        edges_mm: groups.first().map(|g| g.0).into_iter().chain(groups.iter().map(|g| g.1)).collect(),
+        pairs: groups.iter().map(|g| g.2.len()).collect(),
+        distance_mm: Vec::new(),
+        rotation_deg: Vec::new(),
+        distance_exponents: [0.0; 2],
+        rotation_exponents: [0.0; 2],
+    };
+    for (_, _, g) in &groups {
+        m.distance_mm.push(quantile(&mut g.iter().map(|e| e.1).collect::<Vec<_>>(), 0.95));
+        m.rotation_deg.push(quantile(&mut g.iter().map(|e| e.2).collect::<Vec<_>>(), 0.95));
+    }
+    let centres: Vec<f64> = groups.iter().map(|g| (g.0 + g.1) / 2.0).collect();
+    m.distance_exponents = growths(&centres, &m.distance_mm);
+    m.rotation_exponents = growths(&centres, &m.rotation_deg);
+    m
+}
+
+/// How `v` grows away from its smallest value, inwards and outwards: the [`growth`] of
+/// the bins up to it (as `r` decreases) and from it.
+fn growths(r: &[f64], v: &[f64]) -> [f64; 2] {
+    let Some(min) = (0..v.len()).min_by(|&a, &b| v[a].total_cmp(&v[b])) else {
+        return [0.0; 2];
+    };
+    let inv: Vec<f64> = r[..=min].iter().map(|x| 1.0 / x).collect();
+    [growth(&inv, &v[..=min]), growth(&r[min..], &v[min..])]
+}
+
+/// The least-squares slope of `log v` on `log r`, clamped to 0–4 (0 with fewer than 2 bins).
+fn growth(r: &[f64], v: &[f64]) -> f64 {
+    let pts: Vec<(f64, f64)> = r
+        .iter()
+        .zip(v)
+        .filter(|(r, v)| **r > 0.0 && **v > 0.0)
+        .map(|(r, v)| (r.ln(), v.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return 0.0;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    if sxx > 0.0 { (sxy / sxx).clamp(0.0, 4.0) } else { 0.0 }
+}
+
+/// The calibration sensors' positions as occupied cells.
+pub fn coverage(data: &FitData) -> Coverage {
+    Coverage::of(&data.p, COVERAGE_CELL_MM)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn growth_recovers_a_power_law_and_is_clamped() {
+        let r = [100.0, 200.0, 400.0];
+        assert!((growth(&r, &r.map(|x: f64| 3.0 * x.powi(2))) - 2.0).abs() < 1e-12);
+        assert_eq!(growth(&r, &r.map(|x: f64| x.powi(9))), 4.0);
+        assert_eq!(growth(&r, &r.map(|x: f64| 1.0 / x)), 0.0);
+        assert_eq!(growth(&r[..1], &[1.0]), 0.0);
+        // falling as 1/r to the smallest value, then rising as r²
+        let v = [4.0, 2.0, 1.0, 4.0];
+        let g = growths(&[100.0, 200.0, 400.0, 800.0], &v);
+        assert!((g[0] - 1.0).abs() < 1e-12 && (g[1] - 2.0).abs() < 1e-12, "{g:?}");
+    }
+
+    #[test]
+    fn cholesky_solves_and_refuses_what_is_not_positive_definite() {
+        // [[4, 2], [2, 3]] x = [2, 5] → x = [-0.5, 2]
+        let mut m = vec![4.0, 2.0, 2.0, 3.0];
+        cholesky(&mut m, 2, &[4.0, 3.0]).unwrap();
+        let mut b = vec![2.0, 5.0];
+        cholesky_solve(&m, 2, &mut b);
+        assert!((b[0] + 0.5).abs() < 1e-12 && (b[1] - 2.0).abs() < 1e-12, "{b:?}");
+        let mut singular = vec![1.0, 1.0, 1.0, 1.0];
+        assert!(cholesky(&mut singular, 2, &[1.0, 1.0]).is_none());
+    }
+}
