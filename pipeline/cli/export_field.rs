@@ -1,5 +1,5 @@
-//! `pipeline export-field MODEL --spacing MM [--what displacement|orientation] [--box …]
-//! [--max-nodes N] --out FILE.nrrd`: a model's correction on a regular grid, as NRRD.
+//! `pipeline export-field MODEL --spacing MM [--what displacement|uncertainty|orientation]
+//! [--box …] [--max-nodes N] [--extrapolation-mm D] --out FILE.nrrd`: a model's correction on a regular grid, as NRRD.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,6 +15,8 @@ enum WhatArg {
     /// `corrected(p) − p` of a record measured at each node, mm (a 3-vector a node: loads
     /// in 3D Slicer as a grid transform).
     Displacement,
+    /// The 95 % bound of the correction's own position error at each node, mm (a scalar).
+    Uncertainty,
     /// The rotation the correction applies at each node, as a rotation vector in degrees.
     Orientation,
 }
@@ -37,6 +39,10 @@ pub struct ExportFieldArgs {
     /// Refuse grids of more nodes.
     #[arg(long, default_value_t = MAX_NODES)]
     max_nodes: u64,
+    /// A node is extrapolated (FILE-extrapolated.nrrd) when no calibration sensor position
+    /// is within this distance, mm (as `stages.apply.extrapolation_mm`).
+    #[arg(long, default_value_t = pipeline::apply::config::DEFAULT_EXTRAPOLATION_MM)]
+    extrapolation_mm: f64,
     /// The NRRD file to write.
     #[arg(long)]
     out: PathBuf,
@@ -49,9 +55,11 @@ pub fn exec(args: &ExportFieldArgs) -> ExitCode {
         what: match args.what {
             WhatArg::Displacement => What::Displacement,
             WhatArg::Orientation => What::Orientation,
+            WhatArg::Uncertainty => What::Uncertainty,
         },
         bounds: args.bounds,
         max_nodes: args.max_nodes,
+        extrapolation_mm: args.extrapolation_mm,
         out: args.out.clone(),
     };
     match export(&req) {
@@ -61,11 +69,11 @@ pub fn exec(args: &ExportFieldArgs) -> ExitCode {
             }
             let [nx, ny, nz] = done.grid.sizes;
             println!(
-                "{} nodes ({nx} × {ny} × {nz}, {} mm apart, from {:?} mm); {} outside their zone's calibration box, {} refused by the model",
+                "{} nodes ({nx} × {ny} × {nz}, {} mm apart, from {:?} mm); {} extrapolated, {} refused by the model",
                 done.grid.nodes(),
                 done.grid.spacing_mm,
                 done.grid.origin(),
-                done.outside,
+                done.extrapolated,
                 done.refused
             );
             for f in &done.files {
@@ -77,7 +85,9 @@ pub fn exec(args: &ExportFieldArgs) -> ExitCode {
             exit::print_error(&e);
             match e {
                 pipeline::export::command::ExportError::Grid(_)
-                | pipeline::export::command::ExportError::OutsideVolume { .. } => ExitCode::from(exit::USAGE),
+                | pipeline::export::command::ExportError::OutsideVolume { .. }
+                | pipeline::export::command::ExportError::Extrapolation(_)
+                | pipeline::export::command::ExportError::NoUncertainty => ExitCode::from(exit::USAGE),
                 _ => ExitCode::from(exit::FAILURE),
             }
         }

@@ -59,6 +59,8 @@ pub struct Stages {
     pub reference_pose: Option<RawReferencePose>,
     pub apply: ApplyParams,
     pub bin_mm: f64,
+    /// The bound outlined on the uncertainty map, mm.
+    pub map_bound_mm: f64,
     /// Draw the variant's figures.
     pub figures: bool,
     /// The calibration health check (`crate::health`).
@@ -87,6 +89,7 @@ pub fn validate_stages(raw: &RawStages, base_dir: &Path, at: &YamlPath, f: &mut 
         select,
         apply,
         bin_mm: raw.summarize.bin_mm,
+        map_bound_mm: raw.summarize.map_bound_mm,
         figures: raw.summarize.figures,
         health: raw.summarize.health.clone(),
     }

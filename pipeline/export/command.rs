@@ -1,8 +1,9 @@
 //! The shell of `pipeline export-field`: loads the model (a model file of another format
 //! version is refused by [`crate::model::load::load`]), builds the grid over the
 //! calibration box or the given one, samples the field and writes the NRRD files
-//! atomically: `FILE.nrrd`, and `FILE-extrapolated.nrrd` (a mask, 1 where a node lies
-//! outside its zone's calibration box) when any node does.
+//! atomically: `FILE.nrrd`, and `FILE-extrapolated.nrrd` (a mask, 1 where a node is
+//! extrapolated: no calibration sensor position within `--extrapolation-mm`, as apply's
+//! `extrapolated`) when any node is.
 
 use std::path::{Path, PathBuf};
 
@@ -24,6 +25,8 @@ pub struct ExportRequest {
     /// The box to cover (default: the calibration box).
     pub bounds: Option<Box3>,
     pub max_nodes: u64,
+    /// A node is extrapolated when no calibration sensor position is within this, mm.
+    pub extrapolation_mm: f64,
     pub out: PathBuf,
 }
 
@@ -32,8 +35,8 @@ pub struct ExportRequest {
 pub struct Exported {
     pub grid: Grid,
     pub files: Vec<PathBuf>,
-    /// Nodes outside their zone's calibration box, and nodes the model refuses.
-    pub outside: usize,
+    /// Nodes extrapolated, and nodes the model refuses.
+    pub extrapolated: usize,
     pub refused: usize,
     pub warnings: Vec<String>,
 }
@@ -50,6 +53,10 @@ pub enum ExportError {
         show(.asked), show(.calibration)
     )]
     OutsideVolume { asked: Box3, calibration: Box3 },
+    #[error("--what uncertainty: the model has no covariance (a direct fit): refit it with an object-only method")]
+    NoUncertainty,
+    #[error("--extrapolation-mm {0}: expected a distance more than 0 and at most 1000 mm")]
+    Extrapolation(f64),
     #[error(transparent)]
     Io(#[from] IoError),
 }
@@ -92,13 +99,26 @@ pub fn export(req: &ExportRequest) -> Result<Exported, ExportError> {
         }
     };
     let grid = Grid::covering(&bounds, req.spacing_mm, req.max_nodes)?;
-    let compiled = model.compile();
+    if !(req.extrapolation_mm.is_finite() && req.extrapolation_mm > 0.0 && req.extrapolation_mm <= 1000.0) {
+        return Err(ExportError::Extrapolation(req.extrapolation_mm));
+    }
+    let compiled = model
+        .compile()
+        .with_reach(req.extrapolation_mm)
+        .map_err(|e| ModelError::Invalid {
+            path: req.model.display().to_string(),
+            source: e.into(),
+        })?;
+    if req.what == What::Uncertainty && !compiled.uncertainty.as_ref().is_some_and(|u| u.has_covariance()) {
+        return Err(ExportError::NoUncertainty);
+    }
     let sampled = field::sample(&compiled, &grid, req.what);
     let what = match req.what {
         What::Displacement => "displacement corrected(p) - p of a record measured at each node (mm)",
         What::Orientation => {
             "orientation: the rotation the correction applies at each node, as a rotation vector (degrees)"
         }
+        What::Uncertainty => "uncertainty: the 95% bound of the correction's own position error at each node (mm)",
     };
     let comments = vec![
         format!("pipeline {} export-field: {what}", env!("CARGO_PKG_VERSION")),
@@ -109,20 +129,24 @@ pub fn export(req: &ExportRequest) -> Result<Exported, ExportError> {
             blake3::hash(text.as_bytes()).to_hex()
         ),
     ];
-    crate::io::atomic::write_atomic(&req.out, &nrrd::vector_file(&grid, &sampled.values, &comments))
-        .map_err(|e| IoError::file(&req.out, e))?;
+    let bytes = match req.what {
+        What::Uncertainty => nrrd::scalar_file(&grid, &sampled.values, &comments),
+        _ => nrrd::vector_file(&grid, &sampled.values, &comments),
+    };
+    crate::io::atomic::write_atomic(&req.out, &bytes).map_err(|e| IoError::file(&req.out, e))?;
     let mut files = vec![req.out.clone()];
-    let outside = sampled.outside.iter().filter(|&&o| o == 1).count();
+    let extrapolated = sampled.extrapolated.iter().filter(|&&o| o == 1).count();
     let mask = mask_path(&req.out);
-    if outside > 0 {
+    if extrapolated > 0 {
         let c = vec![
             format!(
-                "pipeline {} export-field: 1 where the node lies outside its zone's calibration box (extrapolated)",
-                env!("CARGO_PKG_VERSION")
+                "pipeline {} export-field: 1 where the node is extrapolated (no calibration sensor position within {} mm)",
+                env!("CARGO_PKG_VERSION"),
+                req.extrapolation_mm
             ),
             comments[2].clone(),
         ];
-        crate::io::atomic::write_atomic(&mask, &nrrd::mask_file(&grid, &sampled.outside, &c))
+        crate::io::atomic::write_atomic(&mask, &nrrd::mask_file(&grid, &sampled.extrapolated, &c))
             .map_err(|e| IoError::file(&mask, e))?;
         files.push(mask);
     } else {
@@ -132,7 +156,7 @@ pub fn export(req: &ExportRequest) -> Result<Exported, ExportError> {
     Ok(Exported {
         grid,
         files,
-        outside,
+        extrapolated,
         refused: sampled.refused,
         warnings,
     })

@@ -13,6 +13,8 @@ use crate::export::grid::Grid;
 pub enum Samples {
     /// Three doubles a node (`kinds: vector domain domain domain`): a displacement field.
     Vector,
+    /// One double a node (the uncertainty).
+    Scalar,
     /// One unsigned byte a node (a mask).
     Mask,
 }
@@ -36,6 +38,13 @@ pub fn header(grid: &Grid, samples: Samples, comments: &[String]) -> String {
             format!("none ({s},0,0) (0,{s},0) (0,0,{s})"),
             "vector domain domain domain",
         ),
+        Samples::Scalar => (
+            "double",
+            3,
+            format!("{nx} {ny} {nz}"),
+            format!("({s},0,0) (0,{s},0) (0,0,{s})"),
+            "domain domain domain",
+        ),
         Samples::Mask => (
             "uchar",
             3,
@@ -53,7 +62,16 @@ pub fn header(grid: &Grid, samples: Samples, comments: &[String]) -> String {
 
 /// The whole file of a vector volume.
 pub fn vector_file(grid: &Grid, values: &[f64], comments: &[String]) -> Vec<u8> {
-    let mut b = header(grid, Samples::Vector, comments).into_bytes();
+    values_file(grid, Samples::Vector, values, comments)
+}
+
+/// The whole file of a scalar volume (one double a node).
+pub fn scalar_file(grid: &Grid, values: &[f64], comments: &[String]) -> Vec<u8> {
+    values_file(grid, Samples::Scalar, values, comments)
+}
+
+fn values_file(grid: &Grid, samples: Samples, values: &[f64], comments: &[String]) -> Vec<u8> {
+    let mut b = header(grid, samples, comments).into_bytes();
     b.reserve(8 * values.len());
     for v in values {
         b.extend_from_slice(&v.to_le_bytes());

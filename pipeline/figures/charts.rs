@@ -294,59 +294,35 @@ pub struct ScatterPanel {
     pub points: Vec<(f64, f64, f64, bool)>,
 }
 
-/// Scatter panels side by side, coloured by value on a shared scale (0 to `vmax`), with a
-/// colour bar; highlighted points are drawn larger with a black ring (outliers).
-pub fn scatter_chart(title: &str, value_label: &str, panels: &[ScatterPanel], vmax: f64, note: &str) -> Canvas {
-    let bar = 90.0;
-    let mut c = Canvas::new((PANEL_W * panels.len() as f64 + bar) as u32, (HEIGHT + 10.0) as u32);
-    c.text((c.width as f64 - bar) / 2.0, 24.0, title, 15.0, Anchor::Middle);
-    for (k, p) in panels.iter().enumerate() {
-        // equal scales on both axes: a projection
-        let ax0 = Axis::new(p.points.iter().map(|q| q.0), false, false);
-        let ay0 = Axis::new(p.points.iter().map(|q| q.1), false, false);
-        let (w, h) = (PANEL_W - LEFT - 22.0, HEIGHT - TOP - 70.0);
-        let scale = ((ax0.hi - ax0.lo) / w).max((ay0.hi - ay0.lo) / h);
-        let (cx, cy) = ((ax0.hi + ax0.lo) / 2.0, (ay0.hi + ay0.lo) / 2.0);
-        let ax = Axis {
+/// Panel `k`'s frame for a projection of points spanning `xs` and `ys`: equal scales on
+/// both axes, centred.
+fn projection(k: usize, xs: impl Iterator<Item = f64>, ys: impl Iterator<Item = f64>) -> Frame {
+    let ax0 = Axis::new(xs, false, false);
+    let ay0 = Axis::new(ys, false, false);
+    let (w, h) = (PANEL_W - LEFT - 22.0, HEIGHT - TOP - 70.0);
+    let scale = ((ax0.hi - ax0.lo) / w).max((ay0.hi - ay0.lo) / h);
+    let (cx, cy) = ((ax0.hi + ax0.lo) / 2.0, (ay0.hi + ay0.lo) / 2.0);
+    Frame {
+        x: PANEL_W * k as f64 + LEFT,
+        y: TOP,
+        w,
+        h,
+        ax: Axis {
             lo: cx - scale * w / 2.0,
             hi: cx + scale * w / 2.0,
             log: false,
-        };
-        let ay = Axis {
+        },
+        ay: Axis {
             lo: cy - scale * h / 2.0,
             hi: cy + scale * h / 2.0,
             log: false,
-        };
-        let f = Frame {
-            x: PANEL_W * k as f64 + LEFT,
-            y: TOP,
-            w,
-            h,
-            ax,
-            ay,
-        };
-        f.draw_axes(&mut c, &p.x_label, &p.y_label);
-        c.text(f.x + f.w / 2.0, f.y - 8.0, &p.title, 14.0, Anchor::Middle);
-        // ordinary points first, by increasing value, so that large errors stay visible
-        let mut order: Vec<usize> = (0..p.points.len()).collect();
-        order.sort_by(|&a, &b| {
-            let (qa, qb) = (&p.points[a], &p.points[b]);
-            (qa.3, qa.2)
-                .partial_cmp(&(qb.3, qb.2))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        for i in order {
-            let (x, y, v, hi) = p.points[i];
-            c.push(Item::Circle {
-                centre: f.px(x, y),
-                radius: if hi { 3.2 } else { 1.8 },
-                fill: ramp(v / vmax),
-                stroke: hi.then_some(BLACK),
-            });
-        }
+        },
     }
-    // colour bar
-    let (bx, by, bh) = (PANEL_W * panels.len() as f64 + 14.0, TOP, HEIGHT - TOP - 70.0);
+}
+
+/// The colour bar (0 to `vmax`, labelled) right of `panels` panels, and the note below.
+fn colour_bar(c: &mut Canvas, panels: usize, vmax: f64, value_label: &str, note: &str) {
+    let (bx, by, bh) = (PANEL_W * panels as f64 + 14.0, TOP, HEIGHT - TOP - 70.0);
     let steps = 40;
     for i in 0..steps {
         let t0 = i as f64 / steps as f64;
@@ -386,6 +362,123 @@ pub fn scatter_chart(title: &str, value_label: &str, panels: &[ScatterPanel], vm
         color: BLACK,
     });
     c.text(14.0, HEIGHT, note, 12.0, Anchor::Start);
+}
+
+/// Scatter panels side by side, coloured by value on a shared scale (0 to `vmax`), with a
+/// colour bar; highlighted points are drawn larger with a black ring (outliers).
+pub fn scatter_chart(title: &str, value_label: &str, panels: &[ScatterPanel], vmax: f64, note: &str) -> Canvas {
+    let bar = 90.0;
+    let mut c = Canvas::new((PANEL_W * panels.len() as f64 + bar) as u32, (HEIGHT + 10.0) as u32);
+    c.text((c.width as f64 - bar) / 2.0, 24.0, title, 15.0, Anchor::Middle);
+    for (k, p) in panels.iter().enumerate() {
+        let f = projection(k, p.points.iter().map(|q| q.0), p.points.iter().map(|q| q.1));
+        f.draw_axes(&mut c, &p.x_label, &p.y_label);
+        c.text(f.x + f.w / 2.0, f.y - 8.0, &p.title, 14.0, Anchor::Middle);
+        // ordinary points first, by increasing value, so that large errors stay visible
+        let mut order: Vec<usize> = (0..p.points.len()).collect();
+        order.sort_by(|&a, &b| {
+            let (qa, qb) = (&p.points[a], &p.points[b]);
+            (qa.3, qa.2)
+                .partial_cmp(&(qb.3, qb.2))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        for i in order {
+            let (x, y, v, hi) = p.points[i];
+            c.push(Item::Circle {
+                centre: f.px(x, y),
+                radius: if hi { 3.2 } else { 1.8 },
+                fill: ramp(v / vmax),
+                stroke: hi.then_some(BLACK),
+            });
+        }
+    }
+    colour_bar(&mut c, panels.len(), vmax, value_label, note);
+    c
+}
+
+/// One map panel: values on a regular grid of cells (`nx × ny`, x fastest, cell `(i, j)`
+/// spanning `x0 + i dx … x0 + (i + 1) dx`), points drawn over it, and the cells at or
+/// below `level` outlined.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapPanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub origin: (f64, f64),
+    pub cell: (f64, f64),
+    pub size: (usize, usize),
+    pub values: Vec<f64>,
+    pub points: Vec<(f64, f64)>,
+    pub level: f64,
+}
+
+/// Map panels side by side on a shared colour scale (0 to `vmax`; NaN cells left white),
+/// the points as small dark dots, the region within `level` outlined in black.
+pub fn map_chart(title: &str, value_label: &str, panels: &[MapPanel], vmax: f64, note: &str) -> Canvas {
+    let bar = 90.0;
+    let mut c = Canvas::new((PANEL_W * panels.len() as f64 + bar) as u32, (HEIGHT + 10.0) as u32);
+    c.text((c.width as f64 - bar) / 2.0, 24.0, title, 15.0, Anchor::Middle);
+    for (k, p) in panels.iter().enumerate() {
+        let (nx, ny) = p.size;
+        let xs = [p.origin.0, p.origin.0 + nx as f64 * p.cell.0];
+        let ys = [p.origin.1, p.origin.1 + ny as f64 * p.cell.1];
+        let f = projection(k, xs.into_iter(), ys.into_iter());
+        let at = |i: usize, j: usize| p.values[j * nx + i];
+        for j in 0..ny {
+            for i in 0..nx {
+                let v = at(i, j);
+                if !v.is_finite() {
+                    continue;
+                }
+                let (x, y) = (p.origin.0 + i as f64 * p.cell.0, p.origin.1 + (j + 1) as f64 * p.cell.1);
+                let (px, py) = f.px(x, y);
+                let (qx, qy) = f.px(x + p.cell.0, y - p.cell.1);
+                c.push(Item::Rect {
+                    x: px,
+                    y: py,
+                    w: qx - px + 0.4,
+                    h: qy - py + 0.4,
+                    fill: Some(ramp(v / vmax)),
+                    stroke: None,
+                });
+            }
+        }
+        for &(x, y) in &p.points {
+            c.push(Item::Circle {
+                centre: f.px(x, y),
+                radius: 0.9,
+                fill: BLACK.alpha(0.35),
+                stroke: None,
+            });
+        }
+        // the outline: cell edges between a cell within the level and one beyond it (or
+        // the grid's edge)
+        let within = |i: isize, j: isize| {
+            i >= 0 && j >= 0 && (i as usize) < nx && (j as usize) < ny && at(i as usize, j as usize) <= p.level
+        };
+        for j in 0..ny as isize {
+            for i in 0..nx as isize {
+                if !within(i, j) {
+                    continue;
+                }
+                let (x0, y0) = (p.origin.0 + i as f64 * p.cell.0, p.origin.1 + j as f64 * p.cell.1);
+                let (x1, y1) = (x0 + p.cell.0, y0 + p.cell.1);
+                for (di, dj, a, b) in [
+                    (-1, 0, (x0, y0), (x0, y1)),
+                    (1, 0, (x1, y0), (x1, y1)),
+                    (0, -1, (x0, y0), (x1, y0)),
+                    (0, 1, (x0, y1), (x1, y1)),
+                ] {
+                    if !within(i + di, j + dj) {
+                        c.line(vec![f.px(a.0, a.1), f.px(b.0, b.1)], BLACK, 1.6);
+                    }
+                }
+            }
+        }
+        f.draw_axes(&mut c, &p.x_label, &p.y_label);
+        c.text(f.x + f.w / 2.0, f.y - 8.0, &p.title, 14.0, Anchor::Middle);
+    }
+    colour_bar(&mut c, panels.len(), vmax, value_label, note);
     c
 }
 

@@ -271,4 +271,57 @@ mod tests {
         let mut singular = vec![1.0, 1.0, 1.0, 1.0];
         assert!(cholesky(&mut singular, 2, &[1.0, 1.0]).is_none());
     }
+
+    /// The record bound covers the correction's own error 95 % of the time, on an exact
+    /// polynomial field measured with independent noise: many calibrations, each fitted,
+    /// its bound compared with its true error at points of the volume.
+    #[test]
+    fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
+        use crate::common::random::Rng;
+        use crate::fit::config::FitParams;
+        use crate::fit::solve::tests::{poses, synthetic, tetra};
+        use crate::model::basis::BasisKind;
+        use crate::model::file::Model;
+        use crate::model::uncertainty::{Sensor, Uncertainty};
+        let degree = 2;
+        let at = poses(60, 99, 300.0, 650.0);
+        let (mut inside, mut total, mut ratio) = (0usize, 0usize, 0.0);
+        for rep in 0..40u64 {
+            let (truth, mut data) = synthetic(BasisKind::Legendre, degree, vec![], &poses(150, 1000 + rep, 250.0, 700.0), 5);
+            let mut rng = Rng::new(rep);
+            for p in data.p.iter_mut() {
+                *p += Vec3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
+            }
+            let params = FitParams {
+                basis: BasisKind::Legendre,
+                ..FitParams::default_for(degree)
+            };
+            let fitted = crate::fit::solve::fit(&tetra(), &data, &params).unwrap();
+            let cov = fitted.covariance.clone().unwrap();
+            let mut model = Model::bare(&params.shape(), fitted.zones.clone());
+            model.uncertainty = Some(Uncertainty {
+                method: String::new(),
+                confidence: 0.95,
+                folds: FOLDS,
+                orientation: cov.orientation,
+                position: cov.position,
+                noise: noise_model(&tetra(), &FitData { k: 4, ..FitData::default() }, &model.compile()),
+                coverage: coverage(&data),
+            });
+            let m = model.compile();
+            let (mut phi, mut s) = (vec![0.0; m.basis.len()], Sensor::default());
+            for (p, _) in &at {
+                let (fp, _, _) = m.fields_at(p, &mut phi);
+                let (tp, _, _) = truth.fields_at(p, &mut phi);
+                let (bound, _) = m.record_bounds(0, p, &mut phi, &mut s);
+                let error = (fp - tp).norm();
+                inside += usize::from(error <= bound);
+                total += 1;
+                ratio += error / bound;
+            }
+        }
+        let frac = inside as f64 / total as f64;
+        // measured: 0.958 (mean error / bound 0.52)
+        assert!((0.90..=0.99).contains(&frac), "{frac} (mean error/bound {})", ratio / total as f64);
+    }
 }

@@ -162,6 +162,18 @@ pub fn norm_bound(v: &[f64]) -> f64 {
     (a * chi2).sqrt()
 }
 
+/// `(t_ν / z)²` at the two-sided 95 % level: how much a variance estimated with `ν`
+/// degrees of freedom is widened for a normal bound (Cornish–Fisher's expansion of
+/// Student's quantile, within 0.1 % for `ν ≥ 5`); 1 without degrees of freedom to speak of.
+pub fn student_inflation(nu: usize) -> f64 {
+    if nu < 2 {
+        return 1.0;
+    }
+    let (z, n) = (Z_TWO_SIDED, nu as f64);
+    let t = z + (z.powi(3) + z) / (4.0 * n) + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * n * n);
+    (t / z).powi(2)
+}
+
 /// The 95 % bound of `|e|` for a scalar `e` normal of variance `v`.
 pub fn scalar_bound(v: f64) -> f64 {
     Z_TWO_SIDED * v.max(0.0).sqrt()
@@ -391,10 +403,13 @@ impl Compiled {
         });
     }
 
-    /// The variance per component of projections from [`Self::project`].
+    /// The variance per component of projections from [`Self::project`], inflated by
+    /// `(t_{F−1} / z)²` for the jackknife's `F − 1` degrees of freedom (so that a normal
+    /// bound from it is Student's).
     fn variance(p: &[f64]) -> [f64; 3] {
         let k = p.len() / 3;
-        [0, 1, 2].map(|c| p[c * k..(c + 1) * k].iter().map(|x| x * x).sum())
+        let inflation = student_inflation(k.saturating_sub(1));
+        [0, 1, 2].map(|c| inflation * p[c * k..(c + 1) * k].iter().map(|x| x * x).sum::<f64>())
     }
 }
 
@@ -548,6 +563,9 @@ mod tests {
         assert!((b1 / 2.0 - 1.96).abs() < 0.03, "{b1}");
         assert_eq!(norm_bound(&[0.0; 3]), 0.0);
         assert!((scalar_bound(4.0) - 3.92).abs() < 1e-3);
+        // t_9 = 2.262, t_30 = 2.042 (two-sided 95 %)
+        assert!((student_inflation(9).sqrt() * 1.96 - 2.262).abs() < 0.005);
+        assert!((student_inflation(30).sqrt() * 1.96 - 2.042).abs() < 0.002);
     }
 
     #[test]
@@ -628,7 +646,8 @@ mod tests {
         let mut p = Vec::new();
         c.project(0, &j, &mut p);
         assert_eq!(p, vec![2.0, 8.0, 0.0, 0.0, 6.0, -2.0]);
-        assert_eq!(Compiled::variance(&p), [68.0, 0.0, 40.0]);
+        let v = Compiled::variance(&p);
+        assert_eq!(v.map(|x| x / student_inflation(1)), [68.0, 0.0, 40.0]);
         // at the gauge's point J = 0
         c.jacobian(0, &[1.0, 1.0, 1.0], &[1.0, 1.0, 1.0], &mut j);
         c.project(0, &j, &mut p);

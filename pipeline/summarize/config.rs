@@ -22,6 +22,14 @@ pub struct RawSummarize {
     /// default, `max_ratio: 2`, `baseline: calibration`.
     #[serde(default, skip_serializing_if = "RawHealth::is_default")]
     pub health: RawHealth,
+    /// The bound outlined on the uncertainty map (the region where the correction's own
+    /// 95 % position bound is within it), mm.
+    #[serde(default = "default_map_bound")]
+    pub map_bound_mm: f64,
+}
+
+fn default_map_bound() -> f64 {
+    0.5
 }
 
 fn default_bin() -> f64 {
@@ -34,6 +42,7 @@ impl Default for RawSummarize {
             bin_mm: default_bin(),
             figures: true,
             health: RawHealth::default(),
+            map_bound_mm: default_map_bound(),
         }
     }
 }
@@ -43,6 +52,11 @@ pub fn validate(raw: &RawSummarize, at: &YamlPath, f: &mut Findings) {
     if !(raw.bin_mm.is_finite() && raw.bin_mm > 0.0) {
         f.errors
             .push(Problem::error(at.key("bin_mm"), "must be positive").found(raw.bin_mm.to_string()));
+    }
+    if !(raw.map_bound_mm.is_finite() && raw.map_bound_mm > 0.0) {
+        f.errors.push(
+            Problem::error(at.key("map_bound_mm"), "must be positive").found(raw.map_bound_mm.to_string()),
+        );
     }
     crate::health::config::validate(&raw.health, &at.key("health"), f);
 }

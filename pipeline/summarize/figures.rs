@@ -8,12 +8,22 @@
 //!   coloured by the frame's mean distance error before correction; frames above
 //!   mean + 1 SD of those errors are ringed (annex VI's outlier map);
 //!
+//! - per variant, `uncertainty-map`: the correction's own 95 % position bound
+//!   (`crate::model::uncertainty`) on the frontal (x–z, through the box's centre in y) and
+//!   lateral (y–z, through its centre in x) planes over the calibration box, the
+//!   calibration frames' centroids drawn over it, the region within
+//!   `stages.summarize.map_bound_mm` outlined.
+//!
 //! The study's sweep figures are `crate::study_tables::figures`'.
 
+use crate::common::geometry::Vec3;
 use crate::figures::canvas::Canvas;
 use crate::figures::{
-    charts::LinePanel, charts::PALETTE, charts::ScatterPanel, charts::Series, charts::line_chart, charts::scatter_chart,
+    charts::LinePanel, charts::MapPanel, charts::PALETTE, charts::ScatterPanel, charts::Series, charts::line_chart,
+    charts::map_chart, charts::scatter_chart,
 };
+use crate::model::file::CompiledModel;
+use crate::model::uncertainty::Sensor;
 use crate::summarize::tables::{POOLED, SummaryRow, mean_sd};
 
 /// `(lower, upper)` of a bin label `"100-200 mm"`.
@@ -267,4 +277,66 @@ mod tests {
         assert_eq!(short.shown.len(), 100);
         assert!(!short.subsampled());
     }
+}
+
+/// Cells along each axis of the uncertainty map.
+const MAP_CELLS: usize = 60;
+
+/// The uncertainty map of a model (`None` without a covariance), the calibration frames'
+/// centroids `points` drawn over it, the region within `level` mm outlined.
+pub fn uncertainty_figure(title: &str, model: &CompiledModel, points: &[FramePoint], level: f64) -> Option<Canvas> {
+    if !model.uncertainty.as_ref().is_some_and(|u| u.has_covariance()) {
+        return None;
+    }
+    let zones = &model.model.zones;
+    let lo = [0, 1, 2].map(|a| zones.iter().map(|z| z.box_min_mm[a]).fold(f64::INFINITY, f64::min));
+    let hi = [0, 1, 2].map(|a| zones.iter().map(|z| z.box_max_mm[a]).fold(f64::NEG_INFINITY, f64::max));
+    let centre = [0, 1, 2].map(|a| (lo[a] + hi[a]) / 2.0);
+    let (mut phi, mut sensor) = (vec![0.0; model.basis.len()], Sensor::default());
+    let mut panel = |t: &str, a: usize, xl: &str| {
+        let cell = ((hi[a] - lo[a]) / MAP_CELLS as f64, (hi[2] - lo[2]) / MAP_CELLS as f64);
+        let mut values = Vec::with_capacity(MAP_CELLS * MAP_CELLS);
+        for j in 0..MAP_CELLS {
+            for i in 0..MAP_CELLS {
+                let mut p = centre;
+                p[a] = lo[a] + (i as f64 + 0.5) * cell.0;
+                p[2] = lo[2] + (j as f64 + 0.5) * cell.1;
+                let p = Vec3::new(p[0], p[1], p[2]);
+                values.push(model.record_bounds(model.zone(&p), &p, &mut phi, &mut sensor).0);
+            }
+        }
+        MapPanel {
+            title: t.to_string(),
+            x_label: xl.to_string(),
+            y_label: "z (mm)".to_string(),
+            origin: (lo[a], lo[2]),
+            cell,
+            size: (MAP_CELLS, MAP_CELLS),
+            values,
+            points: points.iter().map(|f| (f.centroid[a], f.centroid[2])).collect(),
+            level,
+        }
+    };
+    let panels = [
+        panel(&format!("frontal plane (y = {:.0} mm)", centre[1]), 0, "x (mm)"),
+        panel(&format!("lateral plane (x = {:.0} mm)", centre[0]), 1, "y (mm)"),
+    ];
+    let mut all: Vec<f64> = panels.iter().flat_map(|p| p.values.iter().copied()).filter(|v| v.is_finite()).collect();
+    if all.is_empty() {
+        return None;
+    }
+    all.sort_by(f64::total_cmp);
+    let vmax = all[((all.len() - 1) as f64 * 0.95) as usize].max(2.0 * level);
+    let within = all.iter().filter(|v| **v <= level).count() as f64 / all.len() as f64;
+    Some(map_chart(
+        title,
+        "95 % bound of the correction's own position error (mm)",
+        &panels,
+        vmax,
+        &format!(
+            "over the calibration box; outlined: within {level} mm ({:.0} % of the planes' cells); dots: {} calibration frames' centroids; colours clipped at {vmax:.2} mm",
+            100.0 * within,
+            points.len()
+        ),
+    ))
 }

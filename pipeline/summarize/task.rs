@@ -19,7 +19,7 @@ use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::summarize::columns::ObsColumns;
 use crate::summarize::coverage::{self, Coverage, CoverageRow};
-use crate::summarize::figures::{self, FrameSample};
+use crate::summarize::figures::{self, FramePoint, FrameSample};
 use crate::summarize::pooled::{CAP, Pooled};
 use crate::summarize::read::{self, SessionReader};
 use crate::summarize::tables::{self, ABSOLUTE_METRICS, METRICS, POOLED, SummaryRow};
@@ -231,6 +231,15 @@ fn draw_figures(
         let title = format!("{}, calibration session {id}: frames coloured by error", study.name);
         if let Some(c) = figures::frames_figure(&title, "mean distance error before correction (mm)", sample) {
             draw(c, &format!("frames-{id}"))?;
+        }
+    }
+    // where the correction holds: its own uncertainty over the calibration box
+    let model = crate::apply::task::model_for(variant, ws).ok().map(|m| m.compile());
+    if let Some(model) = &model {
+        let points: Vec<FramePoint> = frames.pairs.iter().flat_map(|(_, s)| s.shown.iter().copied()).collect();
+        let title = format!("{}, variant {}: where the correction holds", study.name, variant.name);
+        if let Some(c) = figures::uncertainty_figure(&title, model, &points, variant.stages.map_bound_mm) {
+            draw(c, "uncertainty-map")?;
         }
     }
     // annex VI's map on the absolute error, for calibration sessions with a truth
