@@ -49,7 +49,10 @@ pub fn all() -> Vec<(String, String)> {
         ("pairs.columns.json".into(), pretty(&crate::pairs::tables::spec())),
         ("corrected.columns.json".into(), pretty(&crate::apply::correct::spec())),
         ("summary.columns.json".into(), pretty(&crate::summarize::tables::spec())),
-        ("coverage.columns.json".into(), pretty(&crate::summarize::coverage::spec())),
+        (
+            "coverage.columns.json".into(),
+            pretty(&crate::summarize::coverage::spec()),
+        ),
         (
             "optical_poses.columns.json".into(),
             pretty(&crate::truth::rigid::poses_spec()),

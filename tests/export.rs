@@ -63,7 +63,7 @@ fn node_values_are_what_apply_gives_records_at_the_nodes() {
     let model = fitted_model(d);
     // whole inches (25.4 mm apart), inside the calibration box: 11 × 11 × 11 nodes
     let bx = "--box=0,254,127,381,-254,0";
-    for what in ["displacement", "orientation"] {
+    for what in ["displacement", "orientation", "uncertainty"] {
         let out = d.join(format!("{what}.nrrd"));
         let r = pipeline(
             d,
@@ -89,7 +89,19 @@ fn node_values_are_what_apply_gives_records_at_the_nodes() {
     );
     let disp = doubles(&raw);
     let rot = doubles(&samples(&d.join("orientation.nrrd")).1);
-    assert_eq!((disp.len(), rot.len()), (3 * 1331, 3 * 1331));
+    let (uheader, uraw) = samples(&d.join("uncertainty.nrrd"));
+    assert!(
+        uheader.contains(
+            "dimension: 3
+"
+        ) && uheader.contains(
+            "sizes: 11 11 11
+"
+        ),
+        "{uheader}"
+    );
+    let bound = doubles(&uraw);
+    assert_eq!((disp.len(), rot.len(), bound.len()), (3 * 1331, 3 * 1331, 1331));
     // the nodes in the file's order: x fastest, then y, then z
     let mut nodes = Vec::new();
     for k in -10..=0 {
@@ -113,7 +125,16 @@ fn node_values_are_what_apply_gives_records_at_the_nodes() {
     );
     assert!(x.len() >= nodes.len());
     let mut worst: [f64; 2] = [0.0, 0.0];
+    let applied_bound = c("position_uncertainty_mm");
     for (n, p) in nodes.iter().enumerate() {
+        // the ingest reads inches: the node to 1e-13 mm, not always to the bit
+        let gap = (applied_bound[n] - bound[n]).abs();
+        assert!(
+            gap < 1e-9 * bound[n],
+            "the uncertainty at node {n}: {} vs {}",
+            applied_bound[n],
+            bound[n]
+        );
         for a in 0..3 {
             let applied = [x[n], y[n], z[n]][a] - p[a];
             worst[0] = worst[0].max((applied - disp[3 * n + a]).abs());
@@ -231,19 +252,26 @@ fn bad_spacings_grids_boxes_and_model_versions_are_refused() {
     );
     let marked = mask.iter().filter(|&&b| b == 1).count();
     assert!(marked > 0 && marked < mask.len(), "{marked} of {}", mask.len());
-    // inside the calibration box: no mask, and an earlier one is removed
-    let r = run(&["--spacing", "100", "--box=0,200,200,400,-300,0"]);
+    // every node within reach of the calibration data: no mask, and an earlier one is
+    // removed
+    let r = run(&[
+        "--spacing",
+        "100",
+        "--box=0,200,200,400,-300,0",
+        "--extrapolation-mm",
+        "300",
+    ]);
     assert_eq!(r.code, 0, "{}", r.all());
     assert!(!d.join("f-extrapolated.nrrd").exists());
     // a model file of another format version
     let text = std::fs::read_to_string(&model)
         .unwrap()
-        .replacen("\"version\": 1", "\"version\": 2", 1);
+        .replacen("\"version\": 2", "\"version\": 3", 1);
     std::fs::write(d.join("v2.json"), text).unwrap();
     let r = pipeline(d, &["export-field", "v2.json", "--spacing", "50", "--out", "g.nrrd"]);
     assert_eq!(r.code, 1, "{}", r.all());
     assert!(
-        r.stderr.contains("model file version 2 is not supported"),
+        r.stderr.contains("model file version 3 is not supported"),
         "{}",
         r.stderr
     );

@@ -16,5 +16,6 @@ mod optical;
 mod real_data;
 mod report;
 mod simulate;
+mod uncertainty;
 mod util;
 mod variants;

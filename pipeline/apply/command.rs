@@ -158,13 +158,14 @@ pub fn run(args: &ApplyRequest) -> Result<ApplyCommandReport, ApplyCommandError>
     if !(args.extrapolation_mm.is_finite() && args.extrapolation_mm > 0.0 && args.extrapolation_mm <= 1000.0) {
         return Err(ApplyCommandError::Extrapolation(args.extrapolation_mm));
     }
-    let compiled = model
-        .compile()
-        .with_reach(args.extrapolation_mm)
-        .map_err(|e| crate::model::file::ModelError::Invalid {
-            path: args.model.display().to_string(),
-            source: e.into(),
-        })?;
+    let compiled =
+        model
+            .compile()
+            .with_reach(args.extrapolation_mm)
+            .map_err(|e| crate::model::file::ModelError::Invalid {
+                path: args.model.display().to_string(),
+                source: e.into(),
+            })?;
     let params = Ingest {
         resplit_fused_lines: true,
         max_defective_fraction: 0.5,

@@ -219,7 +219,8 @@ pub fn correct_records(
         v.reserve(n);
     }
     let (mut zone, mut outside, mut ok) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-    let (mut pos_u, mut rot_u, mut extrapolated) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut pos_u, mut rot_u, mut extrapolated) =
+        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     let mut white = Sensor::default();
     let mut stats = ApplyStats {
         records: n as u64,

@@ -24,7 +24,7 @@ pub fn encode(bytes: &[u8]) -> String {
 /// that is not a multiple of 4, padding in the middle).
 pub fn decode(text: &str) -> Option<Vec<u8>> {
     let t = text.as_bytes();
-    if t.len() % 4 != 0 {
+    if !t.len().is_multiple_of(4) {
         return None;
     }
     let value = |c: u8| B64.iter().position(|&b| b == c).map(|v| v as u32);

@@ -500,7 +500,12 @@ impl Prepared {
                     }
                     for (fi, &f) in chunk.iter().enumerate() {
                         scratch.clear();
-                        rows.emit(f, phi.get(fi * k * r..(fi + 1) * k * r).unwrap_or(&[]), &mut buf, &mut scratch);
+                        rows.emit(
+                            f,
+                            phi.get(fi * k * r..(fi + 1) * k * r).unwrap_or(&[]),
+                            &mut buf,
+                            &mut scratch,
+                        );
                     }
                     for row in buf.chunks_exact(n) {
                         for (a, &ra) in row.iter().enumerate() {

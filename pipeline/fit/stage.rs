@@ -289,7 +289,14 @@ pub(crate) fn run(
         smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
         largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
     };
-    let cov = block_covariance(prep, block, params.method, &design, &y, (!uniform).then_some(&weights[..]));
+    let cov = block_covariance(
+        prep,
+        block,
+        params.method,
+        &design,
+        &y,
+        (!uniform).then_some(&weights[..]),
+    );
     Ok((report, design, cov))
 }
 

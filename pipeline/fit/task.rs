@@ -8,13 +8,13 @@
 
 use crate::config::study::NoObject;
 
+use crate::common::object::Object;
 use crate::config::variants::Variant;
 use crate::config::{study::Session, study::Study};
 use crate::fit::calibration::{self, Calibration, CalibrationError};
 use crate::fit::config::FitParams;
 use crate::fit::config::Method;
 use crate::fit::constants::{self, ConstantsError};
-use crate::common::object::Object;
 use crate::fit::data::{FitData, FitError, Fitted};
 use crate::fit::solve;
 use crate::fit::uncertainty::{FOLDS, coverage, noise_model};
@@ -117,7 +117,10 @@ pub fn run(
 fn uncertainty_of(object: &Object, model: &Model, data: &FitData, fitted: &Fitted) -> Option<Uncertainty> {
     let (cov, method) = match fitted.covariance.clone() {
         Some(c) => (c, UNCERTAINTY_METHOD),
-        None => (Default::default(), "Direct fit: no covariance (the bounds are null); the noise and the coverage only."),
+        None => (
+            Default::default(),
+            "Direct fit: no covariance (the bounds are null); the noise and the coverage only.",
+        ),
     };
     Some(Uncertainty {
         method: method.into(),

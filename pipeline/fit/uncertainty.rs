@@ -44,7 +44,7 @@ fn cholesky(m: &mut [f64], n: usize, scale: &[f64]) -> Option<()> {
         for k in 0..j {
             d -= m[j * n + k] * m[j * n + k];
         }
-        if !(d > 1e-10 * scale[j]) {
+        if d.is_nan() || d <= 1e-10 * scale[j] {
             return None;
         }
         let d = d.sqrt();
@@ -139,13 +139,16 @@ pub(crate) fn block_covariance(
     }
 }
 
+/// A calibration pair: its midpoint's distance, its distance and rotation errors after.
+type PairNoise = (f64, f64, f64);
+
 /// The calibration's pair errors after correction by `model`, by distance bin.
 pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> NoiseModel {
     let pairs = object.pairs();
     let k = data.k;
     let mut phi = vec![0.0; model.basis.len()];
     // (mean distance, distance error, rotation error) of every calibration pair
-    let mut all: Vec<(f64, f64, f64)> = Vec::with_capacity(data.frames() * pairs.len());
+    let mut all: Vec<PairNoise> = Vec::with_capacity(data.frames() * pairs.len());
     let mut cp = vec![Vec3::zeros(); k];
     let mut cq = vec![Quat::identity(); k];
     for f in 0..data.frames() {
@@ -168,7 +171,7 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
     }
     all.sort_by(|a, b| a.0.total_cmp(&b.0));
     // bins of NOISE_BIN_MM, thin ones merged forward (the last into the one before)
-    let mut groups: Vec<(f64, f64, Vec<(f64, f64, f64)>)> = Vec::new();
+    let mut groups: Vec<(f64, f64, Vec<PairNoise>)> = Vec::new();
     let mut i = 0;
     while i < all.len() {
         let lo = (all[i].0 / NOISE_BIN_MM).floor() * NOISE_BIN_MM;
@@ -193,7 +196,12 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
         prev.2.extend(rest);
     }
     let mut m = NoiseModel {
-        edges_mm: groups.first().map(|g| g.0).into_iter().chain(groups.iter().map(|g| g.1)).collect(),
+        edges_mm: groups
+            .first()
+            .map(|g| g.0)
+            .into_iter()
+            .chain(groups.iter().map(|g| g.1))
+            .collect(),
         pairs: groups.iter().map(|g| g.2.len()).collect(),
         distance_mm: Vec::new(),
         rotation_deg: Vec::new(),
@@ -201,8 +209,10 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
         rotation_exponents: [0.0; 2],
     };
     for (_, _, g) in &groups {
-        m.distance_mm.push(quantile(&mut g.iter().map(|e| e.1).collect::<Vec<_>>(), 0.95));
-        m.rotation_deg.push(quantile(&mut g.iter().map(|e| e.2).collect::<Vec<_>>(), 0.95));
+        m.distance_mm
+            .push(quantile(&mut g.iter().map(|e| e.1).collect::<Vec<_>>(), 0.95));
+        m.rotation_deg
+            .push(quantile(&mut g.iter().map(|e| e.2).collect::<Vec<_>>(), 0.95));
     }
     let centres: Vec<f64> = groups.iter().map(|g| (g.0 + g.1) / 2.0).collect();
     m.distance_exponents = growths(&centres, &m.distance_mm);
@@ -232,7 +242,10 @@ fn growth(r: &[f64], v: &[f64]) -> f64 {
         return 0.0;
     }
     let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     if sxx > 0.0 { (sxy / sxx).clamp(0.0, 4.0) } else { 0.0 }
@@ -287,7 +300,13 @@ mod tests {
         let at = poses(60, 99, 300.0, 650.0);
         let (mut inside, mut total, mut ratio) = (0usize, 0usize, 0.0);
         for rep in 0..40u64 {
-            let (truth, mut data) = synthetic(BasisKind::Legendre, degree, vec![], &poses(150, 1000 + rep, 250.0, 700.0), 5);
+            let (truth, mut data) = synthetic(
+                BasisKind::Legendre,
+                degree,
+                vec![],
+                &poses(150, 1000 + rep, 250.0, 700.0),
+                5,
+            );
             let mut rng = Rng::new(rep);
             for p in data.p.iter_mut() {
                 *p += Vec3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
@@ -305,7 +324,14 @@ mod tests {
                 folds: FOLDS,
                 orientation: cov.orientation,
                 position: cov.position,
-                noise: noise_model(&tetra(), &FitData { k: 4, ..FitData::default() }, &model.compile()),
+                noise: noise_model(
+                    &tetra(),
+                    &FitData {
+                        k: 4,
+                        ..FitData::default()
+                    },
+                    &model.compile(),
+                ),
                 coverage: coverage(&data),
             });
             let m = model.compile();
@@ -322,6 +348,10 @@ mod tests {
         }
         let frac = inside as f64 / total as f64;
         // measured: 0.958 (mean error / bound 0.52)
-        assert!((0.90..=0.99).contains(&frac), "{frac} (mean error/bound {})", ratio / total as f64);
+        assert!(
+            (0.90..=0.99).contains(&frac),
+            "{frac} (mean error/bound {})",
+            ratio / total as f64
+        );
     }
 }

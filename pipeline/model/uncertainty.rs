@@ -153,7 +153,7 @@ pub fn quantile(v: &mut [f64], q: f64) -> f64 {
 pub fn norm_bound(v: &[f64]) -> f64 {
     let s: f64 = v.iter().sum();
     let s2: f64 = v.iter().map(|x| x * x).sum();
-    if !(s > 0.0) {
+    if s.is_nan() || s <= 0.0 {
         return 0.0;
     }
     let (a, nu) = (s2 / s, s * s / s2);
@@ -218,7 +218,12 @@ impl Coverage {
                 cells: crate::common::base64::encode(&zstd::encode_all(&[][..], 19).unwrap_or_default()),
             };
         }
-        let lo = [0, 1, 2].map(|a| finite.iter().map(|p| (p[a] / cell_mm).floor()).fold(f64::INFINITY, f64::min));
+        let lo = [0, 1, 2].map(|a| {
+            finite
+                .iter()
+                .map(|p| (p[a] / cell_mm).floor())
+                .fold(f64::INFINITY, f64::min)
+        });
         let hi = [0, 1, 2].map(|a| {
             finite
                 .iter()
@@ -280,7 +285,11 @@ impl Coverage {
             .map(|i| (i, bits[i / 8] >> (i % 8) & 1))
             .filter(|&(_, b)| b == 1)
         {
-            let (x, y, z) = ((i % nx) as i64 + p, ((i / nx) % ny) as i64 + p, (i / (nx * ny)) as i64 + p);
+            let (x, y, z) = (
+                (i % nx) as i64 + p,
+                ((i / nx) % ny) as i64 + p,
+                (i / (nx * ny)) as i64 + p,
+            );
             for &(dx, dy, dz) in &ball {
                 let j = (x + dx) as usize + dims[0] * ((y + dy) as usize + dims[1] * (z + dz) as usize);
                 out[j] = true;
@@ -474,7 +483,10 @@ impl Evaluator {
         }
         let fields = match (u.position.is_empty(), u.orientation.is_empty()) {
             (true, true) => None,
-            _ => Some((Compiled::new(&u.position, zones)?, Compiled::new(&u.orientation, zones)?)),
+            _ => Some((
+                Compiled::new(&u.position, zones)?,
+                Compiled::new(&u.orientation, zones)?,
+            )),
         };
         Ok(Evaluator {
             fields,
@@ -637,7 +649,7 @@ mod tests {
             y: vec![vec![0.0, 0.0], vec![0.0, 0.0]],
             z: vec![vec![1.0, 1.0], vec![1.0, -1.0]],
         };
-        let c = Compiled::new(&[cov.clone()], 1).unwrap();
+        let c = Compiled::new(std::slice::from_ref(&cov), 1).unwrap();
         let mut j = Vec::new();
         // φ = (1, 3, 5), φ(0) = (1, 1, 1): J = (2, 4)
         assert_eq!(c.jacobian(0, &[1.0, 3.0, 5.0], &[1.0, 1.0, 1.0], &mut j), 0);

@@ -54,9 +54,8 @@ pub fn validate(raw: &RawSummarize, at: &YamlPath, f: &mut Findings) {
             .push(Problem::error(at.key("bin_mm"), "must be positive").found(raw.bin_mm.to_string()));
     }
     if !(raw.map_bound_mm.is_finite() && raw.map_bound_mm > 0.0) {
-        f.errors.push(
-            Problem::error(at.key("map_bound_mm"), "must be positive").found(raw.map_bound_mm.to_string()),
-        );
+        f.errors
+            .push(Problem::error(at.key("map_bound_mm"), "must be positive").found(raw.map_bound_mm.to_string()));
     }
     crate::health::config::validate(&raw.health, &at.key("health"), f);
 }

@@ -101,7 +101,9 @@ impl Coverage {
     /// The rows: each session in order (the pooled rows last), overall then by bin, both
     /// metrics.
     pub fn rows(&self) -> Vec<CoverageRow> {
-        let mut order: Vec<usize> = (0..self.sessions.len()).filter(|&s| self.sessions[s].0 != POOLED).collect();
+        let mut order: Vec<usize> = (0..self.sessions.len())
+            .filter(|&s| self.sessions[s].0 != POOLED)
+            .collect();
         order.extend((0..self.sessions.len()).filter(|&s| self.sessions[s].0 == POOLED));
         let mut rows = Vec::new();
         for s in order {
@@ -139,13 +141,23 @@ pub fn spec() -> TableSpec {
         description: "The share of pairs (frames kept by the filters) whose error after correction lies within its 95% prediction bound, per session (and pooled over the validation sessions), overall and per distance bin of the pair midpoint.",
         columns: vec![
             col("variant", T::Utf8, None, "Variant."),
-            col("session", T::Utf8, None, "Session id, or `pooled` (every validation session)."),
+            col(
+                "session",
+                T::Utf8,
+                None,
+                "Session id, or `pooled` (every validation session).",
+            ),
             col("role", T::Utf8, None, "Session role."),
             col("group", T::Utf8, None, "`overall` or `distance_bin`."),
             col("group_value", T::Utf8, None, "The bin, `lo-hi mm`."),
             col("metric", T::Utf8, None, "`distance` or `rotation`."),
             col("pairs", T::U64, None, "Pairs with a bound."),
-            col("within", T::U64, None, "Pairs whose error after correction is within the bound."),
+            col(
+                "within",
+                T::U64,
+                None,
+                "Pairs whose error after correction is within the bound.",
+            ),
             col("coverage_pct", T::F64, Some("%"), "within / pairs."),
             col("mean_bound", T::F64, None, "Mean bound (mm or degrees, by metric)."),
         ],
@@ -173,7 +185,7 @@ pub fn to_table(variant: &str, rows: &[CoverageRow]) -> Table {
 }
 
 /// The rows of one session and group, distance and rotation side by side.
-fn paired<'a>(rows: &'a [CoverageRow]) -> Vec<(&'a CoverageRow, &'a CoverageRow)> {
+fn paired(rows: &[CoverageRow]) -> Vec<(&CoverageRow, &CoverageRow)> {
     rows.chunks(2)
         .filter_map(|w| match w {
             [d, r] if d.metric == BOUNDED[0] && r.metric == BOUNDED[1] => Some((d, r)),
@@ -188,13 +200,21 @@ pub fn markdown(rows: &[CoverageRow]) -> String {
         "\n## Coverage of the 95 % pair bounds\n\nPairs of the kept frames whose error after correction lies within its prediction bound (calibrated: 90–99 %; `*` marks bins of fewer than 200 pairs).\n\n| session | role | group | pairs | distance within | mean bound (mm) | rotation within | mean bound (°) |\n|---|---|---|---:|---:|---:|---:|---:|\n",
     );
     for (d, r) in paired(rows) {
-        let thin = if d.group != "overall" && d.pairs < JUDGED_FROM { " *" } else { "" };
+        let thin = if d.group != "overall" && d.pairs < JUDGED_FROM {
+            " *"
+        } else {
+            ""
+        };
         let _ = writeln!(
             out,
             "| {} | {} | {}{} | {} | {:.1} % | {:.2} | {:.1} % | {:.2} |",
             d.session,
             d.role,
-            if d.group == "overall" { "overall" } else { &d.group_value },
+            if d.group == "overall" {
+                "overall"
+            } else {
+                &d.group_value
+            },
             thin,
             d.pairs,
             d.coverage_pct,
@@ -231,7 +251,7 @@ pub fn latex(caption: &str, label: &str, rows: &[CoverageRow]) -> String {
         columns: "llrrrrr".into(),
         head: vec![
             "Session & Distance & Pairs & \\multicolumn{2}{c}{Distance bound} & \\multicolumn{2}{c}{Rotation bound} \\\\".into(),
-            " & from transmitter & & within (\\%) & mean (mm) & within (\\%) & mean ($^\\circ$)".into(),
+            " & from transmitter & & within (\\%) & mean (mm) & within (\\%) & mean ($^\\circ$) \\\\".into(),
         ],
         rows: body,
         gaps_after: Vec::new(),

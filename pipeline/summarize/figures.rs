@@ -235,50 +235,6 @@ pub fn frames_figure(title: &str, what: &str, frames: &FrameSample) -> Option<Ca
     ))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn frames_are_grouped_and_averaged() {
-        let frame = [1, 1, 2, 2];
-        let (x, y, z) = ([0.0, 2.0, 4.0, 6.0], [1.0, 1.0, 1.0, 1.0], [0.0; 4]);
-        let d = [1.0, 3.0, f64::NAN, 5.0];
-        let f = frame_points(&frame, [&x, &y, &z], &d);
-        assert_eq!(f.len(), 2);
-        assert_eq!(f[0].centroid, [1.0, 1.0, 0.0]);
-        assert_eq!(f[0].error_mm, 2.0);
-        assert_eq!(f[1].error_mm, 5.0);
-        assert_eq!(bin_range("100-200 mm"), Some((100.0, 200.0)));
-    }
-
-    #[test]
-    fn long_sessions_are_drawn_as_a_seeded_subsample_of_stated_size() {
-        let points: Vec<FramePoint> = (0..200_000)
-            .map(|i| FramePoint {
-                centroid: [i as f64, 0.0, 1.0],
-                error_mm: (i % 97) as f64,
-            })
-            .collect();
-        let mut s = FrameSample::new(points.len());
-        for chunk in points.chunks(7777) {
-            s.extend(chunk);
-        }
-        assert_eq!(s.errors.len(), 200_000);
-        assert!(s.subsampled());
-        assert!((4500..5500).contains(&s.shown.len()), "{}", s.shown.len());
-        let again = FrameSample::of(&points);
-        assert_eq!(again.shown, s.shown);
-        let c = frames_figure("t", "e", &s).unwrap();
-        let svg = c.to_svg();
-        assert!(svg.len() < 2_000_000, "{} bytes", svg.len());
-        assert!(svg.contains(&format!("{} of 200000 frames drawn", s.shown.len())));
-        let short = FrameSample::of(&points[..100]);
-        assert_eq!(short.shown.len(), 100);
-        assert!(!short.subsampled());
-    }
-}
-
 /// Cells along each axis of the uncertainty map.
 const MAP_CELLS: usize = 60;
 
@@ -321,7 +277,11 @@ pub fn uncertainty_figure(title: &str, model: &CompiledModel, points: &[FramePoi
         panel(&format!("frontal plane (y = {:.0} mm)", centre[1]), 0, "x (mm)"),
         panel(&format!("lateral plane (x = {:.0} mm)", centre[0]), 1, "y (mm)"),
     ];
-    let mut all: Vec<f64> = panels.iter().flat_map(|p| p.values.iter().copied()).filter(|v| v.is_finite()).collect();
+    let mut all: Vec<f64> = panels
+        .iter()
+        .flat_map(|p| p.values.iter().copied())
+        .filter(|v| v.is_finite())
+        .collect();
     if all.is_empty() {
         return None;
     }
@@ -339,4 +299,48 @@ pub fn uncertainty_figure(title: &str, model: &CompiledModel, points: &[FramePoi
             points.len()
         ),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_are_grouped_and_averaged() {
+        let frame = [1, 1, 2, 2];
+        let (x, y, z) = ([0.0, 2.0, 4.0, 6.0], [1.0, 1.0, 1.0, 1.0], [0.0; 4]);
+        let d = [1.0, 3.0, f64::NAN, 5.0];
+        let f = frame_points(&frame, [&x, &y, &z], &d);
+        assert_eq!(f.len(), 2);
+        assert_eq!(f[0].centroid, [1.0, 1.0, 0.0]);
+        assert_eq!(f[0].error_mm, 2.0);
+        assert_eq!(f[1].error_mm, 5.0);
+        assert_eq!(bin_range("100-200 mm"), Some((100.0, 200.0)));
+    }
+
+    #[test]
+    fn long_sessions_are_drawn_as_a_seeded_subsample_of_stated_size() {
+        let points: Vec<FramePoint> = (0..200_000)
+            .map(|i| FramePoint {
+                centroid: [i as f64, 0.0, 1.0],
+                error_mm: (i % 97) as f64,
+            })
+            .collect();
+        let mut s = FrameSample::new(points.len());
+        for chunk in points.chunks(7777) {
+            s.extend(chunk);
+        }
+        assert_eq!(s.errors.len(), 200_000);
+        assert!(s.subsampled());
+        assert!((4500..5500).contains(&s.shown.len()), "{}", s.shown.len());
+        let again = FrameSample::of(&points);
+        assert_eq!(again.shown, s.shown);
+        let c = frames_figure("t", "e", &s).unwrap();
+        let svg = c.to_svg();
+        assert!(svg.len() < 2_000_000, "{} bytes", svg.len());
+        assert!(svg.contains(&format!("{} of 200000 frames drawn", s.shown.len())));
+        let short = FrameSample::of(&points[..100]);
+        assert_eq!(short.shown.len(), 100);
+        assert!(!short.subsampled());
+    }
 }
