@@ -507,15 +507,11 @@ impl Prepared {
                             &mut scratch,
                         );
                     }
-                    for row in buf.chunks_exact(n) {
-                        for (a, &ra) in row.iter().enumerate() {
-                            if ra != 0.0 {
-                                for (gb, &rb) in g[a * n..(a + 1) * n].iter_mut().zip(row).skip(a) {
-                                    *gb += ra * rb;
-                                }
-                            }
-                        }
-                    }
+                    pulp::Arch::new().dispatch(Syrk {
+                        rows: &buf,
+                        n,
+                        g: &mut g,
+                    });
                 }
                 // the lower triangle from the upper
                 for a in 0..n {
@@ -526,6 +522,30 @@ impl Prepared {
                 g
             })
             .collect()
+    }
+}
+
+/// `G += Σ_rows rᵀ r`, the upper triangle (rows of `n` values), in vectors of the
+/// processor's width (as the QR's kernels).
+struct Syrk<'a> {
+    rows: &'a [f64],
+    n: usize,
+    g: &'a mut [f64],
+}
+
+impl pulp::WithSimd for Syrk<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let n = self.n;
+        for row in self.rows.chunks_exact(n) {
+            for (a, &ra) in row.iter().enumerate() {
+                if ra != 0.0 {
+                    crate::fit::qr::axpys(simd, [ra], &row[a..], [&mut self.g[a * n + a..(a + 1) * n]]);
+                }
+            }
+        }
     }
 }
 

@@ -268,7 +268,7 @@ fn dots<S: pulp::Simd, const N: usize>(simd: S, a: [&[f64]; N], v: &[f64]) -> [f
 
 /// `y_c += w_c v` for each `y_c`.
 #[inline(always)]
-fn axpys<S: pulp::Simd, const N: usize>(simd: S, w: [f64; N], v: &[f64], y: [&mut [f64]; N]) {
+pub(crate) fn axpys<S: pulp::Simd, const N: usize>(simd: S, w: [f64; N], v: &[f64], y: [&mut [f64]; N]) {
     let (vh, vt) = S::as_simd_f64s(v);
     for (wc, yc) in w.into_iter().zip(y) {
         let (yh, yt) = S::as_mut_simd_f64s(&mut yc[..v.len()]);

@@ -376,7 +376,9 @@ impl Compiled {
     }
 
     /// `J`, the derivative of a zone-`z` sensor's field value (basis values `phi`; `phi0`
-    /// at 0) with respect to its block's columns, into `j`; returns the block.
+    /// at 0) with respect to its block's columns, into `j`; returns the block. (What
+    /// [`Self::project_phi`] projects without forming it.)
+    #[cfg(test)]
     fn jacobian(&self, z: usize, phi: &[f64], phi0: &[f64], j: &mut Vec<f64>) -> usize {
         let b = self.block_of[z];
         let (n, zones, _) = &self.blocks[b];
@@ -397,8 +399,41 @@ impl Compiled {
         b
     }
 
+    /// `d_fc · J` of a zone-`z` sensor with basis values `phi` (`phi0` at 0), without
+    /// forming `J`: its zone's rows of the fold changes scaled by `φ_t`, less the gauge's
+    /// (the reference zone's rows scaled by `φ_t(0)`); returns the block.
+    fn project_phi(&self, z: usize, phi: &[f64], phi0: &[f64], out: &mut Vec<f64>) -> usize {
+        let b = self.block_of[z];
+        let (n, zones, flat) = &self.blocks[b];
+        let width = flat.len() / (*n).max(1);
+        out.clear();
+        out.resize(width, 0.0);
+        let arch = pulp::Arch::new();
+        for bz in zones.iter().filter(|bz| bz.zone == z) {
+            arch.dispatch(Project {
+                rows: &flat[bz.offset * width..],
+                width,
+                v: &phi[bz.skip..],
+                scale: 1.0,
+                out,
+            });
+        }
+        let reference = &zones[0];
+        if reference.skip == 1 {
+            arch.dispatch(Project {
+                rows: &flat[reference.offset * width..],
+                width,
+                v: &phi0[1..],
+                scale: -1.0,
+                out,
+            });
+        }
+        b
+    }
+
     /// `d_fc · v` for every component `c` and fold `f` (component-major), `v` over block
     /// `b`'s columns, into `out`.
+    #[cfg(test)]
     fn project(&self, b: usize, v: &[f64], out: &mut Vec<f64>) {
         let (n, _, flat) = &self.blocks[b];
         let width = flat.len() / (*n).max(1);
@@ -408,6 +443,7 @@ impl Compiled {
             rows: flat,
             width,
             v,
+            scale: 1.0,
             out,
         });
     }
@@ -422,12 +458,13 @@ impl Compiled {
     }
 }
 
-/// `out = Σ_t v_t rows[t]` (rows of `width` values), in vectors of the processor's width
-/// (chosen at run time by `pulp`, as the fit's kernels).
+/// `out += scale Σ_t v_t rows[t]` (rows of `width` values), in vectors of the
+/// processor's width (chosen at run time by `pulp`, as the fit's kernels).
 struct Project<'a> {
     rows: &'a [f64],
     width: usize,
     v: &'a [f64],
+    scale: f64,
     out: &'a mut [f64],
 }
 
@@ -441,6 +478,7 @@ impl pulp::WithSimd for Project<'_> {
             if vt == 0.0 {
                 continue;
             }
+            let vt = self.scale * vt;
             let row = &self.rows[t * self.width..(t + 1) * self.width];
             let (rh, rt) = S::as_simd_f64s(row);
             let w = simd.splat_f64s(vt);
@@ -470,7 +508,6 @@ pub struct Evaluator {
 pub struct Sensor {
     block: [usize; 2],
     proj: [Vec<f64>; 2],
-    j: Vec<f64>,
 }
 
 impl Evaluator {
@@ -507,8 +544,7 @@ impl Evaluator {
             return false;
         };
         for (k, field) in [position, orientation].into_iter().enumerate() {
-            out.block[k] = field.jacobian(z, phi, &self.phi0, &mut out.j);
-            field.project(out.block[k], &out.j, &mut out.proj[k]);
+            out.block[k] = field.project_phi(z, phi, &self.phi0, &mut out.proj[k]);
         }
         true
     }
@@ -664,6 +700,14 @@ mod tests {
         c.jacobian(0, &[1.0, 1.0, 1.0], &[1.0, 1.0, 1.0], &mut j);
         c.project(0, &j, &mut p);
         assert_eq!(Compiled::variance(&p), [0.0; 3]);
+        // without forming J: the same projections
+        for phi in [[1.0, 3.0, 5.0], [0.5, -2.0, 7.0]] {
+            c.jacobian(0, &phi, &[1.0, 1.0, 1.0], &mut j);
+            c.project(0, &j, &mut p);
+            let mut q = Vec::new();
+            assert_eq!(c.project_phi(0, &phi, &[1.0, 1.0, 1.0], &mut q), 0);
+            assert_eq!(p, q);
+        }
         let mut bad = cov;
         bad.x[1].push(0.0);
         assert_eq!(

@@ -29,7 +29,7 @@ pub struct RawSummarize {
 }
 
 fn default_map_bound() -> f64 {
-    0.5
+    1.0
 }
 
 fn default_bin() -> f64 {

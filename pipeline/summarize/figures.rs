@@ -236,7 +236,7 @@ pub fn frames_figure(title: &str, what: &str, frames: &FrameSample) -> Option<Ca
 }
 
 /// Cells along each axis of the uncertainty map.
-const MAP_CELLS: usize = 60;
+const MAP_CELLS: usize = 40;
 
 /// The uncertainty map of a model (`None` without a covariance), the calibration frames'
 /// centroids `points` drawn over it, the region within `level` mm outlined.
