@@ -5,9 +5,9 @@
 
 use std::path::Path;
 
-use pipeline::simulate::session::{self, Defects, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{Defects, Protocol, Scene};
 
-use crate::util::{default_study, log_format, pipeline};
+use crate::util::{default_study, log_format, pipeline, sim_session};
 
 /// A 20 s validation sweep recorded after someone moved the steel cabinet next to the
 /// tracked volume (from 1.7 m to 0.8 m of the transmitter): another metal layout.
@@ -16,20 +16,13 @@ fn moved_metal_session(dir: &Path, id: &str) {
     let cabinet = &mut scene.field.metals[0];
     assert_eq!(cabinet.name, "steel cabinet");
     cabinet.centre_mm = [450.0, 650.0, -150.0];
-    let spec = SessionSpec {
-        id: id.into(),
-        seed: 77,
-        protocol: Protocol::Validation { seconds: 20.0 },
-        output: log_format(
-            pipeline::config::raw::RawFormat::FastrakAscii,
-            &[2, 4, 1],
-            pipeline::config::raw::RawLengthUnit::Inch,
-        ),
-        defects: Defects::realistic(),
-        rate_hz: 120.0,
-        register_s: 0.0,
-    };
-    session::write_session(&scene, &spec, dir).expect("simulate");
+    let output = log_format(
+        pipeline::config::raw::RawFormat::FastrakAscii,
+        &[2, 4, 1],
+        pipeline::config::raw::RawLengthUnit::Inch,
+    );
+    let protocol = Protocol::Validation { seconds: 20.0 };
+    sim_session(&scene, dir, id, protocol, 77, output, Defects::realistic());
 }
 
 const SESSIONS: &str = "  - {id: cal, role: calibration, file: ../sample_sessions/cal.log.zst}\n  - {id: val_a, role: validation, file: ../sample_sessions/val_a.log.zst}\n  - {id: val_moved, role: validation, file: val_moved.log}\n";

@@ -256,7 +256,15 @@ fn a_run_killed_at_any_moment_finishes_byte_identical_when_run_again() {
     // commit stays quick
     let output = log_format(RawFormat::FastrakAscii, &[2, 4, 1], RawLengthUnit::Inch);
     let cal = Protocol::Validation { seconds: 30.0 };
-    sim_session(d, "cal", cal, 3, output, Defects::realistic());
+    sim_session(
+        &pipeline::simulate::session::Scene::default_scene(),
+        d,
+        "cal",
+        cal,
+        3,
+        output,
+        Defects::realistic(),
+    );
     short_session(d, "val", 4);
     let sessions = "  - {id: cal, role: calibration, file: cal.log}\n  - {id: val, role: validation, file: val.log}\n";
     let file = crate::util::study(d, "study", sessions);

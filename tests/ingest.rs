@@ -10,7 +10,7 @@ use pipeline::common::columns::ColumnData;
 use pipeline::common::geometry::{angle_deg, quat_wxyz};
 use pipeline::config::raw::{RawFormat, RawLengthUnit};
 use pipeline::io::parquet::read::read_table;
-use pipeline::simulate::session::{Defects, Protocol};
+use pipeline::simulate::session::{Defects, Protocol, Scene};
 
 use crate::util::{assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree};
 
@@ -136,6 +136,7 @@ fn bad_inputs_fail_alone_with_clear_errors_and_leave_nothing_behind() {
     wrong_list_log(d);
     // a binary log in an ASCII session
     sim_session(
+        &Scene::default_scene(),
         d,
         "binary",
         Protocol::Validation { seconds: 2.0 },
@@ -245,6 +246,7 @@ fn two_ways(
     let d = dir.path();
     let proto = Protocol::Validation { seconds: 6.0 };
     let a = sim_session(
+        &Scene::default_scene(),
         d,
         "a",
         proto.clone(),
@@ -253,6 +255,7 @@ fn two_ways(
         Defects::none(),
     );
     let b = sim_session(
+        &Scene::default_scene(),
         d,
         "b",
         proto,
@@ -331,6 +334,7 @@ fn records_agree_with_the_ground_truth() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     sim_session(
+        &Scene::default_scene(),
         d,
         "s",
         Protocol::Validation { seconds: 30.0 },

@@ -5,9 +5,9 @@
 
 use std::path::Path;
 
-use pipeline::simulate::session::{self, Defects, Protocol, Scene, SessionSpec};
+use pipeline::simulate::session::{Defects, Protocol, Scene};
 
-use crate::util::{default_study, log_format, pipeline, python, repo};
+use crate::util::{default_study, log_format, pipeline, python, repo, sim_session};
 
 /// `coverage.csv` rows of `session` (the pooled rows: `pooled`): `(group value, metric,
 /// pairs, coverage %)`.
@@ -148,20 +148,12 @@ fn unseen_scene() -> Scene {
 }
 
 fn simulate(scene: &Scene, dir: &Path, id: &str, seed: u64, protocol: Protocol) {
-    let spec = SessionSpec {
-        id: id.into(),
-        seed,
-        protocol,
-        output: log_format(
-            pipeline::config::raw::RawFormat::FastrakAscii,
-            &[2, 4, 1],
-            pipeline::config::raw::RawLengthUnit::Inch,
-        ),
-        defects: Defects::realistic(),
-        rate_hz: 120.0,
-        register_s: 0.0,
-    };
-    session::write_session(scene, &spec, dir).expect("simulate");
+    let output = log_format(
+        pipeline::config::raw::RawFormat::FastrakAscii,
+        &[2, 4, 1],
+        pipeline::config::raw::RawLengthUnit::Inch,
+    );
+    sim_session(scene, dir, id, protocol, seed, output, Defects::realistic());
 }
 
 #[test]

@@ -78,8 +78,9 @@ pub fn log_format(format: RawFormat, list: &[u16], units: RawLengthUnit) -> SimO
     }
 }
 
-/// A simulated session written to `dir`; returns the log's path.
+/// A simulated session of `scene` written to `dir`; returns the log's path.
 pub fn sim_session(
+    scene: &Scene,
     dir: &Path,
     id: &str,
     protocol: Protocol,
@@ -96,7 +97,7 @@ pub fn sim_session(
         rate_hz: 120.0,
         register_s: 0.0,
     };
-    let paths = session::write_session(&Scene::default_scene(), &spec, dir).expect("simulate");
+    let paths = session::write_session(scene, &spec, dir).expect("simulate");
     paths[0].clone()
 }
 
@@ -104,6 +105,7 @@ pub fn sim_session(
 pub fn short_session(dir: &Path, id: &str, seed: u64) -> PathBuf {
     let output = log_format(RawFormat::FastrakAscii, &[2, 4, 1], RawLengthUnit::Inch);
     sim_session(
+        &Scene::default_scene(),
         dir,
         id,
         Protocol::Validation { seconds: 5.0 },

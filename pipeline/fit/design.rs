@@ -170,6 +170,31 @@ impl Rows<'_> {
 }
 
 impl Prepared {
+    /// The row writer of a block: difference rows (`reduced`) or gradient rows, for these
+    /// pair weights' square roots; with uniform weights the frames' shared reduction is
+    /// made once (and pushed to `reductions`).
+    fn rows<'a>(
+        &'a self,
+        block: &'a Block,
+        reduced: bool,
+        sqrt_w: Option<&'a [f64]>,
+        reductions: &mut Vec<Vec<Vec<f64>>>,
+    ) -> Rows<'a> {
+        let shared = (reduced && sqrt_w.is_none() && !block.frames.is_empty()).then(|| {
+            let mm = self.incidence(block.frames[0], None);
+            reductions.push(reduce(&mm, self.k));
+            combine(&reductions[reductions.len() - 1], &mm, self.k)
+        });
+        Rows {
+            prep: self,
+            block,
+            reduced,
+            sqrt_w,
+            shared,
+            grad: vec![0.0; self.r],
+        }
+    }
+
     /// `diag(√w) Δ` of frame `f` (pairs × sensors).
     fn incidence(&self, f: usize, sqrt_w: Option<&[f64]>) -> Vec<Vec<f64>> {
         let np = self.npairs();
@@ -242,19 +267,7 @@ impl Prepared {
         let sqrt_w: Option<Vec<f64>> = weights.map(|w| w.iter().map(|x| x.sqrt()).collect());
         let mut reductions = Vec::new();
         // one reduction for all frames when the weights are uniform
-        let shared = (reduced && sqrt_w.is_none()).then(|| {
-            let mm = self.incidence(block.frames[0], None);
-            reductions.push(reduce(&mm, k));
-            combine(&reductions[0], &mm, k)
-        });
-        let mut rows = Rows {
-            prep: self,
-            block,
-            reduced,
-            sqrt_w: sqrt_w.as_deref(),
-            shared,
-            grad: vec![0.0; r],
-        };
+        let mut rows = self.rows(block, reduced, sqrt_w.as_deref(), &mut reductions);
         let per_frame = rows.per_frame();
         let ridge_rows = self.ridge_rows(block, ridge);
         let numerical = |e: &dyn std::fmt::Debug| FitError::Numerical(format!("{e:?}"));
@@ -476,19 +489,9 @@ impl Prepared {
         let (k, r, n) = (self.k, self.r, block.ncols);
         let reduced = method == Method::Difference;
         let sqrt_w: Option<Vec<f64>> = weights.map(|w| w.iter().map(|x| x.sqrt()).collect());
-        let shared = (reduced && sqrt_w.is_none() && !block.frames.is_empty()).then(|| {
-            let mm = self.incidence(block.frames[0], None);
-            combine(&reduce(&mm, k), &mm, k)
-        });
-        let mut rows = Rows {
-            prep: self,
-            block,
-            reduced,
-            sqrt_w: sqrt_w.as_deref(),
-            shared,
-            grad: vec![0.0; r],
-        };
-        let (mut buf, mut phi, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
+        let mut scratch = Vec::new();
+        let mut rows = self.rows(block, reduced, sqrt_w.as_deref(), &mut scratch);
+        let (mut buf, mut phi) = (Vec::new(), Vec::new());
         folds
             .iter()
             .map(|frames| {
