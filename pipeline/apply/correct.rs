@@ -132,18 +132,18 @@ fn flag_columns() -> [ColumnSpec; 6] {
             "position_uncertainty_mm",
             T::F64,
             Some("mm"),
-            "95% bound of the correction's own position error at this pose (model.json uncertainty; null without one, as for a direct fit).",
+            "95% bound of the correction's own position error at this pose, to 2^-10 mm (model.json uncertainty; null without one, as for a direct fit).",
         )
         .nullable()
-        .stored(Storage::Computed),
+        .stored(Storage::Smooth),
         col(
             "orientation_uncertainty_deg",
             T::F64,
             Some("deg"),
-            "95% bound of the correction's own rotation error at this pose.",
+            "95% bound of the correction's own rotation error at this pose, to 2^-14 deg.",
         )
         .nullable()
-        .stored(Storage::Computed),
+        .stored(Storage::Smooth),
         col(
             "extrapolated",
             T::Bool,

@@ -12,7 +12,7 @@
 //!   of the field value with respect to the block's columns (including the gauge: the
 //!   reference zone's field is zero at its centre), so `Var δf_c = Σ_f (J·d_fc)²`; a pair's
 //!   difference uses `J_j − J_i`.
-//! * **Bounds** (95 %). A scalar: `1.96 σ`. The norm of a 3-vector with independent
+//! * **Bounds** (95 %), stored to 1 µm and 0.2″ ([`stored`]). A scalar: `1.96 σ`. The norm of a 3-vector with independent
 //!   components of variances `v_c`: Satterthwaite's scaled χ² (`a χ²_ν`, `a = Σv²/Σv`,
 //!   `ν = (Σv)²/Σv²`) with the Wilson–Hilferty quantile. A rotation bound is
 //!   `2 |δv|` (the error quaternion's vector part is half the rotation vector), in degrees.
@@ -172,6 +172,14 @@ pub fn student_inflation(nu: usize) -> f64 {
     let (z, n) = (Z_TWO_SIDED, nu as f64);
     let t = z + (z.powi(3) + z) / (4.0 * n) + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * n * n);
     (t / z).powi(2)
+}
+
+/// A bound as stored: millimetres to `2⁻¹⁰` mm (1 µm), degrees to `2⁻¹⁴`° (0.2″). A bound
+/// has two or three significant digits; so stored, its low mantissa bytes are zero and the
+/// columns compress to a fraction of their size (issue 12's output budget).
+pub fn stored(x: f64, degrees: bool) -> f64 {
+    let q = if degrees { 16384.0 } else { 1024.0 };
+    (x * q).round() / q
 }
 
 /// The 95 % bound of `|e|` for a scalar `e` normal of variance `v`.
@@ -558,7 +566,10 @@ impl Evaluator {
         let _ = (position, orientation);
         let vp = Compiled::variance(&s.proj[0]);
         let vq = Compiled::variance(&s.proj[1]);
-        (norm_bound(&vp), 2.0 * norm_bound(&vq).to_degrees())
+        (
+            stored(norm_bound(&vp), false),
+            stored(2.0 * norm_bound(&vq).to_degrees(), true),
+        )
     }
 
     /// The variance of `δf(p_j) − δf(p_i)` per component (sensors of independent blocks:
@@ -594,7 +605,7 @@ impl Evaluator {
         let (nd, nr) = self.noise.bounds(r_mm);
         let corr_d = scalar_bound(vd);
         let corr_r = 2.0 * norm_bound(&vq).to_degrees();
-        (nd.hypot(corr_d), nr.hypot(corr_r))
+        (stored(nd.hypot(corr_d), false), stored(nr.hypot(corr_r), true))
     }
 }
 

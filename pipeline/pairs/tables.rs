@@ -255,18 +255,18 @@ pub fn spec() -> TableSpec {
                 "distance_error_bound_mm",
                 T::F64,
                 Some("mm"),
-                "95% prediction bound of the distance error after correction: the calibration's own pair noise at this distance from the transmitter and the correction's uncertainty at both sensors (null without a covariance, as for a direct fit).",
+                "95% prediction bound of the distance error after correction: the calibration's own pair noise at this distance from the transmitter and the correction's uncertainty at both sensors, to 2^-10 mm (null without a covariance, as for a direct fit).",
             )
             .nullable()
-            .stored(Storage::Computed),
+            .stored(Storage::Smooth),
             col(
                 "rotation_error_bound_deg",
                 T::F64,
                 Some("deg"),
-                "95% prediction bound of the rotation error after correction.",
+                "95% prediction bound of the rotation error after correction, to 2^-14 deg.",
             )
             .nullable()
-            .stored(Storage::Computed),
+            .stored(Storage::Smooth),
         ],
         per_station_pattern: None,
     }
