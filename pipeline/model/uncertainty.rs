@@ -560,10 +560,9 @@ impl Evaluator {
     /// The 95 % bounds of the correction's own error at a sensor: position (mm) and
     /// rotation (degrees); NaN without a covariance.
     pub fn record(&self, s: &Sensor) -> (f64, f64) {
-        let Some((position, orientation)) = &self.fields else {
+        if self.fields.is_none() {
             return (f64::NAN, f64::NAN);
-        };
-        let _ = (position, orientation);
+        }
         let vp = Compiled::variance(&s.proj[0]);
         let vq = Compiled::variance(&s.proj[1]);
         (
