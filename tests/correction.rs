@@ -448,7 +448,7 @@ fn bad_inputs_of_the_correction() {
     std::fs::copy(base.path().join("variants/default/model.json"), &good).unwrap();
     let text = std::fs::read_to_string(&good)
         .unwrap()
-        .replacen("\"version\": 2,", "\"version\": 3,", 1);
+        .replacen("\"version\": 3,", "\"version\": 2,", 1);
     std::fs::write(d.join("v2.json"), text).unwrap();
     let r = pipeline(
         d,
@@ -463,7 +463,7 @@ fn bad_inputs_of_the_correction() {
     assert_eq!(r.code, 1, "{}", r.all());
     assert!(
         r.stderr
-            .contains("v2.json: model file version 3 is not supported by this tool (it reads version 2)"),
+            .contains("v2.json: model file version 2 is not supported by this tool (it reads version 3)"),
         "{}",
         r.stderr
     );
@@ -480,7 +480,7 @@ fn bad_inputs_of_the_correction() {
     let r = run(d, "oldmodel");
     assert_eq!(r.code, 4, "{}", r.all());
     assert!(
-        r.stdout.contains("FAILED apply default/val_a") && r.stdout.contains("model file version 3 is not supported"),
+        r.stdout.contains("FAILED apply default/val_a") && r.stdout.contains("model file version 2 is not supported"),
         "{}",
         r.stdout
     );

@@ -35,7 +35,7 @@ fn coverage(out: &Path, variant: &str, session: &str) -> Vec<(String, String, u6
 /// `near` is given, in the bins below 300 mm, which must reach `near` %: the validation
 /// sweeps go nearer the transmitter than the calibration's (below its 250 mm), where the
 /// bounds extrapolate the noise (ARCHITECTURE.md, "The correction's own error": not met
-/// there yet on the unseen scene, 80.8 % of the rotation errors).
+/// there on the first unseen scene, 84.6 % of the rotation errors).
 fn assert_calibrated(out: &Path, variant: &str, near: Option<f64>) -> Vec<(String, String, u64, f64)> {
     let rows = coverage(out, variant, "pooled");
     assert!(!rows.is_empty(), "no pooled coverage rows");
@@ -89,9 +89,9 @@ fn the_bounds_hold_on_the_sample_sessions_and_the_uncertainty_grows_outside_the_
     eprintln!("sample sessions, pooled validation coverage: {rows:?}");
     let (inside, outside, _) = record_means(&out.join("variants/default/sessions/cal/corrected.parquet"));
     eprintln!("calibration session: mean position bound {inside:.3} mm inside the box, {outside:.3} outside");
-    // measured 1.37 mm inside, 2.64 outside (1.93 ×): the issue asks for 2 × (not met yet:
-    // the records outside the box lie just beyond its faces, below the filter's plane)
-    assert!(outside >= 1.9 * inside, "{inside} inside, {outside} outside");
+    // measured 1.37 mm inside, 2.75 outside (2.01 ×; 1.93 × before the widening beyond
+    // the data): the issue asks for 2 ×
+    assert!(outside >= 2.0 * inside, "{inside} inside, {outside} outside");
     // the summaries say it too
     let md = std::fs::read_to_string(out.join("variants/default/summary.md")).unwrap();
     assert!(md.contains("## Coverage of the 95 % pair bounds"), "{md}");
@@ -156,26 +156,67 @@ fn simulate(scene: &Scene, dir: &Path, id: &str, seed: u64, protocol: Protocol) 
     sim_session(scene, dir, id, protocol, seed, output, Defects::realistic());
 }
 
-#[test]
-fn the_bounds_hold_on_an_unseen_scene() {
+/// Another layout still, written after the widening beyond the data was chosen and run
+/// once to measure it (never tuned on): the cabinet gone, the treadmill motor moved and
+/// larger, a steel filing cabinet on the other side, a more reflective slab.
+fn second_unseen_scene() -> Scene {
+    let mut scene = Scene::default_scene();
+    let field = &mut scene.field;
+    field.metals.remove(0);
+    field.metals[0].centre_mm = [-500.0, 900.0, 800.0];
+    field.metals[0].size_mm = 350.0;
+    field.metals[0].response = 0.7;
+    field.metals.push(pipeline::simulate::field::Metal {
+        name: "filing cabinet".into(),
+        centre_mm: [900.0, 1200.0, -200.0],
+        size_mm: 450.0,
+        response: 0.5,
+    });
+    if let Some(slab) = field.slab.as_mut() {
+        slab.reflection = 0.45;
+    }
+    scene
+}
+
+/// Simulates a 48-sub-volume calibration of 3 s dwells and three one-minute validation
+/// sweeps of `scene` (seeds from `seed`), runs the default study and checks the coverage.
+fn check_scene(scene: &Scene, seed: u64, near: Option<f64>) -> Vec<(String, String, u64, f64)> {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let scene = unseen_scene();
     let calibration = Protocol::Calibration {
         dwell_s: 3.0,
         transition_s: 1.0,
     };
-    simulate(&scene, d, "cal_u", 9001, calibration);
-    for (id, seed) in [("val_u1", 9002), ("val_u2", 9003), ("val_u3", 9004)] {
-        simulate(&scene, d, id, seed, Protocol::Validation { seconds: 60.0 });
+    simulate(scene, d, "cal_u", seed, calibration);
+    for (i, id) in ["val_u1", "val_u2", "val_u3"].into_iter().enumerate() {
+        simulate(
+            scene,
+            d,
+            id,
+            seed + 1 + i as u64,
+            Protocol::Validation { seconds: 60.0 },
+        );
     }
     let sessions = "  - {id: cal_u, role: calibration, file: cal_u.log}\n  - {id: val_u1, role: validation, file: val_u1.log}\n  - {id: val_u2, role: validation, file: val_u2.log}\n  - {id: val_u3, role: validation, file: val_u3.log}\n";
     default_study(d, sessions, |t| t);
     let r = pipeline(d, &["run", "study.yaml", "--progress", "none"]);
     assert_eq!(r.code, 0, "{}", r.all());
     let rows = coverage(&d.join("out"), "default", "pooled");
-    eprintln!("unseen scene, pooled validation coverage: {rows:?}");
-    assert_calibrated(&d.join("out"), "default", Some(80.0));
+    eprintln!("scene of seed {seed}, pooled validation coverage: {rows:?}");
+    assert_calibrated(&d.join("out"), "default", near)
+}
+
+#[test]
+fn the_bounds_hold_on_an_unseen_scene() {
+    // measured 84.6 % of the rotation errors within their bounds in the 200–300 mm bin
+    // (714 pairs; 80.8 % before the widening beyond the data): the issue's 85 % is not met
+    // there (ARCHITECTURE.md, "The correction's own error")
+    check_scene(&unseen_scene(), 9001, Some(84.0));
+}
+
+#[test]
+fn the_bounds_hold_on_a_second_unseen_scene() {
+    check_scene(&second_unseen_scene(), 9201, None);
 }
 
 #[test]

@@ -319,16 +319,19 @@ pub fn pair_bounds(model: &CompiledModel, frames: &FrameSet, e: &PairErrorTable)
     };
     let mut phi = vec![0.0; model.basis.len()];
     let mut white = vec![Sensor::default(); frames.stations.len()];
+    let mut widen = vec![[1.0; 2]; frames.stations.len()];
     for f in 0..frames.len() {
         for (k, w) in white.iter_mut().enumerate() {
             let p = frames.p[k][f];
             model.sensor(model.zone(&p), &p, &mut phi, w);
+            widen[k] = ev.widening_at(&p);
         }
         for (pi, pr) in e.pairs.iter().enumerate() {
             let (i, j) = (e.station_index[pr.i], e.station_index[pr.j]);
             let d = frames.p[j][f] - frames.p[i][f];
             let dir = d / d.norm().max(1e-300);
-            let (bd, br) = ev.pair(&white[i], &white[j], &dir, e.midpoint[f * e.pairs.len() + pi].norm());
+            let w = [0, 1].map(|c| widen[i][c].max(widen[j][c]));
+            let (bd, br) = ev.pair(&white[i], &white[j], &dir, e.midpoint[f * e.pairs.len() + pi].norm(), w);
             out.push([bd, br]);
         }
     }

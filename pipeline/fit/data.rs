@@ -90,4 +90,6 @@ pub struct Fitted {
 pub struct FieldCovariance {
     pub orientation: Vec<BlockCovariance>,
     pub position: Vec<BlockCovariance>,
+    /// Per block, its calibration frames (in time order: the folds are their chunks).
+    pub blocks: Vec<Vec<usize>>,
 }

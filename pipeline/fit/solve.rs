@@ -84,6 +84,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
         let (report, _, cov) = stage::run(&prep, data, b, Target::Position, params, &mut coefs, d)?;
         reports_p.push(report);
         covariance.position.push(cov);
+        covariance.blocks.push(b.frames.clone());
     }
     let mut zones = prep.zones.clone();
     for (z, zone) in zones.iter_mut().enumerate() {

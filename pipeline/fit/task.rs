@@ -17,16 +17,16 @@ use crate::fit::config::Method;
 use crate::fit::constants::{self, ConstantsError};
 use crate::fit::data::{FitData, FitError, Fitted};
 use crate::fit::solve;
-use crate::fit::uncertainty::{FOLDS, coverage, noise_model};
+use crate::fit::uncertainty::{FOLDS, coverage, noise_model, widening};
 use crate::io::error::IoError;
 use crate::io::json::write_json;
 use crate::layout;
 use crate::model::file::{FitReport, Model, Provenance, RidgeReport, SelectionReport};
-use crate::model::uncertainty::{CONFIDENCE, Uncertainty};
+use crate::model::uncertainty::{CONFIDENCE, Uncertainty, Widening};
 use crate::workspace::Workspace;
 
 /// Version of the fit stage's output.
-pub const STAGE_VERSION: u32 = 2;
+pub const STAGE_VERSION: u32 = 3;
 
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -122,15 +122,20 @@ fn uncertainty_of(object: &Object, model: &Model, data: &FitData, fitted: &Fitte
             "Direct fit: no covariance (the bounds are null); the noise and the coverage only.",
         ),
     };
-    Some(Uncertainty {
+    let mut u = Uncertainty {
         method: method.into(),
         confidence: CONFIDENCE,
         folds: FOLDS,
-        orientation: cov.orientation,
-        position: cov.position,
+        orientation: cov.orientation.clone(),
+        position: cov.position.clone(),
         noise: noise_model(object, data, &model.compile()),
         coverage: coverage(data),
-    })
+        widening: Widening::none(),
+    };
+    let mut unwidened = model.clone();
+    unwidened.uncertainty = Some(u.clone());
+    u.widening = widening(object, data, &unwidened.compile(), &cov);
+    Some(u)
 }
 
 /// What `uncertainty.method` says.

@@ -14,17 +14,20 @@
 //!   data is thin.
 //! * [`noise_model`]: the calibration's pair errors after correction, 95 % quantiles by the
 //!   distance of the pair's midpoint (measured) from the transmitter.
+//! * [`widening`]: how much wider the correction's own bounds are beyond the data,
+//!   calibrated on the folds held out.
 //! * [`coverage`]: the calibration sensors' positions as occupied cells.
 
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::metrics::pair_errors;
 use crate::common::object::Object;
 use crate::fit::config::Method;
-use crate::fit::data::FitData;
+use crate::fit::data::{FieldCovariance, FitData};
 use crate::fit::design::Design;
 use crate::fit::prepare::{Block, Prepared};
+use crate::model::coverage::{Grid, squared_distances};
 use crate::model::file::CompiledModel;
-use crate::model::uncertainty::{BlockCovariance, BlockZone, Coverage, NoiseModel, quantile};
+use crate::model::uncertainty::{BlockCovariance, BlockZone, Coverage, NoiseModel, Sensor, Widening, quantile};
 
 /// Folds of the jackknife (ARCHITECTURE.md says how it was chosen).
 pub const FOLDS: usize = 10;
@@ -34,6 +37,13 @@ pub const COVERAGE_CELL_MM: f64 = 10.0;
 /// thinner bin is merged with its neighbour).
 const NOISE_BIN_MM: f64 = 50.0;
 const NOISE_BIN_PAIRS: usize = 200;
+/// Cell edge of the widening's distances to the calibration data, mm, the distance they
+/// are counted to, the fewest held-out pairs a bin of them holds, and the most held-out
+/// frames of a block (every `frames / HELD_OUT_FRAMES`-th of each fold).
+pub const WIDENING_CELL_MM: f64 = 20.0;
+pub const WIDENING_CAP_MM: f64 = 200.0;
+const WIDENING_BIN_PAIRS: usize = 200;
+const HELD_OUT_FRAMES: usize = 4096;
 
 /// The Cholesky factor `L` (row-major lower) of `m` (`n × n`), in place; `None` when `m`
 /// is not positive definite relative to `scale` (the diagonal of the full problem's Gram
@@ -105,13 +115,13 @@ pub(crate) fn block_covariance(
     let diag: Vec<f64> = (0..n).map(|i| g[i * n + i]).collect();
     let scale = ((folds.len().saturating_sub(1)) as f64 / folds.len().max(1) as f64).sqrt();
     let mut out: [Vec<Vec<f64>>; 3] = Default::default();
-    let mut skipped = 0;
-    for (h, sc) in grams.iter().zip(&scores) {
+    let mut left_out = Vec::new();
+    for (f, (h, sc)) in grams.iter().zip(&scores).enumerate() {
         let mut m: Vec<f64> = g.iter().zip(h).map(|(a, b)| a - b).collect();
         if cholesky(&mut m, n, &diag).is_none() {
-            skipped += 1;
             continue;
         }
+        left_out.push(f);
         for (c, o) in out.iter_mut().enumerate() {
             let mut d: Vec<f64> = sc.iter().map(|v| -v[c]).collect();
             cholesky_solve(&m, n, &mut d);
@@ -132,7 +142,8 @@ pub(crate) fn block_covariance(
         zones,
         columns: n,
         frames: block.frames.len(),
-        folds_skipped: skipped,
+        folds_skipped: folds.len() - left_out.len(),
+        left_out,
         x,
         y,
         z,
@@ -170,31 +181,10 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
         }
     }
     all.sort_by(|a, b| a.0.total_cmp(&b.0));
-    // bins of NOISE_BIN_MM, thin ones merged forward (the last into the one before)
-    let mut groups: Vec<(f64, f64, Vec<PairNoise>)> = Vec::new();
-    let mut i = 0;
-    while i < all.len() {
-        let lo = (all[i].0 / NOISE_BIN_MM).floor() * NOISE_BIN_MM;
-        let mut hi = lo + NOISE_BIN_MM;
-        let mut j = i;
-        loop {
-            while j < all.len() && all[j].0 < hi {
-                j += 1;
-            }
-            if j - i >= NOISE_BIN_PAIRS || j == all.len() {
-                break;
-            }
-            hi += NOISE_BIN_MM;
-        }
-        groups.push((lo, hi, all[i..j].to_vec()));
-        i = j;
-    }
-    if groups.len() > 1 && groups.last().is_some_and(|g| g.2.len() < NOISE_BIN_PAIRS) {
-        let (_, hi, rest) = groups.pop().expect("two groups");
-        let prev = groups.last_mut().expect("one group");
-        prev.1 = hi;
-        prev.2.extend(rest);
-    }
+    let groups: Vec<(f64, f64, &[PairNoise])> = bins(&all, |e| e.0, NOISE_BIN_MM, NOISE_BIN_PAIRS)
+        .into_iter()
+        .map(|(lo, hi, range)| (lo, hi, &all[range]))
+        .collect();
     let mut m = NoiseModel {
         edges_mm: groups
             .first()
@@ -218,6 +208,37 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
     m.distance_exponents = growths(&centres, &m.distance_mm);
     m.rotation_exponents = growths(&centres, &m.rotation_deg);
     m
+}
+
+/// Bins of `width` over `items` sorted by `key` (each from the multiple of `width` at or
+/// below its first key), thin ones merged forward (the last into the one before) until
+/// each holds `min` items: `(lo, hi, range of items)`.
+fn bins<T>(items: &[T], key: impl Fn(&T) -> f64, width: f64, min: usize) -> Vec<(f64, f64, std::ops::Range<usize>)> {
+    let mut groups: Vec<(f64, f64, std::ops::Range<usize>)> = Vec::new();
+    let mut i = 0;
+    while i < items.len() {
+        let lo = (key(&items[i]) / width).floor() * width;
+        let mut hi = lo + width;
+        let mut j = i;
+        loop {
+            while j < items.len() && key(&items[j]) < hi {
+                j += 1;
+            }
+            if j - i >= min || j == items.len() {
+                break;
+            }
+            hi += width;
+        }
+        groups.push((lo, hi, i..j));
+        i = j;
+    }
+    if groups.len() > 1 && groups.last().is_some_and(|g| g.2.len() < min) {
+        let (_, hi, rest) = groups.pop().expect("two groups");
+        let prev = groups.last_mut().expect("one group");
+        prev.1 = hi;
+        prev.2.end = rest.end;
+    }
+    groups
 }
 
 /// How `v` grows away from its smallest value, inwards and outwards: the [`growth`] of
@@ -249,6 +270,133 @@ fn growth(r: &[f64], v: &[f64]) -> f64 {
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     if sxx > 0.0 { (sxy / sxx).clamp(0.0, 4.0) } else { 0.0 }
+}
+
+/// The widening of the correction's own bounds beyond the calibration data
+/// ([`Widening`]), from held-out folds: each fold's frames (every `stride`-th, at most
+/// [`HELD_OUT_FRAMES`] a block) corrected by the model without the fold (the full model
+/// moved by the fold's unscaled change, at the fold's block), their pair errors relative
+/// to the pair's unwidened bound at the full model (`e / √(n² + c²)`). By the farther of
+/// the pair's sensors' distances to the *other* folds' data (cells of
+/// [`WIDENING_CELL_MM`]), in bins of that width merged to [`WIDENING_BIN_PAIRS`], the
+/// factor is the 95 % quantile of these ratios over that of the first bin (the held-out
+/// pairs within the data, where the in-sample bounds are calibrated): what the distance
+/// adds. At least 1 and non-decreasing with the distance. `model` is the fitted model
+/// with its unwidened uncertainty.
+pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &FieldCovariance) -> Widening {
+    let mut none = Widening::none();
+    none.cell_mm = WIDENING_CELL_MM;
+    none.cap_mm = WIDENING_CAP_MM;
+    let Some(ev) = model.uncertainty.as_ref().filter(|e| e.has_covariance()) else {
+        return none;
+    };
+    let Some(grid) = Grid::around(&data.p, WIDENING_CELL_MM, 0) else {
+        return none;
+    };
+    let k = data.k;
+    let pairs = object.pairs();
+    let cell: Vec<Option<usize>> = data.p.iter().map(|p| grid.index(p)).collect();
+    let mut total = vec![0u32; grid.len()];
+    for c in cell.iter().flatten() {
+        total[*c] += 1;
+    }
+    // (distance of the farther sensor, [distance, rotation] error over its bound)
+    let mut needed: Vec<(f64, [f64; 2])> = Vec::new();
+    let mut phi = vec![0.0; model.basis.len()];
+    let mut w = vec![Sensor::default(); k];
+    let (mut cp, mut cq, mut far) = (vec![Vec3::zeros(); k], vec![Quat::identity(); k], vec![0.0; k]);
+    for (b, frames) in cov.blocks.iter().enumerate() {
+        let (Some(pos), Some(ori)) = (cov.position.get(b), cov.orientation.get(b)) else {
+            continue;
+        };
+        let per = frames.len().div_ceil(FOLDS).max(1);
+        let folds: Vec<&[usize]> = frames.chunks(per).collect();
+        let scale = ((folds.len().saturating_sub(1)) as f64 / folds.len().max(1) as f64).sqrt();
+        let stride = (frames.len() / HELD_OUT_FRAMES).max(1);
+        for (f, fold) in folds.iter().enumerate() {
+            let (Some(sp), Some(sq)) = (
+                pos.left_out.iter().position(|&x| x == f),
+                ori.left_out.iter().position(|&x| x == f),
+            ) else {
+                continue;
+            };
+            let mut others = total.clone();
+            for &fr in fold.iter() {
+                for c in cell[fr * k..(fr + 1) * k].iter().flatten() {
+                    others[*c] -= 1;
+                }
+            }
+            let occupied: Vec<bool> = others.iter().map(|&n| n > 0).collect();
+            let d2 = squared_distances(&occupied, grid.dims);
+            for &fr in fold.iter().step_by(stride) {
+                let mut ok = true;
+                for s in 0..k {
+                    let (p, q) = (&data.p[fr * k + s], &data.q[fr * k + s]);
+                    let (mut fp, mut v, z) = model.fields_at(p, &mut phi);
+                    model.sensor(z, p, &mut phi, &mut w[s]);
+                    for (field, (slot, into)) in [(sp, &mut fp), (sq, &mut v)].into_iter().enumerate() {
+                        let proj = &w[s].proj(field);
+                        if w[s].block(field) == b && !proj.is_empty() {
+                            let nf = proj.len() / 3;
+                            for c in 0..3 {
+                                into[c] += proj[c * nf + slot] / scale;
+                            }
+                        }
+                    }
+                    match model.corrected_by(p, q, &fp, &v) {
+                        Some((a, b)) => (cp[s], cq[s]) = (a, b),
+                        None => ok = false,
+                    }
+                    far[s] = cell[fr * k + s].map_or(WIDENING_CAP_MM, |c| {
+                        (d2[c].sqrt() * WIDENING_CELL_MM).min(WIDENING_CAP_MM)
+                    });
+                }
+                if !ok {
+                    continue;
+                }
+                for pr in &pairs {
+                    let (pi, pj) = (data.p[fr * k + pr.i], data.p[fr * k + pr.j]);
+                    let dir = (pj - pi) / (pj - pi).norm().max(1e-300);
+                    let Some(parts) = ev.pair_parts(&w[pr.i], &w[pr.j], &dir, ((pi + pj) / 2.0).norm()) else {
+                        continue;
+                    };
+                    let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
+                    let need = [e.distance_mm, e.rotation_deg]
+                        .iter()
+                        .zip(parts)
+                        .map(|(e, [n, c])| e / n.hypot(c))
+                        .collect::<Vec<_>>();
+                    if need.iter().all(|x| x.is_finite()) {
+                        needed.push((far[pr.i].max(far[pr.j]), [need[0], need[1]]));
+                    }
+                }
+            }
+        }
+    }
+    needed.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let groups = bins(&needed, |e| e.0, WIDENING_CELL_MM, WIDENING_BIN_PAIRS);
+    let mut out = none;
+    out.edges_mm = groups
+        .first()
+        .map(|g| g.0)
+        .into_iter()
+        .chain(groups.iter().map(|g| g.1))
+        .collect();
+    let q95 = |g: &[(f64, [f64; 2])], c: usize| quantile(&mut g.iter().map(|e| e.1[c]).collect::<Vec<_>>(), 0.95);
+    let within = groups
+        .first()
+        .map(|g| [q95(&needed[g.2.clone()], 0), q95(&needed[g.2.clone()], 1)]);
+    let (mut running_p, mut running_o) = (1.0f64, 1.0f64);
+    for (_, _, range) in &groups {
+        let g = &needed[range.clone()];
+        let base = within.expect("a first bin");
+        running_p = running_p.max(q95(g, 0) / base[0].max(1e-12));
+        running_o = running_o.max(q95(g, 1) / base[1].max(1e-12));
+        out.pairs.push(g.len());
+        out.position.push(running_p);
+        out.orientation.push(running_o);
+    }
+    out
 }
 
 /// The calibration sensors' positions as occupied cells.
@@ -318,22 +466,29 @@ mod tests {
             let fitted = crate::fit::solve::fit(&tetra(), &data, &params).unwrap();
             let cov = fitted.covariance.clone().unwrap();
             let mut model = Model::bare(&params.shape(), fitted.zones.clone());
-            model.uncertainty = Some(Uncertainty {
+            let mut u = Uncertainty {
                 method: String::new(),
                 confidence: 0.95,
                 folds: FOLDS,
-                orientation: cov.orientation,
-                position: cov.position,
-                noise: noise_model(
-                    &tetra(),
-                    &FitData {
-                        k: 4,
-                        ..FitData::default()
-                    },
-                    &model.compile(),
-                ),
+                orientation: cov.orientation.clone(),
+                position: cov.position.clone(),
+                noise: noise_model(&tetra(), &data, &model.compile()),
                 coverage: coverage(&data),
-            });
+                widening: Widening::none(),
+            };
+            model.uncertainty = Some(u.clone());
+            u.widening = widening(&tetra(), &data, &model.compile(), &cov);
+            let w = &u.widening;
+            assert!(!w.position.is_empty(), "held-out pairs");
+            assert!(
+                w.position.windows(2).all(|p| p[0] <= p[1]) && w.position[0] >= 1.0,
+                "{w:?}"
+            );
+            assert!(
+                w.orientation.windows(2).all(|p| p[0] <= p[1]) && w.orientation[0] >= 1.0,
+                "{w:?}"
+            );
+            model.uncertainty = Some(u);
             let m = model.compile();
             let (mut phi, mut s) = (vec![0.0; m.basis.len()], Sensor::default());
             for (p, _) in &at {

@@ -26,7 +26,7 @@ use crate::model::uncertainty::{Evaluator, Reach, Sensor, UncertaintyError};
 /// The value of `format` in every model file.
 pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
 /// The model file version this tool writes and reads.
-pub const MODEL_VERSION: u32 = 2;
+pub const MODEL_VERSION: u32 = 3;
 
 /// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -496,7 +496,7 @@ pub struct CompiledModel {
     pub uncertainty: Option<Evaluator>,
     /// The calibration coverage dilated by the apply's extrapolation distance
     /// ([`CompiledModel::with_reach`]); none: `extrapolated` is `outside_box`.
-    pub reach: Option<Reach>,
+    pub reach: Option<std::sync::Arc<Reach>>,
     pub model: Model,
 }
 
@@ -505,7 +505,7 @@ impl CompiledModel {
     /// uncertainty keeps `extrapolated = outside_box`).
     pub fn with_reach(mut self, extrapolation_mm: f64) -> Result<CompiledModel, UncertaintyError> {
         self.reach = match &self.model.uncertainty {
-            Some(u) => Some(u.coverage.reach(extrapolation_mm)?),
+            Some(u) => Some(u.coverage.shared_reach(extrapolation_mm)?),
             None => None,
         };
         Ok(self)
@@ -576,10 +576,14 @@ impl CompiledModel {
     }
 
     /// The 95 % bounds of the correction's own error at a measured position (position mm,
-    /// rotation degrees; NaN without a covariance).
+    /// rotation degrees; NaN without a covariance), widened by its distance to the
+    /// calibration data.
     pub fn record_bounds(&self, z: usize, p: &Vec3, phi: &mut [f64], w: &mut Sensor) -> (f64, f64) {
         match self.sensor(z, p, phi, w) {
-            true => self.uncertainty.as_ref().expect("a covariance").record(w),
+            true => {
+                let ev = self.uncertainty.as_ref().expect("a covariance");
+                ev.record(w, ev.widening_at(p))
+            }
             false => (f64::NAN, f64::NAN),
         }
     }
@@ -591,30 +595,40 @@ impl CompiledModel {
         let zb = &self.model.zones[zone];
         let outside_box = (0..3).any(|a| p[a] < zb.box_min_mm[a] || p[a] > zb.box_max_mm[a]);
         let extrapolated = self.reach.as_ref().map_or(outside_box, |r| r.extrapolated(p));
-        let n2 = v.norm_squared();
-        if n2.is_nan() || n2 >= 1.0 {
-            return Corrected {
+        match self.corrected_by(p, q, &fp, &v) {
+            None => Corrected {
                 p: *p,
                 q: *q,
                 zone,
                 outside_box,
                 extrapolated,
                 ok: false,
-            };
+            },
+            Some((p, q)) => Corrected {
+                p,
+                q,
+                zone,
+                outside_box,
+                extrapolated,
+                ok: true,
+            },
+        }
+    }
+
+    /// A measured pose corrected by the fields `(f_p, f_q)` (and moved by the constants'
+    /// frame); none when `|f_q| >= 1`.
+    #[inline]
+    pub fn corrected_by(&self, p: &Vec3, q: &Quat, fp: &Vec3, v: &Vec3) -> Option<(Vec3, Quat)> {
+        let n2 = v.norm_squared();
+        if n2.is_nan() || n2 >= 1.0 {
+            return None;
         }
         let qe = nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new((1.0 - n2).sqrt(), v.x, v.y, v.z));
         let (p, q) = match &self.frame {
             None => (p + fp, qe * q),
             Some((r, t)) => (r * (p + fp) + t, r * qe * q),
         };
-        Corrected {
-            p,
-            q: canonical(q),
-            zone,
-            outside_box,
-            extrapolated,
-            ok: true,
-        }
+        Some((p, canonical(q)))
     }
 }
 
@@ -746,10 +760,10 @@ mod tests {
         let model = linear(&[(0.01, 0.0)], vec![]);
         let text = serde_json::to_string(&model).unwrap();
         assert_eq!(Model::parse(&text, "m.json").unwrap(), model);
-        // a version-1 file (before the uncertainty) is refused with what to do
-        let other = text.replace("\"version\":2", "\"version\":1");
+        // a version-2 file (before the widening beyond the data) is refused with what to do
+        let other = text.replace("\"version\":3", "\"version\":2");
         let e = Model::parse(&other, "m.json").unwrap_err();
-        assert!(matches!(e, ModelError::Version { found: 1, .. }), "{e}");
+        assert!(matches!(e, ModelError::Version { found: 2, .. }), "{e}");
         assert!(e.to_string().contains("refit the model"), "{e}");
         let mut broken = model.clone();
         broken.boundaries_mm = vec![400.0];

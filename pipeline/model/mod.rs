@@ -6,11 +6,14 @@
 //!   constants' frame); unit tests there.
 //! - [`basis`]: monomials and Legendre products of total degree ≤ r, pointwise and 8
 //!   sensors at a time.
+//! - [`coverage`]: where the calibration data was (occupied cells, the reach of
+//!   `extrapolated`, the distance to the data that the bounds widen with).
 //! - [`load`]: reading a model file from disk.
 //! - [`uncertainty`]: what a model knows of its own error (covariance, noise by distance,
 //!   calibration coverage) and the 95 % bounds at a pose and a pair.
 
 pub mod basis;
+pub mod coverage;
 pub mod file;
 pub mod load;
 pub mod uncertainty;

@@ -27,6 +27,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::common::geometry::Vec3;
+pub use crate::model::coverage::{CellsError, Coverage, DistanceField, Reach};
 
 /// The confidence of every bound.
 pub const CONFIDENCE: f64 = 0.95;
@@ -51,6 +52,7 @@ pub struct Uncertainty {
     pub position: Vec<BlockCovariance>,
     pub noise: NoiseModel,
     pub coverage: Coverage,
+    pub widening: Widening,
 }
 
 /// Where a zone's terms are among a block's columns: term `t ≥ skip` at `offset + t − skip`
@@ -75,6 +77,8 @@ pub struct BlockCovariance {
     /// determine some coefficient cannot be left out: it is counted in `folds_skipped`).
     pub frames: usize,
     pub folds_skipped: usize,
+    /// The folds (0-based, in time order) of the stored changes: the others were skipped.
+    pub left_out: Vec<usize>,
     /// Per component (x, y, z), per fold: `√((F − 1)/F) (x_(−f) − x)`, `columns` values.
     pub x: Vec<Vec<f64>>,
     pub y: Vec<Vec<f64>>,
@@ -108,21 +112,52 @@ pub struct NoiseModel {
     pub rotation_exponents: [f64; 2],
 }
 
-/// The calibration sensors' positions as occupied cells.
+/// How much wider the correction's own bounds are beyond the calibration data, by a
+/// sensor's distance to it (a pair: the farther of its two sensors'): calibrated on the
+/// calibration itself, each fold's frames corrected by the model fitted without them and
+/// measured by their distance to the other folds' data (`fit::uncertainty::widening`):
+/// how much larger their errors are, relative to their bounds, than those of the held-out
+/// pairs within the data. The factor multiplies the pair bounds and the correction's own
+/// (record) bounds; 1 in and near the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-pub struct Coverage {
-    /// Cell edge, mm.
+pub struct Widening {
+    /// Cell edge of the distances (between cell centres, [`Coverage::distances`]), mm.
     pub cell_mm: f64,
-    /// The low corner of cell (0, 0, 0), mm (a multiple of `cell_mm`).
-    pub origin_mm: [f64; 3],
-    /// Cells along x, y, z.
-    pub dims: [usize; 3],
-    /// Occupied cells.
-    pub occupied: usize,
-    /// Bitset of the cells (x fastest, then y, then z; bit `i % 8` of byte `i / 8`),
-    /// zstd-compressed, base64.
-    pub cells: String,
+    /// Distances are counted up to this, mm (farther: as far).
+    pub cap_mm: f64,
+    /// Bin edges of the distance, mm (`n + 1`; none: no widening).
+    pub edges_mm: Vec<f64>,
+    /// Held-out calibration pairs per bin.
+    pub pairs: Vec<usize>,
+    /// Per bin, the factor of the position bounds (and of the pair distance's) and of the
+    /// orientation bounds (and of the pair rotation's): ≥ 1, non-decreasing.
+    pub position: Vec<f64>,
+    pub orientation: Vec<f64>,
+}
+
+impl Widening {
+    /// No widening (a model without held-out folds).
+    pub fn none() -> Widening {
+        Widening {
+            cell_mm: 20.0,
+            cap_mm: 200.0,
+            edges_mm: Vec::new(),
+            pairs: Vec::new(),
+            position: Vec::new(),
+            orientation: Vec::new(),
+        }
+    }
+
+    /// The factors `[position, orientation]` at `d_mm` from the calibration data.
+    pub fn factors(&self, d_mm: f64) -> [f64; 2] {
+        let n = self.position.len();
+        if n == 0 || self.orientation.len() != n || self.edges_mm.len() != n + 1 {
+            return [1.0; 2];
+        }
+        let i = self.edges_mm[1..n].partition_point(|&e| e <= d_mm);
+        [self.position[i], self.orientation[i]]
+    }
 }
 
 /// Why a model's uncertainty cannot be used.
@@ -134,8 +169,10 @@ pub enum UncertaintyError {
     Zone(usize),
     #[error("uncertainty: the noise bins' lengths do not match their {0} edges")]
     Noise(usize),
-    #[error("uncertainty: coverage cells are not a zstd bitset of {0} cells")]
-    Cells(usize),
+    #[error(transparent)]
+    Cells(#[from] CellsError),
+    #[error("uncertainty: the widening's bins do not match their {0} edges")]
+    Widening(usize),
 }
 
 /// The `q` quantile (type 7) of `v`, which it sorts.
@@ -213,131 +250,6 @@ impl NoiseModel {
     }
 }
 
-impl Coverage {
-    /// The occupied cells of these positions (cells of `cell_mm` on a grid through 0).
-    pub fn of(positions: &[Vec3], cell_mm: f64) -> Coverage {
-        let finite: Vec<&Vec3> = positions.iter().filter(|p| p.iter().all(|x| x.is_finite())).collect();
-        if finite.is_empty() {
-            return Coverage {
-                cell_mm,
-                origin_mm: [0.0; 3],
-                dims: [0; 3],
-                occupied: 0,
-                cells: crate::common::base64::encode(&zstd::encode_all(&[][..], 19).unwrap_or_default()),
-            };
-        }
-        let lo = [0, 1, 2].map(|a| {
-            finite
-                .iter()
-                .map(|p| (p[a] / cell_mm).floor())
-                .fold(f64::INFINITY, f64::min)
-        });
-        let hi = [0, 1, 2].map(|a| {
-            finite
-                .iter()
-                .map(|p| (p[a] / cell_mm).floor())
-                .fold(f64::NEG_INFINITY, f64::max)
-        });
-        let dims = [0, 1, 2].map(|a| (hi[a] - lo[a]) as usize + 1);
-        let mut bits = vec![0u8; (dims[0] * dims[1] * dims[2]).div_ceil(8)];
-        for p in finite {
-            let c = [0, 1, 2].map(|a| ((p[a] / cell_mm).floor() - lo[a]) as usize);
-            let i = c[0] + dims[0] * (c[1] + dims[1] * c[2]);
-            bits[i / 8] |= 1 << (i % 8);
-        }
-        let occupied = bits.iter().map(|b| b.count_ones() as usize).sum();
-        Coverage {
-            cell_mm,
-            origin_mm: lo.map(|l| l * cell_mm),
-            dims,
-            occupied,
-            cells: crate::common::base64::encode(&zstd::encode_all(&bits[..], 9).unwrap_or_default()),
-        }
-    }
-
-    fn bits(&self) -> Result<Vec<u8>, UncertaintyError> {
-        let n = self.dims.iter().product::<usize>();
-        let bad = || UncertaintyError::Cells(n);
-        let packed = crate::common::base64::decode(&self.cells).ok_or_else(bad)?;
-        let bits = zstd::decode_all(&packed[..]).map_err(|_| bad())?;
-        if bits.len() != n.div_ceil(8) {
-            return Err(bad());
-        }
-        Ok(bits)
-    }
-
-    /// Which cells have an occupied cell's centre within `reach_mm` of their own centre:
-    /// the occupied cells dilated by a ball of that radius, once (distances are measured
-    /// between cell centres, to the cell's resolution).
-    pub fn reach(&self, reach_mm: f64) -> Result<Reach, UncertaintyError> {
-        let bits = self.bits()?;
-        let cell = self.cell_mm;
-        let pad = (reach_mm / cell).ceil().max(0.0) as usize;
-        let dims = self.dims.map(|d| d + 2 * pad);
-        let mut out = vec![false; dims[0] * dims[1] * dims[2]];
-        // the offsets of the ball: cells whose centre is within reach of a centre
-        let r2 = (reach_mm / cell).powi(2);
-        let p = pad as i64;
-        let mut ball = Vec::new();
-        for dz in -p..=p {
-            for dy in -p..=p {
-                for dx in -p..=p {
-                    if ((dx * dx + dy * dy + dz * dz) as f64) <= r2 + 1e-9 {
-                        ball.push((dx, dy, dz));
-                    }
-                }
-            }
-        }
-        let [nx, ny, _] = self.dims;
-        for (i, _) in (0..nx * ny * self.dims[2])
-            .map(|i| (i, bits[i / 8] >> (i % 8) & 1))
-            .filter(|&(_, b)| b == 1)
-        {
-            let (x, y, z) = (
-                (i % nx) as i64 + p,
-                ((i / nx) % ny) as i64 + p,
-                (i / (nx * ny)) as i64 + p,
-            );
-            for &(dx, dy, dz) in &ball {
-                let j = (x + dx) as usize + dims[0] * ((y + dy) as usize + dims[1] * (z + dz) as usize);
-                out[j] = true;
-            }
-        }
-        Ok(Reach {
-            origin: [0, 1, 2].map(|a| self.origin_mm[a] - pad as f64 * cell),
-            cell,
-            dims,
-            within: out,
-        })
-    }
-}
-
-/// The calibration coverage dilated by the extrapolation distance.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Reach {
-    origin: [f64; 3],
-    cell: f64,
-    dims: [usize; 3],
-    within: Vec<bool>,
-}
-
-impl Reach {
-    /// True when no calibration cell's centre is within the reach of the cell of `p`.
-    pub fn extrapolated(&self, p: &Vec3) -> bool {
-        let mut idx = 0;
-        let mut stride = 1;
-        for a in 0..3 {
-            let c = ((p[a] - self.origin[a]) / self.cell).floor();
-            if !(c >= 0.0 && (c as usize) < self.dims[a]) {
-                return true;
-            }
-            idx += c as usize * stride;
-            stride *= self.dims[a];
-        }
-        !self.within[idx]
-    }
-}
-
 /// One field's covariance, ready to evaluate.
 #[derive(Clone, Debug, PartialEq)]
 struct Compiled {
@@ -345,12 +257,15 @@ struct Compiled {
     /// `d_fc[t]` for every component `c` and fold `f` (component-major), so that the
     /// projections of a `J` are a sum of rows scaled by `J_t`.
     blocks: Vec<(usize, Vec<BlockZone>, Vec<f64>)>,
+    /// Per block: the gauge's part of every projection, `Σ_{t≥1} φ_t(0) d_fc[t]` of the
+    /// reference zone's rows (zeros when its constant is a column).
+    gauge: Vec<Vec<f64>>,
     /// Per zone: its block.
     block_of: Vec<usize>,
 }
 
 impl Compiled {
-    fn new(covs: &[BlockCovariance], zones: usize) -> Result<Compiled, UncertaintyError> {
+    fn new(covs: &[BlockCovariance], zones: usize, phi0: &[f64]) -> Result<Compiled, UncertaintyError> {
         let mut block_of = vec![usize::MAX; zones];
         let mut blocks = Vec::new();
         for (b, c) in covs.iter().enumerate() {
@@ -380,7 +295,30 @@ impl Compiled {
         if let Some(z) = block_of.iter().position(|&b| b == usize::MAX) {
             return Err(UncertaintyError::Zone(z));
         }
-        Ok(Compiled { blocks, block_of })
+        let gauge = blocks
+            .iter()
+            .map(|(n, zones, flat)| {
+                let width = flat.len() / (*n).max(1);
+                let mut g = vec![0.0; width];
+                let reference = &zones[0];
+                if reference.skip == 1 && phi0.len() > 1 {
+                    let terms = (phi0.len() - 1).min(n - reference.offset);
+                    pulp::Arch::new().dispatch(Project {
+                        rows: &flat[reference.offset * width..],
+                        width,
+                        v: &phi0[1..1 + terms],
+                        scale: 1.0,
+                        out: &mut g,
+                    });
+                }
+                g
+            })
+            .collect();
+        Ok(Compiled {
+            blocks,
+            gauge,
+            block_of,
+        })
     }
 
     /// `J`, the derivative of a zone-`z` sensor's field value (basis values `phi`; `phi0`
@@ -407,15 +345,15 @@ impl Compiled {
         b
     }
 
-    /// `d_fc · J` of a zone-`z` sensor with basis values `phi` (`phi0` at 0), without
+    /// `d_fc · J` of a zone-`z` sensor with basis values `phi`, without
     /// forming `J`: its zone's rows of the fold changes scaled by `φ_t`, less the gauge's
     /// (the reference zone's rows scaled by `φ_t(0)`); returns the block.
-    fn project_phi(&self, z: usize, phi: &[f64], phi0: &[f64], out: &mut Vec<f64>) -> usize {
+    fn project_phi(&self, z: usize, phi: &[f64], out: &mut Vec<f64>) -> usize {
         let b = self.block_of[z];
         let (n, zones, flat) = &self.blocks[b];
         let width = flat.len() / (*n).max(1);
         out.clear();
-        out.resize(width, 0.0);
+        out.extend(self.gauge[b].iter().map(|g| -g));
         let arch = pulp::Arch::new();
         for bz in zones.iter().filter(|bz| bz.zone == z) {
             arch.dispatch(Project {
@@ -423,16 +361,6 @@ impl Compiled {
                 width,
                 v: &phi[bz.skip..],
                 scale: 1.0,
-                out,
-            });
-        }
-        let reference = &zones[0];
-        if reference.skip == 1 {
-            arch.dispatch(Project {
-                rows: &flat[reference.offset * width..],
-                width,
-                v: &phi0[1..],
-                scale: -1.0,
                 out,
             });
         }
@@ -507,6 +435,10 @@ pub struct Evaluator {
     fields: Option<(Compiled, Compiled)>,
     noise: NoiseModel,
     phi0: Vec<f64>,
+    widening: Widening,
+    coverage: Coverage,
+    /// The distance to the calibration data on the widening's grid, made at first use.
+    distances: std::sync::OnceLock<std::sync::Arc<DistanceField>>,
 }
 
 /// What the evaluator needs of one sensor: per field its block and the projections of its
@@ -518,6 +450,18 @@ pub struct Sensor {
     proj: [Vec<f64>; 2],
 }
 
+impl Sensor {
+    /// Field `k`'s (0 position, 1 orientation) block.
+    pub fn block(&self, k: usize) -> usize {
+        self.block[k]
+    }
+
+    /// Field `k`'s projections on the fold changes (component-major, then fold).
+    pub fn proj(&self, k: usize) -> &[f64] {
+        &self.proj[k]
+    }
+}
+
 impl Evaluator {
     /// The evaluator of `u`, for a model of `zones` zones whose basis is `0` at `phi0`.
     pub fn new(u: &Uncertainty, zones: usize, phi0: Vec<f64>) -> Result<Evaluator, UncertaintyError> {
@@ -526,17 +470,27 @@ impl Evaluator {
         if n.pairs.len() != bins || n.distance_mm.len() != bins || n.rotation_deg.len() != bins {
             return Err(UncertaintyError::Noise(n.edges_mm.len()));
         }
+        let w = &u.widening;
+        let bins = w.edges_mm.len().saturating_sub(1);
+        if w.pairs.len() != bins || w.position.len() != bins || w.orientation.len() != bins || w.cell_mm <= 0.0 {
+            return Err(UncertaintyError::Widening(w.edges_mm.len()));
+        }
+        // the coverage decodes (its distance field is made when first needed)
+        u.coverage.bits()?;
         let fields = match (u.position.is_empty(), u.orientation.is_empty()) {
             (true, true) => None,
             _ => Some((
-                Compiled::new(&u.position, zones)?,
-                Compiled::new(&u.orientation, zones)?,
+                Compiled::new(&u.position, zones, &phi0)?,
+                Compiled::new(&u.orientation, zones, &phi0)?,
             )),
         };
         Ok(Evaluator {
             fields,
             noise: u.noise.clone(),
             phi0,
+            widening: u.widening.clone(),
+            coverage: u.coverage.clone(),
+            distances: std::sync::OnceLock::new(),
         })
     }
 
@@ -552,22 +506,40 @@ impl Evaluator {
             return false;
         };
         for (k, field) in [position, orientation].into_iter().enumerate() {
-            out.block[k] = field.project_phi(z, phi, &self.phi0, &mut out.proj[k]);
+            out.block[k] = field.project_phi(z, phi, &mut out.proj[k]);
         }
         true
     }
 
+    /// The widening factors `[position, orientation]` of the correction's own bounds at a
+    /// measured position ([`Widening`]).
+    pub fn widening_at(&self, p: &Vec3) -> [f64; 2] {
+        if self.widening.position.is_empty() {
+            return [1.0; 2];
+        }
+        let w = &self.widening;
+        // beyond the last bin's low edge the factor is the last: no need to measure farther
+        let cap = w.cap_mm.min(w.edges_mm[w.edges_mm.len() - 2]);
+        let field = self.distances.get_or_init(|| {
+            self.coverage
+                .shared_distances(w.cell_mm, cap)
+                .expect("the coverage was checked by Evaluator::new")
+        });
+        w.factors(field.at(p))
+    }
+
     /// The 95 % bounds of the correction's own error at a sensor: position (mm) and
-    /// rotation (degrees); NaN without a covariance.
-    pub fn record(&self, s: &Sensor) -> (f64, f64) {
+    /// rotation (degrees), widened by `widen` ([`Self::widening_at`]); NaN without a
+    /// covariance.
+    pub fn record(&self, s: &Sensor, widen: [f64; 2]) -> (f64, f64) {
         if self.fields.is_none() {
             return (f64::NAN, f64::NAN);
         }
         let vp = Compiled::variance(&s.proj[0]);
         let vq = Compiled::variance(&s.proj[1]);
         (
-            stored(norm_bound(&vp), false),
-            stored(2.0 * norm_bound(&vq).to_degrees(), true),
+            stored(widen[0] * norm_bound(&vp), false),
+            stored(widen[1] * 2.0 * norm_bound(&vq).to_degrees(), true),
         )
     }
 
@@ -590,21 +562,31 @@ impl Evaluator {
         }
     }
 
-    /// The 95 % prediction bounds of a pair's errors after correction: distance (mm) and
-    /// rotation (degrees); `direction` the unit vector from sensor i to j, `r_mm` the distance
-    /// of the pair's midpoint from the transmitter.
-    /// NaN without a covariance.
-    pub fn pair(&self, i: &Sensor, j: &Sensor, direction: &Vec3, r_mm: f64) -> (f64, f64) {
-        if self.fields.is_none() {
-            return (f64::NAN, f64::NAN);
-        }
+    /// The parts of a pair's 95 % prediction bounds, unwidened: `[noise, correction]` of
+    /// the distance (mm) and of the rotation (degrees); `direction` the unit vector from
+    /// sensor i to j, `r_mm` the distance of the pair's midpoint from the transmitter.
+    /// None without a covariance.
+    pub fn pair_parts(&self, i: &Sensor, j: &Sensor, direction: &Vec3, r_mm: f64) -> Option<[[f64; 2]; 2]> {
+        self.fields.as_ref()?;
         let vp = Self::pair_variance(0, i, j);
         let vd = (0..3).map(|c| direction[c] * direction[c] * vp[c]).sum::<f64>();
         let vq = Self::pair_variance(1, i, j);
         let (nd, nr) = self.noise.bounds(r_mm);
-        let corr_d = scalar_bound(vd);
-        let corr_r = 2.0 * norm_bound(&vq).to_degrees();
-        (stored(nd.hypot(corr_d), false), stored(nr.hypot(corr_r), true))
+        Some([[nd, scalar_bound(vd)], [nr, 2.0 * norm_bound(&vq).to_degrees()]])
+    }
+
+    /// The 95 % prediction bounds of a pair's errors after correction: distance (mm) and
+    /// rotation (degrees), the noise in quadrature with the correction's own bound, widened
+    /// by `widen` (the larger of its sensors' factors; [`Self::pair_parts`]). NaN without
+    /// a covariance.
+    pub fn pair(&self, i: &Sensor, j: &Sensor, direction: &Vec3, r_mm: f64, widen: [f64; 2]) -> (f64, f64) {
+        match self.pair_parts(i, j, direction, r_mm) {
+            None => (f64::NAN, f64::NAN),
+            Some([[nd, cd], [nr, cr]]) => (
+                stored(nd.hypot(widen[0] * cd), false),
+                stored(nr.hypot(widen[1] * cr), true),
+            ),
+        }
     }
 }
 
@@ -640,28 +622,6 @@ mod tests {
     }
 
     #[test]
-    fn coverage_round_trips_and_reach_is_a_ball() {
-        let pts = vec![Vec3::new(5.0, 5.0, 5.0), Vec3::new(-95.0, 205.0, 5.0)];
-        let c = Coverage::of(&pts, 10.0);
-        assert_eq!(c.occupied, 2);
-        assert_eq!(c.origin_mm, [-100.0, 0.0, 0.0]);
-        let json = serde_json::to_string(&c).unwrap();
-        let back: Coverage = serde_json::from_str(&json).unwrap();
-        let reach = back.reach(30.0).unwrap();
-        // the first cell's centre is (5, 5, 5); distances are between cell centres
-        assert!(!reach.extrapolated(&Vec3::new(5.0, 5.0, 5.0)));
-        assert!(!reach.extrapolated(&Vec3::new(39.0, 5.0, 5.0))); // centre 35: 30 mm
-        assert!(reach.extrapolated(&Vec3::new(41.0, 5.0, 5.0))); // centre 45: 40 mm
-        assert!(!reach.extrapolated(&Vec3::new(29.0, 29.0, 5.0))); // centre 25, 25: 28 mm
-        assert!(reach.extrapolated(&Vec3::new(31.0, 31.0, 5.0))); // centre 35, 35: 42 mm
-        assert!(reach.extrapolated(&Vec3::new(1000.0, 0.0, 0.0)));
-        assert!(!reach.extrapolated(&Vec3::new(-95.0, 205.0, 30.0)));
-        let mut broken = back.clone();
-        broken.dims[0] += 1;
-        assert_eq!(broken.reach(30.0).unwrap_err(), UncertaintyError::Cells(12 * 21));
-    }
-
-    #[test]
     fn noise_is_piecewise_by_bin_and_grows_beyond() {
         let n = NoiseModel {
             edges_mm: vec![100.0, 200.0, 300.0],
@@ -678,6 +638,22 @@ mod tests {
         assert_eq!(n.bounds(600.0), (8.0, 0.2));
     }
 
+    #[test]
+    fn widening_is_by_bin_and_holds_beyond_the_last() {
+        let w = Widening {
+            edges_mm: vec![0.0, 20.0, 60.0],
+            pairs: vec![300, 200],
+            position: vec![1.0, 1.5],
+            orientation: vec![1.2, 2.0],
+            ..Widening::none()
+        };
+        assert_eq!(w.factors(0.0), [1.0, 1.2]);
+        assert_eq!(w.factors(19.9), [1.0, 1.2]);
+        assert_eq!(w.factors(20.0), [1.5, 2.0]);
+        assert_eq!(w.factors(500.0), [1.5, 2.0]);
+        assert_eq!(Widening::none().factors(500.0), [1.0, 1.0]);
+    }
+
     /// A one-zone block of two columns (terms 1 and 2) and two folds: the variance at a
     /// sensor is `Σ_f (d_f · J)²` with `J = φ_t − φ_t(0)`.
     #[test]
@@ -691,11 +667,12 @@ mod tests {
             columns: 2,
             frames: 10,
             folds_skipped: 0,
+            left_out: vec![0, 1],
             x: vec![vec![1.0, 0.0], vec![0.0, 2.0]],
             y: vec![vec![0.0, 0.0], vec![0.0, 0.0]],
             z: vec![vec![1.0, 1.0], vec![1.0, -1.0]],
         };
-        let c = Compiled::new(std::slice::from_ref(&cov), 1).unwrap();
+        let c = Compiled::new(std::slice::from_ref(&cov), 1, &[1.0, 1.0, 1.0]).unwrap();
         let mut j = Vec::new();
         // φ = (1, 3, 5), φ(0) = (1, 1, 1): J = (2, 4)
         assert_eq!(c.jacobian(0, &[1.0, 3.0, 5.0], &[1.0, 1.0, 1.0], &mut j), 0);
@@ -715,13 +692,13 @@ mod tests {
             c.jacobian(0, &phi, &[1.0, 1.0, 1.0], &mut j);
             c.project(0, &j, &mut p);
             let mut q = Vec::new();
-            assert_eq!(c.project_phi(0, &phi, &[1.0, 1.0, 1.0], &mut q), 0);
+            assert_eq!(c.project_phi(0, &phi, &mut q), 0);
             assert_eq!(p, q);
         }
         let mut bad = cov;
         bad.x[1].push(0.0);
         assert_eq!(
-            Compiled::new(&[bad], 1).unwrap_err(),
+            Compiled::new(&[bad], 1, &[1.0, 1.0, 1.0]).unwrap_err(),
             UncertaintyError::Fold { columns: 2, found: 3 }
         );
     }
