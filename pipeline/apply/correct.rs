@@ -11,6 +11,8 @@
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 use crate::common::columns::{
     ColumnData, ColumnSpec, ColumnType as T, PoseComponent, Storage, Table, TableSpec, col, pose_columns,
 };
@@ -219,9 +221,7 @@ pub fn correct_records(
         v.reserve(n);
     }
     let (mut zone, mut outside, mut ok) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-    let (mut pos_u, mut rot_u, mut extrapolated) =
-        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
-    let mut white = Sensor::default();
+    let mut extrapolated = Vec::with_capacity(n);
     let mut stats = ApplyStats {
         records: n as u64,
         ..Default::default()
@@ -241,9 +241,6 @@ pub fn correct_records(
         for (col, v) in out.iter_mut().zip(vals) {
             col.push(v);
         }
-        let (bp, bq) = model.record_bounds(c.zone, &p, &mut phi, &mut white);
-        pos_u.push(bp);
-        rot_u.push(bq);
         extrapolated.push(c.extrapolated);
         zone.push(c.zone as u8);
         outside.push(c.outside_box);
@@ -255,6 +252,19 @@ pub fn correct_records(
         stats.extrapolated += u64::from(c.extrapolated);
     }
     stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
+    // the bounds in parallel (each record alone, gathered in order: the same bits on any
+    // number of threads)
+    let (pos_u, rot_u): (Vec<f64>, Vec<f64>) = (0..n)
+        .into_par_iter()
+        .with_min_len(BOUNDS_PER_TASK)
+        .map_init(
+            || (vec![0.0; model.basis.len()], Sensor::default()),
+            |(phi, white), i| {
+                let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
+                model.record_bounds(usize::from(zone[i]), &p, phi, white)
+            },
+        )
+        .unzip();
     let head = || {
         vec![
             ColumnData::ConstStr(session.to_string(), n),
@@ -317,26 +327,47 @@ pub fn pair_bounds(model: &CompiledModel, frames: &FrameSet, e: &PairErrorTable)
         out.resize(e.errors.len(), [f64::NAN; 2]);
         return out;
     };
-    let mut phi = vec![0.0; model.basis.len()];
-    let mut white = vec![Sensor::default(); frames.stations.len()];
-    let mut widen = vec![[1.0; 2]; frames.stations.len()];
-    for f in 0..frames.len() {
-        for (k, w) in white.iter_mut().enumerate() {
-            let p = frames.p[k][f];
-            model.sensor(model.zone(&p), &p, &mut phi, w);
-            widen[k] = ev.widening_at(&p);
-        }
-        for (pi, pr) in e.pairs.iter().enumerate() {
-            let (i, j) = (e.station_index[pr.i], e.station_index[pr.j]);
-            let d = frames.p[j][f] - frames.p[i][f];
-            let dir = d / d.norm().max(1e-300);
-            let w = [0, 1].map(|c| widen[i][c].max(widen[j][c]));
-            let (bd, br) = ev.pair(&white[i], &white[j], &dir, e.midpoint[f * e.pairs.len() + pi].norm(), w);
-            out.push([bd, br]);
-        }
-    }
+    let k = frames.stations.len();
+    // frames in parallel (each alone, gathered in order)
+    let per_frame: Vec<Vec<[f64; 2]>> = (0..frames.len())
+        .into_par_iter()
+        .with_min_len(BOUNDS_PER_TASK / 4)
+        .map_init(
+            || {
+                (
+                    vec![0.0; model.basis.len()],
+                    vec![Sensor::default(); k],
+                    vec![[1.0; 2]; k],
+                )
+            },
+            |(phi, white, widen), f| {
+                for (s, w) in white.iter_mut().enumerate() {
+                    let p = frames.p[s][f];
+                    model.sensor(model.zone(&p), &p, phi, w);
+                    widen[s] = ev.widening_at(&p);
+                }
+                e.pairs
+                    .iter()
+                    .enumerate()
+                    .map(|(pi, pr)| {
+                        let (i, j) = (e.station_index[pr.i], e.station_index[pr.j]);
+                        let d = frames.p[j][f] - frames.p[i][f];
+                        let dir = d / d.norm().max(1e-300);
+                        let w = [0, 1].map(|c| widen[i][c].max(widen[j][c]));
+                        let (bd, br) =
+                            ev.pair(&white[i], &white[j], &dir, e.midpoint[f * e.pairs.len() + pi].norm(), w);
+                        [bd, br]
+                    })
+                    .collect()
+            },
+        )
+        .collect();
+    out.extend(per_frame.into_iter().flatten());
     out
 }
+
+/// Records (or frames, four sensors each) per parallel task of the bounds.
+const BOUNDS_PER_TASK: usize = 4096;
 
 /// Applies a global rigid transform to a model's correction: the corrected poses become
 /// `(Ω p' + b, q_Ω ⊗ q')` (METHOD.md 5.4: what the relative data cannot see). Used to test

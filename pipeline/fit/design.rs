@@ -5,6 +5,7 @@
 //! solve.
 
 use faer::Mat;
+use rayon::prelude::*;
 
 use crate::common::geometry::Vec3;
 use crate::fit::config::{Method, Solver};
@@ -421,19 +422,20 @@ impl Prepared {
     ) -> Vec<Vec<[f64; 3]>> {
         let (k, r, np, ncols) = (self.k, self.r, self.npairs(), block.ncols);
         let w = |f: usize, pi: usize| weights.map_or(1.0, |w| w[f * np + pi]);
-        let mut rows = Rows {
-            prep: self,
-            block,
-            reduced: false,
-            sqrt_w: None,
-            shared: None,
-            grad: vec![0.0; r],
-        };
-        let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
+        // the time blocks in parallel, each summed in its own order
         block
             .frames
-            .chunks(per_block.max(1))
+            .par_chunks(per_block.max(1))
             .map(|frames| {
+                let mut rows = Rows {
+                    prep: self,
+                    block,
+                    reduced: false,
+                    sqrt_w: None,
+                    shared: None,
+                    grad: vec![0.0; r],
+                };
+                let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
                 let mut g = vec![[0.0; 3]; ncols];
                 if method == Method::Difference {
                     self.basis_of_frames(frames, &mut phi);
@@ -489,12 +491,13 @@ impl Prepared {
         let (k, r, n) = (self.k, self.r, block.ncols);
         let reduced = method == Method::Difference;
         let sqrt_w: Option<Vec<f64>> = weights.map(|w| w.iter().map(|x| x.sqrt()).collect());
-        let mut scratch = Vec::new();
-        let mut rows = self.rows(block, reduced, sqrt_w.as_deref(), &mut scratch);
-        let (mut buf, mut phi) = (Vec::new(), Vec::new());
+        // the folds in parallel, each summed in its own order: the same bits on any threads
         folds
-            .iter()
+            .par_iter()
             .map(|frames| {
+                let mut scratch = Vec::new();
+                let mut rows = self.rows(block, reduced, sqrt_w.as_deref(), &mut scratch);
+                let (mut buf, mut phi) = (Vec::new(), Vec::new());
                 let mut g = vec![0.0; n * n];
                 for chunk in frames.chunks(DESIGN_BLOCK.div_ceil(rows.per_frame())) {
                     buf.clear();

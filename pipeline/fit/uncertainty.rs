@@ -20,14 +20,17 @@
 
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::metrics::pair_errors;
-use crate::common::object::Object;
+use crate::common::object::{Object, Pair};
 use crate::fit::config::Method;
 use crate::fit::data::{FieldCovariance, FitData};
 use crate::fit::design::Design;
 use crate::fit::prepare::{Block, Prepared};
 use crate::model::coverage::{Grid, squared_distances};
 use crate::model::file::CompiledModel;
-use crate::model::uncertainty::{BlockCovariance, BlockZone, Coverage, NoiseModel, Sensor, Widening, quantile};
+use crate::model::uncertainty::{
+    BlockCovariance, BlockZone, Coverage, Evaluator, NoiseModel, Sensor, Widening, quantile,
+};
+use rayon::prelude::*;
 
 /// Folds of the jackknife (ARCHITECTURE.md says how it was chosen).
 pub const FOLDS: usize = 10;
@@ -157,29 +160,38 @@ type PairNoise = (f64, f64, f64);
 pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> NoiseModel {
     let pairs = object.pairs();
     let k = data.k;
-    let mut phi = vec![0.0; model.basis.len()];
-    // (mean distance, distance error, rotation error) of every calibration pair
-    let mut all: Vec<PairNoise> = Vec::with_capacity(data.frames() * pairs.len());
-    let mut cp = vec![Vec3::zeros(); k];
-    let mut cq = vec![Quat::identity(); k];
-    for f in 0..data.frames() {
-        let mut ok = true;
-        for s in 0..k {
-            let c = model.correct(&data.p[f * k + s], &data.q[f * k + s], &mut phi);
-            ok &= c.ok;
-            (cp[s], cq[s]) = (c.p, c.q);
-        }
-        if !ok {
-            continue;
-        }
-        for pr in &pairs {
-            let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
-            let r = ((data.p[f * k + pr.i] + data.p[f * k + pr.j]) / 2.0).norm();
-            if e.distance_mm.is_finite() && e.rotation_deg.is_finite() {
-                all.push((r, e.distance_mm, e.rotation_deg));
+    // (mean distance, distance error, rotation error) of every calibration pair, frames in
+    // parallel chunks gathered in order
+    let chunks: Vec<Vec<PairNoise>> = (0..data.frames())
+        .collect::<Vec<_>>()
+        .par_chunks(4096)
+        .map(|frames| {
+            let mut phi = vec![0.0; model.basis.len()];
+            let mut out = Vec::with_capacity(frames.len() * pairs.len());
+            let mut cp = vec![Vec3::zeros(); k];
+            let mut cq = vec![Quat::identity(); k];
+            for &f in frames {
+                let mut ok = true;
+                for s in 0..k {
+                    let c = model.correct(&data.p[f * k + s], &data.q[f * k + s], &mut phi);
+                    ok &= c.ok;
+                    (cp[s], cq[s]) = (c.p, c.q);
+                }
+                if !ok {
+                    continue;
+                }
+                for pr in &pairs {
+                    let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
+                    let r = ((data.p[f * k + pr.i] + data.p[f * k + pr.j]) / 2.0).norm();
+                    if e.distance_mm.is_finite() && e.rotation_deg.is_finite() {
+                        out.push((r, e.distance_mm, e.rotation_deg));
+                    }
+                }
             }
-        }
-    }
+            out
+        })
+        .collect();
+    let mut all: Vec<PairNoise> = chunks.into_iter().flatten().collect();
     all.sort_by(|a, b| a.0.total_cmp(&b.0));
     let groups: Vec<(f64, f64, &[PairNoise])> = bins(&all, |e| e.0, NOISE_BIN_MM, NOISE_BIN_PAIRS)
         .into_iter()
@@ -302,9 +314,6 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
     }
     // (distance of the farther sensor, [distance, rotation] error over its bound)
     let mut needed: Vec<(f64, [f64; 2])> = Vec::new();
-    let mut phi = vec![0.0; model.basis.len()];
-    let mut w = vec![Sensor::default(); k];
-    let (mut cp, mut cq, mut far) = (vec![Vec3::zeros(); k], vec![Quat::identity(); k], vec![0.0; k]);
     for (b, frames) in cov.blocks.iter().enumerate() {
         let (Some(pos), Some(ori)) = (cov.position.get(b), cov.orientation.get(b)) else {
             continue;
@@ -313,65 +322,49 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
         let folds: Vec<&[usize]> = frames.chunks(per).collect();
         let scale = ((folds.len().saturating_sub(1)) as f64 / folds.len().max(1) as f64).sqrt();
         let stride = (frames.len() / HELD_OUT_FRAMES).max(1);
-        for (f, fold) in folds.iter().enumerate() {
-            let (Some(sp), Some(sq)) = (
-                pos.left_out.iter().position(|&x| x == f),
-                ori.left_out.iter().position(|&x| x == f),
-            ) else {
-                continue;
-            };
-            let mut others = total.clone();
-            for &fr in fold.iter() {
-                for c in cell[fr * k..(fr + 1) * k].iter().flatten() {
-                    others[*c] -= 1;
-                }
-            }
-            let occupied: Vec<bool> = others.iter().map(|&n| n > 0).collect();
-            let d2 = squared_distances(&occupied, grid.dims);
-            for &fr in fold.iter().step_by(stride) {
-                let mut ok = true;
-                for s in 0..k {
-                    let (p, q) = (&data.p[fr * k + s], &data.q[fr * k + s]);
-                    let (mut fp, mut v, z) = model.fields_at(p, &mut phi);
-                    model.sensor(z, p, &mut phi, &mut w[s]);
-                    for (field, (slot, into)) in [(sp, &mut fp), (sq, &mut v)].into_iter().enumerate() {
-                        let proj = &w[s].proj(field);
-                        if w[s].block(field) == b && !proj.is_empty() {
-                            let nf = proj.len() / 3;
-                            for c in 0..3 {
-                                into[c] += proj[c * nf + slot] / scale;
-                            }
-                        }
-                    }
-                    match model.corrected_by(p, q, &fp, &v) {
-                        Some((a, b)) => (cp[s], cq[s]) = (a, b),
-                        None => ok = false,
-                    }
-                    far[s] = cell[fr * k + s].map_or(WIDENING_CAP_MM, |c| {
-                        (d2[c].sqrt() * WIDENING_CELL_MM).min(WIDENING_CAP_MM)
-                    });
-                }
-                if !ok {
-                    continue;
-                }
-                for pr in &pairs {
-                    let (pi, pj) = (data.p[fr * k + pr.i], data.p[fr * k + pr.j]);
-                    let dir = (pj - pi) / (pj - pi).norm().max(1e-300);
-                    let Some(parts) = ev.pair_parts(&w[pr.i], &w[pr.j], &dir, ((pi + pj) / 2.0).norm()) else {
-                        continue;
-                    };
-                    let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
-                    let need = [e.distance_mm, e.rotation_deg]
-                        .iter()
-                        .zip(parts)
-                        .map(|(e, [n, c])| e / n.hypot(c))
-                        .collect::<Vec<_>>();
-                    if need.iter().all(|x| x.is_finite()) {
-                        needed.push((far[pr.i].max(far[pr.j]), [need[0], need[1]]));
+        // the folds in parallel, their pairs gathered in fold order
+        let per_fold: Vec<Vec<(f64, [f64; 2])>> = folds
+            .par_iter()
+            .enumerate()
+            .map(|(f, fold)| {
+                let (Some(sp), Some(sq)) = (
+                    pos.left_out.iter().position(|&x| x == f),
+                    ori.left_out.iter().position(|&x| x == f),
+                ) else {
+                    return Vec::new();
+                };
+                let mut others = total.clone();
+                for &fr in fold.iter() {
+                    for c in cell[fr * k..(fr + 1) * k].iter().flatten() {
+                        others[*c] -= 1;
                     }
                 }
-            }
-        }
+                let held_cells = fold
+                    .iter()
+                    .step_by(stride)
+                    .flat_map(|&fr| cell[fr * k..(fr + 1) * k].iter().flatten());
+                let distance = FoldDistances::new(&grid, &others, held_cells);
+                let held = HeldOut {
+                    data,
+                    model,
+                    ev,
+                    pairs: &pairs,
+                    block: b,
+                    slots: [sp, sq],
+                    scale,
+                };
+                fold.iter()
+                    .step_by(stride)
+                    .flat_map(|&fr| {
+                        let far: Vec<f64> = (0..k)
+                            .map(|s| cell[fr * k + s].map_or(WIDENING_CAP_MM, |c| distance.at(c)))
+                            .collect();
+                        held.ratios(fr, &far)
+                    })
+                    .collect()
+            })
+            .collect();
+        needed.extend(per_fold.into_iter().flatten());
     }
     needed.sort_by(|a, b| a.0.total_cmp(&b.0));
     let groups = bins(&needed, |e| e.0, WIDENING_CELL_MM, WIDENING_BIN_PAIRS);
@@ -397,6 +390,129 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
         out.orientation.push(running_o);
     }
     out
+}
+
+/// The distances (mm, to [`WIDENING_CAP_MM`]) from a fold's held-out cells to the
+/// other folds' cells: the distance transform of the grid cropped to the held-out cells'
+/// box and the cap around it (an occupied cell beyond the crop is farther than the cap
+/// from every held-out cell, so the crop changes no distance).
+struct FoldDistances {
+    dims: [usize; 3],
+    lo: [usize; 3],
+    crop: [usize; 3],
+    d2: Vec<f64>,
+}
+
+impl FoldDistances {
+    fn new<'a>(grid: &Grid, others: &[u32], held: impl Iterator<Item = &'a usize>) -> FoldDistances {
+        let dims = grid.dims;
+        let xyz = |c: usize| [c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])];
+        let (mut lo, mut hi) = ([usize::MAX; 3], [0usize; 3]);
+        for &c in held {
+            let p = xyz(c);
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        if lo[0] == usize::MAX {
+            return FoldDistances {
+                dims,
+                lo: [0; 3],
+                crop: [0; 3],
+                d2: Vec::new(),
+            };
+        }
+        let pad = (WIDENING_CAP_MM / WIDENING_CELL_MM).ceil() as usize;
+        let lo = lo.map(|l| l.saturating_sub(pad));
+        let crop = [0, 1, 2].map(|a| (hi[a] + pad).min(dims[a] - 1) - lo[a] + 1);
+        let mut occupied = vec![false; crop[0] * crop[1] * crop[2]];
+        for z in 0..crop[2] {
+            for y in 0..crop[1] {
+                for x in 0..crop[0] {
+                    let full = (lo[0] + x) + dims[0] * ((lo[1] + y) + dims[1] * (lo[2] + z));
+                    occupied[x + crop[0] * (y + crop[1] * z)] = others[full] > 0;
+                }
+            }
+        }
+        FoldDistances {
+            dims,
+            lo,
+            crop,
+            d2: squared_distances(&occupied, crop),
+        }
+    }
+
+    /// The distance of held-out cell `c` (an index of the full grid).
+    fn at(&self, c: usize) -> f64 {
+        let d = self.dims;
+        let p = [c % d[0], (c / d[0]) % d[1], c / (d[0] * d[1])];
+        let q = [0, 1, 2].map(|a| p[a].wrapping_sub(self.lo[a]));
+        if (0..3).any(|a| q[a] >= self.crop[a]) {
+            return WIDENING_CAP_MM;
+        }
+        let i = q[0] + self.crop[0] * (q[1] + self.crop[1] * q[2]);
+        (self.d2[i].sqrt() * WIDENING_CELL_MM).min(WIDENING_CAP_MM)
+    }
+}
+
+/// One fold's held-out frames, corrected by the model without the fold.
+struct HeldOut<'a> {
+    data: &'a FitData,
+    model: &'a CompiledModel,
+    ev: &'a Evaluator,
+    pairs: &'a [Pair],
+    block: usize,
+    /// The fold's stored change, per field (position, orientation).
+    slots: [usize; 2],
+    /// `√((F − 1)/F)`, by which the stored changes are scaled.
+    scale: f64,
+}
+
+impl HeldOut<'_> {
+    /// Frame `fr`'s pairs: (the farther sensor's distance in `far`, its errors over their
+    /// unwidened bounds); none when a pose cannot be corrected.
+    fn ratios(&self, fr: usize, far: &[f64]) -> Vec<(f64, [f64; 2])> {
+        let (data, model, k) = (self.data, self.model, self.data.k);
+        let mut phi = vec![0.0; model.basis.len()];
+        let mut w = vec![Sensor::default(); k];
+        let (mut cp, mut cq) = (vec![Vec3::zeros(); k], vec![Quat::identity(); k]);
+        for s in 0..k {
+            let (p, q) = (&data.p[fr * k + s], &data.q[fr * k + s]);
+            let (mut fp, mut v, z) = model.fields_at(p, &mut phi);
+            model.sensor(z, p, &mut phi, &mut w[s]);
+            for (field, into) in [&mut fp, &mut v].into_iter().enumerate() {
+                let proj = w[s].proj(field);
+                if w[s].block(field) == self.block && !proj.is_empty() {
+                    let nf = proj.len() / 3;
+                    for c in 0..3 {
+                        into[c] += f64::from(proj[c * nf + self.slots[field]]) / self.scale;
+                    }
+                }
+            }
+            match model.corrected_by(p, q, &fp, &v) {
+                Some((a, b)) => (cp[s], cq[s]) = (a, b),
+                None => return Vec::new(),
+            }
+        }
+        let mut out = Vec::with_capacity(self.pairs.len());
+        for pr in self.pairs {
+            let (pi, pj) = (data.p[fr * k + pr.i], data.p[fr * k + pr.j]);
+            let dir = (pj - pi) / (pj - pi).norm().max(1e-300);
+            let Some(parts) = self.ev.pair_parts(&w[pr.i], &w[pr.j], &dir, ((pi + pj) / 2.0).norm()) else {
+                continue;
+            };
+            let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
+            let ratio = [
+                e.distance_mm / parts[0][0].hypot(parts[0][1]),
+                e.rotation_deg / parts[1][0].hypot(parts[1][1]),
+            ];
+            if ratio.iter().all(|x| x.is_finite()) {
+                out.push((far[pr.i].max(far[pr.j]), ratio));
+            }
+        }
+        out
+    }
 }
 
 /// The calibration sensors' positions as occupied cells.

@@ -253,16 +253,30 @@ impl NoiseModel {
 /// One field's covariance, ready to evaluate.
 #[derive(Clone, Debug, PartialEq)]
 struct Compiled {
-    /// Per block: its size, its zones, and its fold changes term-major: term `t`'s row holds
-    /// `d_fc[t]` for every component `c` and fold `f` (component-major), so that the
-    /// projections of a `J` are a sum of rows scaled by `J_t`.
-    blocks: Vec<(usize, Vec<BlockZone>, Vec<f64>)>,
-    /// Per block: the gauge's part of every projection, `Σ_{t≥1} φ_t(0) d_fc[t]` of the
-    /// reference zone's rows (zeros when its constant is a column).
-    gauge: Vec<Vec<f64>>,
+    blocks: Vec<CompiledBlock>,
     /// Per zone: its block.
     block_of: Vec<usize>,
 }
+
+/// One block's fold changes, term-major: term `t`'s row holds `d_fc[t]` for every
+/// component `c` and fold `f` (component-major, `width = 3F` values, padded with zeros to
+/// `stride`, a multiple of the widest vector), so that the projections of a `J` are a sum
+/// of rows scaled by `J_t`. In single precision: a projection is a sum of 34 products, its
+/// relative error ~1e-7, and the bounds are stored to 1 µm.
+#[derive(Clone, Debug, PartialEq)]
+struct CompiledBlock {
+    columns: usize,
+    zones: Vec<BlockZone>,
+    width: usize,
+    stride: usize,
+    rows: Vec<f32>,
+    /// The gauge's part of every projection, `Σ_{t≥1} φ_t(0) d_fc[t]` of the reference
+    /// zone's rows (zeros when its constant is a column).
+    gauge: Vec<f32>,
+}
+
+/// Rows are padded to a multiple of this many values (16 single-precision lanes: AVX-512).
+const LANES: usize = 16;
 
 impl Compiled {
     fn new(covs: &[BlockCovariance], zones: usize, phi0: &[f64]) -> Result<Compiled, UncertaintyError> {
@@ -270,18 +284,19 @@ impl Compiled {
         let mut blocks = Vec::new();
         for (b, c) in covs.iter().enumerate() {
             let n = c.columns;
-            let rows: Vec<&Vec<f64>> = (0..3).flat_map(|k| c.component(k)).collect();
-            if let Some(d) = rows.iter().find(|d| d.len() != n) {
+            let changes: Vec<&Vec<f64>> = (0..3).flat_map(|k| c.component(k)).collect();
+            if let Some(d) = changes.iter().find(|d| d.len() != n) {
                 return Err(UncertaintyError::Fold {
                     columns: n,
                     found: d.len(),
                 });
             }
-            let width = rows.len();
-            let mut flat = vec![0.0; n * width];
-            for (k, d) in rows.iter().enumerate() {
+            let width = changes.len();
+            let stride = width.div_ceil(LANES) * LANES;
+            let mut rows = vec![0.0f32; n * stride];
+            for (k, d) in changes.iter().enumerate() {
                 for (t, &x) in d.iter().enumerate() {
-                    flat[t * width + k] = x;
+                    rows[t * stride + k] = x as f32;
                 }
             }
             for z in &c.zones {
@@ -290,35 +305,30 @@ impl Compiled {
                 }
                 block_of[z.zone] = b;
             }
-            blocks.push((n, c.zones.clone(), flat));
+            let mut gauge = vec![0.0f32; stride];
+            let reference = &c.zones[0];
+            if reference.skip == 1 && phi0.len() > 1 {
+                let terms = (phi0.len() - 1).min(n - reference.offset);
+                pulp::Arch::new().dispatch(Project {
+                    rows: &rows[reference.offset * stride..],
+                    stride,
+                    v: &phi0[1..1 + terms],
+                    out: &mut gauge,
+                });
+            }
+            blocks.push(CompiledBlock {
+                columns: n,
+                zones: c.zones.clone(),
+                width,
+                stride,
+                rows,
+                gauge,
+            });
         }
         if let Some(z) = block_of.iter().position(|&b| b == usize::MAX) {
             return Err(UncertaintyError::Zone(z));
         }
-        let gauge = blocks
-            .iter()
-            .map(|(n, zones, flat)| {
-                let width = flat.len() / (*n).max(1);
-                let mut g = vec![0.0; width];
-                let reference = &zones[0];
-                if reference.skip == 1 && phi0.len() > 1 {
-                    let terms = (phi0.len() - 1).min(n - reference.offset);
-                    pulp::Arch::new().dispatch(Project {
-                        rows: &flat[reference.offset * width..],
-                        width,
-                        v: &phi0[1..1 + terms],
-                        scale: 1.0,
-                        out: &mut g,
-                    });
-                }
-                g
-            })
-            .collect();
-        Ok(Compiled {
-            blocks,
-            gauge,
-            block_of,
-        })
+        Ok(Compiled { blocks, block_of })
     }
 
     /// `J`, the derivative of a zone-`z` sensor's field value (basis values `phi`; `phi0`
@@ -327,11 +337,11 @@ impl Compiled {
     #[cfg(test)]
     fn jacobian(&self, z: usize, phi: &[f64], phi0: &[f64], j: &mut Vec<f64>) -> usize {
         let b = self.block_of[z];
-        let (n, zones, _) = &self.blocks[b];
+        let block = &self.blocks[b];
         j.clear();
-        j.resize(*n, 0.0);
-        let reference = &zones[0];
-        for bz in zones.iter().filter(|bz| bz.zone == z) {
+        j.resize(block.columns, 0.0);
+        let reference = &block.zones[0];
+        for bz in block.zones.iter().filter(|bz| bz.zone == z) {
             for t in bz.skip..phi.len() {
                 j[bz.offset + t - bz.skip] += phi[t];
             }
@@ -345,22 +355,20 @@ impl Compiled {
         b
     }
 
-    /// `d_fc · J` of a zone-`z` sensor with basis values `phi`, without
-    /// forming `J`: its zone's rows of the fold changes scaled by `φ_t`, less the gauge's
-    /// (the reference zone's rows scaled by `φ_t(0)`); returns the block.
-    fn project_phi(&self, z: usize, phi: &[f64], out: &mut Vec<f64>) -> usize {
+    /// `d_fc · J` of a zone-`z` sensor with basis values `phi`, without forming `J`: its
+    /// zone's rows of the fold changes scaled by `φ_t`, less the gauge's part; into `out`
+    /// (`stride` values, the first `width` meaningful); returns the block.
+    fn project_phi(&self, z: usize, phi: &[f64], out: &mut Vec<f32>) -> usize {
         let b = self.block_of[z];
-        let (n, zones, flat) = &self.blocks[b];
-        let width = flat.len() / (*n).max(1);
+        let block = &self.blocks[b];
         out.clear();
-        out.extend(self.gauge[b].iter().map(|g| -g));
+        out.extend(block.gauge.iter().map(|g| -g));
         let arch = pulp::Arch::new();
-        for bz in zones.iter().filter(|bz| bz.zone == z) {
+        for bz in block.zones.iter().filter(|bz| bz.zone == z) {
             arch.dispatch(Project {
-                rows: &flat[bz.offset * width..],
-                width,
+                rows: &block.rows[bz.offset * block.stride..],
+                stride: block.stride,
                 v: &phi[bz.skip..],
-                scale: 1.0,
                 out,
             });
         }
@@ -368,40 +376,44 @@ impl Compiled {
     }
 
     /// `d_fc · v` for every component `c` and fold `f` (component-major), `v` over block
-    /// `b`'s columns, into `out`.
+    /// `b`'s columns, into `out` (`width` values).
     #[cfg(test)]
-    fn project(&self, b: usize, v: &[f64], out: &mut Vec<f64>) {
-        let (n, _, flat) = &self.blocks[b];
-        let width = flat.len() / (*n).max(1);
+    fn project(&self, b: usize, v: &[f64], out: &mut Vec<f32>) {
+        let block = &self.blocks[b];
         out.clear();
-        out.resize(width, 0.0);
+        out.resize(block.stride, 0.0);
         pulp::Arch::new().dispatch(Project {
-            rows: flat,
-            width,
+            rows: &block.rows,
+            stride: block.stride,
             v,
-            scale: 1.0,
             out,
         });
+        out.truncate(block.width);
     }
 
-    /// The variance per component of projections from [`Self::project`], inflated by
-    /// `(t_{F−1} / z)²` for the jackknife's `F − 1` degrees of freedom (so that a normal
-    /// bound from it is Student's).
-    fn variance(p: &[f64]) -> [f64; 3] {
+    /// The variance per component of projections from [`Self::project`] (`3F` values),
+    /// inflated by `(t_{F−1} / z)²` for the jackknife's `F − 1` degrees of freedom (so that
+    /// a normal bound from it is Student's).
+    fn variance(p: &[f32]) -> [f64; 3] {
         let k = p.len() / 3;
         let inflation = student_inflation(k.saturating_sub(1));
-        [0, 1, 2].map(|c| inflation * p[c * k..(c + 1) * k].iter().map(|x| x * x).sum::<f64>())
+        [0, 1, 2].map(|c| {
+            inflation
+                * p[c * k..(c + 1) * k]
+                    .iter()
+                    .map(|&x| f64::from(x) * f64::from(x))
+                    .sum::<f64>()
+        })
     }
 }
 
-/// `out += scale Σ_t v_t rows[t]` (rows of `width` values), in vectors of the
-/// processor's width (chosen at run time by `pulp`, as the fit's kernels).
+/// `out += Σ_t v_t rows[t]` (rows of `stride` values, a multiple of the vector width), in
+/// vectors of the processor's width (chosen at run time by `pulp`, as the fit's kernels).
 struct Project<'a> {
-    rows: &'a [f64],
-    width: usize,
+    rows: &'a [f32],
+    stride: usize,
     v: &'a [f64],
-    scale: f64,
-    out: &'a mut [f64],
+    out: &'a mut [f32],
 }
 
 impl pulp::WithSimd for Project<'_> {
@@ -409,17 +421,17 @@ impl pulp::WithSimd for Project<'_> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) {
-        let (oh, ot) = S::as_mut_simd_f64s(self.out);
+        let (oh, ot) = S::as_mut_simd_f32s(self.out);
         for (t, &vt) in self.v.iter().enumerate() {
             if vt == 0.0 {
                 continue;
             }
-            let vt = self.scale * vt;
-            let row = &self.rows[t * self.width..(t + 1) * self.width];
-            let (rh, rt) = S::as_simd_f64s(row);
-            let w = simd.splat_f64s(vt);
+            let vt = vt as f32;
+            let row = &self.rows[t * self.stride..(t + 1) * self.stride];
+            let (rh, rt) = S::as_simd_f32s(row);
+            let w = simd.splat_f32s(vt);
             for (o, r) in oh.iter_mut().zip(rh) {
-                *o = simd.mul_add_e_f64s(w, *r, *o);
+                *o = simd.mul_add_e_f32s(w, *r, *o);
             }
             for (o, r) in ot.iter_mut().zip(rt) {
                 *o += vt * *r;
@@ -447,7 +459,9 @@ pub struct Evaluator {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Sensor {
     block: [usize; 2],
-    proj: [Vec<f64>; 2],
+    /// Per field, its projections (`width` values, then padding).
+    proj: [Vec<f32>; 2],
+    width: [usize; 2],
 }
 
 impl Sensor {
@@ -457,8 +471,8 @@ impl Sensor {
     }
 
     /// Field `k`'s projections on the fold changes (component-major, then fold).
-    pub fn proj(&self, k: usize) -> &[f64] {
-        &self.proj[k]
+    pub fn proj(&self, k: usize) -> &[f32] {
+        &self.proj[k][..self.width[k]]
     }
 }
 
@@ -507,6 +521,7 @@ impl Evaluator {
         };
         for (k, field) in [position, orientation].into_iter().enumerate() {
             out.block[k] = field.project_phi(z, phi, &mut out.proj[k]);
+            out.width[k] = field.blocks[out.block[k]].width;
         }
         true
     }
@@ -535,8 +550,8 @@ impl Evaluator {
         if self.fields.is_none() {
             return (f64::NAN, f64::NAN);
         }
-        let vp = Compiled::variance(&s.proj[0]);
-        let vq = Compiled::variance(&s.proj[1]);
+        let vp = Compiled::variance(s.proj(0));
+        let vq = Compiled::variance(s.proj(1));
         (
             stored(widen[0] * norm_bound(&vp), false),
             stored(widen[1] * 2.0 * norm_bound(&vq).to_degrees(), true),
@@ -546,15 +561,17 @@ impl Evaluator {
     /// The variance of `δf(p_j) − δf(p_i)` per component (sensors of independent blocks:
     /// the sum of both).
     fn pair_variance(field: usize, i: &Sensor, j: &Sensor) -> [f64; 3] {
-        let (pi, pj) = (&i.proj[field], &j.proj[field]);
+        let (pi, pj) = (i.proj(field), j.proj(field));
         if i.block[field] == j.block[field] {
             let k = pi.len() / 3;
+            let inflation = student_inflation(k.saturating_sub(1));
             [0, 1, 2].map(|c| {
-                pi[c * k..(c + 1) * k]
-                    .iter()
-                    .zip(&pj[c * k..(c + 1) * k])
-                    .map(|(a, b)| (b - a) * (b - a))
-                    .sum()
+                inflation
+                    * pi[c * k..(c + 1) * k]
+                        .iter()
+                        .zip(&pj[c * k..(c + 1) * k])
+                        .map(|(&a, &b)| (f64::from(b) - f64::from(a)).powi(2))
+                        .sum::<f64>()
             })
         } else {
             let (a, b) = (Compiled::variance(pi), Compiled::variance(pj));
@@ -687,13 +704,17 @@ mod tests {
         c.jacobian(0, &[1.0, 1.0, 1.0], &[1.0, 1.0, 1.0], &mut j);
         c.project(0, &j, &mut p);
         assert_eq!(Compiled::variance(&p), [0.0; 3]);
-        // without forming J: the same projections
-        for phi in [[1.0, 3.0, 5.0], [0.5, -2.0, 7.0]] {
+        // without forming J: the same projections (to single precision)
+        for phi in [[1.0, 3.0, 5.0], [0.5, -2.0, 7.1]] {
             c.jacobian(0, &phi, &[1.0, 1.0, 1.0], &mut j);
             c.project(0, &j, &mut p);
             let mut q = Vec::new();
             assert_eq!(c.project_phi(0, &phi, &mut q), 0);
-            assert_eq!(p, q);
+            assert_eq!(q.len(), LANES, "padded");
+            assert!(q[6..].iter().all(|&x| x == 0.0), "{q:?}");
+            for (a, b) in p.iter().zip(&q) {
+                assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{p:?} {q:?}");
+            }
         }
         let mut bad = cov;
         bad.x[1].push(0.0);

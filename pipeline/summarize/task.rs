@@ -8,6 +8,8 @@
 //! reading the validation sessions again for as many passes as its exact quantiles need,
 //! so the memory does not grow with the number of sessions.
 
+use rayon::prelude::*;
+
 use crate::common::provenance::Provenance;
 use crate::config::raw::RawRole;
 use crate::config::variants::Variant;
@@ -216,21 +218,19 @@ fn draw_figures(
     ws: &Workspace,
 ) -> Result<(), SummarizeError> {
     let dir = layout::variant_dir(ws.out(), &variant.name);
-    let draw = |c: Canvas, stem: &str| {
-        let p = layout::figure(&dir, stem);
-        crate::figures::charts::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))
-    };
+    // the canvases first, then drawn (SVG and PNG) in parallel: each is its own files
+    let mut canvases: Vec<(Canvas, String)> = Vec::new();
     let title = format!(
         "{}, variant {}: pair errors by distance from the transmitter",
         study.name, variant.name
     );
     if let Some(c) = figures::distance_figure(&title, rows) {
-        draw(c, "error-vs-distance")?;
+        canvases.push((c, "error-vs-distance".into()));
     }
     for (id, sample) in &frames.pairs {
         let title = format!("{}, calibration session {id}: frames coloured by error", study.name);
         if let Some(c) = figures::frames_figure(&title, "mean distance error before correction (mm)", sample) {
-            draw(c, &format!("frames-{id}"))?;
+            canvases.push((c, format!("frames-{id}")));
         }
     }
     // where the correction holds: its own uncertainty over the calibration box
@@ -239,7 +239,7 @@ fn draw_figures(
         let points: Vec<FramePoint> = frames.pairs.iter().flat_map(|(_, s)| s.shown.iter().copied()).collect();
         let title = format!("{}, variant {}: where the correction holds", study.name, variant.name);
         if let Some(c) = figures::uncertainty_figure(&title, model, &points, variant.stages.map_bound_mm) {
-            draw(c, "uncertainty-map")?;
+            canvases.push((c, "uncertainty-map".into()));
         }
     }
     // annex VI's map on the absolute error, for calibration sessions with a truth
@@ -249,8 +249,17 @@ fn draw_figures(
             study.name
         );
         if let Some(c) = figures::frames_figure(&title, "mean absolute position error before correction (mm)", sample) {
-            draw(c, &format!("absolute-frames-{id}"))?;
+            canvases.push((c, format!("absolute-frames-{id}")));
         }
     }
+    let drawn: Vec<Result<(), IoError>> = canvases
+        .into_par_iter()
+        .map(|(c, stem)| {
+            let p = layout::figure(&dir, &stem);
+            crate::figures::charts::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))
+        })
+        .collect();
+    // the first failure in drawing order
+    drawn.into_iter().collect::<Result<Vec<()>, IoError>>()?;
     Ok(())
 }
