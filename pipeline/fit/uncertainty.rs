@@ -28,7 +28,8 @@ use crate::fit::prepare::{Block, Prepared};
 use crate::model::coverage::{Grid, squared_distances};
 use crate::model::file::CompiledModel;
 use crate::model::uncertainty::{
-    BlockCovariance, BlockZone, Coverage, Evaluator, NoiseModel, Sensor, Widening, quantile,
+    BlockCovariance, BlockZone, Coverage, Evaluator, NoiseModel, Sensor, WIDENING_CAP_MM, WIDENING_CELL_MM, Widening,
+    quantile,
 };
 use rayon::prelude::*;
 
@@ -40,11 +41,8 @@ pub const COVERAGE_CELL_MM: f64 = 10.0;
 /// thinner bin is merged with its neighbour).
 const NOISE_BIN_MM: f64 = 50.0;
 const NOISE_BIN_PAIRS: usize = 200;
-/// Cell edge of the widening's distances to the calibration data, mm, the distance they
-/// are counted to, the fewest held-out pairs a bin of them holds, and the most held-out
-/// frames of a block (every `frames / HELD_OUT_FRAMES`-th of each fold).
-pub const WIDENING_CELL_MM: f64 = 20.0;
-pub const WIDENING_CAP_MM: f64 = 200.0;
+/// The fewest held-out pairs a bin of the widening holds, and the most held-out frames of a
+/// block (every `frames / HELD_OUT_FRAMES`-th of each fold).
 const WIDENING_BIN_PAIRS: usize = 200;
 const HELD_OUT_FRAMES: usize = 4096;
 
@@ -162,15 +160,16 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
     let k = data.k;
     // (mean distance, distance error, rotation error) of every calibration pair, frames in
     // parallel chunks gathered in order
-    let chunks: Vec<Vec<PairNoise>> = (0..data.frames())
-        .collect::<Vec<_>>()
-        .par_chunks(4096)
-        .map(|frames| {
+    let per = 4096;
+    let chunks: Vec<Vec<PairNoise>> = (0..data.frames().div_ceil(per))
+        .into_par_iter()
+        .map(|c| {
+            let frames = c * per..((c + 1) * per).min(data.frames());
             let mut phi = vec![0.0; model.basis.len()];
             let mut out = Vec::with_capacity(frames.len() * pairs.len());
             let mut cp = vec![Vec3::zeros(); k];
             let mut cq = vec![Quat::identity(); k];
-            for &f in frames {
+            for f in frames {
                 let mut ok = true;
                 for s in 0..k {
                     let c = model.correct(&data.p[f * k + s], &data.q[f * k + s], &mut phi);
@@ -296,9 +295,7 @@ fn growth(r: &[f64], v: &[f64]) -> f64 {
 /// adds. At least 1 and non-decreasing with the distance. `model` is the fitted model
 /// with its unwidened uncertainty.
 pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &FieldCovariance) -> Widening {
-    let mut none = Widening::none();
-    none.cell_mm = WIDENING_CELL_MM;
-    none.cap_mm = WIDENING_CAP_MM;
+    let none = Widening::none();
     let Some(ev) = model.uncertainty.as_ref().filter(|e| e.has_covariance()) else {
         return none;
     };

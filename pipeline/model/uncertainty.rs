@@ -136,12 +136,17 @@ pub struct Widening {
     pub orientation: Vec<f64>,
 }
 
+/// Cell edge of the widening's distances to the calibration data, mm, and the distance
+/// they are counted to (what the fit writes; a model file says its own).
+pub const WIDENING_CELL_MM: f64 = 20.0;
+pub const WIDENING_CAP_MM: f64 = 200.0;
+
 impl Widening {
-    /// No widening (a model without held-out folds).
+    /// No widening (a model without held-out folds), on the fit's grid.
     pub fn none() -> Widening {
         Widening {
-            cell_mm: 20.0,
-            cap_mm: 200.0,
+            cell_mm: WIDENING_CELL_MM,
+            cap_mm: WIDENING_CAP_MM,
             edges_mm: Vec::new(),
             pairs: Vec::new(),
             position: Vec::new(),
