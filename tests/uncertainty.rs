@@ -48,6 +48,36 @@ fn assert_calibrated(out: &Path, variant: &str) -> Vec<(String, String, u64, f64
     rows
 }
 
+/// Over the validation sessions (ids starting `val`), the pairs of the frames the volume
+/// filters dropped (never in the fit, beyond its volume): how many, and the % of their
+/// distance and rotation errors within their bounds (via polars).
+fn beyond_volume(out: &Path, variant: &str) -> (f64, f64, f64) {
+    let script = format!(
+        "import polars as pl, glob\nps = []\nfor d in sorted(glob.glob({:?} + '/val*/')):\n    s = pl.read_parquet(d + 'selection.parquet')\n    ps.append(pl.read_parquet(d + 'pairs.parquet').join(s, on=['session', 'frame']))\np = pl.concat(ps).filter(pl.col('status').is_in(['radius', 'half_space']))\nd = (pl.col('distance_error_after_mm').abs() <= pl.col('distance_error_bound_mm')).mean() * 100\nr = (pl.col('rotation_error_after_deg').abs() <= pl.col('rotation_error_bound_deg')).mean() * 100\nv = p.select(pl.len(), d, r).row(0)\nprint(*v)",
+        out.join(format!("variants/{variant}/sessions")).to_str().unwrap()
+    );
+    let o = python().args(["-c", &script]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Vec<f64> = String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    (v[0], v[1], v[2])
+}
+
+/// The bounds beyond the calibration's volume (not an issue target: the design's claim,
+/// ARCHITECTURE.md "Beyond the data"): at least 75 % of the validation pairs there within
+/// their bounds when there are 200 or more (measured 80.8–100 %; 71 % / 48 % on the
+/// sample sessions before the frames beyond the volume measured the widening).
+fn assert_beyond((pairs, distance, rotation): (f64, f64, f64)) {
+    if pairs >= 200.0 {
+        assert!(
+            distance >= 75.0 && rotation >= 75.0,
+            "{pairs} pairs: {distance} % / {rotation} %"
+        );
+    }
+}
+
 /// Mean record uncertainty inside and outside the calibration box, and the share
 /// extrapolated, of a corrected table (via polars).
 fn record_means(corrected: &Path) -> (f64, f64, f64) {
@@ -74,12 +104,14 @@ fn the_bounds_hold_on_the_sample_sessions_and_the_uncertainty_grows_outside_the_
     assert_eq!(r.code, 0, "{}", r.all());
     let rows = assert_calibrated(&out, "default");
     eprintln!("sample sessions, pooled validation coverage: {rows:?}");
+    let beyond = beyond_volume(&out, "default");
+    eprintln!("sample sessions, validation pairs beyond the volume (pairs, distance %, rotation %): {beyond:?}");
+    assert_beyond(beyond);
     let (inside, outside, _) = record_means(&out.join("variants/default/sessions/cal/corrected.parquet"));
     eprintln!("calibration session: mean position bound {inside:.3} mm inside the box, {outside:.3} outside");
-    // measured 1.37 mm inside, 2.71 outside (1.98 ×; 1.93 × before the widening beyond
-    // the data): the issue asks for 2 × — not met (ARCHITECTURE.md, "The correction's own
-    // error"); asserted at its measured floor
-    assert!(outside >= 1.97 * inside, "{inside} inside, {outside} outside");
+    // measured 1.38 mm inside, 10.55 outside (7.6 ×; 1.98 × before the frames beyond the
+    // calibration's volume measured the widening there): the issue asks for 2 ×
+    assert!(outside >= 2.0 * inside, "{inside} inside, {outside} outside");
     // the summaries say it too
     let md = std::fs::read_to_string(out.join("variants/default/summary.md")).unwrap();
     assert!(md.contains("## Coverage of the 95 % pair bounds"), "{md}");
@@ -192,6 +224,9 @@ fn check_scene(scene: &Scene, seed: u64) -> Vec<(String, String, u64, f64)> {
     assert_eq!(r.code, 0, "{}", r.all());
     let rows = coverage(&d.join("out"), "default", "pooled");
     eprintln!("scene of seed {seed}, pooled validation coverage: {rows:?}");
+    let beyond = beyond_volume(&d.join("out"), "default");
+    eprintln!("scene of seed {seed}, validation pairs beyond the volume (pairs, distance %, rotation %): {beyond:?}");
+    assert_beyond(beyond);
     assert_calibrated(&d.join("out"), "default")
 }
 

@@ -194,24 +194,28 @@ fn late_fate(inp: &FilterInput, params: &FilterParams, f: usize) -> Fate {
     }) {
         Some(DropReason::HalfSpace)
     } else {
-        let e = inp.errors.frame(f);
-        let reduce = |g: fn(&PairErrors) -> f64| match params.reduce {
-            Reduce::Max => e.iter().map(g).fold(0.0, f64::max),
-            Reduce::Mean => e.iter().map(g).sum::<f64>() / e.len() as f64,
-        };
-        if params
-            .max_distance_error_mm
-            .is_some_and(|m| reduce(|x| x.distance_mm) > m)
-        {
-            Some(DropReason::DistanceError)
-        } else if params
-            .max_rotation_error_deg
-            .is_some_and(|m| reduce(|x| x.rotation_deg) > m)
-        {
-            Some(DropReason::RotationError)
-        } else {
-            None
-        }
+        error_fate(params, inp.errors.frame(f))
+    }
+}
+
+/// The pair-error filters' fate of a frame with pair errors `e` (`None`: it passes them).
+pub fn error_fate(params: &FilterParams, e: &[PairErrors]) -> Fate {
+    let reduce = |g: fn(&PairErrors) -> f64| match params.reduce {
+        Reduce::Max => e.iter().map(g).fold(0.0, f64::max),
+        Reduce::Mean => e.iter().map(g).sum::<f64>() / e.len() as f64,
+    };
+    if params
+        .max_distance_error_mm
+        .is_some_and(|m| reduce(|x| x.distance_mm) > m)
+    {
+        Some(DropReason::DistanceError)
+    } else if params
+        .max_rotation_error_deg
+        .is_some_and(|m| reduce(|x| x.rotation_deg) > m)
+    {
+        Some(DropReason::RotationError)
+    } else {
+        None
     }
 }
 

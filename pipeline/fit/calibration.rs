@@ -1,11 +1,15 @@
 //! The fit's input, gathered from the output folder: every kept frame of the calibration
 //! sessions (their aligned poses, the object's stations in object order) and, for the
-//! direct fit, each sensor's registered truth.
+//! direct fit, each sensor's registered truth; and the frames the volume filters alone
+//! dropped, on which the fit measures how its bounds widen beyond the data
+//! (`fit::uncertainty::widening`).
 
 use crate::common::geometry::{Quat, Vec3};
+use crate::common::metrics::{PairErrors, pair_errors};
 use crate::common::object::MissingStation;
 use crate::config::study::Session;
 use crate::config::variants::Variant;
+use crate::filter::rules::{DropReason, error_fate};
 use crate::fit::data::FitData;
 use crate::io::error::IoError;
 use crate::io::parquet::read::read_metadata;
@@ -25,6 +29,10 @@ pub struct Calibration {
     pub truth_q: Vec<Quat>,
     /// Each session, its source file and the frames it gave.
     pub sources: Vec<SourceSession>,
+    /// The frames dropped for where they are (`radius`, `half_space`) that the pair-error
+    /// filters would have kept: measured beyond the fitted volume, never fitted. Empty for
+    /// a direct fit.
+    pub beyond: FitData,
 }
 
 /// Why the calibration frames cannot be gathered.
@@ -53,6 +61,10 @@ pub fn gather(
             k: object.stations.len(),
             ..FitData::default()
         },
+        beyond: FitData {
+            k: object.stations.len(),
+            ..FitData::default()
+        },
         ..Calibration::default()
     };
     for s in sessions {
@@ -77,7 +89,8 @@ pub fn gather(
 }
 
 /// Appends a session's kept frames (the object's stations in object order) to the fit's
-/// data, chunk by chunk; returns how many.
+/// data, and its frames beyond the volume to [`Calibration::beyond`], chunk by chunk;
+/// returns how many kept.
 fn gather_kept(
     ws: &Workspace,
     variant: &Variant,
@@ -86,27 +99,48 @@ fn gather_kept(
     c: &mut Calibration,
 ) -> Result<usize, CalibrationError> {
     let t = ws.tables(s)?;
+    let params = &variant.stages.filter_calibration;
+    let pairs = object.pairs();
     let mut kept = 0;
     crate::chunks::map_ordered(
         t.chunks(),
-        |j| -> Result<(Vec<Vec3>, Vec<Quat>), CalibrationError> {
+        |j| -> Result<[FitData; 2], CalibrationError> {
             let aligned = t.aligned(variant.stages.align, j)?;
             let frames = &aligned.0;
             let fates = t.selection(&variant.name, j)?;
             let map = object.station_map(&frames.stations)?;
-            let (mut p, mut q) = (Vec::new(), Vec::new());
-            for f in (0..frames.len()).filter(|&f| fates[f].is_none()) {
+            let mut out: [FitData; 2] = Default::default();
+            for (f, fate) in fates.iter().enumerate().take(frames.len()) {
+                let to = match fate {
+                    None => 0,
+                    Some(DropReason::Radius | DropReason::HalfSpace) => {
+                        let e: Vec<PairErrors> = pairs
+                            .iter()
+                            .map(|pr| {
+                                let (i, j) = (map[pr.i], map[pr.j]);
+                                pair_errors(pr, &frames.p[i][f], &frames.q[i][f], &frames.p[j][f], &frames.q[j][f])
+                            })
+                            .collect();
+                        if error_fate(params, &e).is_some() {
+                            continue;
+                        }
+                        1
+                    }
+                    Some(_) => continue,
+                };
                 for &i in &map {
-                    p.push(frames.p[i][f]);
-                    q.push(frames.q[i][f]);
+                    out[to].p.push(frames.p[i][f]);
+                    out[to].q.push(frames.q[i][f]);
                 }
             }
-            Ok((p, q))
+            Ok(out)
         },
-        |_, (p, q)| {
-            kept += p.len() / object.stations.len().max(1);
-            c.data.p.extend(p);
-            c.data.q.extend(q);
+        |_, [a, b]| {
+            kept += a.p.len() / object.stations.len().max(1);
+            c.data.p.extend(a.p);
+            c.data.q.extend(a.q);
+            c.beyond.p.extend(b.p);
+            c.beyond.q.extend(b.q);
             Ok(())
         },
     )?;

@@ -15,18 +15,18 @@ use crate::fit::calibration::{self, Calibration, CalibrationError};
 use crate::fit::config::FitParams;
 use crate::fit::config::Method;
 use crate::fit::constants::{self, ConstantsError};
-use crate::fit::data::{FitData, FitError, Fitted};
+use crate::fit::data::{FitError, Fitted};
 use crate::fit::solve;
 use crate::fit::uncertainty::{FOLDS, coverage, noise_model, widening};
 use crate::io::error::IoError;
 use crate::io::json::write_json;
 use crate::layout;
 use crate::model::file::{FitReport, Model, Provenance, RidgeReport, SelectionReport};
-use crate::model::uncertainty::{CONFIDENCE, Uncertainty, Widening};
+use crate::model::uncertainty::{CONFIDENCE, Plane, Uncertainty, Volume, Widening};
 use crate::workspace::Workspace;
 
 /// Version of the fit stage's output.
-pub const STAGE_VERSION: u32 = 3;
+pub const STAGE_VERSION: u32 = 4;
 
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -92,7 +92,7 @@ pub fn run(
     };
     let mut bare = Model::bare(&fit.params.shape(), fit.fitted.zones.clone());
     bare.blend_mm = variant.stages.apply.blend_mm;
-    let uncertainty = uncertainty_of(object, &bare, &cal.data, &fit.fitted);
+    let uncertainty = uncertainty_of(object, &bare, &cal, calibration_volume(variant), &fit.fitted);
     let mut model = assemble(study, variant, sessions, cal, &fit);
     model.uncertainty = uncertainty;
     let Fit { fitted, warnings, .. } = fit;
@@ -114,7 +114,14 @@ pub fn run(
 /// What the model knows of its own error (`crate::model::uncertainty`), from the fit's
 /// covariance, the calibration's own pair errors after correction and its positions.
 /// A direct fit has no covariance (its bounds are null) but its noise and coverage.
-fn uncertainty_of(object: &Object, model: &Model, data: &FitData, fitted: &Fitted) -> Option<Uncertainty> {
+fn uncertainty_of(
+    object: &Object,
+    model: &Model,
+    cal: &Calibration,
+    volume: Option<Volume>,
+    fitted: &Fitted,
+) -> Option<Uncertainty> {
+    let data = &cal.data;
     let (cov, method) = match fitted.covariance.clone() {
         Some(c) => (c, UNCERTAINTY_METHOD),
         None => (
@@ -134,12 +141,24 @@ fn uncertainty_of(object: &Object, model: &Model, data: &FitData, fitted: &Fitte
     };
     let mut unwidened = model.clone();
     unwidened.uncertainty = Some(u.clone());
-    u.widening = widening(object, data, &unwidened.compile(), &cov);
+    u.widening = widening(object, data, &cal.beyond, volume, &unwidened.compile(), &cov);
     Some(u)
 }
 
+/// The volume the calibration was filtered to (none without volume filters).
+fn calibration_volume(variant: &Variant) -> Option<Volume> {
+    let f = &variant.stages.filter_calibration;
+    (f.max_radius_mm.is_some() || f.half_space.is_some()).then(|| Volume {
+        max_radius_mm: f.max_radius_mm,
+        half_space: f.half_space.map(|h| Plane {
+            normal: h.normal,
+            offset_mm: h.offset_mm,
+        }),
+    })
+}
+
 /// What `uncertainty.method` says.
-const UNCERTAINTY_METHOD: &str = "Grouped jackknife of each field's coefficients over folds of consecutive calibration frames: leaving fold f out moves the solution by -(G - H_f)^-1 g_f (G the design's Gram matrix with the ridge, H_f and g_f the fold's Gram matrix and scores at the residuals), and Cov = (F-1)/F sum_f of their outer products; propagated to a pose through the basis, relative to the gauge (fields zero at the reference zone's centre). Pair bounds add, in quadrature, the calibration's own 95% pair errors after correction by distance of the pair midpoint from the transmitter. Bounds are 95%.";
+const UNCERTAINTY_METHOD: &str = "Grouped jackknife of each field's coefficients over folds of consecutive calibration frames: leaving fold f out moves the solution by -(G - H_f)^-1 g_f (G the design's Gram matrix with the ridge, H_f and g_f the fold's Gram matrix and scores at the residuals), and Cov = (F-1)/F sum_f of their outer products; propagated to a pose through the basis, relative to the gauge (fields zero at the reference zone's centre). Pair bounds add, in quadrature, the calibration's own 95% pair errors after correction by distance of the pair midpoint from the transmitter. Beyond the data the correction term widens by factors measured on held-out folds (within the calibration's volume) and on the calibration frames its volume filters dropped (beyond it). Bounds are 95%.";
 
 /// A fit's result: the parameters used (chosen by selection, if any), the fitted zones and
 /// diagnostics, the selection's report and the warnings.

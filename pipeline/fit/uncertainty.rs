@@ -28,8 +28,8 @@ use crate::fit::prepare::{Block, Prepared};
 use crate::model::coverage::{Grid, squared_distances};
 use crate::model::file::CompiledModel;
 use crate::model::uncertainty::{
-    BlockCovariance, BlockZone, Coverage, Evaluator, NoiseModel, Sensor, WIDENING_CAP_MM, WIDENING_CELL_MM, Widening,
-    quantile,
+    Beyond, BlockCovariance, BlockZone, Coverage, Evaluator, NoiseModel, Sensor, Steps, Volume, WIDENING_CAP_MM,
+    WIDENING_CELL_MM, Widening, quantile,
 };
 use rayon::prelude::*;
 
@@ -294,7 +294,14 @@ fn growth(r: &[f64], v: &[f64]) -> f64 {
 /// pairs within the data, where the in-sample bounds are calibrated): what the distance
 /// adds. At least 1 and non-decreasing with the distance. `model` is the fitted model
 /// with its unwidened uncertainty.
-pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &FieldCovariance) -> Widening {
+pub fn widening(
+    object: &Object,
+    data: &FitData,
+    beyond: &FitData,
+    volume: Option<Volume>,
+    model: &CompiledModel,
+    cov: &FieldCovariance,
+) -> Widening {
     let none = Widening::none();
     let Some(ev) = model.uncertainty.as_ref().filter(|e| e.has_covariance()) else {
         return none;
@@ -310,7 +317,7 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
         total[*c] += 1;
     }
     // (distance of the farther sensor, [distance, rotation] error over its bound)
-    let mut needed: Vec<(f64, [f64; 2])> = Vec::new();
+    let mut needed: Vec<Scored> = Vec::new();
     for (b, frames) in cov.blocks.iter().enumerate() {
         let (Some(pos), Some(ori)) = (cov.position.get(b), cov.orientation.get(b)) else {
             continue;
@@ -320,7 +327,7 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
         let scale = ((folds.len().saturating_sub(1)) as f64 / folds.len().max(1) as f64).sqrt();
         let stride = (frames.len() / HELD_OUT_FRAMES).max(1);
         // the folds in parallel, their pairs gathered in fold order
-        let per_fold: Vec<Vec<(f64, [f64; 2])>> = folds
+        let per_fold: Vec<Vec<Scored>> = folds
             .par_iter()
             .enumerate()
             .map(|(f, fold)| {
@@ -347,7 +354,7 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
                     ev,
                     pairs: &pairs,
                     block: b,
-                    slots: [sp, sq],
+                    slots: Some([sp, sq]),
                     scale,
                 };
                 fold.iter()
@@ -356,37 +363,131 @@ pub fn widening(object: &Object, data: &FitData, model: &CompiledModel, cov: &Fi
                         let far: Vec<f64> = (0..k)
                             .map(|s| cell[fr * k + s].map_or(WIDENING_CAP_MM, |c| distance.at(c)))
                             .collect();
-                        held.ratios(fr, &far)
+                        held.ratios(fr, &far, over_bound)
                     })
                     .collect()
             })
             .collect();
         needed.extend(per_fold.into_iter().flatten());
     }
-    needed.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let groups = bins(&needed, |e| e.0, WIDENING_CELL_MM, WIDENING_BIN_PAIRS);
-    let mut out = none;
-    out.edges_mm = groups
-        .first()
-        .map(|g| g.0)
+    let outside = beyond_ratios(object, beyond, model, ev);
+    tables(needed, outside, volume)
+}
+
+/// The pairs of the frames never fitted because of where they are (`beyond`, every
+/// `frames / HELD_OUT_FRAMES`-th), corrected by the full model: (the farther sensor's
+/// distance to the calibration data on the widening's grid — the distance apply looks the
+/// factor up by —, its errors over their unwidened bounds). Pairs within a cell of the
+/// data are left out: there the in-sample bounds hold by construction.
+fn beyond_ratios(object: &Object, beyond: &FitData, model: &CompiledModel, ev: &Evaluator) -> Vec<Scored> {
+    let Ok(field) = ev.coverage().shared_distances(WIDENING_CELL_MM, WIDENING_CAP_MM) else {
+        return Vec::new();
+    };
+    let (k, frames) = (beyond.k, beyond.frames());
+    let pairs = object.pairs();
+    let held = HeldOut {
+        data: beyond,
+        model,
+        ev,
+        pairs: &pairs,
+        block: 0,
+        slots: None,
+        scale: 1.0,
+    };
+    let stride = (frames / HELD_OUT_FRAMES).max(1);
+    let chosen: Vec<usize> = (0..frames).step_by(stride).collect();
+    chosen
+        .par_iter()
+        .map(|&fr| {
+            let far: Vec<f64> = (0..k).map(|s| field.at(&beyond.p[fr * k + s])).collect();
+            held.ratios(fr, &far, needed_factor)
+        })
+        .collect::<Vec<_>>()
         .into_iter()
-        .chain(groups.iter().map(|g| g.1))
-        .collect();
-    let q95 = |g: &[(f64, [f64; 2])], c: usize| quantile(&mut g.iter().map(|e| e.1[c]).collect::<Vec<_>>(), 0.95);
-    let within = groups
-        .first()
-        .map(|g| [q95(&needed[g.2.clone()], 0), q95(&needed[g.2.clone()], 1)]);
-    let (mut running_p, mut running_o) = (1.0f64, 1.0f64);
-    for (_, _, range) in &groups {
-        let g = &needed[range.clone()];
-        let base = within.expect("a first bin");
-        running_p = running_p.max(q95(g, 0) / base[0].max(1e-12));
-        running_o = running_o.max(q95(g, 1) / base[1].max(1e-12));
-        out.pairs.push(g.len());
-        out.position.push(running_p);
-        out.orientation.push(running_o);
+        .flatten()
+        .filter(|e| e.0 >= WIDENING_CELL_MM)
+        .collect()
+}
+
+/// The widening's tables from the held-out pairs (`held`: distance to the other folds'
+/// data, ratio) and the pairs of frames the volume filters dropped (`outside`: distance
+/// to the data, ratio): [`steps`] of `held` within the volume, of both beyond it.
+fn tables(mut held: Vec<Scored>, mut outside: Vec<Scored>, volume: Option<Volume>) -> Widening {
+    let mut out = Widening::none();
+    held.sort_by(|a, b| a.0.total_cmp(&b.0));
+    outside.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let first = bins(&held, |e| e.0, WIDENING_CELL_MM, WIDENING_BIN_PAIRS);
+    let Some(first) = first.first().filter(|g| g.2.len() >= WIDENING_BIN_PAIRS) else {
+        return out;
+    };
+    let base = [0, 1].map(|c| q95(&held[first.2.clone()], c).max(1e-12));
+    out.within = steps(&[(&held, base)]);
+    if let Some(volume) = volume.filter(|_| outside.len() >= WIDENING_BIN_PAIRS) {
+        let beyond = steps(&[(&held, base), (&outside, [1.0; 2])]);
+        out.beyond = Some(Beyond {
+            volume,
+            steps: Steps {
+                pairs: outside_pairs(&beyond, &outside),
+                ..beyond
+            },
+        });
     }
     out
+}
+
+/// The 95 % quantile of component `c` of the ratios of `g`.
+fn q95(g: &[Scored], c: usize) -> f64 {
+    quantile(&mut g.iter().map(|e| e.1[c]).collect::<Vec<_>>(), 0.95)
+}
+
+/// The factors of `sources` (each sorted by distance, with its base): per source, bins of
+/// [`WIDENING_CELL_MM`] merged to [`WIDENING_BIN_PAIRS`] and their 95 % quantiles over
+/// the base; on the union of their edges, the largest factor of the sources that have a
+/// bin there, then the running maximum (never below 1). `pairs`: all sources' pairs.
+fn steps(sources: &[(&[Scored], [f64; 2])]) -> Steps {
+    let measured: Vec<Vec<Measured>> = sources
+        .iter()
+        .map(|&(v, base)| {
+            bins(v, |e| e.0, WIDENING_CELL_MM, WIDENING_BIN_PAIRS)
+                .into_iter()
+                .filter(|g| g.2.len() >= WIDENING_BIN_PAIRS)
+                .map(|g| (g.0, g.1, [0, 1].map(|c| q95(&v[g.2.clone()], c) / base[c]), g.2.len()))
+                .collect()
+        })
+        .collect();
+    let mut edges: Vec<f64> = measured.iter().flatten().flat_map(|g| [g.0, g.1]).collect();
+    edges.sort_by(f64::total_cmp);
+    edges.dedup();
+    let mut out = Steps::default();
+    let mut running = [1.0f64; 2];
+    for w in edges.windows(2) {
+        let mut pairs = 0;
+        for st in &measured {
+            if let Some(g) = st.iter().find(|g| g.0 <= w[0] && w[0] < g.1) {
+                running = [0, 1].map(|c| running[c].max(g.2[c]));
+                if g.0 == w[0] {
+                    pairs += g.3;
+                }
+            }
+        }
+        out.pairs.push(pairs);
+        out.position.push(running[0]);
+        out.orientation.push(running[1]);
+    }
+    if !out.position.is_empty() {
+        out.edges_mm = edges;
+    }
+    out
+}
+
+/// The pairs of `outside` in each bin of `s`.
+fn outside_pairs(s: &Steps, outside: &[Scored]) -> Vec<usize> {
+    let n = s.position.len();
+    let mut pairs = vec![0; n];
+    for e in outside {
+        pairs[s.edges_mm[1..n].partition_point(|&x| x <= e.0)] += 1;
+    }
+    pairs
 }
 
 /// The distances (mm, to [`WIDENING_CAP_MM`]) from a fold's held-out cells to the
@@ -453,23 +554,43 @@ impl FoldDistances {
     }
 }
 
-/// One fold's held-out frames, corrected by the model without the fold.
+/// An error over its unwidened bound `√(n² + c²)` (noise `n`, correction `c`).
+fn over_bound(e: f64, n: f64, c: f64) -> f64 {
+    e / n.hypot(c)
+}
+
+/// The least factor of the correction term that puts an error within its bound: `g` of
+/// `e = √(n² + g²c²)`, 0 within the noise alone.
+fn needed_factor(e: f64, n: f64, c: f64) -> f64 {
+    (e * e - n * n).max(0.0).sqrt() / c
+}
+
+/// A pair's distance (mm, of its farther sensor) and its `[distance, rotation]` scores.
+type Scored = (f64, [f64; 2]);
+
+/// A measured bin of one source: low and high edges (mm), factors, pairs.
+type Measured = (f64, f64, [f64; 2], usize);
+
+/// One fold's held-out frames, corrected by the model without the fold (or frames never
+/// fitted, by the model).
 struct HeldOut<'a> {
     data: &'a FitData,
     model: &'a CompiledModel,
     ev: &'a Evaluator,
     pairs: &'a [Pair],
     block: usize,
-    /// The fold's stored change, per field (position, orientation).
-    slots: [usize; 2],
+    /// The fold's stored change, per field (position, orientation); none: the full model
+    /// (frames never fitted).
+    slots: Option<[usize; 2]>,
     /// `√((F − 1)/F)`, by which the stored changes are scaled.
     scale: f64,
 }
 
 impl HeldOut<'_> {
-    /// Frame `fr`'s pairs: (the farther sensor's distance in `far`, its errors over their
-    /// unwidened bounds); none when a pose cannot be corrected.
-    fn ratios(&self, fr: usize, far: &[f64]) -> Vec<(f64, [f64; 2])> {
+    /// Frame `fr`'s pairs: (the farther sensor's distance in `far`, `score` of its
+    /// distance and rotation errors with their bounds' parts `(error, noise, correction)`),
+    /// where finite; none when a pose cannot be corrected.
+    fn ratios(&self, fr: usize, far: &[f64], score: fn(f64, f64, f64) -> f64) -> Vec<Scored> {
         let (data, model, k) = (self.data, self.model, self.data.k);
         let mut phi = vec![0.0; model.basis.len()];
         let mut w = vec![Sensor::default(); k];
@@ -480,10 +601,13 @@ impl HeldOut<'_> {
             model.sensor(z, p, &mut phi, &mut w[s]);
             for (field, into) in [&mut fp, &mut v].into_iter().enumerate() {
                 let proj = w[s].proj(field);
-                if w[s].block(field) == self.block && !proj.is_empty() {
+                if let Some(slots) = self
+                    .slots
+                    .filter(|_| w[s].block(field) == self.block && !proj.is_empty())
+                {
                     let nf = proj.len() / 3;
                     for c in 0..3 {
-                        into[c] += f64::from(proj[c * nf + self.slots[field]]) / self.scale;
+                        into[c] += f64::from(proj[c * nf + slots[field]]) / self.scale;
                     }
                 }
             }
@@ -501,8 +625,8 @@ impl HeldOut<'_> {
             };
             let e = pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
             let ratio = [
-                e.distance_mm / parts[0][0].hypot(parts[0][1]),
-                e.rotation_deg / parts[1][0].hypot(parts[1][1]),
+                score(e.distance_mm, parts[0][0], parts[0][1]),
+                score(e.rotation_deg, parts[1][0], parts[1][1]),
             ];
             if ratio.iter().all(|x| x.is_finite()) {
                 out.push((far[pr.i].max(far[pr.j]), ratio));
@@ -532,6 +656,37 @@ mod tests {
         let v = [4.0, 2.0, 1.0, 4.0];
         let g = growths(&[100.0, 200.0, 400.0, 800.0], &v);
         assert!((g[0] - 1.0).abs() < 1e-12 && (g[1] - 2.0).abs() < 1e-12, "{g:?}");
+    }
+
+    #[test]
+    fn beyond_the_volume_the_larger_factor_holds_and_within_it_the_held_out_one() {
+        // the least factor of the correction term: e = √(n² + g²c²)
+        assert!((needed_factor(5.0, 3.0, 2.0) - 2.0).abs() < 1e-12);
+        assert_eq!(needed_factor(1.0, 3.0, 2.0), 0.0, "within the noise alone");
+        let many = |d: f64, r: [f64; 2], n: usize| vec![(d, r); n];
+        // held out: within the data 0.8 (the base), 20–40 mm 1.2 (× 1.5) and 0.6 (× 0.75)
+        let held = [many(5.0, [0.8, 0.8], 1000), many(25.0, [1.2, 0.6], 400)].concat();
+        // beyond the volume: needed factors 3 at 25 mm, 2 at 45 mm
+        let outside = [many(25.0, [3.0, 1.1], 400), many(45.0, [2.0, 4.0], 300)].concat();
+        let volume = Volume {
+            max_radius_mm: Some(750.0),
+            half_space: None,
+        };
+        let w = tables(held.clone(), outside.clone(), Some(volume.clone()));
+        assert_eq!(w.within.edges_mm, [0.0, 20.0, 40.0]);
+        assert_eq!(w.within.pairs, [1000, 400]);
+        assert!((w.within.position[1] - 1.5).abs() < 1e-12, "{w:?}");
+        assert_eq!(w.within.orientation, [1.0, 1.0], "never below 1");
+        let b = w.beyond.as_ref().expect("frames beyond the volume");
+        assert_eq!(b.volume, volume);
+        assert_eq!(b.steps.edges_mm, [0.0, 20.0, 40.0, 60.0]);
+        assert_eq!(b.steps.pairs, [0, 400, 300], "the pairs beyond the volume");
+        // the larger of the two sources, then non-decreasing
+        assert_eq!(b.steps.position, [1.0, 3.0, 3.0]);
+        assert!((b.steps.orientation[1] - 1.1).abs() < 1e-12 && b.steps.orientation[2] == 4.0);
+        // no volume filters, or too few frames beyond: the held-out table everywhere
+        assert!(tables(held.clone(), outside, None).beyond.is_none());
+        assert!(tables(held, many(25.0, [3.0, 3.0], 199), Some(volume)).beyond.is_none());
     }
 
     #[test]
@@ -590,9 +745,9 @@ mod tests {
                 widening: Widening::none(),
             };
             model.uncertainty = Some(u.clone());
-            u.widening = widening(&tetra(), &data, &model.compile(), &cov);
-            let w = &u.widening;
-            assert!(!w.position.is_empty(), "held-out pairs");
+            u.widening = widening(&tetra(), &data, &FitData::default(), None, &model.compile(), &cov);
+            let w = &u.widening.within;
+            assert!(!w.position.is_empty() && u.widening.beyond.is_none(), "held-out pairs");
             assert!(
                 w.position.windows(2).all(|p| p[0] <= p[1]) && w.position[0] >= 1.0,
                 "{w:?}"

@@ -26,7 +26,7 @@ use crate::model::uncertainty::{Evaluator, Reach, Sensor, UncertaintyError};
 /// The value of `format` in every model file.
 pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
 /// The model file version this tool writes and reads.
-pub const MODEL_VERSION: u32 = 3;
+pub const MODEL_VERSION: u32 = 4;
 
 /// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -760,10 +760,11 @@ mod tests {
         let model = linear(&[(0.01, 0.0)], vec![]);
         let text = serde_json::to_string(&model).unwrap();
         assert_eq!(Model::parse(&text, "m.json").unwrap(), model);
-        // a version-2 file (before the widening beyond the data) is refused with what to do
-        let other = text.replace("\"version\":3", "\"version\":2");
+        // a version-3 file (before the widening beyond the calibration's volume) is refused
+        // with what to do
+        let other = text.replace("\"version\":4", "\"version\":3");
         let e = Model::parse(&other, "m.json").unwrap_err();
-        assert!(matches!(e, ModelError::Version { found: 2, .. }), "{e}");
+        assert!(matches!(e, ModelError::Version { found: 3, .. }), "{e}");
         assert!(e.to_string().contains("refit the model"), "{e}");
         let mut broken = model.clone();
         broken.boundaries_mm = vec![400.0];

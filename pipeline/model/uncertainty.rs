@@ -113,12 +113,16 @@ pub struct NoiseModel {
 }
 
 /// How much wider the correction's own bounds are beyond the calibration data, by a
-/// sensor's distance to it (a pair: the farther of its two sensors'): calibrated on the
-/// calibration itself, each fold's frames corrected by the model fitted without them and
-/// measured by their distance to the other folds' data (`fit::uncertainty::widening`):
-/// how much larger their errors are, relative to their bounds, than those of the held-out
-/// pairs within the data. The factor multiplies the pair bounds and the correction's own
-/// (record) bounds; 1 in and near the data.
+/// sensor's distance to it (a pair: the larger of its two sensors' factors), calibrated
+/// on the calibration itself (`fit::uncertainty::widening`; ARCHITECTURE.md, "Beyond the
+/// data"): how much larger errors are, relative to their unwidened bounds, than those of
+/// held-out pairs within the data. Two tables, as a position lies within the volume the
+/// calibration was filtered to or beyond it: within, from each fold's frames corrected by
+/// the model fitted without them, by their distance to the other folds' data (gaps
+/// between passes); beyond, also from the calibration frames the volume filters dropped,
+/// corrected by the model, by their distance to the data (beyond the data's faces). The
+/// factor multiplies the correction's own (record) bounds and the pair bounds' correction
+/// term; 1 in and near the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Widening {
@@ -126,14 +130,65 @@ pub struct Widening {
     pub cell_mm: f64,
     /// Distances are counted up to this, mm (farther: as far).
     pub cap_mm: f64,
+    /// Within the calibration's volume (everywhere, without volume filters): from the
+    /// held-out folds; `pairs` are held-out pairs.
+    pub within: Steps,
+    /// Beyond the calibration's volume; none without volume filters or without frames
+    /// they dropped (then `within` holds everywhere).
+    pub beyond: Option<Beyond>,
+}
+
+/// Factors by distance to the calibration data, in bins.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Steps {
     /// Bin edges of the distance, mm (`n + 1`; none: no widening).
     pub edges_mm: Vec<f64>,
-    /// Held-out calibration pairs per bin.
+    /// The pairs measured per bin (a measured bin spanning several of these is counted in
+    /// its first).
     pub pairs: Vec<usize>,
     /// Per bin, the factor of the position bounds (and of the pair distance's) and of the
     /// orientation bounds (and of the pair rotation's): ≥ 1, non-decreasing.
     pub position: Vec<f64>,
     pub orientation: Vec<f64>,
+}
+
+/// The widening beyond the volume the calibration was filtered to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Beyond {
+    pub volume: Volume,
+    /// `pairs`: those of the frames the volume filters dropped; the factors: the larger
+    /// of theirs and the held-out folds' (`within`) per bin, non-decreasing.
+    pub steps: Steps,
+}
+
+/// The volume a calibration was filtered to (`stages.filter.calibration`'s
+/// `max_radius_mm` and `half_space`, transmitter frame, mm).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Volume {
+    pub max_radius_mm: Option<f64>,
+    /// Points with `normal · p > offset_mm` are outside.
+    pub half_space: Option<Plane>,
+}
+
+/// A plane `normal · p = offset_mm`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Plane {
+    pub normal: [f64; 3],
+    pub offset_mm: f64,
+}
+
+impl Volume {
+    /// Whether `p` passes the volume filters.
+    pub fn contains(&self, p: &Vec3) -> bool {
+        self.max_radius_mm.is_none_or(|r| p.norm() <= r)
+            && self
+                .half_space
+                .is_none_or(|h| Vec3::from(h.normal).dot(p) <= h.offset_mm)
+    }
 }
 
 /// Cell edge of the widening's distances to the calibration data, mm, and the distance
@@ -147,21 +202,46 @@ impl Widening {
         Widening {
             cell_mm: WIDENING_CELL_MM,
             cap_mm: WIDENING_CAP_MM,
-            edges_mm: Vec::new(),
-            pairs: Vec::new(),
-            position: Vec::new(),
-            orientation: Vec::new(),
+            within: Steps::default(),
+            beyond: None,
         }
     }
 
-    /// The factors `[position, orientation]` at `d_mm` from the calibration data.
+    /// The tables: within, then beyond if any.
+    fn tables(&self) -> impl Iterator<Item = &Steps> {
+        std::iter::once(&self.within).chain(self.beyond.as_ref().map(|b| &b.steps))
+    }
+
+    /// The factors `[position, orientation]` at `d_mm` from the calibration data, within
+    /// the calibration's volume or beyond it.
+    pub fn factors(&self, d_mm: f64, within: bool) -> [f64; 2] {
+        match (&self.beyond, within) {
+            (Some(b), false) => b.steps.factors(d_mm),
+            _ => self.within.factors(d_mm),
+        }
+    }
+}
+
+impl Steps {
+    /// The factors `[position, orientation]` at `d_mm`.
     pub fn factors(&self, d_mm: f64) -> [f64; 2] {
         let n = self.position.len();
-        if n == 0 || self.orientation.len() != n || self.edges_mm.len() != n + 1 {
+        if n == 0 || !self.is_consistent() {
             return [1.0; 2];
         }
         let i = self.edges_mm[1..n].partition_point(|&e| e <= d_mm);
         [self.position[i], self.orientation[i]]
+    }
+
+    /// Whether every bin has its edges, pairs and factors.
+    fn is_consistent(&self) -> bool {
+        let n = self.edges_mm.len().saturating_sub(1);
+        self.pairs.len() == n && self.position.len() == n && self.orientation.len() == n
+    }
+
+    /// The last bin's low edge (beyond it the factor holds): none without bins.
+    fn last_low_edge(&self) -> Option<f64> {
+        (self.edges_mm.len() >= 2).then(|| self.edges_mm[self.edges_mm.len() - 2])
     }
 }
 
@@ -176,7 +256,7 @@ pub enum UncertaintyError {
     Noise(usize),
     #[error(transparent)]
     Cells(#[from] CellsError),
-    #[error("uncertainty: the widening's bins do not match their {0} edges")]
+    #[error("uncertainty: the widening's bins do not match their {0} edges (or its cell is not > 0 mm)")]
     Widening(usize),
 }
 
@@ -490,9 +570,11 @@ impl Evaluator {
             return Err(UncertaintyError::Noise(n.edges_mm.len()));
         }
         let w = &u.widening;
-        let bins = w.edges_mm.len().saturating_sub(1);
-        if w.pairs.len() != bins || w.position.len() != bins || w.orientation.len() != bins || w.cell_mm <= 0.0 {
-            return Err(UncertaintyError::Widening(w.edges_mm.len()));
+        if let Some(t) = w.tables().find(|t| !t.is_consistent()) {
+            return Err(UncertaintyError::Widening(t.edges_mm.len()));
+        }
+        if w.cell_mm <= 0.0 {
+            return Err(UncertaintyError::Widening(w.within.edges_mm.len()));
         }
         // the coverage decodes (its distance field is made when first needed)
         u.coverage.bits()?;
@@ -531,21 +613,26 @@ impl Evaluator {
         true
     }
 
+    /// The calibration's coverage.
+    pub fn coverage(&self) -> &Coverage {
+        &self.coverage
+    }
+
     /// The widening factors `[position, orientation]` of the correction's own bounds at a
     /// measured position ([`Widening`]).
     pub fn widening_at(&self, p: &Vec3) -> [f64; 2] {
-        if self.widening.position.is_empty() {
-            return [1.0; 2];
-        }
         let w = &self.widening;
-        // beyond the last bin's low edge the factor is the last: no need to measure farther
-        let cap = w.cap_mm.min(w.edges_mm[w.edges_mm.len() - 2]);
+        // beyond a table's last low edge its factor is its last: no need to measure farther
+        let Some(last) = w.tables().filter_map(Steps::last_low_edge).max_by(f64::total_cmp) else {
+            return [1.0; 2];
+        };
         let field = self.distances.get_or_init(|| {
             self.coverage
-                .shared_distances(w.cell_mm, cap)
+                .shared_distances(w.cell_mm, w.cap_mm.min(last))
                 .expect("the coverage was checked by Evaluator::new")
         });
-        w.factors(field.at(p))
+        let within = w.beyond.as_ref().is_none_or(|b| b.volume.contains(p));
+        w.factors(field.at(p), within)
     }
 
     /// The 95 % bounds of the correction's own error at a sensor: position (mm) and
@@ -662,18 +749,43 @@ mod tests {
 
     #[test]
     fn widening_is_by_bin_and_holds_beyond_the_last() {
-        let w = Widening {
+        let within = Steps {
             edges_mm: vec![0.0, 20.0, 60.0],
             pairs: vec![300, 200],
             position: vec![1.0, 1.5],
             orientation: vec![1.2, 2.0],
+        };
+        let mut w = Widening {
+            within: within.clone(),
             ..Widening::none()
         };
-        assert_eq!(w.factors(0.0), [1.0, 1.2]);
-        assert_eq!(w.factors(19.9), [1.0, 1.2]);
-        assert_eq!(w.factors(20.0), [1.5, 2.0]);
-        assert_eq!(w.factors(500.0), [1.5, 2.0]);
-        assert_eq!(Widening::none().factors(500.0), [1.0, 1.0]);
+        assert_eq!(w.factors(0.0, true), [1.0, 1.2]);
+        assert_eq!(w.factors(19.9, true), [1.0, 1.2]);
+        assert_eq!(w.factors(20.0, true), [1.5, 2.0]);
+        assert_eq!(w.factors(500.0, true), [1.5, 2.0]);
+        // without a volume, beyond it is within
+        assert_eq!(w.factors(20.0, false), [1.5, 2.0]);
+        assert_eq!(Widening::none().factors(500.0, false), [1.0, 1.0]);
+        w.beyond = Some(Beyond {
+            volume: Volume {
+                max_radius_mm: Some(750.0),
+                half_space: Some(Plane {
+                    normal: [0.0, 0.0, 1.0],
+                    offset_mm: 350.0,
+                }),
+            },
+            steps: Steps {
+                position: vec![1.0, 3.0],
+                orientation: vec![1.2, 4.0],
+                ..within
+            },
+        });
+        assert_eq!(w.factors(20.0, true), [1.5, 2.0]);
+        assert_eq!(w.factors(20.0, false), [3.0, 4.0]);
+        let v = &w.beyond.as_ref().unwrap().volume;
+        assert!(v.contains(&Vec3::new(0.0, 0.0, 300.0)));
+        assert!(!v.contains(&Vec3::new(0.0, 0.0, 400.0)), "beyond the plane");
+        assert!(!v.contains(&Vec3::new(0.0, 760.0, 0.0)), "beyond the radius");
     }
 
     /// A one-zone block of two columns (terms 1 and 2) and two folds: the variance at a
