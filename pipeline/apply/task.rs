@@ -31,7 +31,7 @@ use crate::truth::absolute::TruthReport;
 use crate::workspace::{SessionTables, Workspace};
 
 /// Version of the apply stage's output.
-pub const STAGE_VERSION: u32 = 4;
+pub const STAGE_VERSION: u32 = 5;
 
 /// What the apply task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -202,6 +202,10 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
         None
     };
     let frames = session.role != RawRole::Measurement;
+    // a session the model was fitted on gets no pair bounds: they are prediction bounds,
+    // and on the fit's own frames they would be in-sample (their noise term is these very
+    // errors' quantile); NaN, as where a pose cannot be corrected
+    let bounds = !(session.role == RawRole::Calibration && variant.stages.apply.model.is_none());
     let object = if frames { Some(study.object()?) } else { None };
     let mut pairs_w = match frames {
         true => Some(TableWriter::create(
@@ -237,7 +241,14 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
                 }
             };
             let fr = match (object, &pairs_enc) {
-                (Some(object), Some(enc)) => Some(correct_frames(variant, (&t, j), object, &compiled, enc, truth)?),
+                (Some(object), Some(enc)) => Some(correct_frames(
+                    variant,
+                    (&t, j),
+                    object,
+                    &compiled,
+                    enc,
+                    FramesWanted { whole: truth, bounds },
+                )?),
                 _ => None,
             };
             Ok((recs, fr))
@@ -311,6 +322,14 @@ fn before_means(ws: &Workspace, variant: &Variant, session: &Session) -> Result<
     Ok(sums.means())
 }
 
+/// What a session's frames are corrected for, besides their pair errors.
+struct FramesWanted {
+    /// The whole session's frames kept (for the optical truth).
+    whole: bool,
+    /// The pairs' prediction bounds (NaN without).
+    bounds: bool,
+}
+
 /// A chunk's aligned frames corrected, with their pair errors after correction.
 fn correct_frames(
     variant: &Variant,
@@ -318,7 +337,7 @@ fn correct_frames(
     object: &crate::common::object::Object,
     compiled: &CompiledModel,
     encoder: &RowGroupEncoder,
-    whole: bool,
+    FramesWanted { whole, bounds }: FramesWanted,
 ) -> Result<FramesOut, ApplyError> {
     let mode = variant.stages.align;
     let aligned = t.aligned(mode, j)?;
@@ -338,7 +357,10 @@ fn correct_frames(
         }
     }
     let labels = partition::labels(frames, &variant.stages.fit.zones);
-    let bounds = correct::pair_bounds(compiled, frames, &after);
+    let bounds = match bounds {
+        true => correct::pair_bounds(compiled, frames, &after),
+        false => vec![[f64::NAN; 2]; after.errors.len()],
+    };
     let pairs = encoder.encode(tables::to_table(&t.session.id, frames, &after, &labels, &bounds))?;
     let col = |e: &PairErrorTable, g: fn(&PairErrors) -> f64| e.errors.iter().map(g).collect::<Vec<f64>>();
     let means = [col(&after, |e| e.distance_mm), col(&after, |e| e.rotation_deg)];
