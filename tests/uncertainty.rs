@@ -48,6 +48,16 @@ fn assert_calibrated(out: &Path, variant: &str) -> Vec<(String, String, u64, f64
     rows
 }
 
+/// The numbers a Python script prints (polars is there: `python()`).
+fn numbers(script: &str) -> Vec<f64> {
+    let o = python().args(["-c", script]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect()
+}
+
 /// Over the validation sessions (ids starting `val`), the pairs of the frames the volume
 /// filters dropped (never in the fit, beyond its volume): how many, and the % of their
 /// distance and rotation errors within their bounds (via polars).
@@ -56,12 +66,7 @@ fn beyond_volume(out: &Path, variant: &str) -> (f64, f64, f64) {
         "import polars as pl, glob\nps = []\nfor d in sorted(glob.glob({:?} + '/val*/')):\n    s = pl.read_parquet(d + 'selection.parquet')\n    ps.append(pl.read_parquet(d + 'pairs.parquet').join(s, on=['session', 'frame']))\np = pl.concat(ps).filter(pl.col('status').is_in(['radius', 'half_space']))\nd = (pl.col('distance_error_after_mm').abs() <= pl.col('distance_error_bound_mm')).mean() * 100\nr = (pl.col('rotation_error_after_deg').abs() <= pl.col('rotation_error_bound_deg')).mean() * 100\nv = p.select(pl.len(), d, r).row(0)\nprint(*v)",
         out.join(format!("variants/{variant}/sessions")).to_str().unwrap()
     );
-    let o = python().args(["-c", &script]).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: Vec<f64> = String::from_utf8_lossy(&o.stdout)
-        .split_whitespace()
-        .map(|x| x.parse().unwrap())
-        .collect();
+    let v = numbers(&script);
     (v[0], v[1], v[2])
 }
 
@@ -85,12 +90,7 @@ fn record_means(corrected: &Path) -> (f64, f64, f64) {
         "import polars as pl\nc = pl.read_parquet({:?})\ni = c.filter(~pl.col('outside_box'))['position_uncertainty_mm'].mean()\no = c.filter(pl.col('outside_box'))['position_uncertainty_mm'].mean()\nprint(i, o, c['extrapolated'].mean(), c['orientation_uncertainty_deg'].null_count() + c['position_uncertainty_mm'].is_nan().sum())",
         corrected.to_str().unwrap()
     );
-    let o = python().args(["-c", &script]).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: Vec<f64> = String::from_utf8_lossy(&o.stdout)
-        .split_whitespace()
-        .map(|x| x.parse().unwrap())
-        .collect();
+    let v = numbers(&script);
     assert_eq!(v[3], 0.0, "every record has its uncertainty");
     (v[0], v[1], v[2])
 }
