@@ -292,8 +292,10 @@ fn growth(r: &[f64], v: &[f64]) -> f64 {
 /// [`WIDENING_CELL_MM`]), in bins of that width merged to [`WIDENING_BIN_PAIRS`], the
 /// factor is the 95 % quantile of these ratios over that of the first bin (the held-out
 /// pairs within the data, where the in-sample bounds are calibrated): what the distance
-/// adds. At least 1 and non-decreasing with the distance. `model` is the fitted model
-/// with its unwidened uncertainty.
+/// adds. At least 1 and non-decreasing with the distance: the table within the
+/// calibration's `volume`. Beyond it (when the volume filters dropped frames: `beyond`),
+/// a second table also from those frames ([`beyond_ratios`], [`tables`]). `model` is the
+/// fitted model with its unwidened uncertainty.
 pub fn widening(
     object: &Object,
     data: &FitData,
@@ -377,8 +379,9 @@ pub fn widening(
 /// The pairs of the frames never fitted because of where they are (`beyond`, every
 /// `frames / HELD_OUT_FRAMES`-th), corrected by the full model: (the farther sensor's
 /// distance to the calibration data on the widening's grid — the distance apply looks the
-/// factor up by —, its errors over their unwidened bounds). Pairs within a cell of the
-/// data are left out: there the in-sample bounds hold by construction.
+/// factor up by —, the factor of the correction term each error needs,
+/// [`needed_factor`]). Pairs within a cell of the data are left out: there the in-sample
+/// bounds hold by construction.
 fn beyond_ratios(object: &Object, beyond: &FitData, model: &CompiledModel, ev: &Evaluator) -> Vec<Scored> {
     let Ok(field) = ev.coverage().shared_distances(WIDENING_CELL_MM, WIDENING_CAP_MM) else {
         return Vec::new();
@@ -410,8 +413,9 @@ fn beyond_ratios(object: &Object, beyond: &FitData, model: &CompiledModel, ev: &
 }
 
 /// The widening's tables from the held-out pairs (`held`: distance to the other folds'
-/// data, ratio) and the pairs of frames the volume filters dropped (`outside`: distance
-/// to the data, ratio): [`steps`] of `held` within the volume, of both beyond it.
+/// data, error over bound — relative to the first bin's) and the pairs of frames the
+/// volume filters dropped (`outside`: distance to the data, needed factor — absolute):
+/// [`steps`] of `held` within the volume, of both beyond it.
 fn tables(mut held: Vec<Scored>, mut outside: Vec<Scored>, volume: Option<Volume>) -> Widening {
     let mut out = Widening::none();
     held.sort_by(|a, b| a.0.total_cmp(&b.0));
