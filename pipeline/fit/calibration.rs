@@ -30,9 +30,87 @@ pub struct Calibration {
     /// Each session, its source file and the frames it gave.
     pub sources: Vec<SourceSession>,
     /// The frames dropped for where they are (`radius`, `half_space`) that the pair-error
-    /// filters would have kept: measured beyond the fitted volume, never fitted. Empty for
-    /// a direct fit.
+    /// filters would have kept: measured beyond the fitted volume, never fitted; thinned to
+    /// at most [`BEYOND_FRAMES`] (every `stride`-th, the stride doubling as they come: the
+    /// memory stays bounded whatever the sessions' length). Empty for a direct fit.
     pub beyond: FitData,
+    thinning: Thinning,
+}
+
+/// The most frames [`Calibration::beyond`] holds (twice what the widening uses of them).
+pub const BEYOND_FRAMES: usize = 8192;
+
+/// Which frames beyond the volume are kept: every `stride`-th of those seen, with the
+/// index of each kept one.
+#[derive(Clone, Debug, Default)]
+struct Thinning {
+    stride: usize,
+    seen: usize,
+    index: Vec<usize>,
+}
+
+impl Calibration {
+    /// Offers the next frame beyond the volume (`k` sensors); keeps it if its index is a
+    /// multiple of the stride, and halves what is kept (doubling the stride) when full.
+    fn offer_beyond(&mut self, p: &[Vec3], q: &[Quat]) {
+        let (t, k) = (&mut self.thinning, p.len());
+        t.stride = t.stride.max(1);
+        if t.seen.is_multiple_of(t.stride) {
+            t.index.push(t.seen);
+            self.beyond.p.extend_from_slice(p);
+            self.beyond.q.extend_from_slice(q);
+            if t.index.len() > BEYOND_FRAMES {
+                t.stride *= 2;
+                let keep: Vec<bool> = t.index.iter().map(|i| i.is_multiple_of(t.stride)).collect();
+                let mut f = 0;
+                t.index.retain(|_| {
+                    f += 1;
+                    keep[f - 1]
+                });
+                keep_frames(&mut self.beyond.p, &keep, k);
+                keep_frames(&mut self.beyond.q, &keep, k);
+            }
+        }
+        t.seen += 1;
+    }
+}
+
+/// Keeps the frames of `k` values of `v` that `keep` says, in order.
+fn keep_frames<T: Copy>(v: &mut Vec<T>, keep: &[bool], k: usize) {
+    let mut out = 0;
+    for (f, &kept) in keep.iter().enumerate() {
+        if kept {
+            v.copy_within(f * k..(f + 1) * k, out * k);
+            out += 1;
+        }
+    }
+    v.truncate(out * k);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_frames_beyond_the_volume_are_thinned_to_a_bound_evenly() {
+        let mut c = Calibration::default();
+        let n = 3 * BEYOND_FRAMES + 5;
+        for f in 0..n {
+            let p = [Vec3::new(f as f64, 0.0, 0.0), Vec3::new(f as f64, 1.0, 0.0)];
+            c.offer_beyond(&p, &[Quat::identity(); 2]);
+        }
+        // 24,581 seen: every 4th kept (6,146 frames), each frame's two sensors together
+        let kept: Vec<usize> = c.beyond.p.chunks_exact(2).map(|f| f[0].x as usize).collect();
+        assert_eq!(kept, (0..n).step_by(4).collect::<Vec<_>>());
+        assert!(c.beyond.p.chunks_exact(2).all(|f| f[0].x == f[1].x && f[1].y == 1.0));
+        assert_eq!(c.beyond.q.len(), c.beyond.p.len());
+        // under the bound nothing is dropped
+        let mut few = Calibration::default();
+        for f in 0..100 {
+            few.offer_beyond(&[Vec3::new(f as f64, 0.0, 0.0)], &[Quat::identity()]);
+        }
+        assert_eq!(few.beyond.p.len(), 100);
+    }
 }
 
 /// Why the calibration frames cannot be gathered.
@@ -139,8 +217,10 @@ fn gather_kept(
             kept += a.p.len() / object.stations.len().max(1);
             c.data.p.extend(a.p);
             c.data.q.extend(a.q);
-            c.beyond.p.extend(b.p);
-            c.beyond.q.extend(b.q);
+            let k = object.stations.len().max(1);
+            for (p, q) in b.p.chunks_exact(k).zip(b.q.chunks_exact(k)) {
+                c.offer_beyond(p, q);
+            }
             Ok(())
         },
     )?;
