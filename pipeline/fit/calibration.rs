@@ -30,7 +30,8 @@ pub struct Calibration {
     /// Each session, its source file and the frames it gave.
     pub sources: Vec<SourceSession>,
     /// The frames dropped for where they are (`radius`, `half_space`) that the pair-error
-    /// filters would have kept: measured beyond the fitted volume, never fitted; thinned to
+    /// thresholds would have kept (their errors before correction; the statistical filter,
+    /// which needs the whole session, is not applied to them): measured beyond the fitted volume, never fitted; thinned to
     /// at most [`BEYOND_FRAMES`] (every `stride`-th, the stride doubling as they come: the
     /// memory stays bounded whatever the sessions' length). Empty for a direct fit.
     pub beyond: FitData,
@@ -40,51 +41,41 @@ pub struct Calibration {
 /// The most frames [`Calibration::beyond`] holds (twice what the widening uses of them).
 pub const BEYOND_FRAMES: usize = 8192;
 
-/// Which frames beyond the volume are kept: every `stride`-th of those seen, with the
-/// index of each kept one.
+/// Which frames beyond the volume are kept: every `stride`-th of those seen (so the
+/// `f`-th kept is the `f · stride`-th seen).
 #[derive(Clone, Debug, Default)]
 struct Thinning {
     stride: usize,
     seen: usize,
-    index: Vec<usize>,
 }
 
 impl Calibration {
     /// Offers the next frame beyond the volume (`k` sensors); keeps it if its index is a
-    /// multiple of the stride, and halves what is kept (doubling the stride) when full.
+    /// multiple of the stride, and halves what is kept (doubling the stride: the kept
+    /// frames of even rank) when full.
     fn offer_beyond(&mut self, p: &[Vec3], q: &[Quat]) {
         let (t, k) = (&mut self.thinning, p.len());
         t.stride = t.stride.max(1);
         if t.seen.is_multiple_of(t.stride) {
-            t.index.push(t.seen);
             self.beyond.p.extend_from_slice(p);
             self.beyond.q.extend_from_slice(q);
-            if t.index.len() > BEYOND_FRAMES {
+            if self.beyond.p.len() / k.max(1) > BEYOND_FRAMES {
                 t.stride *= 2;
-                let keep: Vec<bool> = t.index.iter().map(|i| i.is_multiple_of(t.stride)).collect();
-                let mut f = 0;
-                t.index.retain(|_| {
-                    f += 1;
-                    keep[f - 1]
-                });
-                keep_frames(&mut self.beyond.p, &keep, k);
-                keep_frames(&mut self.beyond.q, &keep, k);
+                keep_even_frames(&mut self.beyond.p, k);
+                keep_even_frames(&mut self.beyond.q, k);
             }
         }
         t.seen += 1;
     }
 }
 
-/// Keeps the frames of `k` values of `v` that `keep` says, in order.
-fn keep_frames<T: Copy>(v: &mut Vec<T>, keep: &[bool], k: usize) {
-    let mut out = 0;
-    for (f, &kept) in keep.iter().enumerate() {
-        if kept {
-            v.copy_within(f * k..(f + 1) * k, out * k);
-            out += 1;
-        }
+/// Keeps the frames (of `k` values) of even rank of `v`, in order.
+fn keep_even_frames<T: Copy>(v: &mut Vec<T>, k: usize) {
+    let frames = v.len() / k.max(1);
+    for (out, f) in (0..frames).step_by(2).enumerate() {
+        v.copy_within(f * k..(f + 1) * k, out * k);
     }
-    v.truncate(out * k);
+    v.truncate(frames.div_ceil(2) * k);
 }
 
 #[cfg(test)]
