@@ -67,6 +67,8 @@ pub struct FitParams {
     pub tolerance: f64,
     pub zones: Zones,
     pub straddling: Straddling,
+    /// Estimate the object's station poses jointly with the fields (`fit::refine`).
+    pub refine_object: bool,
 }
 
 impl FitParams {
@@ -84,6 +86,7 @@ impl FitParams {
             tolerance: 1e-6,
             zones: Zones::one(),
             straddling: Straddling::Joint,
+            refine_object: false,
         }
     }
 
@@ -160,6 +163,12 @@ pub struct RawFit {
     /// has one, else both fields are zero at the normalisation centre.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_pose: Option<RawReferencePose>,
+    /// Estimate the object's station poses jointly with the fields (six parameters a
+    /// station after the first; the first station's pose and the object's size are the
+    /// gauge). The refined geometry is written to `model.json` as `object_refined`, and
+    /// the pair errors after correction are measured against it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub refine_object: bool,
 }
 
 /// A station's known pose over a time window of a session.
@@ -256,6 +265,7 @@ impl Default for RawFit {
             tolerance: default_tolerance(),
             reference_pose: None,
             select: None,
+            refine_object: false,
         }
     }
 }
@@ -374,6 +384,13 @@ pub fn validate(
         tolerance: rf.tolerance,
         zones,
         straddling,
+        refine_object: rf.refine_object,
     };
+    if rf.refine_object && rf.method == Method::Direct {
+        f.errors.push(
+            Problem::error(fi.key("refine_object"), "the direct fit does not use the object's geometry")
+                .expected("refine_object with method: difference or gradient"),
+        );
+    }
     (params, select)
 }

@@ -56,6 +56,18 @@ pub enum FitError {
     },
     #[error("the fit failed numerically: {0}")]
     Numerical(String),
+    #[error(
+        "fit.refine_object needs an object of at least 3 stations ({stations} here): with fewer the mounting cannot be told from the field"
+    )]
+    RefineNeedsStations { stations: usize },
+    #[error(
+        "fit.refine_object: the calibration's orientations do not vary enough to tell the stations' mounting from the field ({stage} stage: information ratio {ratio:.1e}, below 1e-6): {motion}. Turn the object about every axis during the sweep (tens of degrees each), or set refine_object: false"
+    )]
+    ObjectInseparable {
+        stage: &'static str,
+        ratio: f64,
+        motion: String,
+    },
     #[error("the fit failed numerically: |f_q| >= 1 at a calibration sensor")]
     OrientationOutOfRange,
     #[error("the fit failed numerically: {truth} true poses for {measured} measured ones")]
@@ -83,6 +95,8 @@ pub struct Fitted {
     pub warnings: Vec<String>,
     /// The fields' estimation covariance (object-only fits; none for the direct fit).
     pub covariance: Option<FieldCovariance>,
+    /// The refined object (`fit.refine_object`).
+    pub refined: Option<crate::fit::refine::RefinedObject>,
 }
 
 /// Per fitted block, each field's estimation covariance.

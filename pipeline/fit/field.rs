@@ -107,10 +107,33 @@ pub(crate) fn targets(
     vp: &[Vec3],
     out: &mut Vec<Vec3>,
 ) -> Option<()> {
+    targets_and_slopes(prep, data, which, (vq, vp), out, None)
+}
+
+/// [`targets`], and for each pair the matrix `M` of how its target moves with the
+/// object's stations (`fit::refine`): with station `s` turned by `δa_s` (object frame,
+/// `R_s ← exp(δa_s) R_s`) in the orientation stage, or moved by `δt_s` in the position
+/// stage, the pair `(i, j)`'s target becomes `y + M (δ_j − δ_i)` to first order.
+/// Orientation: `w_s ← w_s exp(−δa_s)`, so `D = w_i w_jᵀ ← (1 + [W_i (δa_j − δa_i)]×) D`,
+/// whose vector part moves by `½ (s I − [v]×) W_i (δa_j − δa_i)` for `D = (s, v)`.
+/// Position: `M = (W_i + W_j)/2`, the matrix of the expected vector.
+pub(crate) fn targets_and_slopes(
+    prep: &Prepared,
+    data: &FitData,
+    which: Target,
+    (vq, vp): (&[Vec3], &[Vec3]),
+    out: &mut Vec<Vec3>,
+    mut slopes: Option<&mut Vec<nalgebra::Matrix3<f64>>>,
+) -> Option<()> {
     let (k, np) = (prep.k, prep.npairs());
     let n = data.frames();
     out.clear();
     out.reserve(n * np);
+    if let Some(m) = slopes.as_deref_mut() {
+        m.clear();
+        m.reserve(n * np);
+    }
+    let slope = slopes.is_some();
     // each sensor's corrected orientation times its station's inverse: the object's
     // orientation as that sensor sees it, so that `q_i r_ij q_jᵀ = w_i w_jᵀ` and
     // `(q_i t_ij − q_j t_ji)/2 = (w_i + w_j) d_ij / 2` with `d_ij = t_j − t_i`
@@ -121,11 +144,13 @@ pub(crate) fn targets(
         for s in 0..k {
             let i = f * k + s;
             w[s] = error_rotation(&vq[i])? * prep.q_obj[i];
-            if which == Target::Position {
+            if which == Target::Position || slope {
                 // residual targets at the current coefficients: with corrected positions
                 // the difference rows' residual is exactly y₀ − A c, so both methods
                 // iterate on increments
                 wm[s] = *w[s].to_rotation_matrix().matrix();
+            }
+            if which == Target::Position {
                 corrected_p[s] = data.p[i] + vp[i];
             }
         }
@@ -133,11 +158,19 @@ pub(crate) fn targets(
             let y = match which {
                 Target::Orientation => {
                     let d = canonical(w[pr.i] * w[pr.j].inverse());
-                    Vec3::new(d.i, d.j, d.k)
+                    let v = Vec3::new(d.i, d.j, d.k);
+                    if let Some(m) = slopes.as_deref_mut() {
+                        let a = nalgebra::Matrix3::from_diagonal_element(d.w) - v.cross_matrix();
+                        m.push(a * wm[pr.i] / 2.0);
+                    }
+                    v
                 }
                 Target::Position => {
-                    let expect = (wm[pr.i] + wm[pr.j]) * prep.d_obj[pi] / 2.0;
-                    expect - (corrected_p[pr.j] - corrected_p[pr.i])
+                    let wp = (wm[pr.i] + wm[pr.j]) / 2.0;
+                    if let Some(m) = slopes.as_deref_mut() {
+                        m.push(wp);
+                    }
+                    wp * prep.d_obj[pi] - (corrected_p[pr.j] - corrected_p[pr.i])
                 }
             };
             out.push(y);

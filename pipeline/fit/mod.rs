@@ -22,6 +22,7 @@ pub mod design;
 pub mod field;
 pub mod prepare;
 pub mod qr;
+pub mod refine;
 pub mod select;
 pub mod solve;
 pub mod stage;

@@ -136,6 +136,20 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
 }
 
 impl Prepared {
+    /// Takes the station poses of `object` (same stations, e.g. refined ones) for the
+    /// residual targets: `q_obj`, `d_obj` and the pairs.
+    pub(crate) fn set_object(&mut self, data: &FitData, object: &Object) {
+        let k = self.k;
+        let rho_inv: Vec<Quat> = object.stations.iter().map(|st| st.r.inverse()).collect();
+        for (i, (qo, q)) in self.q_obj.iter_mut().zip(&data.q).enumerate() {
+            *qo = q * rho_inv[i % k];
+        }
+        self.pairs = object.pairs();
+        for (d, pr) in self.d_obj.iter_mut().zip(&self.pairs) {
+            *d = object.stations[pr.j].t - object.stations[pr.i].t;
+        }
+    }
+
     pub(crate) fn npairs(&self) -> usize {
         self.pairs.len()
     }

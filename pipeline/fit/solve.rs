@@ -63,6 +63,9 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
     let nz = params.zones.count();
     let blocks = blocks(&prep, params)?;
     let warnings = frame_count_rule(&prep, &blocks, params)?;
+    if params.refine_object {
+        return crate::fit::refine::fit(object, data, params, prep, &blocks, warnings);
+    }
     let mut coefs = FieldCoefs {
         q: vec![vec![[0.0; 3]; r]; nz],
         p: vec![vec![[0.0; 3]; r]; nz],
@@ -102,6 +105,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
         pairs: used * prep.npairs(),
         warnings,
         covariance: Some(covariance),
+        refined: None,
     })
 }
 
@@ -171,6 +175,7 @@ pub fn fit_direct(
         pairs: 0,
         warnings: Vec::new(),
         covariance: None,
+        refined: None,
     })
 }
 
@@ -352,7 +357,18 @@ pub(crate) mod tests {
         poses: &[(Vec3, Quat)],
         seed: u64,
     ) -> (CompiledModel, FitData) {
-        let object = tetra();
+        synthetic_with(&tetra(), basis, degree, boundaries, poses, seed)
+    }
+
+    /// [`synthetic`], measured with the object `object` (e.g. one mounted off the nominal).
+    pub(crate) fn synthetic_with(
+        object: &Object,
+        basis: BasisKind,
+        degree: usize,
+        boundaries: Vec<f64>,
+        poses: &[(Vec3, Quat)],
+        seed: u64,
+    ) -> (CompiledModel, FitData) {
         let b = Basis::new(basis, degree);
         let mut rng = Rng::new(seed);
         let nz = boundaries.len() + 1;
@@ -388,7 +404,7 @@ pub(crate) mod tests {
             .collect();
         for _ in 0..60 {
             let truth = model_of(basis, degree, zones.clone(), boundaries.clone()).compile();
-            let data = measure(&truth, &object, poses);
+            let data = measure(&truth, object, poses);
             // box centre of the measured data in zone 0
             let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
             for p in data.p.iter().filter(|p| zones_def.of(p.norm()) == 0) {

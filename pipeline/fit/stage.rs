@@ -13,7 +13,7 @@ use crate::fit::uncertainty::block_covariance;
 use crate::model::file::StageReport;
 use crate::model::uncertainty::BlockCovariance;
 
-fn huber_weights(res: &[f64], k: f64) -> Vec<f64> {
+pub(crate) fn huber_weights(res: &[f64], k: f64) -> Vec<f64> {
     let mut s = res.to_vec();
     s.sort_by(f64::total_cmp);
     let med = s[s.len() / 2].max(1e-300);
@@ -21,7 +21,7 @@ fn huber_weights(res: &[f64], k: f64) -> Vec<f64> {
     res.iter().map(|&r| if r <= c { 1.0 } else { c / r }).collect()
 }
 
-fn objective(y: &[Vec3], w: &[f64]) -> f64 {
+pub(crate) fn objective(y: &[Vec3], w: &[f64]) -> f64 {
     y.iter().zip(w).map(|(v, w)| w * v.norm_squared()).sum()
 }
 
@@ -35,7 +35,7 @@ pub(crate) fn rms(values: impl Iterator<Item = f64>) -> f64 {
 }
 
 /// RMS of the stage's residuals over a block's frames, in reporting units (degrees or mm).
-fn residual_rms(y: &[Vec3], frames: &[usize], np: usize, which: Target) -> f64 {
+pub(crate) fn residual_rms(y: &[Vec3], frames: &[usize], np: usize, which: Target) -> f64 {
     let of = frames.iter().flat_map(|&f| &y[f * np..(f + 1) * np]);
     match which {
         Target::Orientation => rms(of.map(|v| (2.0 * v.norm().min(1.0).asin()).to_degrees())),
@@ -46,7 +46,7 @@ fn residual_rms(y: &[Vec3], frames: &[usize], np: usize, which: Target) -> f64 {
 /// Fixes the reference zone's constant so that its field is zero at its centre. The other
 /// zones' constants were solved relative to it, so they move by the same amount: a common
 /// constant is exactly what the pairs cannot see, and the offsets between zones are kept.
-fn fix_constants(prep: &Prepared, block: &Block, coefs: &mut Coefs) {
+pub(crate) fn fix_constants(prep: &Prepared, block: &Block, coefs: &mut Coefs) {
     let zero = prep.basis.at_zero();
     let z0 = block.zones[0];
     for c in 0..3 {
@@ -56,6 +56,33 @@ fn fix_constants(prep: &Prepared, block: &Block, coefs: &mut Coefs) {
             coefs[z][0][c] += shift;
         }
     }
+}
+
+/// The ridge's penalty on a block's coefficients `c` (`(λ, by degree)`; none: 0).
+pub(crate) fn penalty(prep: &Prepared, block: &Block, ridge: Option<(f64, bool)>, c: &Coefs) -> f64 {
+    let Some((lambda, by_degree)) = ridge else {
+        return 0.0;
+    };
+    let mut sum = 0.0;
+    for &z in &block.zones {
+        for t in 1..prep.r {
+            let d = prep.basis.term_degree(t) as f64;
+            let w = if by_degree { d * d } else { 1.0 };
+            sum += lambda * w * w * (c[z][t][0].powi(2) + c[z][t][1].powi(2) + c[z][t][2].powi(2));
+        }
+    }
+    sum
+}
+
+/// The ridge of a stage's field: `(λ, by degree)`.
+pub(crate) fn stage_ridge(params: &FitParams, which: Target) -> Option<(f64, bool)> {
+    params.ridge.map(|r| {
+        let lambda = match which {
+            Target::Orientation => r.orientation,
+            Target::Position => r.position,
+        };
+        (lambda, r.degree_weighted)
+    })
 }
 
 /// The coefficients of both fields, zone by zone.
@@ -103,18 +130,7 @@ impl Stage<'_> {
     }
 
     fn penalty(&self, c: &Coefs) -> f64 {
-        let Some((lambda, by_degree)) = self.ridge else {
-            return 0.0;
-        };
-        let mut sum = 0.0;
-        for &z in &self.block.zones {
-            for t in 1..self.prep.r {
-                let d = self.prep.basis.term_degree(t) as f64;
-                let w = if by_degree { d * d } else { 1.0 };
-                sum += lambda * w * w * (c[z][t][0].powi(2) + c[z][t][1].powi(2) + c[z][t][2].powi(2));
-            }
-        }
-        sum
+        penalty(self.prep, self.block, self.ridge, c)
     }
 
     fn objective_of(&self, y: &[Vec3], w: &[f64], c: &Coefs) -> f64 {
@@ -149,25 +165,28 @@ impl Stage<'_> {
             .design(self.block, self.params.method, weights, self.ridge, self.params.solver)
     }
 
-    /// The current coefficients plus the increment `dx`, constants fixed.
     fn step(&self, current: &Coefs, dx: &faer::Mat<f64>) -> Coefs {
-        let block = self.block;
-        let mut cand = current.clone();
-        for &z in &block.zones {
-            let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
-            for t in sk..self.prep.r {
-                for c in 0..3 {
-                    cand[z][t][c] += dx[(off + t - sk, c)];
-                }
-            }
-        }
-        fix_constants(self.prep, block, &mut cand);
-        cand
+        step(self.prep, self.block, current, dx)
     }
 }
 
+/// The current coefficients plus a block's increment `dx` (its columns), constants fixed.
+pub(crate) fn step(prep: &Prepared, block: &Block, current: &Coefs, dx: &faer::Mat<f64>) -> Coefs {
+    let mut cand = current.clone();
+    for &z in &block.zones {
+        let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+        for t in sk..prep.r {
+            for c in 0..3 {
+                cand[z][t][c] += dx[(off + t - sk, c)];
+            }
+        }
+    }
+    fix_constants(prep, block, &mut cand);
+    cand
+}
+
 /// A refusal when the stage's design does not have full column rank.
-fn check_rank(design: &Design, block: &Block, which: Target) -> Result<usize, FitError> {
+pub(crate) fn check_rank(design: &Design, block: &Block, which: Target) -> Result<usize, FitError> {
     let rank = design.rank();
     if rank < block.ncols {
         let hint = if block.zones.len() > 1 {
@@ -198,13 +217,7 @@ pub(crate) fn run(
     reuse: Option<Design>,
 ) -> Result<(StageReport, Design, BlockCovariance), FitError> {
     let np = prep.npairs();
-    let ridge = params.ridge.map(|r| {
-        let lambda = match which {
-            Target::Orientation => r.orientation,
-            Target::Position => r.position,
-        };
-        (lambda, r.degree_weighted)
-    });
+    let ridge = stage_ridge(params, which);
     // the position stage does not change the rotations: their field is evaluated once
     let fixed_vq = (which == Target::Position).then(|| {
         let mut v = Vec::new();

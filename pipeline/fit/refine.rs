@@ -1,0 +1,903 @@
+//! `stages.fit.refine_object`: the object's station poses estimated jointly with the
+//! fields (issue 14; the derivation and the gauge are in ARCHITECTURE.md, "The object
+//! refined with the field").
+//!
+//! **Parameters.** Each station after the first has a rotation `a_s` (object frame,
+//! `R_s ← exp(a_s) R_s`) and a translation `t_s`: `6(K − 1)` parameters. The first station's
+//! pose is the object frame's gauge (the pairs see only relative poses); the object's
+//! *size* (the root sum of squares of the stations' offsets `d_s = t_s − t_1`) is kept at
+//! the nominal one, because a uniformly larger object is exactly a position field linear in
+//! `p`.
+//!
+//! **Each stage, Gauss–Newton with the stations as extra columns.** The orientation stage
+//! solves `[A | J_a] [δc_q; δa] ≈ y_q`, the position stage `[A | J_t | j_α] [δc_p; δt; δα] ≈
+//! y_p`, with `A` the stage's design (its factorisation is the plain fit's, reused) and `J`
+//! the targets' slopes (`fit::field::targets_and_slopes`). The station columns are
+//! eliminated by a Schur complement: `X_k = A⁺ J_k` through the same factorisation, then
+//! `(JᵀWJ − (RX)ᵀ(RX)) δs = JᵀWy − (RX)ᵀ(RX_y)` (`RᵀR = AᵀWA`, ridge rows included;
+//! `JᵀWJ` and `JᵀWy` over the pairs themselves, so the per-frame reduction of the
+//! difference rows loses nothing), and `δc = X_y − Σ_k δs_k X_k`.
+//!
+//! **The twist.** Stations turned in proportion to their offset (`a_s = α d_s`) with the
+//! orientation field `α (p − c)/2` leave every orientation target unchanged to first order:
+//! the orientation stage cannot see `α` and holds it (its increments are orthogonal to
+//! `(d_s)`). The position stage sees it (the object's orientation then turns with its
+//! position, which no position field reproduces) and estimates it with one more column:
+//! the targets' derivative along the twist (stations turned, and the orientation field
+//! moved by its least-squares response to the turn), by central differences. Each stage
+//! refuses a step that would increase its objective. The two stages alternate until the
+//! stations settle (a change below [`SETTLED_MM`]).
+//!
+//! **Standard errors.** The same grouped jackknife as the fields' (`fit::uncertainty`):
+//! leaving fold `f` out moves the stations by `−H⁻¹ u_f`, `H` the Schur complement and
+//! `u_f = (J_f − A_f X)ᵀ W y_f` the fold's profiled scores; the fields' fold-out changes
+//! then include the stations' (`−Σ_k X_k δs_k`). A rotation's error adds the twist's
+//! (`d_s² Var(α)`, the two stages taken as independent).
+//!
+//! **Refusal.** When the object's orientations do not vary, a mounting rotation or offset
+//! is exactly a linear field: the Schur complement is singular. A smallest eigenvalue below
+//! [`SEPARABLE`] of the largest (in the stations' constrained directions) is refused, with
+//! the axis the object turned least about.
+
+use faer::Mat;
+use nalgebra::{DMatrix, Matrix3, UnitQuaternion};
+
+use crate::common::geometry::{Quat, Vec3, angle_deg};
+use crate::common::object::Object;
+use crate::fit::config::FitParams;
+use crate::fit::data::{FieldCovariance, FitData, FitError, Fitted};
+use crate::fit::design::{Coefs, Design};
+use crate::fit::field::{Target, field_values, targets_and_slopes};
+use crate::fit::prepare::{Block, Prepared};
+use crate::fit::stage::{
+    FieldCoefs, check_rank, fix_constants, huber_weights, merge, objective, penalty, residual_rms, stage_ridge, step,
+};
+use crate::fit::uncertainty::{FOLDS, block_covariance};
+use crate::model::file::StageReport;
+use crate::model::uncertainty::BlockCovariance;
+
+/// The stations have settled when an alternation moves none by more than this (mm, or mm
+/// at the object's size for a rotation).
+pub const SETTLED_MM: f64 = 1e-9;
+/// Alternations of the two stages at most.
+pub const MAX_ALTERNATIONS: usize = 30;
+/// The smallest eigenvalue of the stations' information, relative to the largest, below
+/// which their poses cannot be told from the field (measured: ARCHITECTURE.md).
+pub const SEPARABLE: f64 = 1e-6;
+
+/// The refined object and what the fit knows of it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefinedObject {
+    /// The stations' refined poses, in the study's object frame (the first station's pose
+    /// and the size are the nominal ones).
+    pub object: Object,
+    /// Per station, the standard errors of its position (mm, object axes) and of its
+    /// rotation (degrees, the object-frame rotation vector's components); zero for the
+    /// first (the gauge).
+    pub position_se_mm: Vec<[f64; 3]>,
+    pub rotation_se_deg: Vec<[f64; 3]>,
+    /// Alternations of the two stages.
+    pub alternations: usize,
+    /// The stations' information, smallest eigenvalue over largest: orientation stage,
+    /// position stage (translations).
+    pub separability: [f64; 2],
+}
+
+/// The stations' current poses, and the size they keep.
+#[derive(Clone)]
+struct Geometry {
+    object: Object,
+    size: f64,
+}
+
+impl Geometry {
+    fn new(object: &Object) -> Geometry {
+        let mut g = Geometry {
+            object: object.clone(),
+            size: 0.0,
+        };
+        g.size = g.measure();
+        g
+    }
+
+    fn measure(&self) -> f64 {
+        self.offsets().iter().map(|d| d.norm_squared()).sum::<f64>().sqrt()
+    }
+
+    /// `d_s = t_s − t_1` of every station after the first.
+    fn offsets(&self) -> Vec<Vec3> {
+        let st = &self.object.stations;
+        st[1..].iter().map(|s| s.t - st[0].t).collect()
+    }
+
+    /// The offsets stacked: the twist's direction in the rotations, the size's in the
+    /// translations.
+    fn stacked(&self) -> Vec<f64> {
+        self.offsets().iter().flat_map(|d| [d.x, d.y, d.z]).collect()
+    }
+
+    fn rotated(&self, da: &[f64]) -> Geometry {
+        let mut g = self.clone();
+        for (s, st) in g.object.stations.iter_mut().enumerate().skip(1) {
+            let a = Vec3::new(da[3 * (s - 1)], da[3 * (s - 1) + 1], da[3 * (s - 1) + 2]);
+            st.r = UnitQuaternion::from_scaled_axis(a) * st.r;
+        }
+        g
+    }
+
+    fn twisted(&self, alpha: f64) -> Geometry {
+        let v: Vec<f64> = self.stacked().iter().map(|x| x * alpha).collect();
+        self.rotated(&v)
+    }
+
+    /// Moved by `dt`, then brought back to the size.
+    fn translated(&self, dt: &[f64]) -> Geometry {
+        let mut g = self.clone();
+        for (s, st) in g.object.stations.iter_mut().enumerate().skip(1) {
+            st.t += Vec3::new(dt[3 * (s - 1)], dt[3 * (s - 1) + 1], dt[3 * (s - 1) + 2]);
+        }
+        let scale = self.size / g.measure();
+        let t0 = g.object.stations[0].t;
+        for st in g.object.stations.iter_mut().skip(1) {
+            st.t = t0 + (st.t - t0) * scale;
+        }
+        g
+    }
+
+    /// The largest move of a station from `other` (mm; a rotation at the object's size).
+    fn distance(&self, other: &Geometry) -> f64 {
+        self.object
+            .stations
+            .iter()
+            .zip(&other.object.stations)
+            .map(|(a, b)| (a.t - b.t).norm().max(angle_deg(&(a.r * b.r.inverse())).to_radians() * self.size))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// What a stage of the joint fit leaves.
+struct StageOut {
+    report: StageReport,
+    covariance: Vec<BlockCovariance>,
+    /// The stations' fold-out changes (`√((F−1)/F) δs_f`), all blocks' folds.
+    station_folds: Vec<Vec<f64>>,
+    separability: f64,
+    /// Orientation stage: the field's least-squares response to a unit twist.
+    twist_response: Option<Coefs>,
+}
+
+/// The joint fit's state.
+struct Joint<'a> {
+    prep: Prepared,
+    data: &'a FitData,
+    blocks: &'a [Block],
+    params: &'a FitParams,
+    geo: Geometry,
+    coefs: FieldCoefs,
+}
+
+/// Fits the fields and the object's stations jointly (see the module's docs).
+pub(crate) fn fit(
+    object: &Object,
+    data: &FitData,
+    params: &FitParams,
+    prep: Prepared,
+    blocks: &[Block],
+    warnings: Vec<String>,
+) -> Result<Fitted, FitError> {
+    let (r, nz) = (prep.r, params.zones.count());
+    if prep.k < 3 {
+        return Err(FitError::RefineNeedsStations { stations: prep.k });
+    }
+    let mut j = Joint {
+        prep,
+        data,
+        blocks,
+        params,
+        geo: Geometry::new(object),
+        coefs: FieldCoefs {
+            q: vec![vec![[0.0; 3]; r]; nz],
+            p: vec![vec![[0.0; 3]; r]; nz],
+        },
+    };
+    let mut first: Option<(StageReport, StageReport)> = None;
+    let mut alternations = 0;
+    let mut settled = false;
+    let mut last = None;
+    let mut iterations = [0usize; 2];
+    while alternations < MAX_ALTERNATIONS && !settled {
+        alternations += 1;
+        let before = j.geo.clone();
+        let o = j.stage(Target::Orientation, None)?;
+        let twist = o.twist_response.clone().expect("orientation stage");
+        let p = j.stage(Target::Position, Some(&twist))?;
+        iterations[0] += o.report.iterations;
+        iterations[1] += p.report.iterations;
+        first.get_or_insert_with(|| (o.report.clone(), p.report.clone()));
+        settled = j.geo.distance(&before) < SETTLED_MM;
+        last = Some((o, p));
+    }
+    let (o, p) = last.expect("one alternation");
+    let (first_o, first_p) = first.expect("one alternation");
+    let stop = if settled {
+        format!("stations settled after {alternations} alternations with the other stage")
+    } else {
+        format!("{MAX_ALTERNATIONS} alternations with the other stage without the stations settling")
+    };
+    let report = |s: &StageOut, first: &StageReport, it: usize| StageReport {
+        iterations: it,
+        stop: format!("{}; {stop}", s.report.stop),
+        rms_before: first.rms_before,
+        ..s.report.clone()
+    };
+    let refined = j.refined(&o, &p, alternations);
+    let mut zones = j.prep.zones.clone();
+    for (z, zone) in zones.iter_mut().enumerate() {
+        for c in 0..3 {
+            *zone.orientation.component_mut(c) = (0..r).map(|t| j.coefs.q[z][t][c]).collect();
+            *zone.position.component_mut(c) = (0..r).map(|t| j.coefs.p[z][t][c]).collect();
+        }
+    }
+    let used: usize = blocks.iter().map(|b| b.frames.len()).sum();
+    Ok(Fitted {
+        zones,
+        orientation: report(&o, &first_o, iterations[0]),
+        position: report(&p, &first_p, iterations[1]),
+        frames: used,
+        pairs: used * j.prep.npairs(),
+        warnings,
+        covariance: Some(FieldCovariance {
+            orientation: o.covariance,
+            position: p.covariance,
+            blocks: blocks.iter().map(|b| b.frames.clone()).collect(),
+        }),
+        refined: Some(refined),
+    })
+}
+
+/// An orthonormal basis (columns, `m × (m − 1)`) of the directions orthogonal to `c`.
+fn complement(c: &[f64]) -> DMatrix<f64> {
+    let m = c.len();
+    let n = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let mut u: Vec<f64> = c.iter().map(|x| x / n).collect();
+    // the Householder reflection taking e_0 to ±c: its other columns span c's complement
+    let sign = if u[0] >= 0.0 { 1.0 } else { -1.0 };
+    u[0] += sign;
+    let un = u.iter().map(|x| x * x).sum::<f64>();
+    let h = DMatrix::from_fn(m, m, |a, b| f64::from(u8::from(a == b)) - 2.0 * u[a] * u[b] / un);
+    h.columns(1, m - 1).into_owned()
+}
+
+/// The step `N z` of `(NᵀSN) z = Nᵀg`, and the smallest eigenvalue of `NᵀSN` over the
+/// largest (over its first `checked` directions, when fewer).
+fn constrained_step(s: &DMatrix<f64>, g: &[f64], n: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>, f64) {
+    let h = n.transpose() * s * n;
+    let gr = n.transpose() * nalgebra::DVector::from_column_slice(g);
+    let eig = h.clone().symmetric_eigen();
+    let (lo, hi) = eig
+        .eigenvalues
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &l| (lo.min(l), hi.max(l)));
+    let mut z = nalgebra::DVector::zeros(gr.len());
+    for (i, &l) in eig.eigenvalues.iter().enumerate() {
+        if l > 1e-14 * hi {
+            let v = eig.eigenvectors.column(i);
+            z += v * (v.dot(&gr) / l);
+        }
+    }
+    ((n * z).iter().copied().collect(), h, lo / hi.max(1e-300))
+}
+
+/// `⟨a, b⟩` of two `rows × 3` blocks of columns of `m` (starting at columns `a`, `b`).
+fn dot3(m: &Mat<f64>, a: usize, b: usize) -> f64 {
+    (0..3).map(|c| m.col(a + c).iter().zip(m.col(b + c).iter()).map(|(x, y)| x * y).sum::<f64>()).sum()
+}
+
+impl Joint<'_> {
+    fn field(&self, c: &Coefs) -> Vec<Vec3> {
+        let mut v = Vec::new();
+        field_values(&self.prep, c, &mut v);
+        v
+    }
+
+    /// The targets at these coefficients, the current geometry (`None`: `|f_q| ≥ 1`).
+    fn targets(
+        &self,
+        which: Target,
+        q: &Coefs,
+        p: &Coefs,
+        slopes: Option<&mut Vec<Matrix3<f64>>>,
+    ) -> Option<Vec<Vec3>> {
+        let vq = self.field(q);
+        let vp = if which == Target::Position { self.field(p) } else { Vec::new() };
+        let mut y = Vec::new();
+        targets_and_slopes(&self.prep, self.data, which, (&vq, &vp), &mut y, slopes).map(|()| y)
+    }
+
+    /// The orientation field moved by `h` times the twist response, constants fixed.
+    fn q_twisted(&self, q: &Coefs, response: &Coefs, h: f64) -> Coefs {
+        let mut out = q.clone();
+        for (zo, zr) in out.iter_mut().zip(response) {
+            for (o, r) in zo.iter_mut().zip(zr) {
+                for c in 0..3 {
+                    o[c] += h * r[c];
+                }
+            }
+        }
+        for b in self.blocks {
+            fix_constants(&self.prep, b, &mut out);
+        }
+        out
+    }
+
+    /// The position targets' derivative along the twist, `−∂y/∂β` with `β = α L` (a
+    /// rotation in radians at the object's size), by central differences.
+    fn twist_column(&mut self, response: &Coefs) -> Option<Vec<Vec3>> {
+        let h = 1e-6;
+        let alpha = h / self.geo.size;
+        let mut ys = Vec::with_capacity(2);
+        for sign in [1.0, -1.0] {
+            let g = self.geo.twisted(sign * alpha);
+            self.prep.set_object(self.data, &g.object);
+            let q = self.q_twisted(&self.coefs.q, response, sign * alpha);
+            ys.push(self.targets(Target::Position, &q, &self.coefs.p, None));
+        }
+        self.prep.set_object(self.data, &self.geo.object);
+        let (yp, ym) = (ys[0].as_ref()?, ys[1].as_ref()?);
+        Some(yp.iter().zip(ym).map(|(a, b)| -(a - b) / (2.0 * h)).collect())
+    }
+
+    fn design(&self, b: &Block, which: Target, weights: Option<&[f64]>) -> Result<Design, FitError> {
+        let d = self.prep.design(
+            b,
+            self.params.method,
+            weights,
+            stage_ridge(self.params, which),
+            self.params.solver,
+        )?;
+        check_rank(&d, b, which)?;
+        Ok(d)
+    }
+
+    fn objective(&self, which: Target, y: &[Vec3], w: &[f64], c: &Coefs) -> f64 {
+        let np = self.prep.npairs();
+        let ridge = stage_ridge(self.params, which);
+        self.blocks
+            .iter()
+            .map(|b| {
+                b.frames
+                    .iter()
+                    .map(|&f| objective(&y[f * np..(f + 1) * np], &w[f * np..(f + 1) * np]))
+                    .sum::<f64>()
+                    + penalty(&self.prep, b, ridge, c)
+            })
+            .sum()
+    }
+
+    fn reweight(&self, y: &[Vec3], w: &mut [f64]) {
+        let Some(k) = self.params.huber_k else { return };
+        let np = self.prep.npairs();
+        for b in self.blocks {
+            let norms: Vec<f64> = b
+                .frames
+                .iter()
+                .flat_map(|&f| y[f * np..(f + 1) * np].iter().map(|v| v.norm()))
+                .collect();
+            let hw = huber_weights(&norms, k);
+            for (i, &f) in b.frames.iter().enumerate() {
+                w[f * np..(f + 1) * np].copy_from_slice(&hw[i * np..(i + 1) * np]);
+            }
+        }
+    }
+
+    /// One stage over every block, the stations as extra columns (module docs).
+    fn stage(&mut self, which: Target, twist: Option<&Coefs>) -> Result<StageOut, FitError> {
+        let (np, k) = (self.prep.npairs(), self.prep.k);
+        let ms = 3 * (k - 1);
+        let m = ms + usize::from(twist.is_some());
+        let uniform = self.params.huber_k.is_none();
+        let mut slopes = Vec::new();
+        let mut y = self
+            .targets(which, &self.coefs.q, &self.coefs.p, Some(&mut slopes))
+            .ok_or(FitError::OrientationOutOfRange)?;
+        let frames: Vec<usize> = self.blocks.iter().flat_map(|b| b.frames.iter().copied()).collect();
+        let rms_before = residual_rms(&y, &frames, np, which);
+        let mut weights = vec![1.0; y.len()];
+        self.reweight(&y, &mut weights);
+        let mut designs = self
+            .blocks
+            .iter()
+            .map(|b| self.design(b, which, (!uniform).then_some(&weights[..])))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mine = |c: &FieldCoefs| match which {
+            Target::Orientation => c.q.clone(),
+            Target::Position => c.p.clone(),
+        };
+        let mut obj = self.objective(which, &y, &weights, &mine(&self.coefs));
+        let mut stop = String::from("iteration limit reached");
+        let mut iterations = 0;
+        for it in 1..=self.params.max_iterations {
+            iterations = it;
+            let column = match twist {
+                Some(t) => Some(self.twist_column(t).ok_or(FitError::OrientationOutOfRange)?),
+                None => None,
+            };
+            let sys = self.schur(which, &designs, &y, &slopes, &weights, column.as_deref(), m)?;
+            let constraint = {
+                let mut c = self.geo.stacked();
+                c.resize(m, 0.0);
+                c
+            };
+            let basis = complement(&constraint);
+            let (ds, _, ratio) = constrained_step(&sys.s, &sys.g, &basis);
+            let checked = if which == Target::Position {
+                let nt = complement(&self.geo.stacked());
+                constrained_step(&sys.s.view((0, 0), (ms, ms)).into_owned(), &sys.g[..ms], &nt).2
+            } else {
+                ratio
+            };
+            if checked < SEPARABLE {
+                return Err(FitError::ObjectInseparable {
+                    stage: which.name(),
+                    ratio: checked,
+                    motion: orientation_spread(&self.prep, self.data),
+                });
+            }
+            // candidate fields and geometry
+            let current = mine(&self.coefs);
+            let mut cand = current.clone();
+            for (b, x) in self.blocks.iter().zip(&sys.x) {
+                let mut dx = x.y.clone();
+                for (kk, xk) in x.cols.iter().enumerate() {
+                    for i in 0..dx.nrows() {
+                        for c in 0..3 {
+                            dx[(i, c)] -= ds[kk] * xk[(i, c)];
+                        }
+                    }
+                }
+                cand = step(&self.prep, b, &cand, &dx);
+            }
+            let (geo, q) = match which {
+                Target::Orientation => (self.geo.rotated(&ds[..ms]), cand.clone()),
+                Target::Position => {
+                    let alpha = ds[ms] / self.geo.size;
+                    let q = self.q_twisted(&self.coefs.q, twist.expect("position"), alpha);
+                    (self.geo.translated(&ds[..ms]).twisted(alpha), q)
+                }
+            };
+            let p = if which == Target::Position { cand.clone() } else { self.coefs.p.clone() };
+            self.prep.set_object(self.data, &geo.object);
+            let mut slopes_new = Vec::new();
+            let Some(y_new) = self.targets(which, &q, &p, Some(&mut slopes_new)) else {
+                self.prep.set_object(self.data, &self.geo.object);
+                stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
+                break;
+            };
+            let obj_new = self.objective(which, &y_new, &weights, &cand);
+            if obj_new > obj {
+                self.prep.set_object(self.data, &self.geo.object);
+                stop = "the objective increased (previous iterate kept)".into();
+                break;
+            }
+            let decrease = (obj - obj_new) / obj.max(1e-300);
+            self.geo = geo;
+            self.coefs = FieldCoefs { q, p };
+            y = y_new;
+            slopes = slopes_new;
+            obj = obj_new;
+            if decrease < self.params.tolerance {
+                stop = format!("relative decrease below {:e}", self.params.tolerance);
+                break;
+            }
+            if !uniform {
+                self.reweight(&y, &mut weights);
+                designs = self
+                    .blocks
+                    .iter()
+                    .map(|b| self.design(b, which, Some(&weights)))
+                    .collect::<Result<Vec<_>, _>>()?;
+                obj = self.objective(which, &y, &weights, &mine(&self.coefs));
+            }
+        }
+        // the covariance at the final iterate: one more linearisation there
+        let column = match twist {
+            Some(t) => Some(self.twist_column(t).ok_or(FitError::OrientationOutOfRange)?),
+            None => None,
+        };
+        let sys = self.schur(which, &designs, &y, &slopes, &weights, column.as_deref(), m)?;
+        let mut constraint = self.geo.stacked();
+        constraint.resize(m, 0.0);
+        let basis = complement(&constraint);
+        let (_, h, ratio) = constrained_step(&sys.s, &sys.g, &basis);
+        let separability = if which == Target::Position {
+            let nt = complement(&self.geo.stacked());
+            constrained_step(&sys.s.view((0, 0), (ms, ms)).into_owned(), &sys.g[..ms], &nt).2
+        } else {
+            ratio
+        };
+        let hinv = h.clone().try_inverse().unwrap_or_else(|| DMatrix::zeros(h.nrows(), h.ncols()));
+        let mut covariance = Vec::new();
+        let mut station_folds = Vec::new();
+        for ((b, d), x) in self.blocks.iter().zip(&designs).zip(&sys.x) {
+            let mut cov = block_covariance(
+                &self.prep,
+                b,
+                self.params.method,
+                d,
+                &y,
+                (!uniform).then_some(&weights[..]),
+            );
+            let per = b.frames.len().div_ceil(FOLDS).max(1);
+            let scores = self.prep.scores(b, self.params.method, (!uniform).then_some(&weights[..]), &y, per);
+            let folds = scores.len();
+            let scale = ((folds.saturating_sub(1)) as f64 / folds.max(1) as f64).sqrt();
+            let mut by_fold = Vec::with_capacity(folds);
+            for (f, sc) in scores.iter().enumerate() {
+                // the fold's profiled scores
+                let u: Vec<f64> = (0..m)
+                    .map(|kk| {
+                        let xk = &x.cols[kk];
+                        let ax: f64 = (0..xk.nrows()).map(|i| (0..3).map(|c| xk[(i, c)] * sc[i][c]).sum::<f64>()).sum();
+                        x.fold_scores[f][kk] - ax
+                    })
+                    .collect();
+                let ur = basis.transpose() * nalgebra::DVector::from_column_slice(&u);
+                let dz = -(&hinv * ur);
+                let ds: Vec<f64> = (&basis * dz).iter().map(|v| v * scale).collect();
+                by_fold.push(ds);
+            }
+            // the fields' fold-out changes include the stations' (`δc = −Σ_k X_k δs_k`)
+            for (slot, &f) in cov.left_out.clone().iter().enumerate() {
+                for c in 0..3 {
+                    let comp = match c {
+                        0 => &mut cov.x,
+                        1 => &mut cov.y,
+                        _ => &mut cov.z,
+                    };
+                    for (kk, xk) in x.cols.iter().enumerate() {
+                        for i in 0..xk.nrows() {
+                            comp[slot][i] -= xk[(i, c)] * by_fold[f][kk];
+                        }
+                    }
+                }
+            }
+            station_folds.extend(by_fold);
+            covariance.push(cov);
+        }
+        let twist_response = (which == Target::Orientation).then(|| {
+            // δc for a unit twist (`δa = d`): `−Σ_k d_k X_k`, zone by zone
+            let v = self.geo.stacked();
+            let r = self.prep.r;
+            let mut resp = vec![vec![[0.0; 3]; r]; self.prep.zones.len()];
+            for (b, x) in self.blocks.iter().zip(&sys.x) {
+                for &z in &b.zones {
+                    let (off, sk) = (b.offset[z].expect("zone in block"), b.skip[z]);
+                    for t in sk..r {
+                        for c in 0..3 {
+                            resp[z][t][c] = -(0..ms).map(|kk| v[kk] * x.cols[kk][(off + t - sk, c)]).sum::<f64>();
+                        }
+                    }
+                }
+            }
+            resp
+        });
+        let sv: Vec<f64> = designs.iter().flat_map(|d| d.singular_values.iter().copied()).collect();
+        let reports: Vec<StageReport> = self
+            .blocks
+            .iter()
+            .zip(&designs)
+            .map(|(b, d)| StageReport {
+                iterations,
+                stop: stop.clone(),
+                rms_before,
+                rms_after: residual_rms(&y, &b.frames, np, which),
+                columns: b.ncols,
+                rank: d.rank(),
+                smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
+                largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
+            })
+            .collect();
+        let mut report = merge(reports);
+        report.rms_before = rms_before;
+        report.rms_after = residual_rms(&y, &frames, np, which);
+        Ok(StageOut {
+            report,
+            covariance,
+            station_folds,
+            separability,
+            twist_response,
+        })
+    }
+}
+
+/// Per block, the field's least-squares responses: to the targets (`y`) and to each
+/// station column; and the block's folds' station scores `J_fᵀ W y_f`.
+struct BlockSolve {
+    y: Mat<f64>,
+    cols: Vec<Mat<f64>>,
+    fold_scores: Vec<Vec<f64>>,
+}
+
+/// The Schur complement of the stations over every block's field.
+struct Schur {
+    s: DMatrix<f64>,
+    g: Vec<f64>,
+    x: Vec<BlockSolve>,
+}
+
+impl Joint<'_> {
+    /// Station `s`'s (≥ 1) column for component `c`: `(δ_si − δ_sj) M e_c` on pair `(i, j)`.
+    fn station_column(&self, slopes: &[Matrix3<f64>], s: usize, c: usize, out: &mut Vec<Vec3>) {
+        let np = self.prep.npairs();
+        out.clear();
+        out.extend(slopes.iter().enumerate().map(|(i, m)| {
+            let pr = &self.prep.pairs[i % np];
+            let sign = f64::from(i8::from(pr.i == s) - i8::from(pr.j == s));
+            m.column(c) * sign
+        }));
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn schur(
+        &self,
+        which: Target,
+        designs: &[Design],
+        y: &[Vec3],
+        slopes: &[Matrix3<f64>],
+        weights: &[f64],
+        twist: Option<&[Vec3]>,
+        m: usize,
+    ) -> Result<Schur, FitError> {
+        let (np, k) = (self.prep.npairs(), self.prep.k);
+        let ms = 3 * (k - 1);
+        let ridge = stage_ridge(self.params, which);
+        let method = self.params.method;
+        let mine = match which {
+            Target::Orientation => &self.coefs.q,
+            Target::Position => &self.coefs.p,
+        };
+        let zero: Coefs = vec![vec![[0.0; 3]; self.prep.r]; self.prep.zones.len()];
+        let mut s = DMatrix::zeros(m, m);
+        let mut g = vec![0.0; m];
+        let mut x = Vec::with_capacity(self.blocks.len());
+        let mut col = Vec::new();
+        for (b, d) in self.blocks.iter().zip(designs) {
+            // the full-space products over the block's pairs
+            let per = b.frames.len().div_ceil(FOLDS).max(1);
+            let mut fold_scores = vec![vec![0.0; m]; b.frames.len().div_ceil(per)];
+            for (fi, &f) in b.frames.iter().enumerate() {
+                for (pi, pr) in self.prep.pairs.iter().enumerate() {
+                    let i = f * np + pi;
+                    let (mm, w, yy) = (&slopes[i], weights[i], y[i]);
+                    let mty = mm.transpose() * yy;
+                    let mtm = mm.transpose() * mm;
+                    let tw = twist.map(|t| t[i]);
+                    for (sa, sign_a) in [(pr.i, 1.0), (pr.j, -1.0)] {
+                        if sa == 0 {
+                            continue;
+                        }
+                        let ia = 3 * (sa - 1);
+                        for c in 0..3 {
+                            g[ia + c] += w * sign_a * mty[c];
+                            fold_scores[fi / per][ia + c] += w * sign_a * mty[c];
+                        }
+                        for (sb, sign_b) in [(pr.i, 1.0), (pr.j, -1.0)] {
+                            if sb == 0 {
+                                continue;
+                            }
+                            let ib = 3 * (sb - 1);
+                            for c in 0..3 {
+                                for e in 0..3 {
+                                    s[(ia + c, ib + e)] += w * sign_a * sign_b * mtm[(c, e)];
+                                }
+                            }
+                        }
+                        if let Some(t) = tw {
+                            let mta = mm.transpose() * t;
+                            for c in 0..3 {
+                                s[(ia + c, ms)] += w * sign_a * mta[c];
+                                s[(ms, ia + c)] += w * sign_a * mta[c];
+                            }
+                        }
+                    }
+                    if let Some(t) = tw {
+                        s[(ms, ms)] += w * t.norm_squared();
+                        g[ms] += w * t.dot(&yy);
+                        fold_scores[fi / per][ms] += w * t.dot(&yy);
+                    }
+                }
+            }
+            // the field's responses, through the block's factorisation
+            let by = self.prep.rhs(d, b, method, y, ridge, mine);
+            let mut all = Mat::<f64>::zeros(by.nrows(), 3 * (m + 1));
+            let mut put = |slot: usize, rhs: &Mat<f64>| {
+                for c in 0..3 {
+                    all.col_mut(3 * slot + c).copy_from(rhs.col(c));
+                }
+            };
+            put(0, &by);
+            for kk in 0..m {
+                if kk < ms {
+                    self.station_column(slopes, kk / 3 + 1, kk % 3, &mut col);
+                } else {
+                    col.clear();
+                    col.extend_from_slice(twist.expect("twist column"));
+                }
+                put(kk + 1, &self.prep.rhs(d, b, method, &col, ridge, &zero));
+            }
+            let sol = d.solve(&all);
+            let rx = d.r_factor() * &sol;
+            for a in 0..m {
+                g[a] -= dot3(&rx, 3 * (a + 1), 0);
+                for bb in 0..m {
+                    s[(a, bb)] -= dot3(&rx, 3 * (a + 1), 3 * (bb + 1));
+                }
+            }
+            let block = |slot: usize| Mat::from_fn(sol.nrows(), 3, |i, c| sol[(i, 3 * slot + c)]);
+            x.push(BlockSolve {
+                y: block(0),
+                cols: (1..=m).map(block).collect(),
+                fold_scores,
+            });
+        }
+        Ok(Schur { s, g, x })
+    }
+
+    /// The refined object, its standard errors from the stages' fold-out changes.
+    fn refined(&self, o: &StageOut, p: &StageOut, alternations: usize) -> RefinedObject {
+        let k = self.prep.k;
+        let ms = 3 * (k - 1);
+        let var = |folds: &[Vec<f64>], i: usize| folds.iter().map(|d| d[i] * d[i]).sum::<f64>();
+        let offsets = self.geo.offsets();
+        let twist_var = var(&p.station_folds, ms) / (self.geo.size * self.geo.size);
+        let mut position_se_mm = vec![[0.0; 3]];
+        let mut rotation_se_deg = vec![[0.0; 3]];
+        for s in 1..k {
+            let i = 3 * (s - 1);
+            position_se_mm.push([0, 1, 2].map(|c| var(&p.station_folds, i + c).sqrt()));
+            rotation_se_deg.push([0, 1, 2].map(|c| {
+                (var(&o.station_folds, i + c) + offsets[s - 1][c].powi(2) * twist_var)
+                    .sqrt()
+                    .to_degrees()
+            }));
+        }
+        RefinedObject {
+            object: self.geo.object.clone(),
+            position_se_mm,
+            rotation_se_deg,
+            alternations,
+            separability: [o.separability, p.separability],
+        }
+    }
+}
+
+/// What motion the calibration lacks: how far the object turned about its least-turned
+/// axis (RMS of the frames' rotation vectors from the mean orientation, by principal axis).
+fn orientation_spread(prep: &Prepared, data: &FitData) -> String {
+    let k = prep.k;
+    let n = data.frames();
+    if n == 0 {
+        return "no frames".into();
+    }
+    // the first station's object orientation, frame by frame
+    let w: Vec<Quat> = (0..n).map(|f| prep.q_obj[f * k]).collect();
+    let mut mean = w[0];
+    for _ in 0..5 {
+        let mut acc = Vec3::zeros();
+        for q in &w {
+            acc += (mean.inverse() * q).scaled_axis();
+        }
+        mean *= UnitQuaternion::from_scaled_axis(acc / n as f64);
+    }
+    let mut c = Matrix3::zeros();
+    for q in &w {
+        let v = (q * mean.inverse()).scaled_axis();
+        c += v * v.transpose();
+    }
+    let eig = (c / n as f64).symmetric_eigen();
+    let (mut lo, mut hi) = (0, 0);
+    for i in 0..3 {
+        if eig.eigenvalues[i] < eig.eigenvalues[lo] {
+            lo = i;
+        }
+        if eig.eigenvalues[i] > eig.eigenvalues[hi] {
+            hi = i;
+        }
+    }
+    let axis = eig.eigenvectors.column(lo);
+    format!(
+        "the object turned by {:.2}° RMS about its least-turned axis ({:.2}, {:.2}, {:.2}) in the transmitter frame, {:.2}° about its most-turned one",
+        eig.eigenvalues[lo].max(0.0).sqrt().to_degrees(),
+        axis[0],
+        axis[1],
+        axis[2],
+        eig.eigenvalues[hi].max(0.0).sqrt().to_degrees()
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::common::random::Rng;
+    use crate::fit::solve::fit as fit_model;
+    use crate::fit::solve::tests::{field_error, model_of, poses, synthetic_with, tetra};
+    use crate::model::basis::BasisKind;
+
+    /// The nominal tetrahedron with stations 2–4 mounted about `mm` and `deg` off, brought
+    /// back to the nominal size (which the pairs cannot see).
+    pub(crate) fn mounted_off(mm: f64, deg: f64, seed: u64) -> Object {
+        let nominal = tetra();
+        let mut rng = Rng::new(seed);
+        let mut g = Geometry::new(&nominal);
+        for st in g.object.stations.iter_mut().skip(1) {
+            st.t += Vec3::from(rng.unit_vector()) * mm;
+            st.r = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * deg.to_radians()) * st.r;
+        }
+        g.translated(&[0.0; 9]).object
+    }
+
+    fn worst(a: &Object, b: &Object) -> (f64, f64) {
+        a.stations.iter().zip(&b.stations).fold((0.0f64, 0.0f64), |(p, r), (x, y)| {
+            (p.max((x.t - y.t).norm()), r.max(angle_deg(&(x.r * y.r.inverse()))))
+        })
+    }
+
+    #[test]
+    fn known_mounting_errors_are_recovered_exactly_with_the_field() {
+        let truth_object = mounted_off(1.0, 0.5, 7);
+        let nominal = tetra();
+        let (before_mm, before_deg) = worst(&truth_object, &nominal);
+        assert!(before_mm > 0.5 && before_deg > 0.3, "{before_mm} {before_deg}");
+        let ps = poses(400, 11, 250.0, 650.0);
+        let (truth, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
+        let params = FitParams {
+            refine_object: true,
+            max_iterations: 60,
+            ..FitParams::default_for(2)
+        };
+        let fitted = fit_model(&nominal, &data, &params).unwrap();
+        let refined = fitted.refined.as_ref().unwrap();
+        let (dp, dr) = worst(&refined.object, &truth_object);
+        eprintln!("DBG {dp:e} {dr:e} alt {} sep {:?} se {:?} {:?} o {:?} p {:?}", refined.alternations, refined.separability, refined.position_se_mm, refined.rotation_se_deg, fitted.orientation, fitted.position);
+        assert!(dp < 1e-6 && dr < 1e-6, "stations off by {dp:e} mm, {dr:e}°");
+        let model = model_of(BasisKind::Legendre, 2, fitted.zones.clone(), vec![]).compile();
+        let (ep, eq) = field_error(&model, &truth, &data.p);
+        assert!(ep < 1e-6 && eq < 1e-6, "fields off by {ep:e}, {eq:e} (relative)");
+        // without the refinement the same data gives a field that is not there
+        let plain = fit_model(&nominal, &data, &FitParams::default_for(2)).unwrap();
+        let plain = model_of(BasisKind::Legendre, 2, plain.zones, vec![]).compile();
+        let (pp, pq) = field_error(&plain, &truth, &data.p);
+        assert!(pp > 1e-3 || pq > 1e-3, "{pp} {pq}");
+    }
+
+    /// Poses whose orientation turns only by `deg` about `axis` (and a little noise-free
+    /// jitter of none): what a sweep that never turns the object gives.
+    fn poses_turning(n: usize, seed: u64, axis: Vec3, deg: f64) -> Vec<(Vec3, Quat)> {
+        let mut rng = Rng::new(seed);
+        poses(n, seed, 250.0, 650.0)
+            .into_iter()
+            .map(|(c, _)| (c, UnitQuaternion::from_scaled_axis(axis.normalize() * rng.range(-deg, deg).to_radians())))
+            .collect()
+    }
+
+    #[test]
+    fn an_object_that_never_turns_is_refused_with_the_motion_it_lacks() {
+        let truth_object = mounted_off(1.0, 0.5, 7);
+        for (deg, refused) in [(0.0, true), (30.0, false)] {
+            let ps = poses_turning(400, 5, Vec3::new(0.0, 0.0, 1.0), deg);
+            let (_, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
+            let params = FitParams {
+                refine_object: true,
+                ..FitParams::default_for(2)
+            };
+            match fit_model(&tetra(), &data, &params) {
+                Err(FitError::ObjectInseparable { motion, ratio, .. }) => {
+                    assert!(refused, "refused at {deg}°: {ratio:e}");
+                    assert!(motion.contains("0.00° RMS about its least-turned axis"), "{motion}");
+                }
+                Ok(f) => assert!(!refused, "not refused: {:?}", f.refined.unwrap().separability),
+                Err(e) => panic!("{e}"),
+            }
+        }
+    }
+}
