@@ -61,11 +61,12 @@ pub enum FitError {
     )]
     RefineNeedsStations { stations: usize },
     #[error(
-        "fit.refine_object: the calibration's orientations do not vary enough to tell the stations' mounting from the field ({stage} stage: information ratio {ratio:.1e}, below 1e-6): {motion}. Turn the object about every axis during the sweep (tens of degrees each), or set refine_object: false"
+        "fit.refine_object: the calibration's orientations do not vary enough to tell the stations' mounting from the field ({stage} stage: information ratio {ratio:.1e}, below {limit:.0e}): {motion}. Turn the object about every axis during the sweep (tens of degrees each), or set refine_object: false"
     )]
     ObjectInseparable {
         stage: &'static str,
         ratio: f64,
+        limit: f64,
         motion: String,
     },
     #[error("the fit failed numerically: |f_q| >= 1 at a calibration sensor")]

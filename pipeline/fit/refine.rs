@@ -62,8 +62,12 @@ pub const SETTLED_MM: f64 = 1e-9;
 /// Alternations of the two stages at most.
 pub const MAX_ALTERNATIONS: usize = 30;
 /// The smallest eigenvalue of the stations' information, relative to the largest, below
-/// which their poses cannot be told from the field (measured: ARCHITECTURE.md).
-pub const SEPARABLE: f64 = 1e-6;
+/// which their poses cannot be told from the field. On exact synthetic data (the unit
+/// tests), an object turned at random by as little as 1° about every axis gives 0.11 and
+/// recovers the stations exactly, while one turned about a single axis (by 0 to 90°) gives
+/// 1e-3 down to 5e-7 and misses them by 1 mm: the position field's own gradient breaks the
+/// degeneracy a little, and turning about one axis leaves a direction unseen.
+pub const SEPARABLE: f64 = 1e-2;
 
 /// The refined object and what the fit knows of it.
 #[derive(Clone, Debug, PartialEq)]
@@ -440,6 +444,7 @@ impl Joint<'_> {
                 return Err(FitError::ObjectInseparable {
                     stage: which.name(),
                     ratio: checked,
+                    limit: SEPARABLE,
                     motion: orientation_spread(&self.prep, self.data),
                 });
             }
@@ -858,7 +863,6 @@ mod tests {
         let fitted = fit_model(&nominal, &data, &params).unwrap();
         let refined = fitted.refined.as_ref().unwrap();
         let (dp, dr) = worst(&refined.object, &truth_object);
-        eprintln!("DBG {dp:e} {dr:e} alt {} sep {:?} se {:?} {:?} o {:?} p {:?}", refined.alternations, refined.separability, refined.position_se_mm, refined.rotation_se_deg, fitted.orientation, fitted.position);
         assert!(dp < 1e-6 && dr < 1e-6, "stations off by {dp:e} mm, {dr:e}°");
         let model = model_of(BasisKind::Legendre, 2, fitted.zones.clone(), vec![]).compile();
         let (ep, eq) = field_error(&model, &truth, &data.p);
@@ -881,10 +885,24 @@ mod tests {
     }
 
     #[test]
-    fn an_object_that_never_turns_is_refused_with_the_motion_it_lacks() {
+    fn an_object_that_never_turns_or_turns_about_one_axis_is_refused_with_the_motion_it_lacks() {
         let truth_object = mounted_off(1.0, 0.5, 7);
-        for (deg, refused) in [(0.0, true), (30.0, false)] {
-            let ps = poses_turning(400, 5, Vec3::new(0.0, 0.0, 1.0), deg);
+        let about_all = |deg: f64| {
+            let mut rng = Rng::new(9);
+            poses(400, 5, 250.0, 650.0)
+                .into_iter()
+                .map(|(c, _)| {
+                    let a = Vec3::from(rng.unit_vector()) * rng.range(0.0, deg).to_radians();
+                    (c, UnitQuaternion::from_scaled_axis(a))
+                })
+                .collect::<Vec<_>>()
+        };
+        let z = Vec3::new(0.0, 0.0, 1.0);
+        for (ps, refused, what) in [
+            (poses_turning(400, 5, z, 0.0), true, "least-turned axis"),
+            (poses_turning(400, 5, z, 30.0), true, "about its most-turned one"),
+            (about_all(10.0), false, ""),
+        ] {
             let (_, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
             let params = FitParams {
                 refine_object: true,
@@ -892,10 +910,14 @@ mod tests {
             };
             match fit_model(&tetra(), &data, &params) {
                 Err(FitError::ObjectInseparable { motion, ratio, .. }) => {
-                    assert!(refused, "refused at {deg}°: {ratio:e}");
-                    assert!(motion.contains("0.00° RMS about its least-turned axis"), "{motion}");
+                    assert!(refused, "refused: {ratio:e}");
+                    assert!(motion.contains(what), "{motion}");
                 }
-                Ok(f) => assert!(!refused, "not refused: {:?}", f.refined.unwrap().separability),
+                Ok(f) => {
+                    assert!(!refused, "not refused: {:?}", f.refined.as_ref().unwrap().separability);
+                    let (dp, dr) = worst(&f.refined.unwrap().object, &truth_object);
+                    assert!(dp < 1e-6 && dr < 1e-6, "{dp:e} {dr:e}");
+                }
                 Err(e) => panic!("{e}"),
             }
         }
