@@ -388,8 +388,11 @@ pub fn validate(
     };
     if rf.refine_object && rf.method == Method::Direct {
         f.errors.push(
-            Problem::error(fi.key("refine_object"), "the direct fit does not use the object's geometry")
-                .expected("refine_object with method: difference or gradient"),
+            Problem::error(
+                fi.key("refine_object"),
+                "the direct fit does not use the object's geometry",
+            )
+            .expected("refine_object with method: difference or gradient"),
         );
     }
     (params, select)

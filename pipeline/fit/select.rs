@@ -47,9 +47,16 @@ fn frames_of(data: &FitData, frames: impl Iterator<Item = usize>) -> FitData {
     out
 }
 
-/// (Σ distance after / Σ before, Σ rotation after / Σ before, frames refused) of `held`.
-fn held_out_ratios(object: &Object, model: &crate::model::file::CompiledModel, held: &FitData) -> (f64, f64, usize) {
+/// (Σ distance after / Σ before, Σ rotation after / Σ before, frames refused) of `held`:
+/// the errors before against `object`, after against `after` (the fold's refined object,
+/// with `fit.refine_object`; else the same).
+fn held_out_ratios(
+    (object, after): (&Object, &Object),
+    model: &crate::model::file::CompiledModel,
+    held: &FitData,
+) -> (f64, f64, usize) {
     let pairs = object.pairs();
+    let pairs_after = after.pairs();
     let k = held.k;
     let mut phi = vec![0.0; model.model.exponents.len()];
     let (mut db, mut da, mut rb, mut ra, mut refused) = (0.0, 0.0, 0.0, 0.0, 0);
@@ -67,10 +74,10 @@ fn held_out_ratios(object: &Object, model: &crate::model::file::CompiledModel, h
             refused += 1;
             continue;
         }
-        for pr in &pairs {
+        for (pr, pa) in pairs.iter().zip(&pairs_after) {
             let (i, j) = (f * k + pr.i, f * k + pr.j);
             let before = crate::common::metrics::pair_errors(pr, &held.p[i], &held.q[i], &held.p[j], &held.q[j]);
-            let after = crate::common::metrics::pair_errors(pr, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
+            let after = crate::common::metrics::pair_errors(pa, &cp[pr.i], &cq[pr.i], &cp[pr.j], &cq[pr.j]);
             db += before.distance_mm;
             da += after.distance_mm;
             rb += before.rotation_deg;
@@ -115,8 +122,10 @@ pub fn select(
                 let held = frames_of(data, lo..hi);
                 match fit(object, &train, &params) {
                     Ok(fitted) => {
+                        let refined = fitted.refined.map(|r| r.object);
                         let model = Model::bare(&params.shape(), fitted.zones).compile();
-                        let (d, r, refused) = held_out_ratios(object, &model, &held);
+                        let after = refined.as_ref().unwrap_or(object);
+                        let (d, r, refused) = held_out_ratios((object, after), &model, &held);
                         c.fold_scores.push((d + r) / 2.0);
                         c.frames_refused += refused;
                         dsum += d;

@@ -39,10 +39,9 @@
 //! [`SEPARABLE`] of the largest (in the stations' constrained directions) is refused, with
 //! the axis the object turned least about.
 
-use faer::Mat;
-use nalgebra::{DMatrix, Matrix3, UnitQuaternion};
+use nalgebra::{DMatrix, Matrix3};
 
-use crate::common::geometry::{Quat, Vec3, angle_deg};
+use crate::common::geometry::Vec3;
 use crate::common::object::Object;
 use crate::fit::config::FitParams;
 use crate::fit::data::{FieldCovariance, FitData, FitError, Fitted};
@@ -55,6 +54,8 @@ use crate::fit::stage::{
 use crate::fit::uncertainty::{FOLDS, block_covariance};
 use crate::model::file::StageReport;
 use crate::model::uncertainty::BlockCovariance;
+
+use geometry::{Geometry, complement, constrained_step, orientation_spread};
 
 /// The stations have settled when an alternation moves none by more than this (mm, or mm
 /// at the object's size for a rotation).
@@ -85,78 +86,6 @@ pub struct RefinedObject {
     /// The stations' information, smallest eigenvalue over largest: orientation stage,
     /// position stage (translations).
     pub separability: [f64; 2],
-}
-
-/// The stations' current poses, and the size they keep.
-#[derive(Clone)]
-struct Geometry {
-    object: Object,
-    size: f64,
-}
-
-impl Geometry {
-    fn new(object: &Object) -> Geometry {
-        let mut g = Geometry {
-            object: object.clone(),
-            size: 0.0,
-        };
-        g.size = g.measure();
-        g
-    }
-
-    fn measure(&self) -> f64 {
-        self.offsets().iter().map(|d| d.norm_squared()).sum::<f64>().sqrt()
-    }
-
-    /// `d_s = t_s − t_1` of every station after the first.
-    fn offsets(&self) -> Vec<Vec3> {
-        let st = &self.object.stations;
-        st[1..].iter().map(|s| s.t - st[0].t).collect()
-    }
-
-    /// The offsets stacked: the twist's direction in the rotations, the size's in the
-    /// translations.
-    fn stacked(&self) -> Vec<f64> {
-        self.offsets().iter().flat_map(|d| [d.x, d.y, d.z]).collect()
-    }
-
-    fn rotated(&self, da: &[f64]) -> Geometry {
-        let mut g = self.clone();
-        for (s, st) in g.object.stations.iter_mut().enumerate().skip(1) {
-            let a = Vec3::new(da[3 * (s - 1)], da[3 * (s - 1) + 1], da[3 * (s - 1) + 2]);
-            st.r = UnitQuaternion::from_scaled_axis(a) * st.r;
-        }
-        g
-    }
-
-    fn twisted(&self, alpha: f64) -> Geometry {
-        let v: Vec<f64> = self.stacked().iter().map(|x| x * alpha).collect();
-        self.rotated(&v)
-    }
-
-    /// Moved by `dt`, then brought back to the size.
-    fn translated(&self, dt: &[f64]) -> Geometry {
-        let mut g = self.clone();
-        for (s, st) in g.object.stations.iter_mut().enumerate().skip(1) {
-            st.t += Vec3::new(dt[3 * (s - 1)], dt[3 * (s - 1) + 1], dt[3 * (s - 1) + 2]);
-        }
-        let scale = self.size / g.measure();
-        let t0 = g.object.stations[0].t;
-        for st in g.object.stations.iter_mut().skip(1) {
-            st.t = t0 + (st.t - t0) * scale;
-        }
-        g
-    }
-
-    /// The largest move of a station from `other` (mm; a rotation at the object's size).
-    fn distance(&self, other: &Geometry) -> f64 {
-        self.object
-            .stations
-            .iter()
-            .zip(&other.object.stations)
-            .map(|(a, b)| (a.t - b.t).norm().max(angle_deg(&(a.r * b.r.inverse())).to_radians() * self.size))
-            .fold(0.0, f64::max)
-    }
 }
 
 /// What a stage of the joint fit leaves.
@@ -259,44 +188,6 @@ pub(crate) fn fit(
     })
 }
 
-/// An orthonormal basis (columns, `m × (m − 1)`) of the directions orthogonal to `c`.
-fn complement(c: &[f64]) -> DMatrix<f64> {
-    let m = c.len();
-    let n = c.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let mut u: Vec<f64> = c.iter().map(|x| x / n).collect();
-    // the Householder reflection taking e_0 to ±c: its other columns span c's complement
-    let sign = if u[0] >= 0.0 { 1.0 } else { -1.0 };
-    u[0] += sign;
-    let un = u.iter().map(|x| x * x).sum::<f64>();
-    let h = DMatrix::from_fn(m, m, |a, b| f64::from(u8::from(a == b)) - 2.0 * u[a] * u[b] / un);
-    h.columns(1, m - 1).into_owned()
-}
-
-/// The step `N z` of `(NᵀSN) z = Nᵀg`, and the smallest eigenvalue of `NᵀSN` over the
-/// largest (over its first `checked` directions, when fewer).
-fn constrained_step(s: &DMatrix<f64>, g: &[f64], n: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>, f64) {
-    let h = n.transpose() * s * n;
-    let gr = n.transpose() * nalgebra::DVector::from_column_slice(g);
-    let eig = h.clone().symmetric_eigen();
-    let (lo, hi) = eig
-        .eigenvalues
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &l| (lo.min(l), hi.max(l)));
-    let mut z = nalgebra::DVector::zeros(gr.len());
-    for (i, &l) in eig.eigenvalues.iter().enumerate() {
-        if l > 1e-14 * hi {
-            let v = eig.eigenvectors.column(i);
-            z += v * (v.dot(&gr) / l);
-        }
-    }
-    ((n * z).iter().copied().collect(), h, lo / hi.max(1e-300))
-}
-
-/// `⟨a, b⟩` of two `rows × 3` blocks of columns of `m` (starting at columns `a`, `b`).
-fn dot3(m: &Mat<f64>, a: usize, b: usize) -> f64 {
-    (0..3).map(|c| m.col(a + c).iter().zip(m.col(b + c).iter()).map(|(x, y)| x * y).sum::<f64>()).sum()
-}
-
 impl Joint<'_> {
     fn field(&self, c: &Coefs) -> Vec<Vec3> {
         let mut v = Vec::new();
@@ -313,7 +204,11 @@ impl Joint<'_> {
         slopes: Option<&mut Vec<Matrix3<f64>>>,
     ) -> Option<Vec<Vec3>> {
         let vq = self.field(q);
-        let vp = if which == Target::Position { self.field(p) } else { Vec::new() };
+        let vp = if which == Target::Position {
+            self.field(p)
+        } else {
+            Vec::new()
+        };
         let mut y = Vec::new();
         targets_and_slopes(&self.prep, self.data, which, (&vq, &vp), &mut y, slopes).map(|()| y)
     }
@@ -470,7 +365,11 @@ impl Joint<'_> {
                     (self.geo.translated(&ds[..ms]).twisted(alpha), q)
                 }
             };
-            let p = if which == Target::Position { cand.clone() } else { self.coefs.p.clone() };
+            let p = if which == Target::Position {
+                cand.clone()
+            } else {
+                self.coefs.p.clone()
+            };
             self.prep.set_object(self.data, &geo.object);
             let mut slopes_new = Vec::new();
             let Some(y_new) = self.targets(which, &q, &p, Some(&mut slopes_new)) else {
@@ -520,7 +419,10 @@ impl Joint<'_> {
         } else {
             ratio
         };
-        let hinv = h.clone().try_inverse().unwrap_or_else(|| DMatrix::zeros(h.nrows(), h.ncols()));
+        let hinv = h
+            .clone()
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::zeros(h.nrows(), h.ncols()));
         let mut covariance = Vec::new();
         let mut station_folds = Vec::new();
         for ((b, d), x) in self.blocks.iter().zip(&designs).zip(&sys.x) {
@@ -533,7 +435,9 @@ impl Joint<'_> {
                 (!uniform).then_some(&weights[..]),
             );
             let per = b.frames.len().div_ceil(FOLDS).max(1);
-            let scores = self.prep.scores(b, self.params.method, (!uniform).then_some(&weights[..]), &y, per);
+            let scores = self
+                .prep
+                .scores(b, self.params.method, (!uniform).then_some(&weights[..]), &y, per);
             let folds = scores.len();
             let scale = ((folds.saturating_sub(1)) as f64 / folds.max(1) as f64).sqrt();
             let mut by_fold = Vec::with_capacity(folds);
@@ -542,7 +446,9 @@ impl Joint<'_> {
                 let u: Vec<f64> = (0..m)
                     .map(|kk| {
                         let xk = &x.cols[kk];
-                        let ax: f64 = (0..xk.nrows()).map(|i| (0..3).map(|c| xk[(i, c)] * sc[i][c]).sum::<f64>()).sum();
+                        let ax: f64 = (0..xk.nrows())
+                            .map(|i| (0..3).map(|c| xk[(i, c)] * sc[i][c]).sum::<f64>())
+                            .sum();
                         x.fold_scores[f][kk] - ax
                     })
                     .collect();
@@ -615,139 +521,7 @@ impl Joint<'_> {
     }
 }
 
-/// Per block, the field's least-squares responses: to the targets (`y`) and to each
-/// station column; and the block's folds' station scores `J_fᵀ W y_f`.
-struct BlockSolve {
-    y: Mat<f64>,
-    cols: Vec<Mat<f64>>,
-    fold_scores: Vec<Vec<f64>>,
-}
-
-/// The Schur complement of the stations over every block's field.
-struct Schur {
-    s: DMatrix<f64>,
-    g: Vec<f64>,
-    x: Vec<BlockSolve>,
-}
-
 impl Joint<'_> {
-    /// Station `s`'s (≥ 1) column for component `c`: `(δ_si − δ_sj) M e_c` on pair `(i, j)`.
-    fn station_column(&self, slopes: &[Matrix3<f64>], s: usize, c: usize, out: &mut Vec<Vec3>) {
-        let np = self.prep.npairs();
-        out.clear();
-        out.extend(slopes.iter().enumerate().map(|(i, m)| {
-            let pr = &self.prep.pairs[i % np];
-            let sign = f64::from(i8::from(pr.i == s) - i8::from(pr.j == s));
-            m.column(c) * sign
-        }));
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn schur(
-        &self,
-        which: Target,
-        designs: &[Design],
-        y: &[Vec3],
-        slopes: &[Matrix3<f64>],
-        weights: &[f64],
-        twist: Option<&[Vec3]>,
-        m: usize,
-    ) -> Result<Schur, FitError> {
-        let (np, k) = (self.prep.npairs(), self.prep.k);
-        let ms = 3 * (k - 1);
-        let ridge = stage_ridge(self.params, which);
-        let method = self.params.method;
-        let mine = match which {
-            Target::Orientation => &self.coefs.q,
-            Target::Position => &self.coefs.p,
-        };
-        let zero: Coefs = vec![vec![[0.0; 3]; self.prep.r]; self.prep.zones.len()];
-        let mut s = DMatrix::zeros(m, m);
-        let mut g = vec![0.0; m];
-        let mut x = Vec::with_capacity(self.blocks.len());
-        let mut col = Vec::new();
-        for (b, d) in self.blocks.iter().zip(designs) {
-            // the full-space products over the block's pairs
-            let per = b.frames.len().div_ceil(FOLDS).max(1);
-            let mut fold_scores = vec![vec![0.0; m]; b.frames.len().div_ceil(per)];
-            for (fi, &f) in b.frames.iter().enumerate() {
-                for (pi, pr) in self.prep.pairs.iter().enumerate() {
-                    let i = f * np + pi;
-                    let (mm, w, yy) = (&slopes[i], weights[i], y[i]);
-                    let mty = mm.transpose() * yy;
-                    let mtm = mm.transpose() * mm;
-                    let tw = twist.map(|t| t[i]);
-                    for (sa, sign_a) in [(pr.i, 1.0), (pr.j, -1.0)] {
-                        if sa == 0 {
-                            continue;
-                        }
-                        let ia = 3 * (sa - 1);
-                        for c in 0..3 {
-                            g[ia + c] += w * sign_a * mty[c];
-                            fold_scores[fi / per][ia + c] += w * sign_a * mty[c];
-                        }
-                        for (sb, sign_b) in [(pr.i, 1.0), (pr.j, -1.0)] {
-                            if sb == 0 {
-                                continue;
-                            }
-                            let ib = 3 * (sb - 1);
-                            for c in 0..3 {
-                                for e in 0..3 {
-                                    s[(ia + c, ib + e)] += w * sign_a * sign_b * mtm[(c, e)];
-                                }
-                            }
-                        }
-                        if let Some(t) = tw {
-                            let mta = mm.transpose() * t;
-                            for c in 0..3 {
-                                s[(ia + c, ms)] += w * sign_a * mta[c];
-                                s[(ms, ia + c)] += w * sign_a * mta[c];
-                            }
-                        }
-                    }
-                    if let Some(t) = tw {
-                        s[(ms, ms)] += w * t.norm_squared();
-                        g[ms] += w * t.dot(&yy);
-                        fold_scores[fi / per][ms] += w * t.dot(&yy);
-                    }
-                }
-            }
-            // the field's responses, through the block's factorisation
-            let by = self.prep.rhs(d, b, method, y, ridge, mine);
-            let mut all = Mat::<f64>::zeros(by.nrows(), 3 * (m + 1));
-            let mut put = |slot: usize, rhs: &Mat<f64>| {
-                for c in 0..3 {
-                    all.col_mut(3 * slot + c).copy_from(rhs.col(c));
-                }
-            };
-            put(0, &by);
-            for kk in 0..m {
-                if kk < ms {
-                    self.station_column(slopes, kk / 3 + 1, kk % 3, &mut col);
-                } else {
-                    col.clear();
-                    col.extend_from_slice(twist.expect("twist column"));
-                }
-                put(kk + 1, &self.prep.rhs(d, b, method, &col, ridge, &zero));
-            }
-            let sol = d.solve(&all);
-            let rx = d.r_factor() * &sol;
-            for a in 0..m {
-                g[a] -= dot3(&rx, 3 * (a + 1), 0);
-                for bb in 0..m {
-                    s[(a, bb)] -= dot3(&rx, 3 * (a + 1), 3 * (bb + 1));
-                }
-            }
-            let block = |slot: usize| Mat::from_fn(sol.nrows(), 3, |i, c| sol[(i, 3 * slot + c)]);
-            x.push(BlockSolve {
-                y: block(0),
-                cols: (1..=m).map(block).collect(),
-                fold_scores,
-            });
-        }
-        Ok(Schur { s, g, x })
-    }
-
     /// The refined object, its standard errors from the stages' fold-out changes.
     fn refined(&self, o: &StageOut, p: &StageOut, alternations: usize) -> RefinedObject {
         let k = self.prep.k;
@@ -776,150 +550,7 @@ impl Joint<'_> {
     }
 }
 
-/// What motion the calibration lacks: how far the object turned about its least-turned
-/// axis (RMS of the frames' rotation vectors from the mean orientation, by principal axis).
-fn orientation_spread(prep: &Prepared, data: &FitData) -> String {
-    let k = prep.k;
-    let n = data.frames();
-    if n == 0 {
-        return "no frames".into();
-    }
-    // the first station's object orientation, frame by frame
-    let w: Vec<Quat> = (0..n).map(|f| prep.q_obj[f * k]).collect();
-    let mut mean = w[0];
-    for _ in 0..5 {
-        let mut acc = Vec3::zeros();
-        for q in &w {
-            acc += (mean.inverse() * q).scaled_axis();
-        }
-        mean *= UnitQuaternion::from_scaled_axis(acc / n as f64);
-    }
-    let mut c = Matrix3::zeros();
-    for q in &w {
-        let v = (q * mean.inverse()).scaled_axis();
-        c += v * v.transpose();
-    }
-    let eig = (c / n as f64).symmetric_eigen();
-    let (mut lo, mut hi) = (0, 0);
-    for i in 0..3 {
-        if eig.eigenvalues[i] < eig.eigenvalues[lo] {
-            lo = i;
-        }
-        if eig.eigenvalues[i] > eig.eigenvalues[hi] {
-            hi = i;
-        }
-    }
-    let axis = eig.eigenvectors.column(lo);
-    format!(
-        "the object turned by {:.2}° RMS about its least-turned axis ({:.2}, {:.2}, {:.2}) in the transmitter frame, {:.2}° about its most-turned one",
-        eig.eigenvalues[lo].max(0.0).sqrt().to_degrees(),
-        axis[0],
-        axis[1],
-        axis[2],
-        eig.eigenvalues[hi].max(0.0).sqrt().to_degrees()
-    )
-}
-
+mod geometry;
+mod schur;
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::common::random::Rng;
-    use crate::fit::solve::fit as fit_model;
-    use crate::fit::solve::tests::{field_error, model_of, poses, synthetic_with, tetra};
-    use crate::model::basis::BasisKind;
-
-    /// The nominal tetrahedron with stations 2–4 mounted about `mm` and `deg` off, brought
-    /// back to the nominal size (which the pairs cannot see).
-    pub(crate) fn mounted_off(mm: f64, deg: f64, seed: u64) -> Object {
-        let nominal = tetra();
-        let mut rng = Rng::new(seed);
-        let mut g = Geometry::new(&nominal);
-        for st in g.object.stations.iter_mut().skip(1) {
-            st.t += Vec3::from(rng.unit_vector()) * mm;
-            st.r = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * deg.to_radians()) * st.r;
-        }
-        g.translated(&[0.0; 9]).object
-    }
-
-    fn worst(a: &Object, b: &Object) -> (f64, f64) {
-        a.stations.iter().zip(&b.stations).fold((0.0f64, 0.0f64), |(p, r), (x, y)| {
-            (p.max((x.t - y.t).norm()), r.max(angle_deg(&(x.r * y.r.inverse()))))
-        })
-    }
-
-    #[test]
-    fn known_mounting_errors_are_recovered_exactly_with_the_field() {
-        let truth_object = mounted_off(1.0, 0.5, 7);
-        let nominal = tetra();
-        let (before_mm, before_deg) = worst(&truth_object, &nominal);
-        assert!(before_mm > 0.5 && before_deg > 0.3, "{before_mm} {before_deg}");
-        let ps = poses(400, 11, 250.0, 650.0);
-        let (truth, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
-        let params = FitParams {
-            refine_object: true,
-            max_iterations: 60,
-            ..FitParams::default_for(2)
-        };
-        let fitted = fit_model(&nominal, &data, &params).unwrap();
-        let refined = fitted.refined.as_ref().unwrap();
-        let (dp, dr) = worst(&refined.object, &truth_object);
-        assert!(dp < 1e-6 && dr < 1e-6, "stations off by {dp:e} mm, {dr:e}°");
-        let model = model_of(BasisKind::Legendre, 2, fitted.zones.clone(), vec![]).compile();
-        let (ep, eq) = field_error(&model, &truth, &data.p);
-        assert!(ep < 1e-6 && eq < 1e-6, "fields off by {ep:e}, {eq:e} (relative)");
-        // without the refinement the same data gives a field that is not there
-        let plain = fit_model(&nominal, &data, &FitParams::default_for(2)).unwrap();
-        let plain = model_of(BasisKind::Legendre, 2, plain.zones, vec![]).compile();
-        let (pp, pq) = field_error(&plain, &truth, &data.p);
-        assert!(pp > 1e-3 || pq > 1e-3, "{pp} {pq}");
-    }
-
-    /// Poses whose orientation turns only by `deg` about `axis` (and a little noise-free
-    /// jitter of none): what a sweep that never turns the object gives.
-    fn poses_turning(n: usize, seed: u64, axis: Vec3, deg: f64) -> Vec<(Vec3, Quat)> {
-        let mut rng = Rng::new(seed);
-        poses(n, seed, 250.0, 650.0)
-            .into_iter()
-            .map(|(c, _)| (c, UnitQuaternion::from_scaled_axis(axis.normalize() * rng.range(-deg, deg).to_radians())))
-            .collect()
-    }
-
-    #[test]
-    fn an_object_that_never_turns_or_turns_about_one_axis_is_refused_with_the_motion_it_lacks() {
-        let truth_object = mounted_off(1.0, 0.5, 7);
-        let about_all = |deg: f64| {
-            let mut rng = Rng::new(9);
-            poses(400, 5, 250.0, 650.0)
-                .into_iter()
-                .map(|(c, _)| {
-                    let a = Vec3::from(rng.unit_vector()) * rng.range(0.0, deg).to_radians();
-                    (c, UnitQuaternion::from_scaled_axis(a))
-                })
-                .collect::<Vec<_>>()
-        };
-        let z = Vec3::new(0.0, 0.0, 1.0);
-        for (ps, refused, what) in [
-            (poses_turning(400, 5, z, 0.0), true, "least-turned axis"),
-            (poses_turning(400, 5, z, 30.0), true, "about its most-turned one"),
-            (about_all(10.0), false, ""),
-        ] {
-            let (_, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
-            let params = FitParams {
-                refine_object: true,
-                ..FitParams::default_for(2)
-            };
-            match fit_model(&tetra(), &data, &params) {
-                Err(FitError::ObjectInseparable { motion, ratio, .. }) => {
-                    assert!(refused, "refused: {ratio:e}");
-                    assert!(motion.contains(what), "{motion}");
-                }
-                Ok(f) => {
-                    assert!(!refused, "not refused: {:?}", f.refined.as_ref().unwrap().separability);
-                    let (dp, dr) = worst(&f.refined.unwrap().object, &truth_object);
-                    assert!(dp < 1e-6 && dr < 1e-6, "{dp:e} {dr:e}");
-                }
-                Err(e) => panic!("{e}"),
-            }
-        }
-    }
-}
+mod tests;

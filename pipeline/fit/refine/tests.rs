@@ -1,0 +1,115 @@
+//! The joint fit's known answers: mounting errors recovered exactly with the field, and
+//! the refusal of a calibration that does not turn the object about every axis.
+
+use nalgebra::UnitQuaternion;
+
+use super::geometry::Geometry;
+use super::*;
+use crate::common::geometry::{Quat, angle_deg};
+use crate::common::random::Rng;
+use crate::fit::solve::fit as fit_model;
+use crate::fit::solve::tests::{field_error, model_of, poses, synthetic_with, tetra};
+use crate::model::basis::BasisKind;
+
+/// The nominal tetrahedron with stations 2–4 mounted about `mm` and `deg` off, brought
+/// back to the nominal size (which the pairs cannot see).
+pub(crate) fn mounted_off(mm: f64, deg: f64, seed: u64) -> Object {
+    let nominal = tetra();
+    let mut rng = Rng::new(seed);
+    let mut g = Geometry::new(&nominal);
+    for st in g.object.stations.iter_mut().skip(1) {
+        st.t += Vec3::from(rng.unit_vector()) * mm;
+        st.r = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * deg.to_radians()) * st.r;
+    }
+    g.translated(&[0.0; 9]).object
+}
+
+fn worst(a: &Object, b: &Object) -> (f64, f64) {
+    a.stations
+        .iter()
+        .zip(&b.stations)
+        .fold((0.0f64, 0.0f64), |(p, r), (x, y)| {
+            (p.max((x.t - y.t).norm()), r.max(angle_deg(&(x.r * y.r.inverse()))))
+        })
+}
+
+#[test]
+fn known_mounting_errors_are_recovered_exactly_with_the_field() {
+    let truth_object = mounted_off(1.0, 0.5, 7);
+    let nominal = tetra();
+    let (before_mm, before_deg) = worst(&truth_object, &nominal);
+    assert!(before_mm > 0.5 && before_deg > 0.3, "{before_mm} {before_deg}");
+    let ps = poses(400, 11, 250.0, 650.0);
+    let (truth, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
+    let params = FitParams {
+        refine_object: true,
+        max_iterations: 60,
+        ..FitParams::default_for(2)
+    };
+    let fitted = fit_model(&nominal, &data, &params).unwrap();
+    let refined = fitted.refined.as_ref().unwrap();
+    let (dp, dr) = worst(&refined.object, &truth_object);
+    assert!(dp < 1e-6 && dr < 1e-6, "stations off by {dp:e} mm, {dr:e}°");
+    let model = model_of(BasisKind::Legendre, 2, fitted.zones.clone(), vec![]).compile();
+    let (ep, eq) = field_error(&model, &truth, &data.p);
+    assert!(ep < 1e-6 && eq < 1e-6, "fields off by {ep:e}, {eq:e} (relative)");
+    // without the refinement the same data gives a field that is not there
+    let plain = fit_model(&nominal, &data, &FitParams::default_for(2)).unwrap();
+    let plain = model_of(BasisKind::Legendre, 2, plain.zones, vec![]).compile();
+    let (pp, pq) = field_error(&plain, &truth, &data.p);
+    assert!(pp > 1e-3 || pq > 1e-3, "{pp} {pq}");
+}
+
+/// Poses whose orientation turns only by `deg` about `axis` (and a little noise-free
+/// jitter of none): what a sweep that never turns the object gives.
+fn poses_turning(n: usize, seed: u64, axis: Vec3, deg: f64) -> Vec<(Vec3, Quat)> {
+    let mut rng = Rng::new(seed);
+    poses(n, seed, 250.0, 650.0)
+        .into_iter()
+        .map(|(c, _)| {
+            (
+                c,
+                UnitQuaternion::from_scaled_axis(axis.normalize() * rng.range(-deg, deg).to_radians()),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn an_object_that_never_turns_or_turns_about_one_axis_is_refused_with_the_motion_it_lacks() {
+    let truth_object = mounted_off(1.0, 0.5, 7);
+    let about_all = |deg: f64| {
+        let mut rng = Rng::new(9);
+        poses(400, 5, 250.0, 650.0)
+            .into_iter()
+            .map(|(c, _)| {
+                let a = Vec3::from(rng.unit_vector()) * rng.range(0.0, deg).to_radians();
+                (c, UnitQuaternion::from_scaled_axis(a))
+            })
+            .collect::<Vec<_>>()
+    };
+    let z = Vec3::new(0.0, 0.0, 1.0);
+    for (ps, refused, what) in [
+        (poses_turning(400, 5, z, 0.0), true, "least-turned axis"),
+        (poses_turning(400, 5, z, 30.0), true, "about its most-turned one"),
+        (about_all(10.0), false, ""),
+    ] {
+        let (_, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
+        let params = FitParams {
+            refine_object: true,
+            ..FitParams::default_for(2)
+        };
+        match fit_model(&tetra(), &data, &params) {
+            Err(FitError::ObjectInseparable { motion, ratio, .. }) => {
+                assert!(refused, "refused: {ratio:e}");
+                assert!(motion.contains(what), "{motion}");
+            }
+            Ok(f) => {
+                assert!(!refused, "not refused: {:?}", f.refined.as_ref().unwrap().separability);
+                let (dp, dr) = worst(&f.refined.unwrap().object, &truth_object);
+                assert!(dp < 1e-6 && dr < 1e-6, "{dp:e} {dr:e}");
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+}
