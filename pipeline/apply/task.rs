@@ -206,7 +206,15 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     // and on the fit's own frames they would be in-sample (their noise term is these very
     // errors' quantile); NaN, as where a pose cannot be corrected
     let bounds = !(session.role == RawRole::Calibration && variant.stages.apply.model.is_none());
-    let object = if frames { Some(study.object()?) } else { None };
+    // the pair errors after correction: against the refined object when the model has one
+    let geometry = match frames {
+        true => Some(model.geometry(study.object()?).map_err(|e| ModelError::Invalid {
+            path: model_path(variant, ws).display().to_string(),
+            source: e,
+        })?),
+        false => None,
+    };
+    let object = geometry.as_ref();
     let mut pairs_w = match frames {
         true => Some(TableWriter::create(
             &layout::pairs(out, &variant.name, &session.id),

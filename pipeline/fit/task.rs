@@ -26,7 +26,7 @@ use crate::model::uncertainty::{CONFIDENCE, Plane, Uncertainty, Volume, Widening
 use crate::workspace::Workspace;
 
 /// Version of the fit stage's output.
-pub const STAGE_VERSION: u32 = 4;
+pub const STAGE_VERSION: u32 = 5;
 
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -92,14 +92,22 @@ pub fn run(
     };
     let mut bare = Model::bare(&fit.params.shape(), fit.fitted.zones.clone());
     bare.blend_mm = variant.stages.apply.blend_mm;
-    let uncertainty = uncertainty_of(object, &bare, &cal, calibration_volume(variant), &fit.fitted);
+    // the pair errors after correction are measured against the refined object, if any
+    let refined = fit.fitted.refined.as_ref().map(|r| r.object.clone());
+    let geometry = refined.as_ref().unwrap_or(object);
+    let uncertainty = uncertainty_of(geometry, &bare, &cal, calibration_volume(variant), &fit.fitted);
     let mut model = assemble(study, variant, sessions, cal, &fit);
     model.uncertainty = uncertainty;
+    model.object_refined = fit
+        .fitted
+        .refined
+        .as_ref()
+        .map(|r| crate::model::object::ObjectRefined::of(r, object));
     let Fit { fitted, warnings, .. } = fit;
     if let (false, Some(rp)) = (direct, &variant.stages.reference_pose) {
         model.constants = constants::from_reference(study, ws, &model, rp)?;
     } else if !direct && !sessions.is_empty() && sessions.iter().all(|s| ws.has_truth(s)) {
-        model.constants = constants::from_truth(ws, variant, sessions, object, &model)?;
+        model.constants = constants::from_truth(ws, variant, sessions, geometry, &model)?;
     }
     write_json(&layout::model(ws.out(), &variant.name), &model)?;
     Ok(FitOutcome {

@@ -26,7 +26,7 @@ use crate::model::uncertainty::{Evaluator, Reach, Sensor, UncertaintyError};
 /// The value of `format` in every model file.
 pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
 /// The model file version this tool writes and reads.
-pub const MODEL_VERSION: u32 = 4;
+pub const MODEL_VERSION: u32 = 5;
 
 /// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -257,7 +257,7 @@ pub struct Provenance {
 pub struct Model {
     /// Always `pipeline-distortion-model`.
     pub format: String,
-    /// Model file version (this tool: 2; version 1 had no `uncertainty`).
+    /// Model file version (this tool: 5; version 1 had no `uncertainty`, 4 no `object_refined`).
     pub version: u32,
     /// What the numbers mean.
     pub about: String,
@@ -279,6 +279,10 @@ pub struct Model {
     /// What the model knows of its own error (object-only fits; absent for the direct fit).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<crate::model::uncertainty::Uncertainty>,
+    /// The object's stations as the fit refined them (`fit.refine_object`); the pair
+    /// errors after correction are measured against them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_refined: Option<crate::model::object::ObjectRefined>,
 }
 
 /// What the `about` field says.
@@ -327,6 +331,10 @@ pub enum Inconsistent {
     Scale { zone: usize },
     #[error(transparent)]
     Uncertainty(#[from] crate::model::uncertainty::UncertaintyError),
+    #[error(
+        "its object_refined has stations {refined:?}, the study's object {study:?} (or a quaternion that is not a rotation): refit, or use the study the model was fitted for"
+    )]
+    RefinedObject { refined: Vec<u8>, study: Vec<u8> },
 }
 
 impl Model {
@@ -382,6 +390,22 @@ impl Model {
                 calibration_sessions: Vec::new(),
             },
             uncertainty: None,
+            object_refined: None,
+        }
+    }
+
+    /// The object the pair errors after correction are measured against: the refined one
+    /// when the model has it, else the study's.
+    pub fn geometry(
+        &self,
+        nominal: &crate::common::object::Object,
+    ) -> Result<crate::common::object::Object, Inconsistent> {
+        match &self.object_refined {
+            None => Ok(nominal.clone()),
+            Some(r) => r.object(nominal).ok_or_else(|| Inconsistent::RefinedObject {
+                refined: r.stations.iter().map(|s| s.station).collect(),
+                study: nominal.stations.iter().map(|s| s.station).collect(),
+            }),
         }
     }
 

@@ -9,6 +9,7 @@
 //! - [`coverage`]: where the calibration data was (occupied cells, the reach of
 //!   `extrapolated`, the distance to the data that the bounds widen with).
 //! - [`load`]: reading a model file from disk.
+//! - [`object`]: `object_refined`, the stations as `fit.refine_object` estimated them.
 //! - [`uncertainty`]: what a model knows of its own error (covariance, noise by distance,
 //!   calibration coverage) and the 95 % bounds at a pose and a pair.
 
@@ -16,4 +17,5 @@ pub mod basis;
 pub mod coverage;
 pub mod file;
 pub mod load;
+pub mod object;
 pub mod uncertainty;

@@ -175,17 +175,37 @@ fn write_tables(
     )?;
     write_table(&layout::coverage(out, &variant.name, "parquet"), &cspec, ctable, &meta)?;
     let title = format!("{} — variant {}", study.name, variant.name);
+    // which object the errors after correction are measured against
+    let refined = crate::apply::task::model_for(variant, ws)
+        .ok()
+        .and_then(|m| m.object_refined)
+        .is_some();
+    let geometry = if refined {
+        "Errors before correction are measured against the study's object; after correction, against the object the fit refined (`object_refined` in model.json)."
+    } else {
+        ""
+    };
+    let mut md = tables::markdown(&title, rows);
+    if refined {
+        md = md.replacen("\n\n", &format!("\n\n{geometry}\n\n"), 1);
+    }
     write_text(
         &layout::summary(out, &variant.name, "md"),
-        &(tables::markdown(&title, rows) + &coverage::markdown(coverage)),
+        &(md + &coverage::markdown(coverage)),
     )?;
     let mut tex =
         crate::common::latex::preamble_comment(&format!("{}, variant {}: pair errors", study.name, variant.name));
     for (scope, what) in [("all", "all frames"), ("filtered", "frames kept by the filters")] {
         tex.push_str(&tables::latex(
             &format!(
-                "Pair errors before and after correction, {what} ({}, variant {})",
-                study.name, variant.name
+                "Pair errors before and after correction, {what} ({}, variant {}){}",
+                study.name,
+                variant.name,
+                if refined {
+                    "; after correction against the object refined by the fit"
+                } else {
+                    ""
+                }
             ),
             &format!("tab:{}-{}-{scope}", study.name, variant.name),
             rows,
