@@ -13,6 +13,7 @@ mod interop;
 mod latex;
 mod manifest;
 mod optical;
+mod physics;
 mod real_data;
 mod report;
 mod simulate;

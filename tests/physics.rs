@@ -1,0 +1,155 @@
+//! Beyond position-only fields (issue 14): the object refined with the field, on a scene
+//! and seeds not used while developing. Mounting errors of 1 mm / 0.5° on stations 2–4
+//! are recovered to 0.2 mm / 0.1° (relative poses between stations, at the nominal size)
+//! and the validation errors come within 10 % of the exact geometry's; on sessions without
+//! mounting errors the refinement changes them by 3 % at most.
+
+use std::path::Path;
+
+use pipeline::common::geometry::{Vec3, angle_deg};
+use pipeline::common::object::Object;
+use pipeline::simulate::session::{Defects, Protocol, Scene, mounted_with_errors, tetrahedron};
+
+use crate::util::{default_study, log_format, pipeline, sim_session};
+
+/// A metal layout of its own: the cabinet moved to the other side and lower, a steel
+/// trolley near the floor, the treadmill motor kept.
+fn physics_scene() -> Scene {
+    let mut scene = Scene::default_scene();
+    let metals = &mut scene.field.metals;
+    metals[0].centre_mm = [-700.0, 1100.0, -100.0];
+    metals.push(pipeline::simulate::field::Metal {
+        name: "steel trolley".into(),
+        centre_mm: [500.0, 400.0, 1000.0],
+        size_mm: 300.0,
+        response: 0.6,
+    });
+    scene
+}
+
+/// Simulates a 48-sub-volume calibration (5 s dwells) and a one-minute validation sweep
+/// of `scene`, runs the default study with `fit` keys added, and returns the pooled
+/// validation means after correction (filtered frames: distance mm, rotation °) and the
+/// model file.
+fn run(scene: &Scene, dir: &Path, seed: u64, fit: &str) -> ((f64, f64), serde_json::Value) {
+    let output = log_format(
+        pipeline::config::raw::RawFormat::FastrakAscii,
+        &[2, 4, 1],
+        pipeline::config::raw::RawLengthUnit::Inch,
+    );
+    let calibration = Protocol::Calibration {
+        dwell_s: 5.0,
+        transition_s: 1.0,
+    };
+    sim_session(
+        scene,
+        dir,
+        "cal",
+        calibration,
+        seed,
+        output.clone(),
+        Defects::realistic(),
+    );
+    let validation = Protocol::Validation { seconds: 60.0 };
+    sim_session(scene, dir, "val", validation, seed + 1, output, Defects::realistic());
+    let sessions = "  - {id: cal, role: calibration, file: cal.log}\n  - {id: val, role: validation, file: val.log}\n";
+    default_study(dir, sessions, |t| {
+        t.replace("  fit:\n", &format!("  fit:\n{fit}"))
+            .replace("    bin_mm: 100\n", "    bin_mm: 100\n    health: {enabled: false}\n")
+    });
+    let r = pipeline(dir, &["run", "study.yaml", "--progress", "none"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let out = dir.join("out/variants/default");
+    let text = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let mut means = (f64::NAN, f64::NAN);
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        if f[col("session")] == "pooled" && f[col("scope")] == "filtered" && f[col("group")] == "overall" {
+            let v: f64 = f[col("after_mean")].parse().unwrap();
+            match f[col("metric")] {
+                "distance" => means.0 = v,
+                "rotation" => means.1 = v,
+                _ => {}
+            }
+        }
+    }
+    let model = serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+    (means, model)
+}
+
+/// The refined object of a model file.
+fn refined(model: &serde_json::Value) -> Object {
+    let nominal = tetrahedron(200.0);
+    let r: pipeline::model::object::ObjectRefined =
+        serde_json::from_value(model["object_refined"].clone()).expect("object_refined");
+    r.object(&nominal).unwrap()
+}
+
+/// `truth` brought to the size of `like` (root sum of squares of the offsets from the
+/// first station): the size is the gauge the pairs cannot see.
+fn at_size_of(truth: &Object, like: &Object) -> Object {
+    let size = |o: &Object| {
+        o.stations
+            .iter()
+            .map(|s| (s.t - o.stations[0].t).norm_squared())
+            .sum::<f64>()
+            .sqrt()
+    };
+    let k = size(like) / size(truth);
+    let mut o = truth.clone();
+    let t0 = o.stations[0].t;
+    for s in o.stations.iter_mut() {
+        s.t = t0 + (s.t - t0) * k;
+    }
+    o
+}
+
+/// The largest difference of the relative poses between stations (`R_iᵀ(t_j − t_i)`, mm;
+/// `R_iᵀ R_j`, degrees) of two objects.
+fn relative_pose_error(a: &Object, b: &Object) -> (f64, f64) {
+    let (mut dp, mut dr) = (0.0f64, 0.0f64);
+    for (pa, pb) in a.pairs().iter().zip(b.pairs()) {
+        dp = dp.max((pa.t_ij - pb.t_ij).norm());
+        dr = dr.max(angle_deg(&(pa.r_ij * pb.r_ij.inverse())));
+    }
+    (dp, dr)
+}
+
+#[test]
+fn mounting_errors_are_refined_away_on_an_unseen_scene() {
+    let seed = 9401;
+    let exact_scene = physics_scene();
+    let mut mounted_scene = physics_scene();
+    mounted_scene.object = mounted_with_errors(&tetrahedron(200.0), 1.0, 0.5, 77);
+    let dirs: Vec<tempfile::TempDir> = (0..4).map(|_| tempfile::tempdir().unwrap()).collect();
+    let (exact, _) = run(&exact_scene, dirs[0].path(), seed, "");
+    let (exact_refined, _) = run(&exact_scene, dirs[1].path(), seed, "    refine_object: true\n");
+    let (mounted, _) = run(&mounted_scene, dirs[2].path(), seed, "");
+    let (mounted_refined, model) = run(&mounted_scene, dirs[3].path(), seed, "    refine_object: true\n");
+    let object = refined(&model);
+    let truth = at_size_of(&mounted_scene.object, &object);
+    let (before_mm, before_deg) = relative_pose_error(&tetrahedron(200.0), &truth);
+    let (dp, dr) = relative_pose_error(&object, &truth);
+    eprintln!(
+        "validation after correction (mm, °): exact geometry {exact:?}, exact refined {exact_refined:?}, mounted {mounted:?}, mounted refined {mounted_refined:?}; relative poses off by {before_mm:.3} mm / {before_deg:.3}° nominal, {dp:.3} mm / {dr:.3}° refined"
+    );
+    assert!(dp <= 0.2 && dr <= 0.1, "refined relative poses off by {dp} mm, {dr}°");
+    for (a, e, what) in [
+        (mounted_refined.0, exact.0, "distance"),
+        (mounted_refined.1, exact.1, "rotation"),
+    ] {
+        assert!(a <= 1.10 * e, "{what}: {a} refined against {e} with the exact geometry");
+    }
+    for (a, e, what) in [
+        (exact_refined.0, exact.0, "distance"),
+        (exact_refined.1, exact.1, "rotation"),
+    ] {
+        assert!(
+            (a - e).abs() <= 0.03 * e,
+            "{what} without mounting errors: {a} refined, {e} not"
+        );
+    }
+}
