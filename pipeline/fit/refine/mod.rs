@@ -56,10 +56,11 @@ use crate::model::file::StageReport;
 use crate::model::uncertainty::BlockCovariance;
 
 use geometry::{Geometry, complement, constrained_step, orientation_spread};
+use schur::Schur;
 
 /// The stations have settled when an alternation moves none by more than this (mm, or mm
 /// at the object's size for a rotation).
-pub const SETTLED_MM: f64 = 1e-9;
+pub const SETTLED_MM: f64 = 1e-7;
 /// Alternations of the two stages at most.
 pub const MAX_ALTERNATIONS: usize = 30;
 /// The smallest eigenvalue of the stations' information, relative to the largest, below
@@ -88,15 +89,18 @@ pub struct RefinedObject {
     pub separability: [f64; 2],
 }
 
-/// What a stage of the joint fit leaves.
-struct StageOut {
-    report: StageReport,
+/// A stage's covariance at the end of the joint fit.
+struct Finished {
     covariance: Vec<BlockCovariance>,
     /// The stations' fold-out changes (`√((F−1)/F) δs_f`), all blocks' folds.
     station_folds: Vec<Vec<f64>>,
     separability: f64,
-    /// Orientation stage: the field's least-squares response to a unit twist.
-    twist_response: Option<Coefs>,
+}
+
+/// A stage's pair weights (its last IRLS weights) and the designs factored with them.
+struct Weighted {
+    weights: Vec<f64>,
+    designs: Vec<Design>,
 }
 
 /// The joint fit's state.
@@ -107,6 +111,8 @@ struct Joint<'a> {
     params: &'a FitParams,
     geo: Geometry,
     coefs: FieldCoefs,
+    /// Per stage (orientation, position), the weights and designs the last alternation left.
+    cache: [Option<Weighted>; 2],
 }
 
 /// Fits the fields and the object's stations jointly (see the module's docs).
@@ -132,8 +138,9 @@ pub(crate) fn fit(
             q: vec![vec![[0.0; 3]; r]; nz],
             p: vec![vec![[0.0; 3]; r]; nz],
         },
+        cache: [None, None],
     };
-    let mut first: Option<(StageReport, StageReport)> = None;
+    let mut first: Option<(f64, f64)> = None;
     let mut alternations = 0;
     let mut settled = false;
     let mut last = None;
@@ -141,29 +148,31 @@ pub(crate) fn fit(
     while alternations < MAX_ALTERNATIONS && !settled {
         alternations += 1;
         let before = j.geo.clone();
-        let o = j.stage(Target::Orientation, None)?;
-        let twist = o.twist_response.clone().expect("orientation stage");
-        let p = j.stage(Target::Position, Some(&twist))?;
-        iterations[0] += o.report.iterations;
-        iterations[1] += p.report.iterations;
-        first.get_or_insert_with(|| (o.report.clone(), p.report.clone()));
+        let (o, twist) = j.stage(Target::Orientation, None)?;
+        let twist = twist.expect("orientation stage");
+        let (p, _) = j.stage(Target::Position, Some(&twist))?;
+        iterations[0] += o.iterations;
+        iterations[1] += p.iterations;
+        first.get_or_insert((o.rms_before, p.rms_before));
         settled = j.geo.distance(&before) < SETTLED_MM;
-        last = Some((o, p));
+        last = Some((o, p, twist));
     }
-    let (o, p) = last.expect("one alternation");
+    let (o, p, twist) = last.expect("one alternation");
     let (first_o, first_p) = first.expect("one alternation");
     let stop = if settled {
         format!("stations settled after {alternations} alternations with the other stage")
     } else {
         format!("{MAX_ALTERNATIONS} alternations with the other stage without the stations settling")
     };
-    let report = |s: &StageOut, first: &StageReport, it: usize| StageReport {
+    let report = |s: &StageReport, rms_before: f64, it: usize| StageReport {
         iterations: it,
-        stop: format!("{}; {stop}", s.report.stop),
-        rms_before: first.rms_before,
-        ..s.report.clone()
+        stop: format!("{}; {stop}", s.stop),
+        rms_before,
+        ..s.clone()
     };
-    let refined = j.refined(&o, &p, alternations);
+    let o_end = j.finish(Target::Orientation, None)?;
+    let p_end = j.finish(Target::Position, Some(&twist))?;
+    let refined = j.refined(&o_end, &p_end, alternations);
     let mut zones = j.prep.zones.clone();
     for (z, zone) in zones.iter_mut().enumerate() {
         for c in 0..3 {
@@ -174,14 +183,14 @@ pub(crate) fn fit(
     let used: usize = blocks.iter().map(|b| b.frames.len()).sum();
     Ok(Fitted {
         zones,
-        orientation: report(&o, &first_o, iterations[0]),
-        position: report(&p, &first_p, iterations[1]),
+        orientation: report(&o, first_o, iterations[0]),
+        position: report(&p, first_p, iterations[1]),
         frames: used,
         pairs: used * j.prep.npairs(),
         warnings,
         covariance: Some(FieldCovariance {
-            orientation: o.covariance,
-            position: p.covariance,
+            orientation: o_end.covariance,
+            position: p_end.covariance,
             blocks: blocks.iter().map(|b| b.frames.clone()).collect(),
         }),
         refined: Some(refined),
@@ -289,8 +298,77 @@ impl Joint<'_> {
         }
     }
 
-    /// One stage over every block, the stations as extra columns (module docs).
-    fn stage(&mut self, which: Target, twist: Option<&Coefs>) -> Result<StageOut, FitError> {
+    /// The stage's pair weights and designs: those the previous alternation left (its
+    /// last IRLS weights), else at the current residuals.
+    fn weights_and_designs(&mut self, which: Target, y: &[Vec3]) -> Result<Weighted, FitError> {
+        let slot = usize::from(which == Target::Position);
+        if let Some(w) = self.cache[slot].take() {
+            return Ok(w);
+        }
+        let mut weights = vec![1.0; y.len()];
+        self.reweight(y, &mut weights);
+        let designs = self.designs(which, &weights)?;
+        Ok(Weighted { weights, designs })
+    }
+
+    fn designs(&self, which: Target, weights: &[f64]) -> Result<Vec<Design>, FitError> {
+        let uniform = self.params.huber_k.is_none();
+        self.blocks
+            .iter()
+            .map(|b| self.design(b, which, (!uniform).then_some(weights)))
+            .collect()
+    }
+
+    /// The stations' step of a linearisation (`None`: refused as inseparable) and the
+    /// separability checked: the orientation stage's, the position stage's translations.
+    fn station_step(
+        &self,
+        which: Target,
+        sys: &Schur,
+        m: usize,
+    ) -> Result<(Vec<f64>, DMatrix<f64>, DMatrix<f64>, f64), FitError> {
+        let ms = 3 * (self.prep.k - 1);
+        let mut constraint = self.geo.stacked();
+        constraint.resize(m, 0.0);
+        let basis = complement(&constraint);
+        let (ds, h, ratio) = constrained_step(&sys.s, &sys.g, &basis);
+        let checked = if which == Target::Position {
+            let nt = complement(&self.geo.stacked());
+            constrained_step(&sys.s.view((0, 0), (ms, ms)).into_owned(), &sys.g[..ms], &nt).2
+        } else {
+            ratio
+        };
+        if checked < SEPARABLE {
+            return Err(FitError::ObjectInseparable {
+                stage: which.name(),
+                ratio: checked,
+                limit: SEPARABLE,
+                motion: orientation_spread(&self.prep, self.data),
+            });
+        }
+        Ok((ds, h, basis, checked))
+    }
+
+    /// The linearisation at the current state.
+    fn linearise(
+        &mut self,
+        which: Target,
+        twist: Option<&Coefs>,
+        y: &[Vec3],
+        slopes: &[Matrix3<f64>],
+        w: &Weighted,
+    ) -> Result<Schur, FitError> {
+        let m = 3 * (self.prep.k - 1) + usize::from(twist.is_some());
+        let column = match twist {
+            Some(t) => Some(self.twist_column(t).ok_or(FitError::OrientationOutOfRange)?),
+            None => None,
+        };
+        self.schur(which, &w.designs, y, slopes, &w.weights, column.as_deref(), m)
+    }
+
+    /// One stage over every block, the stations as extra columns (module docs): its
+    /// report and, for the orientation stage, the field's response to a unit twist.
+    fn stage(&mut self, which: Target, twist: Option<&Coefs>) -> Result<(StageReport, Option<Coefs>), FitError> {
         let (np, k) = (self.prep.npairs(), self.prep.k);
         let ms = 3 * (k - 1);
         let m = ms + usize::from(twist.is_some());
@@ -301,51 +379,24 @@ impl Joint<'_> {
             .ok_or(FitError::OrientationOutOfRange)?;
         let frames: Vec<usize> = self.blocks.iter().flat_map(|b| b.frames.iter().copied()).collect();
         let rms_before = residual_rms(&y, &frames, np, which);
-        let mut weights = vec![1.0; y.len()];
-        self.reweight(&y, &mut weights);
-        let mut designs = self
-            .blocks
-            .iter()
-            .map(|b| self.design(b, which, (!uniform).then_some(&weights[..])))
-            .collect::<Result<Vec<_>, _>>()?;
+        let mut w = self.weights_and_designs(which, &y)?;
         let mine = |c: &FieldCoefs| match which {
             Target::Orientation => c.q.clone(),
             Target::Position => c.p.clone(),
         };
-        let mut obj = self.objective(which, &y, &weights, &mine(&self.coefs));
+        let mut obj = self.objective(which, &y, &w.weights, &mine(&self.coefs));
         let mut stop = String::from("iteration limit reached");
         let mut iterations = 0;
+        let mut response = None;
         for it in 1..=self.params.max_iterations {
             iterations = it;
-            let column = match twist {
-                Some(t) => Some(self.twist_column(t).ok_or(FitError::OrientationOutOfRange)?),
-                None => None,
-            };
-            let sys = self.schur(which, &designs, &y, &slopes, &weights, column.as_deref(), m)?;
-            let constraint = {
-                let mut c = self.geo.stacked();
-                c.resize(m, 0.0);
-                c
-            };
-            let basis = complement(&constraint);
-            let (ds, _, ratio) = constrained_step(&sys.s, &sys.g, &basis);
-            let checked = if which == Target::Position {
-                let nt = complement(&self.geo.stacked());
-                constrained_step(&sys.s.view((0, 0), (ms, ms)).into_owned(), &sys.g[..ms], &nt).2
-            } else {
-                ratio
-            };
-            if checked < SEPARABLE {
-                return Err(FitError::ObjectInseparable {
-                    stage: which.name(),
-                    ratio: checked,
-                    limit: SEPARABLE,
-                    motion: orientation_spread(&self.prep, self.data),
-                });
+            let sys = self.linearise(which, twist, &y, &slopes, &w)?;
+            let (ds, ..) = self.station_step(which, &sys, m)?;
+            if which == Target::Orientation {
+                response = Some(self.twist_response(&sys));
             }
             // candidate fields and geometry
-            let current = mine(&self.coefs);
-            let mut cand = current.clone();
+            let mut cand = mine(&self.coefs);
             for (b, x) in self.blocks.iter().zip(&sys.x) {
                 let mut dx = x.y.clone();
                 for (kk, xk) in x.cols.iter().enumerate() {
@@ -377,7 +428,7 @@ impl Joint<'_> {
                 stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
                 break;
             };
-            let obj_new = self.objective(which, &y_new, &weights, &cand);
+            let obj_new = self.objective(which, &y_new, &w.weights, &cand);
             if obj_new > obj {
                 self.prep.set_object(self.data, &self.geo.object);
                 stop = "the objective increased (previous iterate kept)".into();
@@ -394,50 +445,79 @@ impl Joint<'_> {
                 break;
             }
             if !uniform {
-                self.reweight(&y, &mut weights);
-                designs = self
-                    .blocks
-                    .iter()
-                    .map(|b| self.design(b, which, Some(&weights)))
-                    .collect::<Result<Vec<_>, _>>()?;
-                obj = self.objective(which, &y, &weights, &mine(&self.coefs));
+                self.reweight(&y, &mut w.weights);
+                w.designs = self.designs(which, &w.weights)?;
+                obj = self.objective(which, &y, &w.weights, &mine(&self.coefs));
             }
         }
-        // the covariance at the final iterate: one more linearisation there
-        let column = match twist {
-            Some(t) => Some(self.twist_column(t).ok_or(FitError::OrientationOutOfRange)?),
-            None => None,
-        };
-        let sys = self.schur(which, &designs, &y, &slopes, &weights, column.as_deref(), m)?;
-        let mut constraint = self.geo.stacked();
-        constraint.resize(m, 0.0);
-        let basis = complement(&constraint);
-        let (_, h, ratio) = constrained_step(&sys.s, &sys.g, &basis);
-        let separability = if which == Target::Position {
-            let nt = complement(&self.geo.stacked());
-            constrained_step(&sys.s.view((0, 0), (ms, ms)).into_owned(), &sys.g[..ms], &nt).2
-        } else {
-            ratio
-        };
+        let sv: Vec<f64> = w
+            .designs
+            .iter()
+            .flat_map(|d| d.singular_values.iter().copied())
+            .collect();
+        let reports: Vec<StageReport> = self
+            .blocks
+            .iter()
+            .zip(&w.designs)
+            .map(|(b, d)| StageReport {
+                iterations,
+                stop: stop.clone(),
+                rms_before,
+                rms_after: residual_rms(&y, &b.frames, np, which),
+                columns: b.ncols,
+                rank: d.rank(),
+                smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
+                largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
+            })
+            .collect();
+        let mut report = merge(reports);
+        report.rms_before = rms_before;
+        report.rms_after = residual_rms(&y, &frames, np, which);
+        self.cache[usize::from(which == Target::Position)] = Some(w);
+        Ok((report, response))
+    }
+
+    /// δc for a unit twist (`δa = d`): `−Σ_k d_k X_k`, zone by zone.
+    fn twist_response(&self, sys: &Schur) -> Coefs {
+        let v = self.geo.stacked();
+        let (r, ms) = (self.prep.r, v.len());
+        let mut resp = vec![vec![[0.0; 3]; r]; self.prep.zones.len()];
+        for (b, x) in self.blocks.iter().zip(&sys.x) {
+            for &z in &b.zones {
+                let (off, sk) = (b.offset[z].expect("zone in block"), b.skip[z]);
+                for t in sk..r {
+                    for c in 0..3 {
+                        resp[z][t][c] = -(0..ms).map(|kk| v[kk] * x.cols[kk][(off + t - sk, c)]).sum::<f64>();
+                    }
+                }
+            }
+        }
+        resp
+    }
+
+    /// A stage's covariance at the final state (its last weights and designs): the fields'
+    /// fold-out changes with the stations', and the stations' own.
+    fn finish(&mut self, which: Target, twist: Option<&Coefs>) -> Result<Finished, FitError> {
+        let m = 3 * (self.prep.k - 1) + usize::from(twist.is_some());
+        let uniform = self.params.huber_k.is_none();
+        let mut slopes = Vec::new();
+        let y = self
+            .targets(which, &self.coefs.q, &self.coefs.p, Some(&mut slopes))
+            .ok_or(FitError::OrientationOutOfRange)?;
+        let w = self.weights_and_designs(which, &y)?;
+        let sys = self.linearise(which, twist, &y, &slopes, &w)?;
+        let (_, h, basis, separability) = self.station_step(which, &sys, m)?;
         let hinv = h
             .clone()
             .try_inverse()
             .unwrap_or_else(|| DMatrix::zeros(h.nrows(), h.ncols()));
+        let weights = (!uniform).then_some(&w.weights[..]);
         let mut covariance = Vec::new();
         let mut station_folds = Vec::new();
-        for ((b, d), x) in self.blocks.iter().zip(&designs).zip(&sys.x) {
-            let mut cov = block_covariance(
-                &self.prep,
-                b,
-                self.params.method,
-                d,
-                &y,
-                (!uniform).then_some(&weights[..]),
-            );
+        for ((b, d), x) in self.blocks.iter().zip(&w.designs).zip(&sys.x) {
+            let mut cov = block_covariance(&self.prep, b, self.params.method, d, &y, weights);
             let per = b.frames.len().div_ceil(FOLDS).max(1);
-            let scores = self
-                .prep
-                .scores(b, self.params.method, (!uniform).then_some(&weights[..]), &y, per);
+            let scores = self.prep.scores(b, self.params.method, weights, &y, per);
             let folds = scores.len();
             let scale = ((folds.saturating_sub(1)) as f64 / folds.max(1) as f64).sqrt();
             let mut by_fold = Vec::with_capacity(folds);
@@ -454,8 +534,7 @@ impl Joint<'_> {
                     .collect();
                 let ur = basis.transpose() * nalgebra::DVector::from_column_slice(&u);
                 let dz = -(&hinv * ur);
-                let ds: Vec<f64> = (&basis * dz).iter().map(|v| v * scale).collect();
-                by_fold.push(ds);
+                by_fold.push((&basis * dz).iter().map(|v| v * scale).collect::<Vec<f64>>());
             }
             // the fields' fold-out changes include the stations' (`δc = −Σ_k X_k δs_k`)
             for (slot, &f) in cov.left_out.clone().iter().enumerate() {
@@ -475,55 +554,17 @@ impl Joint<'_> {
             station_folds.extend(by_fold);
             covariance.push(cov);
         }
-        let twist_response = (which == Target::Orientation).then(|| {
-            // δc for a unit twist (`δa = d`): `−Σ_k d_k X_k`, zone by zone
-            let v = self.geo.stacked();
-            let r = self.prep.r;
-            let mut resp = vec![vec![[0.0; 3]; r]; self.prep.zones.len()];
-            for (b, x) in self.blocks.iter().zip(&sys.x) {
-                for &z in &b.zones {
-                    let (off, sk) = (b.offset[z].expect("zone in block"), b.skip[z]);
-                    for t in sk..r {
-                        for c in 0..3 {
-                            resp[z][t][c] = -(0..ms).map(|kk| v[kk] * x.cols[kk][(off + t - sk, c)]).sum::<f64>();
-                        }
-                    }
-                }
-            }
-            resp
-        });
-        let sv: Vec<f64> = designs.iter().flat_map(|d| d.singular_values.iter().copied()).collect();
-        let reports: Vec<StageReport> = self
-            .blocks
-            .iter()
-            .zip(&designs)
-            .map(|(b, d)| StageReport {
-                iterations,
-                stop: stop.clone(),
-                rms_before,
-                rms_after: residual_rms(&y, &b.frames, np, which),
-                columns: b.ncols,
-                rank: d.rank(),
-                smallest_singular_value: sv.iter().cloned().fold(f64::INFINITY, f64::min),
-                largest_singular_value: sv.iter().cloned().fold(0.0, f64::max),
-            })
-            .collect();
-        let mut report = merge(reports);
-        report.rms_before = rms_before;
-        report.rms_after = residual_rms(&y, &frames, np, which);
-        Ok(StageOut {
-            report,
+        Ok(Finished {
             covariance,
             station_folds,
             separability,
-            twist_response,
         })
     }
 }
 
 impl Joint<'_> {
     /// The refined object, its standard errors from the stages' fold-out changes.
-    fn refined(&self, o: &StageOut, p: &StageOut, alternations: usize) -> RefinedObject {
+    fn refined(&self, o: &Finished, p: &Finished, alternations: usize) -> RefinedObject {
         let k = self.prep.k;
         let ms = 3 * (k - 1);
         let var = |folds: &[Vec<f64>], i: usize| folds.iter().map(|d| d[i] * d[i]).sum::<f64>();
