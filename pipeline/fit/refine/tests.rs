@@ -113,3 +113,75 @@ fn an_object_that_never_turns_or_turns_about_one_axis_is_refused_with_the_motion
         }
     }
 }
+
+#[test]
+fn mounting_errors_are_recovered_with_zones_joint_or_apart_and_with_gradient_rows() {
+    let truth_object = mounted_off(1.0, 0.5, 21);
+    let ps = poses(900, 2, 200.0, 720.0);
+    let (truth, data) = synthetic_with(&truth_object, BasisKind::Legendre, 3, vec![420.0], &ps, 3);
+    for (method, straddling) in [
+        (
+            crate::fit::config::Method::Difference,
+            crate::common::zones::Straddling::Joint,
+        ),
+        (
+            crate::fit::config::Method::Gradient,
+            crate::common::zones::Straddling::Joint,
+        ),
+        (
+            crate::fit::config::Method::Difference,
+            crate::common::zones::Straddling::Drop,
+        ),
+    ] {
+        let params = FitParams {
+            method,
+            straddling,
+            refine_object: true,
+            max_iterations: 60,
+            zones: crate::common::zones::Zones {
+                boundaries_mm: vec![420.0],
+            },
+            ..FitParams::default_for(3)
+        };
+        let fitted = fit_model(&tetra(), &data, &params).unwrap();
+        let (dp, dr) = worst(&fitted.refined.as_ref().unwrap().object, &truth_object);
+        assert!(dp < 1e-6 && dr < 1e-6, "{method:?} {straddling:?}: {dp:e} mm, {dr:e}°");
+        if straddling == crate::common::zones::Straddling::Joint {
+            let model = model_of(BasisKind::Legendre, 3, fitted.zones.clone(), vec![420.0]).compile();
+            let (ep, eq) = field_error(&model, &truth, &data.p);
+            assert!(ep < 1e-6 && eq < 1e-6, "{method:?}: fields off by {ep:e}, {eq:e}");
+        }
+    }
+}
+
+#[test]
+fn huber_and_ridge_leave_exact_data_where_it_is_and_the_errors_are_stated() {
+    let truth_object = mounted_off(1.0, 0.5, 7);
+    let ps = poses(400, 11, 250.0, 650.0);
+    let (_, data) = synthetic_with(&truth_object, BasisKind::Legendre, 2, vec![], &ps, 3);
+    let params = FitParams {
+        refine_object: true,
+        huber_k: Some(2.0),
+        ..FitParams::default_for(2)
+    };
+    let fitted = fit_model(&tetra(), &data, &params).unwrap();
+    let refined = fitted.refined.unwrap();
+    let (dp, dr) = worst(&refined.object, &truth_object);
+    assert!(dp < 1e-6 && dr < 1e-6, "Huber: {dp:e} mm, {dr:e}°");
+    // exact data: the standard errors vanish with the residuals; the gauge station has none
+    assert_eq!(refined.position_se_mm[0], [0.0; 3]);
+    assert!(refined.position_se_mm[1..].iter().flatten().all(|v| *v < 1e-9));
+    let ridge = FitParams {
+        refine_object: true,
+        ridge: Some(crate::fit::config::Ridge {
+            position: 1e-3,
+            orientation: 1e-9,
+            degree_weighted: false,
+        }),
+        ..FitParams::default_for(2)
+    };
+    let fitted = fit_model(&tetra(), &data, &ridge).unwrap();
+    let (dp, dr) = worst(&fitted.refined.unwrap().object, &truth_object);
+    // a small ridge biases the field, and so the stations, a little
+    assert!(dp < 0.05 && dr < 0.05, "ridge: {dp} mm, {dr}°");
+}
