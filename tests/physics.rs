@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use pipeline::common::geometry::{Vec3, angle_deg};
+use pipeline::common::geometry::angle_deg;
 use pipeline::common::object::Object;
 use pipeline::simulate::session::{Defects, Protocol, Scene, mounted_with_errors, tetrahedron};
 
