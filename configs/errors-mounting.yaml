@@ -72,3 +72,11 @@ stages:
     allow_other_tracker_settings: true
   summarize:
     bin_mm: 100
+
+# The same fit with the object's stations estimated with the field (issue 14): the
+# variant `refine` writes them to model.json (`object_refined`) and measures its pair
+# errors after correction against them.
+variants:
+  - name: nominal
+  - name: refine
+    set: {fit.refine_object: true}

@@ -153,3 +153,62 @@ fn mounting_errors_are_refined_away_on_an_unseen_scene() {
         );
     }
 }
+
+/// The sample sessions of `configs/errors-mounting.yaml` (simulated with `--object-error
+/// 1,0.5` and the default `--object-seed 1`): its `refine` variant recovers the stations,
+/// and each station's error is within a few of its stated standard errors.
+#[test]
+fn the_sample_mounting_errors_are_refined_within_their_standard_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let config = crate::util::repo().join("configs/errors-mounting.yaml");
+    let r = pipeline(
+        dir.path(),
+        &[
+            "run",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--progress",
+            "none",
+        ],
+    );
+    assert_eq!(r.code, 0, "{}", r.all());
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("variants/refine/model.json")).unwrap()).unwrap();
+    let object = refined(&model);
+    let truth = at_size_of(&mounted_with_errors(&tetrahedron(200.0), 1.0, 0.5, 1), &object);
+    let (dp, dr) = relative_pose_error(&object, &truth);
+    let stations = model["object_refined"]["stations"].as_array().unwrap();
+    let mut worst_ratio = 0.0f64;
+    for (s, (a, b)) in object.stations.iter().zip(&truth.stations).enumerate().skip(1) {
+        let se: Vec<f64> = stations[s]["position_se_mm"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let d = a.t - b.t;
+        for c in 0..3 {
+            worst_ratio = worst_ratio.max(d[c].abs() / se[c]);
+        }
+    }
+    eprintln!(
+        "sample sessions: relative poses off by {dp:.3} mm / {dr:.3}°; the largest position error is {worst_ratio:.1} of its standard error"
+    );
+    assert!(dp <= 0.2 && dr <= 0.1, "{dp} mm, {dr}°");
+    assert!(worst_ratio < 5.0, "{worst_ratio} standard errors");
+}
+
+#[test]
+fn the_direct_fit_refuses_to_refine_the_object_with_the_yaml_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let sessions = "  - {id: cal, role: calibration, file: ../sample_sessions/cal.log.zst}\n";
+    default_study(dir.path(), sessions, |t| {
+        t.replace("  fit:\n", "  fit:\n    refine_object: true\n    method: direct\n")
+            .replace("    method: difference\n", "")
+    });
+    let r = pipeline(dir.path(), &["check", "study.yaml"]);
+    assert_eq!(r.code, 3, "{}", r.all());
+    assert!(r.all().contains("stages.fit.refine_object"), "{}", r.all());
+}
