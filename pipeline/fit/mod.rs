@@ -1,13 +1,14 @@
 //! The `fit` stage: the model from a variant's calibration sessions (METHOD.md section 5).
 //!
 //! - **Keys**: `stages.fit` ([`config`]: basis, degree, method, solver, ridge, robust,
-//!   iterations, `select`, `reference_pose`).
+//!   iterations, `select`, `reference_pose`, `refine_object`).
 //! - **Output**: `OUT/variants/V/model.json` (the model file, `crate::model`).
 //! - **Core**: [`solve`] (orientation then position: [`prepare`] the sensors and the
 //!   blocks, [`design`] and [`qr`] the least-squares problems, [`field`] the fields and
 //!   residual targets, [`stage`] the iterations; and the direct fit), [`select`] (degree
 //!   and ridge by cross-validation), [`data`] (the input and output types, the refusals),
-//!   [`uncertainty`] (the fields' covariance, the noise by distance, the coverage).
+//!   [`uncertainty`] (the fields' covariance, the noise by distance, the coverage),
+//!   [`refine`] (`refine_object`: the object's stations estimated with the fields).
 //!   **Shell**: [`task`] gathers the kept calibration frames ([`calibration`]), fits,
 //!   fixes the constants ([`constants`]) and writes the model.
 //! - **Tests**: unit tests in `solve` (known fields recovered, hand-solvable cases),

@@ -97,6 +97,16 @@ struct Finished {
     separability: f64,
 }
 
+/// The stations' step of one linearisation: the step `δs`, the Schur complement `H` in
+/// the constrained directions `basis` (columns), and the separability checked (the
+/// orientation stage's; the position stage's translations').
+struct StationStep {
+    ds: Vec<f64>,
+    h: DMatrix<f64>,
+    basis: DMatrix<f64>,
+    separability: f64,
+}
+
 /// A stage's pair weights (its last IRLS weights) and the designs factored with them.
 struct Weighted {
     weights: Vec<f64>,
@@ -319,14 +329,9 @@ impl Joint<'_> {
             .collect()
     }
 
-    /// The stations' step of a linearisation (`None`: refused as inseparable) and the
-    /// separability checked: the orientation stage's, the position stage's translations.
-    fn station_step(
-        &self,
-        which: Target,
-        sys: &Schur,
-        m: usize,
-    ) -> Result<(Vec<f64>, DMatrix<f64>, DMatrix<f64>, f64), FitError> {
+    /// The stations' step of a linearisation (refused when inseparable), with what the
+    /// covariance needs.
+    fn station_step(&self, which: Target, sys: &Schur, m: usize) -> Result<StationStep, FitError> {
         let ms = 3 * (self.prep.k - 1);
         let mut constraint = self.geo.stacked();
         constraint.resize(m, 0.0);
@@ -346,7 +351,12 @@ impl Joint<'_> {
                 motion: orientation_spread(&self.prep, self.data),
             });
         }
-        Ok((ds, h, basis, checked))
+        Ok(StationStep {
+            ds,
+            h,
+            basis,
+            separability: checked,
+        })
     }
 
     /// The linearisation at the current state.
@@ -391,7 +401,7 @@ impl Joint<'_> {
         for it in 1..=self.params.max_iterations {
             iterations = it;
             let sys = self.linearise(which, twist, &y, &slopes, &w)?;
-            let (ds, ..) = self.station_step(which, &sys, m)?;
+            let ds = self.station_step(which, &sys, m)?.ds;
             if which == Target::Orientation {
                 response = Some(self.twist_response(&sys));
             }
@@ -506,7 +516,12 @@ impl Joint<'_> {
             .ok_or(FitError::OrientationOutOfRange)?;
         let w = self.weights_and_designs(which, &y)?;
         let sys = self.linearise(which, twist, &y, &slopes, &w)?;
-        let (_, h, basis, separability) = self.station_step(which, &sys, m)?;
+        let StationStep {
+            h,
+            basis,
+            separability,
+            ..
+        } = self.station_step(which, &sys, m)?;
         let hinv = h
             .clone()
             .try_inverse()
