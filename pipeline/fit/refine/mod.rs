@@ -517,10 +517,7 @@ impl Joint<'_> {
         let w = self.weights_and_designs(which, &y)?;
         let sys = self.linearise(which, twist, &y, &slopes, &w)?;
         let StationStep {
-            h,
-            basis,
-            separability,
-            ..
+            h, basis, separability, ..
         } = self.station_step(which, &sys, m)?;
         let hinv = h
             .clone()
