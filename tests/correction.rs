@@ -448,13 +448,13 @@ fn bad_inputs_of_the_correction() {
     std::fs::copy(base.path().join("variants/default/model.json"), &good).unwrap();
     let text = std::fs::read_to_string(&good)
         .unwrap()
-        .replacen("\"version\": 4,", "\"version\": 3,", 1);
-    std::fs::write(d.join("v3.json"), text).unwrap();
+        .replacen("\"version\": 5,", "\"version\": 4,", 1);
+    std::fs::write(d.join("v4.json"), text).unwrap();
     let r = pipeline(
         d,
         &[
             "apply",
-            "v3.json",
+            "v4.json",
             s.join("val_a.log.zst").to_str().unwrap(),
             "--out",
             "c",
@@ -463,7 +463,7 @@ fn bad_inputs_of_the_correction() {
     assert_eq!(r.code, 1, "{}", r.all());
     assert!(
         r.stderr
-            .contains("v3.json: model file version 3 is not supported by this tool (it reads version 4)"),
+            .contains("v4.json: model file version 4 is not supported by this tool (it reads version 5)"),
         "{}",
         r.stderr
     );
