@@ -470,7 +470,7 @@ fn bad_inputs_of_the_correction() {
     sample_study(
         d,
         "oldmodel",
-        "  apply: {model: v3.json}\n",
+        "  apply: {model: v4.json}\n",
         Some(&format!(
             "  - {{id: val_a, role: validation, file: {}/val_a.log.zst}}\n  - {{id: m, role: measurement, file: {}/val_b.log.zst}}\n",
             s.display(),
@@ -480,7 +480,7 @@ fn bad_inputs_of_the_correction() {
     let r = run(d, "oldmodel");
     assert_eq!(r.code, 4, "{}", r.all());
     assert!(
-        r.stdout.contains("FAILED apply default/val_a") && r.stdout.contains("model file version 3 is not supported"),
+        r.stdout.contains("FAILED apply default/val_a") && r.stdout.contains("model file version 4 is not supported"),
         "{}",
         r.stdout
     );

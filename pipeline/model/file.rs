@@ -784,11 +784,10 @@ mod tests {
         let model = linear(&[(0.01, 0.0)], vec![]);
         let text = serde_json::to_string(&model).unwrap();
         assert_eq!(Model::parse(&text, "m.json").unwrap(), model);
-        // a version-3 file (before the widening beyond the calibration's volume) is refused
-        // with what to do
-        let other = text.replace("\"version\":4", "\"version\":3");
+        // a version-4 file (before object_refined) is refused with what to do
+        let other = text.replace("\"version\":5", "\"version\":4");
         let e = Model::parse(&other, "m.json").unwrap_err();
-        assert!(matches!(e, ModelError::Version { found: 3, .. }), "{e}");
+        assert!(matches!(e, ModelError::Version { found: 4, .. }), "{e}");
         assert!(e.to_string().contains("refit the model"), "{e}");
         let mut broken = model.clone();
         broken.boundaries_mm = vec![400.0];

@@ -10,6 +10,7 @@
 //!   `extrapolated`, the distance to the data that the bounds widen with).
 //! - [`load`]: reading a model file from disk.
 //! - [`object`]: `object_refined`, the stations as `fit.refine_object` estimated them.
+//! - [`receiver`]: a receiver's own coil errors to first order (the physics of sensor terms).
 //! - [`uncertainty`]: what a model knows of its own error (covariance, noise by distance,
 //!   calibration coverage) and the 95 % bounds at a pose and a pair.
 
@@ -18,4 +19,5 @@ pub mod coverage;
 pub mod file;
 pub mod load;
 pub mod object;
+pub mod receiver;
 pub mod uncertainty;
