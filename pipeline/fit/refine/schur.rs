@@ -7,7 +7,7 @@ use nalgebra::{DMatrix, Matrix3};
 
 use crate::common::geometry::Vec3;
 use crate::fit::data::FitError;
-use crate::fit::design::{Coefs, Design};
+use crate::fit::design::Design;
 use crate::fit::field::Target;
 use crate::fit::stage::stage_ridge;
 use crate::fit::uncertainty::FOLDS;
@@ -30,17 +30,6 @@ pub(crate) struct Schur {
 }
 
 impl Joint<'_> {
-    /// Station `s`'s (≥ 1) column for component `c`: `(δ_si − δ_sj) M e_c` on pair `(i, j)`.
-    fn station_column(&self, slopes: &[Matrix3<f64>], s: usize, c: usize, out: &mut Vec<Vec3>) {
-        let np = self.prep.npairs();
-        out.clear();
-        out.extend(slopes.iter().enumerate().map(|(i, m)| {
-            let pr = &self.prep.pairs[i % np];
-            let sign = f64::from(i8::from(pr.i == s) - i8::from(pr.j == s));
-            m.column(c) * sign
-        }));
-    }
-
     #[allow(clippy::too_many_arguments)]
     pub(super) fn schur(
         &self,
@@ -60,11 +49,9 @@ impl Joint<'_> {
             Target::Orientation => &self.coefs.q,
             Target::Position => &self.coefs.p,
         };
-        let zero: Coefs = vec![vec![[0.0; 3]; self.prep.r]; self.prep.zones.len()];
         let mut s = DMatrix::zeros(m, m);
         let mut g = vec![0.0; m];
         let mut x = Vec::with_capacity(self.blocks.len());
-        let mut col = Vec::new();
         for (b, d) in self.blocks.iter().zip(designs) {
             // the full-space products over the block's pairs
             let per = b.frames.len().div_ceil(FOLDS).max(1);
@@ -112,23 +99,31 @@ impl Joint<'_> {
                 }
             }
             // the field's responses, through the block's factorisation
-            let by = self.prep.rhs(d, b, method, y, ridge, mine);
-            let mut all = Mat::<f64>::zeros(by.nrows(), 3 * (m + 1));
-            let mut put = |slot: usize, rhs: &Mat<f64>| {
-                for c in 0..3 {
-                    all.col_mut(3 * slot + c).copy_from(rhs.col(c));
-                }
-            };
-            put(0, &by);
-            for kk in 0..m {
-                if kk < ms {
-                    self.station_column(slopes, kk / 3 + 1, kk % 3, &mut col);
-                } else {
-                    col.clear();
-                    col.extend_from_slice(twist.expect("twist column"));
-                }
-                put(kk + 1, &self.prep.rhs(d, b, method, &col, ridge, &zero));
-            }
+            // every column's right-hand side in one pass: the targets, then the stations'
+            // columns (`(δ_si − δ_sj) M e_c` on pair `(i, j)`), then the twist's
+            let all = self.prep.rhs_many(
+                d,
+                b,
+                method,
+                m + 1,
+                |f, out| {
+                    for (pi, pr) in self.prep.pairs.iter().enumerate() {
+                        let i = f * np + pi;
+                        let o = &mut out[pi * (m + 1)..(pi + 1) * (m + 1)];
+                        o[0] = y[i];
+                        for (kk, v) in o[1..=ms].iter_mut().enumerate() {
+                            let s = kk / 3 + 1;
+                            let sign = f64::from(i8::from(pr.i == s) - i8::from(pr.j == s));
+                            *v = slopes[i].column(kk % 3) * sign;
+                        }
+                        if let Some(t) = twist {
+                            o[ms + 1] = t[i];
+                        }
+                    }
+                },
+                ridge,
+                mine,
+            );
             let sol = d.solve(&all);
             let rx = d.r_factor() * &sol;
             for a in 0..m {
