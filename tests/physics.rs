@@ -198,6 +198,14 @@ fn the_sample_mounting_errors_are_refined_within_their_standard_errors() {
     );
     assert!(dp <= 0.2 && dr <= 0.1, "{dp} mm, {dr}°");
     assert!(worst_ratio < 5.0, "{worst_ratio} standard errors");
+    // the morning-after page says how far each station moved, and how well that is known
+    let page = std::fs::read_to_string(out.join("study/report.html")).unwrap();
+    let row = page.find("object refined").expect("the page's object refinement row");
+    assert!(
+        page[row..].contains("station 2: ") && page[row..].contains(" mm, "),
+        "{}",
+        &page[row..row + 300]
+    );
 }
 
 #[test]

@@ -358,7 +358,15 @@ impl Prepared {
         coefs: &Coefs,
     ) -> Mat<f64> {
         let np = self.npairs();
-        self.rhs_many(d, block, method, 1, |f, out| out.copy_from_slice(&targets[f * np..(f + 1) * np]), ridge, coefs)
+        self.rhs_many(
+            d,
+            block,
+            method,
+            1,
+            |f, out| out.copy_from_slice(&targets[f * np..(f + 1) * np]),
+            ridge,
+            coefs,
+        )
     }
 
     /// The right-hand sides of `n` targets at once (`3n` columns, three a target):

@@ -300,10 +300,30 @@ pub fn models(d: &PageData) -> String {
             let frames: Vec<String> = z.iter().map(|z| text(z, "/frames")).collect();
             rows.push(vec!["frames per zone".into(), frames.join(", ")]);
         }
-        if let Some(x) = m.get("object_refined").or_else(|| m.pointer("/fit/object_refined")) {
+        if let Some(st) = m.pointer("/object_refined/stations").and_then(|x| x.as_array()) {
+            let moved: Vec<String> = st
+                .iter()
+                .skip(1)
+                .map(|x| {
+                    let se = |k: &str| {
+                        x.get(k)
+                            .and_then(|v| v.as_array())
+                            .map(|a| a.iter().filter_map(|v| v.as_f64()).map(|v| v * v).sum::<f64>().sqrt())
+                            .unwrap_or(f64::NAN)
+                    };
+                    format!(
+                        "station {}: {} mm, {}° (± {:.3} mm, {:.3}°)",
+                        text(x, "/station"),
+                        num(x, "/moved_mm", 3),
+                        num(x, "/turned_deg", 3),
+                        se("position_se_mm"),
+                        se("rotation_se_deg")
+                    )
+                })
+                .collect();
             rows.push(vec![
-                "object refinement".into(),
-                format!("<code>{}</code>", esc(&x.to_string())),
+                "object refined (moved, turned from the nominal; standard errors)".into(),
+                moved.join("<br>"),
             ]);
         }
         if let Some(w) = m.pointer("/fit/warnings").and_then(|w| w.as_array())
