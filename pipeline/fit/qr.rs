@@ -100,27 +100,41 @@ impl TallQr {
         assert_eq!(b.nrows(), self.rows, "one right-hand side value per factored row");
         let (n, k) = (self.n, b.ncols());
         let col = |c: usize| b.col(c).try_as_col_major().expect("contiguous column").as_slice();
-        // Qᵀb, three right-hand sides per pass over the Householder vectors
+        // Qᵀb, six (then three, then one) right-hand sides per pass over the Householder
+        // vectors: each column's arithmetic is its own, so the bits do not depend on how
+        // many share a pass
         let mut z = vec![vec![0.0; n]; k];
         let mut c = 0;
-        for zs in z.chunks_mut(3) {
-            match zs {
+        let mut rest: &mut [Vec<f64>] = &mut z;
+        while !rest.is_empty() {
+            let take = if rest.len() >= 6 {
+                6
+            } else if rest.len() >= 3 {
+                3
+            } else {
+                1
+            };
+            let (now, later) = std::mem::take(&mut rest).split_at_mut(take);
+            match now {
+                [z0, z1, z2, z3, z4, z5] => pulp::Arch::new().dispatch(ApplyQt {
+                    qr: self,
+                    b: std::array::from_fn(|i| col(c + i)),
+                    z: [z0, z1, z2, z3, z4, z5],
+                }),
                 [z0, z1, z2] => pulp::Arch::new().dispatch(ApplyQt {
                     qr: self,
                     b: [col(c), col(c + 1), col(c + 2)],
                     z: [z0, z1, z2],
                 }),
-                _ => {
-                    for (i, zi) in zs.iter_mut().enumerate() {
-                        pulp::Arch::new().dispatch(ApplyQt {
-                            qr: self,
-                            b: [col(c + i)],
-                            z: [zi],
-                        })
-                    }
-                }
+                [z0] => pulp::Arch::new().dispatch(ApplyQt {
+                    qr: self,
+                    b: [col(c)],
+                    z: [z0],
+                }),
+                _ => unreachable!("chunks of 6, 3 or 1"),
             }
-            c += zs.len();
+            c += take;
+            rest = later;
         }
         let mut x = faer::Mat::<f64>::zeros(n, k);
         for (c, zc) in z.iter().enumerate() {
