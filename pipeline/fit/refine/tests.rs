@@ -15,12 +15,8 @@ use crate::model::basis::BasisKind;
 /// back to the nominal size (which the pairs cannot see).
 pub(crate) fn mounted_off(mm: f64, deg: f64, seed: u64) -> Object {
     let nominal = tetra();
-    let mut rng = Rng::new(seed);
     let mut g = Geometry::new(&nominal);
-    for st in g.object.stations.iter_mut().skip(1) {
-        st.t += Vec3::from(rng.unit_vector()) * mm;
-        st.r = UnitQuaternion::from_scaled_axis(Vec3::from(rng.unit_vector()) * deg.to_radians()) * st.r;
-    }
+    g.object = crate::simulate::session::mounted_with_errors(&nominal, mm, deg, seed);
     g.translated(&[0.0; 9]).object
 }
 
