@@ -394,21 +394,6 @@ impl Model {
         }
     }
 
-    /// The object the pair errors after correction are measured against: the refined one
-    /// when the model has it, else the study's.
-    pub fn geometry(
-        &self,
-        nominal: &crate::common::object::Object,
-    ) -> Result<crate::common::object::Object, Inconsistent> {
-        match &self.object_refined {
-            None => Ok(nominal.clone()),
-            Some(r) => r.object(nominal).ok_or_else(|| Inconsistent::RefinedObject {
-                refined: r.stations.iter().map(|s| s.station).collect(),
-                study: nominal.stations.iter().map(|s| s.station).collect(),
-            }),
-        }
-    }
-
     /// A model file's text, parsed and checked; `p` names the file in errors.
     pub fn parse(text: &str, p: &str) -> Result<Model, ModelError> {
         let p = p.to_string();

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::common::geometry::{Vec3, quat_wxyz, wxyz};
 use crate::common::object::{Object, StationPose};
+use crate::model::file::{Inconsistent, Model};
 
 /// What `object_refined.gauge` says.
 pub const GAUGE: &str = "Station poses in the study's object frame (position_mm: t_s, quaternion_wxyz: R_s, as in the study's `object:` block). The pairs see only relative poses and a uniformly larger object is exactly a linear position field, so the first station keeps its nominal pose and the object its nominal size (the root sum of squares of the stations' offsets from the first); a simulated truth is compared at that size. Standard errors: grouped jackknife over the folds of `uncertainty` (rotation: degrees, the object-frame rotation vector's components).";
@@ -92,6 +93,20 @@ impl ObjectRefined {
                 .collect(),
             alternations: r.alternations,
             separability: r.separability,
+        }
+    }
+}
+
+impl Model {
+    /// The object the pair errors after correction are measured against: the refined one
+    /// when the model has it, else the study's.
+    pub fn geometry(&self, nominal: &Object) -> Result<Object, Inconsistent> {
+        match &self.object_refined {
+            None => Ok(nominal.clone()),
+            Some(r) => r.object(nominal).ok_or_else(|| Inconsistent::RefinedObject {
+                refined: r.stations.iter().map(|s| s.station).collect(),
+                study: nominal.stations.iter().map(|s| s.station).collect(),
+            }),
         }
     }
 }
