@@ -208,10 +208,14 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     let bounds = !(session.role == RawRole::Calibration && variant.stages.apply.model.is_none());
     // the pair errors after correction: against the refined object when the model has one
     let geometry = match frames {
-        true => Some(model.geometry(study.object()?).map_err(|e| ModelError::Invalid {
-            path: model_path(variant, ws).display().to_string(),
-            source: e,
-        })?),
+        true => Some(
+            crate::model::object::geometry(model.object_refined.as_ref(), study.object()?).map_err(|e| {
+                ModelError::Invalid {
+                    path: model_path(variant, ws).display().to_string(),
+                    source: e.into(),
+                }
+            })?,
+        ),
         false => None,
     };
     let object = geometry.as_ref();

@@ -331,10 +331,8 @@ pub enum Inconsistent {
     Scale { zone: usize },
     #[error(transparent)]
     Uncertainty(#[from] crate::model::uncertainty::UncertaintyError),
-    #[error(
-        "its object_refined has stations {refined:?}, the study's object {study:?} (or a quaternion that is not a rotation): refit, or use the study the model was fitted for"
-    )]
-    RefinedObject { refined: Vec<u8>, study: Vec<u8> },
+    #[error(transparent)]
+    RefinedObject(#[from] crate::model::object::Mismatch),
 }
 
 impl Model {

@@ -8,7 +8,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::common::geometry::{Vec3, quat_wxyz, wxyz};
 use crate::common::object::{Object, StationPose};
-use crate::model::file::{Inconsistent, Model};
 
 /// What `object_refined.gauge` says.
 pub const GAUGE: &str = "Station poses in the study's object frame (position_mm: t_s, quaternion_wxyz: R_s, as in the study's `object:` block). The pairs see only relative poses and a uniformly larger object is exactly a linear position field, so the first station keeps its nominal pose and the object its nominal size (the root sum of squares of the stations' offsets from the first); a simulated truth is compared at that size. Standard errors: grouped jackknife over the folds of `uncertainty` (rotation: degrees, the object-frame rotation vector's components).";
@@ -97,16 +96,54 @@ impl ObjectRefined {
     }
 }
 
-impl Model {
-    /// The object the pair errors after correction are measured against: the refined one
-    /// when the model has it, else the study's.
-    pub fn geometry(&self, nominal: &Object) -> Result<Object, Inconsistent> {
-        match &self.object_refined {
-            None => Ok(nominal.clone()),
-            Some(r) => r.object(nominal).ok_or_else(|| Inconsistent::RefinedObject {
-                refined: r.stations.iter().map(|s| s.station).collect(),
-                study: nominal.stations.iter().map(|s| s.station).collect(),
-            }),
-        }
+/// A model's refined object that does not fit the study's.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "its object_refined has stations {refined:?}, the study's object {study:?} (or a quaternion that is not a rotation): refit, or use the study the model was fitted for"
+)]
+pub struct Mismatch {
+    pub refined: Vec<u8>,
+    pub study: Vec<u8>,
+}
+
+/// The object the pair errors after correction are measured against: a model's refined
+/// one (`refined`, its `object_refined`) when it has one, else the study's.
+pub fn geometry(refined: Option<&ObjectRefined>, nominal: &Object) -> Result<Object, Mismatch> {
+    match refined {
+        None => Ok(nominal.clone()),
+        Some(r) => r.object(nominal).ok_or_else(|| Mismatch {
+            refined: r.stations.iter().map(|s| s.station).collect(),
+            study: nominal.stations.iter().map(|s| s.station).collect(),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_geometry_is_the_refined_object_when_it_fits_the_study_else_a_refusal() {
+        let nominal = crate::simulate::session::tetrahedron(200.0);
+        assert_eq!(geometry(None, &nominal).unwrap(), nominal);
+        let mut moved = nominal.clone();
+        moved.stations[2].t.x += 0.5;
+        let r = crate::fit::refine::RefinedObject {
+            object: moved.clone(),
+            position_se_mm: vec![[0.0; 3]; 4],
+            rotation_se_deg: vec![[0.0; 3]; 4],
+            alternations: 3,
+            separability: [0.2, 0.2],
+        };
+        let file = ObjectRefined::of(&r, &nominal);
+        assert!((file.stations[2].moved_mm - 0.5).abs() < 1e-12);
+        let g = geometry(Some(&file), &nominal).unwrap();
+        assert!((g.stations[2].t - moved.stations[2].t).norm() < 1e-12);
+        // a study whose object has other stations
+        let mut other = nominal.clone();
+        other.stations[3].station = 7;
+        let e = geometry(Some(&file), &other).unwrap_err();
+        assert_eq!(e.refined, vec![1, 2, 3, 4]);
+        assert!(e.to_string().contains("refit"), "{e}");
     }
 }
