@@ -426,9 +426,14 @@ pub fn headline(rows: &[SummaryRow]) -> String {
     out
 }
 
-/// Markdown: the headline table, then each session's full statistics.
-pub fn markdown(title: &str, rows: &[SummaryRow]) -> String {
+/// Markdown: the title, an optional note under it, the headline table, then each
+/// session's full statistics.
+pub fn markdown(title: &str, note: Option<&str>, rows: &[SummaryRow]) -> String {
     let mut out = format!("# {title}\n\n");
+    if let Some(n) = note {
+        out.push_str(n);
+        out.push_str("\n\n");
+    }
     out.push_str("| session | role | scope | pairs | distance before (mm) | after | reduction | rotation before (°) | after | reduction |\n");
     out.push_str("|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
     for (id, role) in sessions(rows) {
@@ -643,7 +648,7 @@ mod tests {
         let t = to_table("default", &rows);
         assert_eq!(t.columns.len(), spec().columns.len());
         assert!(headline(&rows).contains("6.00 ± 2.00"));
-        let md = markdown("t", &rows);
+        let md = markdown("t", None, &rows);
         assert!(md.contains("| val_a | validation | all | 3 |"));
         let tex = latex("Validation", "tab:val", &rows, "all");
         assert!(

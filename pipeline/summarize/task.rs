@@ -180,15 +180,10 @@ fn write_tables(
         .ok()
         .and_then(|m| m.object_refined)
         .is_some();
-    let geometry = if refined {
-        "Errors before correction are measured against the study's object; after correction, against the object the fit refined (`object_refined` in model.json)."
-    } else {
-        ""
-    };
-    let mut md = tables::markdown(&title, rows);
-    if refined {
-        md = md.replacen("\n\n", &format!("\n\n{geometry}\n\n"), 1);
-    }
+    let note = refined.then_some(
+        "Errors before correction are measured against the study's object; after correction, against the object the fit refined (`object_refined` in model.json).",
+    );
+    let md = tables::markdown(&title, note, rows);
     write_text(
         &layout::summary(out, &variant.name, "md"),
         &(md + &coverage::markdown(coverage)),
