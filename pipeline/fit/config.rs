@@ -69,6 +69,8 @@ pub struct FitParams {
     pub straddling: Straddling,
     /// Estimate the object's station poses jointly with the fields (`fit::refine`).
     pub refine_object: bool,
+    /// Estimate each station's receiver coil errors with the fields (`fit::refine::sensors`).
+    pub sensor_terms: bool,
 }
 
 impl FitParams {
@@ -87,6 +89,7 @@ impl FitParams {
             zones: Zones::one(),
             straddling: Straddling::Joint,
             refine_object: false,
+            sensor_terms: false,
         }
     }
 
@@ -169,6 +172,12 @@ pub struct RawFit {
     /// the pair errors after correction are measured against it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub refine_object: bool,
+    /// Estimate each station's receiver coil errors (the six components of its symmetric
+    /// part, `model::receiver`) jointly with the fields: errors that depend on the
+    /// sensor's orientation, not only its position. Written to `model.json` as
+    /// `sensor_terms`; apply corrects every record of a station with them.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sensor_terms: bool,
 }
 
 /// A station's known pose over a time window of a session.
@@ -266,6 +275,7 @@ impl Default for RawFit {
             reference_pose: None,
             select: None,
             refine_object: false,
+            sensor_terms: false,
         }
     }
 }
@@ -385,7 +395,17 @@ pub fn validate(
         zones,
         straddling,
         refine_object: rf.refine_object,
+        sensor_terms: rf.sensor_terms,
     };
+    if rf.sensor_terms && rf.method == Method::Direct {
+        f.errors.push(
+            Problem::error(
+                fi.key("sensor_terms"),
+                "the direct fit corrects each pose against its optical truth without the sensors' own terms",
+            )
+            .expected("sensor_terms with method: difference or gradient"),
+        );
+    }
     if rf.refine_object && rf.method == Method::Direct {
         f.errors.push(
             Problem::error(

@@ -441,7 +441,97 @@ impl Prepared {
     }
 }
 
+/// Frames of [`Prepared::cross_products`] at a time.
+const CROSS_FRAMES: usize = 2048;
+
 impl Prepared {
+    /// `AᵀW J` (`columns × 3n`, three columns a target) of `n` pair-level columns `J` at
+    /// once, `value(f, out)` writing frame `f`'s values pair-major (`out[pi · n + t]`), over
+    /// the pairs' *unreduced* rows (difference rows: `φ(u_j) − φ(u_i)`, which the reduction
+    /// leaves unchanged, as [`Prepared::scores`]; gradient rows as they are), with the pair
+    /// weights `weights` (none: all 1); ridge rows have no `J`. Difference rows are summed
+    /// per sensor first (`Σ_pairs ±w J` on each of a frame's sensors), so the product is
+    /// one matrix product `Φᵀ H` of the sensors' basis values with those sums, `CROSS_FRAMES`
+    /// frames at a time, on this thread (the same bits on any number of threads).
+    pub(crate) fn cross_products(
+        &self,
+        block: &Block,
+        method: Method,
+        weights: Option<&[f64]>,
+        n: usize,
+        mut value: impl FnMut(usize, &mut [Vec3]),
+    ) -> Mat<f64> {
+        let (k, r, np, ncols) = (self.k, self.r, self.npairs(), block.ncols);
+        let reduced = method == Method::Difference;
+        let per_frame = if reduced { k } else { np };
+        let w = |f: usize, pi: usize| weights.map_or(1.0, |w| w[f * np + pi]);
+        let mut g = Mat::<f64>::zeros(ncols, 3 * n);
+        let mut y = vec![Vec3::zeros(); np * n];
+        let mut rows = Rows {
+            prep: self,
+            block,
+            reduced: false,
+            sqrt_w: None,
+            shared: None,
+            grad: vec![0.0; r],
+        };
+        let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
+        for frames in block.frames.chunks(CROSS_FRAMES) {
+            let nrows = frames.len() * per_frame;
+            let mut u = Mat::<f64>::zeros(nrows, ncols);
+            let mut h = Mat::<f64>::zeros(nrows, 3 * n);
+            if reduced {
+                self.basis_of_frames(frames, &mut phi);
+            }
+            for (fi, &f) in frames.iter().enumerate() {
+                value(f, &mut y);
+                if reduced {
+                    for s in 0..k {
+                        let z = self.zone[f * k + s];
+                        let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                        let ph = &phi[(fi * k + s) * r..(fi * k + s + 1) * r];
+                        for t in sk..r {
+                            u[(fi * k + s, off + t - sk)] = ph[t];
+                        }
+                    }
+                    for (pi, pr) in self.pairs.iter().enumerate() {
+                        let wp = w(f, pi);
+                        for (t, v) in y[pi * n..(pi + 1) * n].iter().enumerate() {
+                            for c in 0..3 {
+                                h[(fi * k + pr.i, 3 * t + c)] -= wp * v[c];
+                                h[(fi * k + pr.j, 3 * t + c)] += wp * v[c];
+                            }
+                        }
+                    }
+                } else {
+                    buf.iter_mut().for_each(|x| *x = 0.0);
+                    rows.emit_gradients(f, &mut buf);
+                    for (pi, row) in buf.chunks_exact(ncols).enumerate() {
+                        let i = fi * np + pi;
+                        for (a, v) in row.iter().enumerate() {
+                            u[(i, a)] = *v;
+                        }
+                        let wp = w(f, pi);
+                        for (t, v) in y[pi * n..(pi + 1) * n].iter().enumerate() {
+                            for c in 0..3 {
+                                h[(i, 3 * t + c)] = wp * v[c];
+                            }
+                        }
+                    }
+                }
+            }
+            faer::linalg::matmul::matmul(
+                g.as_mut(),
+                faer::Accum::Add,
+                u.transpose(),
+                h.as_ref(),
+                1.0,
+                faer::Par::Seq,
+            );
+        }
+        g
+    }
+
     /// The scores `Σ w · rowᵀ y` of a block's frames at residual targets `y` (pair weights
     /// `weights`, none: all 1), summed over `per_block` consecutive frames at a time:
     /// `columns × 3` values per time block. For difference rows they are those of the

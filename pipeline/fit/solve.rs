@@ -63,7 +63,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
     let nz = params.zones.count();
     let blocks = blocks(&prep, params)?;
     let warnings = frame_count_rule(&prep, &blocks, params)?;
-    if params.refine_object {
+    if params.refine_object || params.sensor_terms {
         return crate::fit::refine::fit(object, data, params, prep, &blocks, warnings);
     }
     let mut coefs = FieldCoefs {
@@ -106,6 +106,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
         warnings,
         covariance: Some(covariance),
         refined: None,
+        sensor_terms: None,
     })
 }
 
@@ -176,6 +177,7 @@ pub fn fit_direct(
         warnings: Vec::new(),
         covariance: None,
         refined: None,
+        sensor_terms: None,
     })
 }
 

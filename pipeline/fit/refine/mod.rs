@@ -56,7 +56,8 @@ use crate::model::file::StageReport;
 use crate::model::uncertainty::BlockCovariance;
 
 use geometry::{Geometry, complement, constrained_step, orientation_spread};
-use schur::Schur;
+use schur::{Linear, Schur};
+use sensors::{COMPONENTS, SENSOR_SEPARABLE, SensorFit, Terms};
 
 /// The stations have settled when an alternation moves none by more than this (mm, or mm
 /// at the object's size for a rotation).
@@ -94,7 +95,8 @@ struct Finished {
     covariance: Vec<BlockCovariance>,
     /// The stations' fold-out changes (`√((F−1)/F) δs_f`), all blocks' folds.
     station_folds: Vec<Vec<f64>>,
-    separability: f64,
+    /// The stations' separability, the sensor terms' (infinite when not estimated).
+    separability: [f64; 2],
 }
 
 /// The stations' step of one linearisation: the step `δs`, the Schur complement `H` in
@@ -104,7 +106,7 @@ struct StationStep {
     ds: Vec<f64>,
     h: DMatrix<f64>,
     basis: DMatrix<f64>,
-    separability: f64,
+    separability: [f64; 2],
 }
 
 /// A stage's pair weights (its last IRLS weights) and the designs factored with them.
@@ -123,9 +125,15 @@ struct Joint<'a> {
     coefs: FieldCoefs,
     /// Per stage (orientation, position), the weights and designs the last alternation left.
     cache: [Option<Weighted>; 2],
+    /// The stations are estimated (`refine_object`).
+    stations: bool,
+    /// The sensor terms' columns per stage (`sensor_terms`), and their current values.
+    beta: Option<[Vec<[Vec3; COMPONENTS]>; 2]>,
+    terms: [Terms; 2],
 }
 
-/// Fits the fields and the object's stations jointly (see the module's docs).
+/// Fits the fields jointly with the object's stations (`refine_object`), the sensor terms
+/// (`sensor_terms`) or both (see the module's docs).
 pub(crate) fn fit(
     object: &Object,
     data: &FitData,
@@ -134,9 +142,9 @@ pub(crate) fn fit(
     blocks: &[Block],
     warnings: Vec<String>,
 ) -> Result<Fitted, FitError> {
-    let (r, nz) = (prep.r, params.zones.count());
-    if prep.k < 3 {
-        return Err(FitError::RefineNeedsStations { stations: prep.k });
+    let (r, nz, k) = (prep.r, params.zones.count(), prep.k);
+    if params.refine_object && k < 3 {
+        return Err(FitError::RefineNeedsStations { stations: k });
     }
     let mut j = Joint {
         prep,
@@ -149,6 +157,9 @@ pub(crate) fn fit(
             p: vec![vec![[0.0; 3]; r]; nz],
         },
         cache: [None, None],
+        stations: params.refine_object,
+        beta: params.sensor_terms.then(|| sensors::columns(data)),
+        terms: [vec![[0.0; COMPONENTS]; k], vec![[0.0; COMPONENTS]; k]],
     };
     let mut first: Option<(f64, f64)> = None;
     let mut alternations = 0;
@@ -160,29 +171,35 @@ pub(crate) fn fit(
         let before = j.geo.clone();
         let (o, twist) = j.stage(Target::Orientation, None)?;
         let twist = twist.expect("orientation stage");
-        let (p, _) = j.stage(Target::Position, Some(&twist))?;
+        let (p, _) = j.stage(Target::Position, j.stations.then_some(&twist))?;
         iterations[0] += o.iterations;
         iterations[1] += p.iterations;
         first.get_or_insert((o.rms_before, p.rms_before));
-        settled = j.geo.distance(&before) < SETTLED_MM;
+        // without the stations the orientation stage does not depend on the position one
+        settled = !j.stations || j.geo.distance(&before) < SETTLED_MM;
         last = Some((o, p, twist));
     }
     let (o, p, twist) = last.expect("one alternation");
     let (first_o, first_p) = first.expect("one alternation");
-    let stop = if settled {
-        format!("stations settled after {alternations} alternations with the other stage")
-    } else {
-        format!("{MAX_ALTERNATIONS} alternations with the other stage without the stations settling")
+    let stop = match (j.stations, settled) {
+        (false, _) => None,
+        (true, true) => Some(format!(
+            "stations settled after {alternations} alternations with the other stage"
+        )),
+        (true, false) => Some(format!(
+            "{MAX_ALTERNATIONS} alternations with the other stage without the stations settling"
+        )),
     };
     let report = |s: &StageReport, rms_before: f64, it: usize| StageReport {
         iterations: it,
-        stop: format!("{}; {stop}", s.stop),
+        stop: stop.as_ref().map_or(s.stop.clone(), |t| format!("{}; {t}", s.stop)),
         rms_before,
         ..s.clone()
     };
     let o_end = j.finish(Target::Orientation, None)?;
-    let p_end = j.finish(Target::Position, Some(&twist))?;
-    let refined = j.refined(&o_end, &p_end, alternations);
+    let p_end = j.finish(Target::Position, j.stations.then_some(&twist))?;
+    let refined = j.stations.then(|| j.refined(&o_end, &p_end, alternations));
+    let sensor_terms = j.beta.is_some().then(|| j.sensor_fit(&o_end, &p_end));
     let mut zones = j.prep.zones.clone();
     for (z, zone) in zones.iter_mut().enumerate() {
         for c in 0..3 {
@@ -203,28 +220,49 @@ pub(crate) fn fit(
             position: p_end.covariance,
             blocks: blocks.iter().map(|b| b.frames.clone()).collect(),
         }),
-        refined: Some(refined),
+        refined,
+        sensor_terms,
     })
 }
 
 impl Joint<'_> {
-    fn field(&self, c: &Coefs) -> Vec<Vec3> {
+    /// The stations' columns (`3(K − 1)`, none without `refine_object`).
+    fn ms(&self) -> usize {
+        if self.stations { 3 * (self.prep.k - 1) } else { 0 }
+    }
+
+    /// The first sensor-term column: after the stations' and, in the position stage, the
+    /// twist's.
+    fn base(&self, which: Target) -> usize {
+        self.ms() + usize::from(self.stations && which == Target::Position)
+    }
+
+    /// The stage's extra columns.
+    fn m(&self, which: Target) -> usize {
+        self.base(which) + self.beta.as_ref().map_or(0, |_| COMPONENTS * self.prep.k)
+    }
+
+    fn field(&self, which: Target, c: &Coefs, terms: &Terms) -> Vec<Vec3> {
         let mut v = Vec::new();
         field_values(&self.prep, c, &mut v);
+        if let Some(beta) = &self.beta {
+            sensors::add(&mut v, &beta[usize::from(which == Target::Position)], terms);
+        }
         v
     }
 
-    /// The targets at these coefficients, the current geometry (`None`: `|f_q| ≥ 1`).
+    /// The targets at these coefficients and sensor terms, the current geometry (`None`:
+    /// `|f_q| ≥ 1`).
     fn targets(
         &self,
         which: Target,
-        q: &Coefs,
-        p: &Coefs,
+        (q, p): (&Coefs, &Coefs),
+        terms: &[Terms; 2],
         slopes: Option<&mut Vec<Matrix3<f64>>>,
     ) -> Option<Vec<Vec3>> {
-        let vq = self.field(q);
+        let vq = self.field(Target::Orientation, q, &terms[0]);
         let vp = if which == Target::Position {
-            self.field(p)
+            self.field(Target::Position, p, &terms[1])
         } else {
             Vec::new()
         };
@@ -258,7 +296,7 @@ impl Joint<'_> {
             let g = self.geo.twisted(sign * alpha);
             self.prep.set_object(self.data, &g.object);
             let q = self.q_twisted(&self.coefs.q, response, sign * alpha);
-            ys.push(self.targets(Target::Position, &q, &self.coefs.p, None));
+            ys.push(self.targets(Target::Position, (&q, &self.coefs.p), &self.terms, None));
         }
         self.prep.set_object(self.data, &self.geo.object);
         let (yp, ym) = (ys[0].as_ref()?, ys[1].as_ref()?);
@@ -329,33 +367,58 @@ impl Joint<'_> {
             .collect()
     }
 
-    /// The stations' step of a linearisation (refused when inseparable), with what the
-    /// covariance needs.
-    fn station_step(&self, which: Target, sys: &Schur, m: usize) -> Result<StationStep, FitError> {
-        let ms = 3 * (self.prep.k - 1);
-        let mut constraint = self.geo.stacked();
-        constraint.resize(m, 0.0);
-        let basis = complement(&constraint);
-        let (ds, h, ratio) = constrained_step(&sys.s, &sys.g, &basis);
-        let checked = if which == Target::Position {
-            let nt = complement(&self.geo.stacked());
-            constrained_step(&sys.s.view((0, 0), (ms, ms)).into_owned(), &sys.g[..ms], &nt).2
-        } else {
-            ratio
+    /// The step of a linearisation in the constrained directions (the stations' gauge,
+    /// the sensor terms'), refused when the stations or the terms cannot be told from the
+    /// field, with what the covariance needs.
+    fn station_step(&self, which: Target, sys: &Schur) -> Result<StationStep, FitError> {
+        let (ms, base, m) = (self.ms(), self.base(which), self.m(which));
+        let station_basis = self.stations.then(|| {
+            let mut constraint = self.geo.stacked();
+            constraint.resize(base, 0.0);
+            complement(&constraint)
+        });
+        let sensor_basis = self.beta.as_ref().map(|_| sensors::basis(which, self.prep.k));
+        let basis = sensors::block_diagonal(station_basis.clone(), sensor_basis.clone());
+        let (ds, h, _) = constrained_step(&sys.s, &sys.g, &basis);
+        debug_assert_eq!(ds.len(), m);
+        let sub = |from: usize, to: usize, n: &DMatrix<f64>| {
+            let s = sys.s.view((from, from), (to - from, to - from)).into_owned();
+            constrained_step(&s, &sys.g[from..to], n).2
         };
-        if checked < SEPARABLE {
-            return Err(FitError::ObjectInseparable {
-                stage: which.name(),
-                ratio: checked,
-                limit: SEPARABLE,
-                motion: orientation_spread(&self.prep, self.data),
-            });
+        let mut separability = f64::INFINITY;
+        if let Some(n) = &station_basis {
+            let checked = match which {
+                Target::Position => sub(0, ms, &complement(&self.geo.stacked())),
+                Target::Orientation => sub(0, base, n),
+            };
+            if checked < SEPARABLE {
+                return Err(FitError::ObjectInseparable {
+                    stage: which.name(),
+                    ratio: checked,
+                    limit: SEPARABLE,
+                    motion: orientation_spread(&self.prep, self.data),
+                });
+            }
+            separability = checked;
+        }
+        let mut sensor_separability = f64::INFINITY;
+        if let Some(n) = &sensor_basis {
+            let checked = sub(base, m, n);
+            if checked < SENSOR_SEPARABLE {
+                return Err(FitError::SensorsInseparable {
+                    stage: which.name(),
+                    ratio: checked,
+                    limit: SENSOR_SEPARABLE,
+                    motion: orientation_spread(&self.prep, self.data),
+                });
+            }
+            sensor_separability = checked;
         }
         Ok(StationStep {
             ds,
             h,
             basis,
-            separability: checked,
+            separability: [separability, sensor_separability],
         })
     }
 
@@ -368,24 +431,29 @@ impl Joint<'_> {
         slopes: &[Matrix3<f64>],
         w: &Weighted,
     ) -> Result<Schur, FitError> {
-        let m = 3 * (self.prep.k - 1) + usize::from(twist.is_some());
         let column = match twist {
             Some(t) => Some(self.twist_column(t).ok_or(FitError::OrientationOutOfRange)?),
             None => None,
         };
-        self.schur(which, &w.designs, y, slopes, &w.weights, column.as_deref(), m)
+        let lin = Linear {
+            y,
+            slopes,
+            weights: &w.weights,
+            twist: column.as_deref(),
+        };
+        self.schur(which, &w.designs, &lin)
     }
 
-    /// One stage over every block, the stations as extra columns (module docs): its
+    /// One stage over every block, the extra columns with the field's (module docs): its
     /// report and, for the orientation stage, the field's response to a unit twist.
     fn stage(&mut self, which: Target, twist: Option<&Coefs>) -> Result<(StageReport, Option<Coefs>), FitError> {
-        let (np, k) = (self.prep.npairs(), self.prep.k);
-        let ms = 3 * (k - 1);
-        let m = ms + usize::from(twist.is_some());
+        let np = self.prep.npairs();
+        let (ms, base) = (self.ms(), self.base(which));
+        let slot = usize::from(which == Target::Position);
         let uniform = self.params.huber_k.is_none();
         let mut slopes = Vec::new();
         let mut y = self
-            .targets(which, &self.coefs.q, &self.coefs.p, Some(&mut slopes))
+            .targets(which, (&self.coefs.q, &self.coefs.p), &self.terms, Some(&mut slopes))
             .ok_or(FitError::OrientationOutOfRange)?;
         let frames: Vec<usize> = self.blocks.iter().flat_map(|b| b.frames.iter().copied()).collect();
         let rms_before = residual_rms(&y, &frames, np, which);
@@ -401,11 +469,11 @@ impl Joint<'_> {
         for it in 1..=self.params.max_iterations {
             iterations = it;
             let sys = self.linearise(which, twist, &y, &slopes, &w)?;
-            let ds = self.station_step(which, &sys, m)?.ds;
+            let ds = self.station_step(which, &sys)?.ds;
             if which == Target::Orientation {
                 response = Some(self.twist_response(&sys));
             }
-            // candidate fields and geometry
+            // candidate fields, geometry and sensor terms
             let mut cand = mine(&self.coefs);
             for (b, x) in self.blocks.iter().zip(&sys.x) {
                 let mut dx = x.y.clone();
@@ -418,9 +486,11 @@ impl Joint<'_> {
                 }
                 cand = step(&self.prep, b, &cand, &dx);
             }
-            let (geo, q) = match which {
-                Target::Orientation => (self.geo.rotated(&ds[..ms]), cand.clone()),
-                Target::Position => {
+            let (geo, q) = match (self.stations, which) {
+                (false, Target::Orientation) => (self.geo.clone(), cand.clone()),
+                (false, Target::Position) => (self.geo.clone(), self.coefs.q.clone()),
+                (true, Target::Orientation) => (self.geo.rotated(&ds[..ms]), cand.clone()),
+                (true, Target::Position) => {
                     let alpha = ds[ms] / self.geo.size;
                     let q = self.q_twisted(&self.coefs.q, twist.expect("position"), alpha);
                     (self.geo.translated(&ds[..ms]).twisted(alpha), q)
@@ -431,9 +501,17 @@ impl Joint<'_> {
             } else {
                 self.coefs.p.clone()
             };
+            let mut terms = self.terms.clone();
+            if self.beta.is_some() {
+                for (s, t) in terms[slot].iter_mut().enumerate() {
+                    for (kk, v) in t.iter_mut().enumerate() {
+                        *v += ds[base + COMPONENTS * s + kk];
+                    }
+                }
+            }
             self.prep.set_object(self.data, &geo.object);
             let mut slopes_new = Vec::new();
-            let Some(y_new) = self.targets(which, &q, &p, Some(&mut slopes_new)) else {
+            let Some(y_new) = self.targets(which, (&q, &p), &terms, Some(&mut slopes_new)) else {
                 self.prep.set_object(self.data, &self.geo.object);
                 stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
                 break;
@@ -447,6 +525,7 @@ impl Joint<'_> {
             let decrease = (obj - obj_new) / obj.max(1e-300);
             self.geo = geo;
             self.coefs = FieldCoefs { q, p };
+            self.terms = terms;
             y = y_new;
             slopes = slopes_new;
             obj = obj_new;
@@ -483,7 +562,7 @@ impl Joint<'_> {
         let mut report = merge(reports);
         report.rms_before = rms_before;
         report.rms_after = residual_rms(&y, &frames, np, which);
-        self.cache[usize::from(which == Target::Position)] = Some(w);
+        self.cache[slot] = Some(w);
         Ok((report, response))
     }
 
@@ -506,19 +585,19 @@ impl Joint<'_> {
     }
 
     /// A stage's covariance at the final state (its last weights and designs): the fields'
-    /// fold-out changes with the stations', and the stations' own.
+    /// fold-out changes with the extra columns', and those columns' own.
     fn finish(&mut self, which: Target, twist: Option<&Coefs>) -> Result<Finished, FitError> {
-        let m = 3 * (self.prep.k - 1) + usize::from(twist.is_some());
+        let m = self.m(which);
         let uniform = self.params.huber_k.is_none();
         let mut slopes = Vec::new();
         let y = self
-            .targets(which, &self.coefs.q, &self.coefs.p, Some(&mut slopes))
+            .targets(which, (&self.coefs.q, &self.coefs.p), &self.terms, Some(&mut slopes))
             .ok_or(FitError::OrientationOutOfRange)?;
         let w = self.weights_and_designs(which, &y)?;
         let sys = self.linearise(which, twist, &y, &slopes, &w)?;
         let StationStep {
             h, basis, separability, ..
-        } = self.station_step(which, &sys, m)?;
+        } = self.station_step(which, &sys)?;
         let hinv = h
             .clone()
             .try_inverse()
@@ -598,12 +677,38 @@ impl Joint<'_> {
             position_se_mm,
             rotation_se_deg,
             alternations,
-            separability: [o.separability, p.separability],
+            separability: [o.separability[0], p.separability[0]],
+        }
+    }
+}
+
+impl Joint<'_> {
+    /// The sensor terms, their standard errors from the stages' fold-out changes.
+    fn sensor_fit(&self, o: &Finished, p: &Finished) -> SensorFit {
+        let k = self.prep.k;
+        let se = |fin: &Finished, which: Target| -> Terms {
+            let base = self.base(which);
+            (0..k)
+                .map(|s| {
+                    std::array::from_fn(|kk| {
+                        let i = base + COMPONENTS * s + kk;
+                        fin.station_folds.iter().map(|d| d[i] * d[i]).sum::<f64>().sqrt()
+                    })
+                })
+                .collect()
+        };
+        SensorFit {
+            orientation: self.terms[0].clone(),
+            position: self.terms[1].clone(),
+            orientation_se: se(o, Target::Orientation),
+            position_se: se(p, Target::Position),
+            separability: [o.separability[1], p.separability[1]],
         }
     }
 }
 
 mod geometry;
 mod schur;
+pub mod sensors;
 #[cfg(test)]
 mod tests;

@@ -1,6 +1,14 @@
-//! The Schur complement of the stations' columns over each block's field
-//! (`fit::refine`): the full-space products of the station columns over the pairs, and the
-//! field's least-squares responses to them through the block's factorisation.
+//! The Schur complement of the extra columns (the stations', the twist's, the sensor
+//! terms') over each block's field (`fit::refine`): the full-space products of the columns
+//! over the pairs, and the field's least-squares responses to them.
+//!
+//! The responses `X_k = (AᵀWA)⁻¹ AᵀW J_k` come from the cross products `AᵀW J` (one matrix
+//! product over the sensors' basis values, `Prepared::cross_products`) and two triangular
+//! solves with the design's `R` (`RᵀR = AᵀWA`, ridge rows included): `Z = R⁻ᵀ AᵀWJ`, `X =
+//! R⁻¹ Z`, and `(RX_a)ᵀ(RX_b) = Z_aᵀ Z_b`. The targets' own response goes through the
+//! factorisation as in the plain fit. The cost is one product of the basis values with all
+//! the columns, where applying the reflections to every column cost as much again per
+//! column.
 
 use faer::Mat;
 use nalgebra::{DMatrix, Matrix3};
@@ -13,36 +21,69 @@ use crate::fit::stage::stage_ridge;
 use crate::fit::uncertainty::FOLDS;
 
 use super::Joint;
+use super::sensors::COMPONENTS;
 
 /// Per block, the field's least-squares responses: to the targets (`y`) and to each
-/// station column; and the block's folds' station scores `J_fᵀ W y_f`.
+/// extra column; and the block's folds' column scores `J_fᵀ W y_f`.
 pub(crate) struct BlockSolve {
     pub(crate) y: Mat<f64>,
     pub(crate) cols: Vec<Mat<f64>>,
     pub(crate) fold_scores: Vec<Vec<f64>>,
 }
 
-/// The Schur complement of the stations over every block's field.
+/// The Schur complement of the extra columns over every block's field.
 pub(crate) struct Schur {
     pub(crate) s: DMatrix<f64>,
     pub(crate) g: Vec<f64>,
     pub(crate) x: Vec<BlockSolve>,
 }
 
+/// What a linearisation's columns are made of: the targets' slopes along the stations,
+/// the twist's column (position stage).
+pub(crate) struct Linear<'a> {
+    pub(crate) y: &'a [Vec3],
+    pub(crate) slopes: &'a [Matrix3<f64>],
+    pub(crate) weights: &'a [f64],
+    pub(crate) twist: Option<&'a [Vec3]>,
+}
+
 impl Joint<'_> {
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn schur(
-        &self,
-        which: Target,
-        designs: &[Design],
-        y: &[Vec3],
-        slopes: &[Matrix3<f64>],
-        weights: &[f64],
-        twist: Option<&[Vec3]>,
-        m: usize,
-    ) -> Result<Schur, FitError> {
+    /// The non-zero extra columns on pair `pi` of frame `f` (global pair index `i`), as
+    /// `(column, value)`: the stations' `(δ_si − δ_sj) M e_c`, the twist's, and the sensor
+    /// terms' `(δ_sj − δ_si) β_k(s)` (the field's difference form).
+    fn entries(&self, which: Target, lin: &Linear, f: usize, pi: usize, out: &mut Vec<(usize, Vec3)>) {
+        out.clear();
         let (np, k) = (self.prep.npairs(), self.prep.k);
-        let ms = 3 * (k - 1);
+        let i = f * np + pi;
+        let pr = &self.prep.pairs[pi];
+        let ms = self.ms();
+        if ms > 0 {
+            for (s, sign) in [(pr.i, 1.0), (pr.j, -1.0)] {
+                if s > 0 {
+                    for c in 0..3 {
+                        out.push((3 * (s - 1) + c, lin.slopes[i].column(c) * sign));
+                    }
+                }
+            }
+        }
+        if let Some(t) = lin.twist {
+            out.push((ms, t[i]));
+        }
+        if let Some(beta) = &self.beta {
+            let beta = &beta[usize::from(which == Target::Position)];
+            let base = self.base(which);
+            for (s, sign) in [(pr.i, -1.0), (pr.j, 1.0)] {
+                let b = &beta[f * k + s];
+                for (kk, bk) in b.iter().enumerate() {
+                    out.push((base + COMPONENTS * s + kk, bk * sign));
+                }
+            }
+        }
+    }
+
+    pub(super) fn schur(&self, which: Target, designs: &[Design], lin: &Linear) -> Result<Schur, FitError> {
+        let np = self.prep.npairs();
+        let m = self.m(which);
         let ridge = stage_ridge(self.params, which);
         let method = self.params.method;
         let mine = match which {
@@ -52,90 +93,62 @@ impl Joint<'_> {
         let mut s = DMatrix::zeros(m, m);
         let mut g = vec![0.0; m];
         let mut x = Vec::with_capacity(self.blocks.len());
+        let mut e = Vec::new();
         for (b, d) in self.blocks.iter().zip(designs) {
             // the full-space products over the block's pairs
             let per = b.frames.len().div_ceil(FOLDS).max(1);
             let mut fold_scores = vec![vec![0.0; m]; b.frames.len().div_ceil(per)];
             for (fi, &f) in b.frames.iter().enumerate() {
-                for (pi, pr) in self.prep.pairs.iter().enumerate() {
+                for pi in 0..np {
                     let i = f * np + pi;
-                    let (mm, w, yy) = (&slopes[i], weights[i], y[i]);
-                    let mty = mm.transpose() * yy;
-                    let mtm = mm.transpose() * mm;
-                    let tw = twist.map(|t| t[i]);
-                    for (sa, sign_a) in [(pr.i, 1.0), (pr.j, -1.0)] {
-                        if sa == 0 {
-                            continue;
-                        }
-                        let ia = 3 * (sa - 1);
-                        for c in 0..3 {
-                            g[ia + c] += w * sign_a * mty[c];
-                            fold_scores[fi / per][ia + c] += w * sign_a * mty[c];
-                        }
-                        for (sb, sign_b) in [(pr.i, 1.0), (pr.j, -1.0)] {
-                            if sb == 0 {
-                                continue;
-                            }
-                            let ib = 3 * (sb - 1);
-                            for c in 0..3 {
-                                for e in 0..3 {
-                                    s[(ia + c, ib + e)] += w * sign_a * sign_b * mtm[(c, e)];
-                                }
+                    let (w, yy) = (lin.weights[i], lin.y[i]);
+                    self.entries(which, lin, f, pi, &mut e);
+                    for (a, &(ca, va)) in e.iter().enumerate() {
+                        let gy = w * va.dot(&yy);
+                        g[ca] += gy;
+                        fold_scores[fi / per][ca] += gy;
+                        for &(cb, vb) in &e[a..] {
+                            let v = w * va.dot(&vb);
+                            s[(ca, cb)] += v;
+                            if cb != ca {
+                                s[(cb, ca)] += v;
                             }
                         }
-                        if let Some(t) = tw {
-                            let mta = mm.transpose() * t;
-                            for c in 0..3 {
-                                s[(ia + c, ms)] += w * sign_a * mta[c];
-                                s[(ms, ia + c)] += w * sign_a * mta[c];
-                            }
-                        }
-                    }
-                    if let Some(t) = tw {
-                        s[(ms, ms)] += w * t.norm_squared();
-                        g[ms] += w * t.dot(&yy);
-                        fold_scores[fi / per][ms] += w * t.dot(&yy);
                     }
                 }
             }
-            // the field's responses, through the block's factorisation
-            // every column's right-hand side in one pass: the targets, then the stations'
-            // columns (`(δ_si − δ_sj) M e_c` on pair `(i, j)`), then the twist's
-            let all = self.prep.rhs_many(
-                d,
-                b,
-                method,
-                m + 1,
-                |f, out| {
-                    for (pi, pr) in self.prep.pairs.iter().enumerate() {
-                        let i = f * np + pi;
-                        let o = &mut out[pi * (m + 1)..(pi + 1) * (m + 1)];
-                        o[0] = y[i];
-                        for (kk, v) in o[1..=ms].iter_mut().enumerate() {
-                            let s = kk / 3 + 1;
-                            let sign = f64::from(i8::from(pr.i == s) - i8::from(pr.j == s));
-                            *v = slopes[i].column(kk % 3) * sign;
-                        }
-                        if let Some(t) = twist {
-                            o[ms + 1] = t[i];
-                        }
+            // the field's responses: the targets' through the factorisation, the
+            // columns' from their cross products and the triangular factor
+            let sol = d.solve(&self.prep.rhs(d, b, method, lin.y, ridge, mine));
+            let r = d.r_factor();
+            let ry = &r * &sol;
+            let cross = self.prep.cross_products(b, method, Some(lin.weights), m, |f, out| {
+                out.iter_mut().for_each(|v| *v = Vec3::zeros());
+                let mut e = Vec::new();
+                for pi in 0..np {
+                    self.entries(which, lin, f, pi, &mut e);
+                    for &(c, v) in &e {
+                        out[pi * m + c] += v;
                     }
-                },
-                ridge,
-                mine,
-            );
-            let sol = d.solve(&all);
-            let rx = d.r_factor() * &sol;
+                }
+            });
+            let z = solve_upper_transposed(&r, cross);
             for a in 0..m {
-                g[a] -= dot3(&rx, 3 * (a + 1), 0);
-                for bb in 0..m {
-                    s[(a, bb)] -= dot3(&rx, 3 * (a + 1), 3 * (bb + 1));
+                g[a] -= dot3(&z, &ry, 3 * a, 0);
+                for bb in a..m {
+                    let v = dot3(&z, &z, 3 * a, 3 * bb);
+                    s[(a, bb)] -= v;
+                    if bb != a {
+                        s[(bb, a)] -= v;
+                    }
                 }
             }
-            let block = |slot: usize| Mat::from_fn(sol.nrows(), 3, |i, c| sol[(i, 3 * slot + c)]);
+            let cols = solve_upper(&r, z);
             x.push(BlockSolve {
-                y: block(0),
-                cols: (1..=m).map(block).collect(),
+                y: sol,
+                cols: (0..m)
+                    .map(|a| Mat::from_fn(cols.nrows(), 3, |i, c| cols[(i, 3 * a + c)]))
+                    .collect(),
                 fold_scores,
             });
         }
@@ -143,15 +156,66 @@ impl Joint<'_> {
     }
 }
 
-/// `⟨a, b⟩` of two `rows × 3` blocks of columns of `m` (starting at columns `a`, `b`).
-fn dot3(m: &Mat<f64>, a: usize, b: usize) -> f64 {
+/// `R⁻ᵀ B`, `R` upper triangular (forward substitution with `Rᵀ`), in place of `B`.
+fn solve_upper_transposed(r: &Mat<f64>, mut b: Mat<f64>) -> Mat<f64> {
+    let n = r.nrows();
+    for c in 0..b.ncols() {
+        for i in 0..n {
+            let mut v = b[(i, c)];
+            for l in 0..i {
+                v -= r[(l, i)] * b[(l, c)];
+            }
+            b[(i, c)] = v / r[(i, i)];
+        }
+    }
+    b
+}
+
+/// `R⁻¹ B`, `R` upper triangular (back substitution), in place of `B`.
+fn solve_upper(r: &Mat<f64>, mut b: Mat<f64>) -> Mat<f64> {
+    let n = r.nrows();
+    for c in 0..b.ncols() {
+        for i in (0..n).rev() {
+            let mut v = b[(i, c)];
+            for l in i + 1..n {
+                v -= r[(i, l)] * b[(l, c)];
+            }
+            b[(i, c)] = v / r[(i, i)];
+        }
+    }
+    b
+}
+
+/// `⟨a, b⟩` of two `rows × 3` blocks of columns (starting at column `ca` of `a`, `cb` of `b`).
+fn dot3(a: &Mat<f64>, b: &Mat<f64>, ca: usize, cb: usize) -> f64 {
     (0..3)
         .map(|c| {
-            m.col(a + c)
+            a.col(ca + c)
                 .iter()
-                .zip(m.col(b + c).iter())
+                .zip(b.col(cb + c).iter())
                 .map(|(x, y)| x * y)
                 .sum::<f64>()
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_triangular_solves_invert_r_and_its_transpose() {
+        let r = Mat::from_fn(4, 4, |i, j| if j >= i { 1.0 + (i + 2 * j) as f64 } else { 0.0 });
+        let b = Mat::from_fn(4, 2, |i, j| (i * 3 + j) as f64 - 2.5);
+        let x = solve_upper(&r, b.clone());
+        let back = &r * &x;
+        let z = solve_upper_transposed(&r, b.clone());
+        let back_t = r.transpose() * &z;
+        for i in 0..4 {
+            for j in 0..2 {
+                assert!((back[(i, j)] - b[(i, j)]).abs() < 1e-12);
+                assert!((back_t[(i, j)] - b[(i, j)]).abs() < 1e-12);
+            }
+        }
+    }
 }
