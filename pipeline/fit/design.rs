@@ -445,89 +445,91 @@ impl Prepared {
 const CROSS_FRAMES: usize = 2048;
 
 impl Prepared {
-    /// `AᵀW J` (`columns × 3n`, three columns a target) of `n` pair-level columns `J` at
-    /// once, `value(f, out)` writing frame `f`'s values pair-major (`out[pi · n + t]`), over
-    /// the pairs' *unreduced* rows (difference rows: `φ(u_j) − φ(u_i)`, which the reduction
-    /// leaves unchanged, as [`Prepared::scores`]; gradient rows as they are), with the pair
-    /// weights `weights` (none: all 1); ridge rows have no `J`. Difference rows are summed
-    /// per sensor first (`Σ_pairs ±w J` on each of a frame's sensors), so the product is
-    /// one matrix product `Φᵀ H` of the sensors' basis values with those sums, `CROSS_FRAMES`
-    /// frames at a time, on this thread (the same bits on any number of threads).
+    /// `AᵀW J` (`columns × 3n`, three columns a target) of `n` sparse pair-level columns
+    /// `J` at once, `entries(f, pi, out)` writing the non-zero `(column, value)` of pair `pi`
+    /// of frame `f`, over the pairs' *unreduced* rows (difference rows: `φ(u_j) − φ(u_i)`,
+    /// which the reduction leaves unchanged, as [`Prepared::scores`]; gradient rows as they
+    /// are), with the pair weights `weights` (none: all 1); ridge rows have no `J`.
+    /// Difference rows are summed per sensor first (`Σ_pairs ±w J` on each of a frame's
+    /// sensors), so the product is one matrix product `Φᵀ H` of the sensors' basis values
+    /// with those sums, `CROSS_FRAMES` frames at a time, in parallel, summed in their order
+    /// (the same bits on any number of threads).
     pub(crate) fn cross_products(
         &self,
         block: &Block,
         method: Method,
         weights: Option<&[f64]>,
         n: usize,
-        mut value: impl FnMut(usize, &mut [Vec3]),
+        entries: impl Fn(usize, usize, &mut Vec<(usize, Vec3)>) + Sync,
     ) -> Mat<f64> {
         let (k, r, np, ncols) = (self.k, self.r, self.npairs(), block.ncols);
         let reduced = method == Method::Difference;
         let per_frame = if reduced { k } else { np };
         let w = |f: usize, pi: usize| weights.map_or(1.0, |w| w[f * np + pi]);
-        let mut g = Mat::<f64>::zeros(ncols, 3 * n);
-        let mut y = vec![Vec3::zeros(); np * n];
-        let mut rows = Rows {
-            prep: self,
-            block,
-            reduced: false,
-            sqrt_w: None,
-            shared: None,
-            grad: vec![0.0; r],
-        };
-        let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
-        for frames in block.frames.chunks(CROSS_FRAMES) {
+        // `Φᵀ` and `Hᵀ` of a chunk of frames, one contiguous column a row of the design;
+        // the chunks in parallel, summed in their order (the same bits on any threads)
+        let chunk = |frames: &[usize]| {
+            let mut rows = Rows {
+                prep: self,
+                block,
+                reduced: false,
+                sqrt_w: None,
+                shared: None,
+                grad: vec![0.0; r],
+            };
+            let (mut phi, mut buf, mut e) = (Vec::new(), vec![0.0; np * ncols], Vec::new());
             let nrows = frames.len() * per_frame;
-            let mut u = Mat::<f64>::zeros(nrows, ncols);
-            let mut h = Mat::<f64>::zeros(nrows, 3 * n);
+            let (mut ut, mut ht) = (vec![0.0; nrows * ncols], vec![0.0; nrows * 3 * n]);
             if reduced {
                 self.basis_of_frames(frames, &mut phi);
             }
             for (fi, &f) in frames.iter().enumerate() {
-                value(f, &mut y);
                 if reduced {
                     for s in 0..k {
                         let z = self.zone[f * k + s];
                         let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
-                        let ph = &phi[(fi * k + s) * r..(fi * k + s + 1) * r];
-                        for t in sk..r {
-                            u[(fi * k + s, off + t - sk)] = ph[t];
-                        }
-                    }
-                    for (pi, pr) in self.pairs.iter().enumerate() {
-                        let wp = w(f, pi);
-                        for (t, v) in y[pi * n..(pi + 1) * n].iter().enumerate() {
-                            for c in 0..3 {
-                                h[(fi * k + pr.i, 3 * t + c)] -= wp * v[c];
-                                h[(fi * k + pr.j, 3 * t + c)] += wp * v[c];
-                            }
-                        }
+                        let row = fi * k + s;
+                        let ph = &phi[row * r + sk..(row + 1) * r];
+                        ut[row * ncols + off..row * ncols + off + r - sk].copy_from_slice(ph);
                     }
                 } else {
                     buf.iter_mut().for_each(|x| *x = 0.0);
                     rows.emit_gradients(f, &mut buf);
-                    for (pi, row) in buf.chunks_exact(ncols).enumerate() {
-                        let i = fi * np + pi;
-                        for (a, v) in row.iter().enumerate() {
-                            u[(i, a)] = *v;
-                        }
-                        let wp = w(f, pi);
-                        for (t, v) in y[pi * n..(pi + 1) * n].iter().enumerate() {
+                    ut[fi * np * ncols..(fi + 1) * np * ncols].copy_from_slice(&buf);
+                }
+                for (pi, pr) in self.pairs.iter().enumerate() {
+                    entries(f, pi, &mut e);
+                    let wp = w(f, pi);
+                    let targets: &[(usize, f64)] = if reduced {
+                        &[(fi * k + pr.i, -wp), (fi * k + pr.j, wp)]
+                    } else {
+                        &[(fi * np + pi, wp)]
+                    };
+                    for &(row, sign) in targets {
+                        let h = &mut ht[row * 3 * n..(row + 1) * 3 * n];
+                        for &(col, v) in &e {
                             for c in 0..3 {
-                                h[(i, 3 * t + c)] = wp * v[c];
+                                h[3 * col + c] += sign * v[c];
                             }
                         }
                     }
                 }
             }
+            let mut g = Mat::<f64>::zeros(ncols, 3 * n);
             faer::linalg::matmul::matmul(
                 g.as_mut(),
-                faer::Accum::Add,
-                u.transpose(),
-                h.as_ref(),
+                faer::Accum::Replace,
+                faer::MatRef::from_column_major_slice(&ut, ncols, nrows),
+                faer::MatRef::from_column_major_slice(&ht, 3 * n, nrows).transpose(),
                 1.0,
                 faer::Par::Seq,
             );
+            g
+        };
+        let parts: Vec<Mat<f64>> = block.frames.par_chunks(CROSS_FRAMES).map(chunk).collect();
+        let mut g = Mat::<f64>::zeros(ncols, 3 * n);
+        for part in parts {
+            g += part;
         }
         g
     }

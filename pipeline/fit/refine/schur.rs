@@ -12,6 +12,7 @@
 
 use faer::Mat;
 use nalgebra::{DMatrix, Matrix3};
+use rayon::prelude::*;
 
 use crate::common::geometry::Vec3;
 use crate::fit::data::FitError;
@@ -47,40 +48,51 @@ pub(crate) struct Linear<'a> {
     pub(crate) twist: Option<&'a [Vec3]>,
 }
 
-impl Joint<'_> {
-    /// The non-zero extra columns on pair `pi` of frame `f` (global pair index `i`), as
-    /// `(column, value)`: the stations' `(δ_si − δ_sj) M e_c`, the twist's, and the sensor
+/// The extra columns of one stage's linearisation, pair by pair.
+struct Columns<'a> {
+    pairs: &'a [crate::common::object::Pair],
+    k: usize,
+    /// The stations' columns (0 without them).
+    ms: usize,
+    /// The first sensor-term column.
+    base: usize,
+    lin: &'a Linear<'a>,
+    /// The stage's sensor-term columns per sensor.
+    beta: Option<&'a [[Vec3; COMPONENTS]]>,
+}
+
+impl Columns<'_> {
+    /// The non-zero extra columns on pair `pi` of frame `f`, as `(column, value)` in
+    /// ascending columns: the stations' `(δ_si − δ_sj) M e_c`, the twist's, and the sensor
     /// terms' `(δ_sj − δ_si) β_k(s)` (the field's difference form).
-    fn entries(&self, which: Target, lin: &Linear, f: usize, pi: usize, out: &mut Vec<(usize, Vec3)>) {
+    fn entries(&self, f: usize, pi: usize, out: &mut Vec<(usize, Vec3)>) {
         out.clear();
-        let (np, k) = (self.prep.npairs(), self.prep.k);
+        let (np, k) = (self.pairs.len(), self.k);
         let i = f * np + pi;
-        let pr = &self.prep.pairs[pi];
-        let ms = self.ms();
-        if ms > 0 {
+        let pr = &self.pairs[pi];
+        if self.ms > 0 {
             for (s, sign) in [(pr.i, 1.0), (pr.j, -1.0)] {
                 if s > 0 {
                     for c in 0..3 {
-                        out.push((3 * (s - 1) + c, lin.slopes[i].column(c) * sign));
+                        out.push((3 * (s - 1) + c, self.lin.slopes[i].column(c) * sign));
                     }
                 }
             }
         }
-        if let Some(t) = lin.twist {
-            out.push((ms, t[i]));
+        if let Some(t) = self.lin.twist {
+            out.push((self.ms, t[i]));
         }
-        if let Some(beta) = &self.beta {
-            let beta = &beta[usize::from(which == Target::Position)];
-            let base = self.base(which);
+        if let Some(beta) = self.beta {
             for (s, sign) in [(pr.i, -1.0), (pr.j, 1.0)] {
-                let b = &beta[f * k + s];
-                for (kk, bk) in b.iter().enumerate() {
-                    out.push((base + COMPONENTS * s + kk, bk * sign));
+                for (kk, bk) in beta[f * k + s].iter().enumerate() {
+                    out.push((self.base + COMPONENTS * s + kk, bk * sign));
                 }
             }
         }
     }
+}
 
+impl Joint<'_> {
     pub(super) fn schur(&self, which: Target, designs: &[Design], lin: &Linear) -> Result<Schur, FitError> {
         let np = self.prep.npairs();
         let m = self.m(which);
@@ -90,57 +102,68 @@ impl Joint<'_> {
             Target::Orientation => &self.coefs.q,
             Target::Position => &self.coefs.p,
         };
-        let mut s = DMatrix::zeros(m, m);
+        // the upper triangle, row-major (the entries come in ascending columns)
+        let mut upper = vec![0.0; m * m];
         let mut g = vec![0.0; m];
         let mut x = Vec::with_capacity(self.blocks.len());
-        let mut e = Vec::new();
+        let mut schur_terms = vec![0.0; m * m];
+        let columns = Columns {
+            pairs: &self.prep.pairs,
+            k: self.prep.k,
+            ms: self.ms(),
+            base: self.base(which),
+            lin,
+            beta: self
+                .beta
+                .as_ref()
+                .map(|b| &b[usize::from(which == Target::Position)][..]),
+        };
         for (b, d) in self.blocks.iter().zip(designs) {
-            // the full-space products over the block's pairs
+            // the full-space products over the block's pairs, fold by fold in parallel,
+            // summed in the folds' order (the same bits on any number of threads)
             let per = b.frames.len().div_ceil(FOLDS).max(1);
-            let mut fold_scores = vec![vec![0.0; m]; b.frames.len().div_ceil(per)];
-            for (fi, &f) in b.frames.iter().enumerate() {
-                for pi in 0..np {
-                    let i = f * np + pi;
-                    let (w, yy) = (lin.weights[i], lin.y[i]);
-                    self.entries(which, lin, f, pi, &mut e);
-                    for (a, &(ca, va)) in e.iter().enumerate() {
-                        let gy = w * va.dot(&yy);
-                        g[ca] += gy;
-                        fold_scores[fi / per][ca] += gy;
-                        for &(cb, vb) in &e[a..] {
-                            let v = w * va.dot(&vb);
-                            s[(ca, cb)] += v;
-                            if cb != ca {
-                                s[(cb, ca)] += v;
+            let folds: Vec<(Vec<f64>, Vec<f64>)> = b
+                .frames
+                .par_chunks(per)
+                .map(|frames| {
+                    let (mut up, mut gf, mut e) = (vec![0.0; m * m], vec![0.0; m], Vec::new());
+                    for &f in frames {
+                        for pi in 0..np {
+                            let i = f * np + pi;
+                            let (w, yy) = (lin.weights[i], lin.y[i]);
+                            columns.entries(f, pi, &mut e);
+                            for (a, &(ca, va)) in e.iter().enumerate() {
+                                gf[ca] += w * va.dot(&yy);
+                                let wa = va * w;
+                                let row = &mut up[ca * m..(ca + 1) * m];
+                                for &(cb, vb) in &e[a..] {
+                                    row[cb] += wa.dot(&vb);
+                                }
                             }
                         }
                     }
-                }
+                    (up, gf)
+                })
+                .collect();
+            let mut fold_scores = Vec::with_capacity(folds.len());
+            for (up, gf) in folds {
+                upper.iter_mut().zip(&up).for_each(|(a, b)| *a += b);
+                g.iter_mut().zip(&gf).for_each(|(a, b)| *a += b);
+                fold_scores.push(gf);
             }
             // the field's responses: the targets' through the factorisation, the
             // columns' from their cross products and the triangular factor
             let sol = d.solve(&self.prep.rhs(d, b, method, lin.y, ridge, mine));
             let r = d.r_factor();
             let ry = &r * &sol;
-            let cross = self.prep.cross_products(b, method, Some(lin.weights), m, |f, out| {
-                out.iter_mut().for_each(|v| *v = Vec3::zeros());
-                let mut e = Vec::new();
-                for pi in 0..np {
-                    self.entries(which, lin, f, pi, &mut e);
-                    for &(c, v) in &e {
-                        out[pi * m + c] += v;
-                    }
-                }
-            });
+            let cross = self
+                .prep
+                .cross_products(b, method, Some(lin.weights), m, |f, pi, out| columns.entries(f, pi, out));
             let z = solve_upper_transposed(&r, cross);
             for a in 0..m {
                 g[a] -= dot3(&z, &ry, 3 * a, 0);
                 for bb in a..m {
-                    let v = dot3(&z, &z, 3 * a, 3 * bb);
-                    s[(a, bb)] -= v;
-                    if bb != a {
-                        s[(bb, a)] -= v;
-                    }
+                    schur_terms[a * m + bb] += dot3(&z, &z, 3 * a, 3 * bb);
                 }
             }
             let cols = solve_upper(&r, z);
@@ -152,6 +175,10 @@ impl Joint<'_> {
                 fold_scores,
             });
         }
+        let s = DMatrix::from_fn(m, m, |a, bb| {
+            let (lo, hi) = (a.min(bb), a.max(bb));
+            upper[lo * m + hi] - schur_terms[lo * m + hi]
+        });
         Ok(Schur { s, g, x })
     }
 }
