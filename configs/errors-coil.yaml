@@ -72,3 +72,10 @@ stages:
     allow_other_tracker_settings: true
   summarize:
     bin_mm: 100
+
+variants:
+  - name: plain
+  - name: sensor-terms
+    set: {fit.sensor_terms: true}
+  - name: both
+    set: {fit.sensor_terms: true, fit.refine_object: true}

@@ -231,7 +231,7 @@ pub fn correct_records(
         let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
         let q = quat_wxyz(recs.pose.qw[i], recs.pose.qx[i], recs.pose.qy[i], recs.pose.qz[i])
             .unwrap_or_else(Quat::identity);
-        let c = model.correct(&p, &q, &mut phi);
+        let c = model.correct_station(Some(recs.station[i]), &p, &q, &mut phi);
         let w = wxyz(&c.q);
         let vals = if c.ok {
             [c.p.x, c.p.y, c.p.z, w[0], w[1], w[2], w[3]]
@@ -308,7 +308,7 @@ pub fn correct_frames(model: &CompiledModel, frames: &FrameSet) -> (FrameSet, Ve
     let mut phi = vec![0.0; model.basis.len()];
     for k in 0..frames.stations.len() {
         for f in 0..frames.len() {
-            let c = model.correct(&frames.p[k][f], &frames.q[k][f], &mut phi);
+            let c = model.correct_station(Some(frames.stations[k]), &frames.p[k][f], &frames.q[k][f], &mut phi);
             out.p[k][f] = c.p;
             out.q[k][f] = c.q;
             ok[f] &= c.ok;

@@ -111,6 +111,8 @@ pub struct SelectParams {
     pub degrees: Vec<usize>,
     /// `None`: no ridge.
     pub ridges: Vec<Option<Ridge>>,
+    /// `fit.sensor_terms` candidates (the variant's own when not asked).
+    pub sensor_terms: Vec<bool>,
     pub folds: usize,
 }
 
@@ -209,6 +211,10 @@ pub struct RawSelect {
     /// Number of folds (contiguous blocks), at least 2.
     #[serde(default = "five")]
     pub folds: usize,
+    /// Candidate `sensor_terms` (e.g. `[false, true]`: whether the sensors' own terms pay,
+    /// by the same folds); absent: the fit's own `sensor_terms` only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_terms: Option<Vec<bool>>,
 }
 
 /// A ridge candidate: `none`, or the weights.
@@ -344,6 +350,18 @@ pub fn validate(
             f.errors
                 .push(Problem::error(at.key("folds"), "at least 2 folds").found(sel.folds.to_string()));
         }
+        if sel.sensor_terms.as_ref().is_some_and(|s| s.is_empty()) {
+            f.errors.push(Problem::error(
+                at.key("sensor_terms"),
+                "at least one candidate (true or false)",
+            ));
+        }
+        if sel.sensor_terms.as_ref().is_some_and(|s| s.contains(&true)) && rf.method == Method::Direct {
+            f.errors.push(
+                Problem::error(at.key("sensor_terms"), "the direct fit has no sensor terms")
+                    .expected("[false], or method: difference or gradient"),
+            );
+        }
         if sel.ridge.is_empty() {
             f.errors.push(Problem::error(
                 at.key("ridge"),
@@ -364,6 +382,7 @@ pub fn validate(
                     }),
                 })
                 .collect(),
+            sensor_terms: sel.sensor_terms.clone().unwrap_or_else(|| vec![rf.sensor_terms]),
             folds: sel.folds,
         }
     });

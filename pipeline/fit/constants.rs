@@ -157,7 +157,7 @@ pub fn from_reference(
         if t < rp.from_s || t > rp.to_s {
             continue;
         }
-        let c = compiled.correct(&frames.p[k][f], &frames.q[k][f], &mut phi);
+        let c = compiled.correct_station(Some(frames.stations[k]), &frames.p[k][f], &frames.q[k][f], &mut phi);
         if c.ok {
             ps.push(c.p);
             qs.push(c.q);

@@ -69,15 +69,6 @@ pub enum FitError {
         limit: f64,
         motion: String,
     },
-    #[error(
-        "fit.sensor_terms: the calibration's orientations do not vary enough to tell the sensors' own errors from the field ({stage} stage: information ratio {ratio:.1e}, below {limit:.0e}): {motion}. Turn the object about every axis during the sweep (tens of degrees each), or set sensor_terms: false"
-    )]
-    SensorsInseparable {
-        stage: &'static str,
-        ratio: f64,
-        limit: f64,
-        motion: String,
-    },
     #[error("the fit failed numerically: |f_q| >= 1 at a calibration sensor")]
     OrientationOutOfRange,
     #[error("the fit failed numerically: {truth} true poses for {measured} measured ones")]

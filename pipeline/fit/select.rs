@@ -4,7 +4,7 @@
 //! Neighbouring frames of a sweep are nearly identical, so random folds would score a
 //! model on frames it has practically seen. The folds are therefore **contiguous blocks**
 //! of the calibration frames in recording order (sessions one after the other). For each
-//! candidate (degree × ridge) and fold, the model is fitted on the other folds with the
+//! candidate (degree × ridge × sensor terms, the last when `select.sensor_terms` asks) and fold, the model is fitted on the other folds with the
 //! variant's other parameters, and the held-out frames are corrected with it; the fold's
 //! score is the mean of the two error ratios after/before correction of its pairs (mean
 //! distance error, mean rotation error), so that millimetres and degrees weigh alike and a
@@ -23,6 +23,7 @@ use crate::fit::data::FitData;
 use crate::fit::data::FitError;
 use crate::fit::solve::fit;
 use crate::model::file::{CandidateScore, Model, RidgeReport, SelectionReport};
+use crate::model::sensors::SensorTerms;
 
 fn report(r: &Option<Ridge>) -> Option<RidgeReport> {
     r.map(|r| RidgeReport {
@@ -65,7 +66,8 @@ fn held_out_ratios(
     for f in 0..held.frames() {
         let mut ok = true;
         for s in 0..k {
-            let c = model.correct(&held.p[f * k + s], &held.q[f * k + s], &mut phi);
+            let station = Some(object.stations[s].station);
+            let c = model.correct_station(station, &held.p[f * k + s], &held.q[f * k + s], &mut phi);
             ok &= c.ok;
             cp[s] = c.p;
             cq[s] = c.q;
@@ -98,53 +100,60 @@ pub fn select(
     let folds = sp.folds.clamp(2, n.max(2));
     let bounds: Vec<usize> = (0..=folds).map(|i| i * n / folds).collect();
     let mut candidates = Vec::new();
-    for &degree in &sp.degrees {
-        for ridge in &sp.ridges {
-            let params = FitParams {
-                degree,
-                ridge: *ridge,
-                ..base.clone()
-            };
-            let mut c = CandidateScore {
-                degree,
-                ridge: report(ridge),
-                score: None,
-                distance_ratio: None,
-                rotation_ratio: None,
-                fold_scores: Vec::new(),
-                refused: None,
-                frames_refused: 0,
-            };
-            let (mut dsum, mut rsum) = (0.0, 0.0);
-            for i in 0..folds {
-                let (lo, hi) = (bounds[i], bounds[i + 1]);
-                let train = frames_of(data, (0..lo).chain(hi..n));
-                let held = frames_of(data, lo..hi);
-                match fit(object, &train, &params) {
-                    Ok(fitted) => {
-                        let refined = fitted.refined.map(|r| r.object);
-                        let model = Model::bare(&params.shape(), fitted.zones).compile();
-                        let after = refined.as_ref().unwrap_or(object);
-                        let (d, r, refused) = held_out_ratios((object, after), &model, &held);
-                        c.fold_scores.push((d + r) / 2.0);
-                        c.frames_refused += refused;
-                        dsum += d;
-                        rsum += r;
-                    }
-                    Err(e) => {
-                        c.refused = Some(format!("fold {} of {folds}: {e}", i + 1));
-                        break;
-                    }
+    let grid = sp.degrees.iter().flat_map(|&d| {
+        sp.ridges
+            .iter()
+            .flat_map(move |r| sp.sensor_terms.iter().map(move |&t| (d, r, t)))
+    });
+    for (degree, ridge, sensor_terms) in grid {
+        let params = FitParams {
+            degree,
+            ridge: *ridge,
+            sensor_terms,
+            ..base.clone()
+        };
+        let mut c = CandidateScore {
+            degree,
+            ridge: report(ridge),
+            sensor_terms,
+            score: None,
+            distance_ratio: None,
+            rotation_ratio: None,
+            fold_scores: Vec::new(),
+            refused: None,
+            frames_refused: 0,
+        };
+        let (mut dsum, mut rsum) = (0.0, 0.0);
+        for i in 0..folds {
+            let (lo, hi) = (bounds[i], bounds[i + 1]);
+            let train = frames_of(data, (0..lo).chain(hi..n));
+            let held = frames_of(data, lo..hi);
+            match fit(object, &train, &params) {
+                Ok(fitted) => {
+                    let refined = fitted.refined.map(|r| r.object);
+                    let mut model = Model::bare(&params.shape(), fitted.zones);
+                    model.sensor_terms = fitted.sensor_terms.as_ref().map(|t| SensorTerms::of(t, object));
+                    let model = model.compile();
+                    let after = refined.as_ref().unwrap_or(object);
+                    let (d, r, refused) = held_out_ratios((object, after), &model, &held);
+                    c.fold_scores.push((d + r) / 2.0);
+                    c.frames_refused += refused;
+                    dsum += d;
+                    rsum += r;
+                }
+                Err(e) => {
+                    c.refused = Some(format!("fold {} of {folds}: {e}", i + 1));
+                    break;
                 }
             }
-            if c.refused.is_none() {
-                let f = folds as f64;
-                c.distance_ratio = Some(dsum / f);
-                c.rotation_ratio = Some(rsum / f);
-                c.score = Some(c.fold_scores.iter().sum::<f64>() / f);
-            }
-            candidates.push((params, c));
         }
+        if c.refused.is_none() {
+            let f = folds as f64;
+            c.distance_ratio = Some(dsum / f);
+            c.rotation_ratio = Some(rsum / f);
+            c.score = Some(c.fold_scores.iter().sum::<f64>() / f);
+        }
+        candidates.push((params, c));
     }
     let best = candidates
         .iter()
@@ -169,6 +178,7 @@ pub fn select(
         folds,
         chosen_degree: chosen.degree,
         chosen_ridge: report(&chosen.ridge),
+        chosen_sensor_terms: chosen.sensor_terms,
         candidates: candidates.into_iter().map(|(_, c)| c).collect(),
     };
     Ok((chosen, report))
@@ -189,6 +199,7 @@ mod tests {
         let sp = SelectParams {
             degrees: vec![1, 2, 3],
             ridges: vec![None],
+            sensor_terms: vec![false],
             folds: 4,
         };
         let (chosen, rep) = select(&object, &data, &FitParams::default_for(4), &sp).unwrap();
@@ -230,6 +241,7 @@ mod tests {
         let sp = SelectParams {
             degrees: vec![6, 1],
             ridges: vec![None],
+            sensor_terms: vec![false],
             folds: 2,
         };
         let (chosen, rep) = select(&object, &data, &FitParams::default_for(4), &sp).unwrap();

@@ -328,14 +328,26 @@ pub(crate) mod tests {
             let mut frame = Vec::new();
             for st in &object.stations {
                 let (pt, qt) = (c + r * st.t, r * st.r);
-                // p_meas + f_p(p_meas) = p_true, by fixed point; a piecewise field that jumps
-                // at a zone boundary can have no solution there: such poses are skipped
-                let mut pm = pt;
+                // p_meas + f_p(p_meas) = p_true, by fixed point (with sensor terms, also
+                // the orientation they depend on); a piecewise field that jumps at a zone
+                // boundary can have no solution there: such poses are skipped
+                let total = |pm: &Vec3, qm: &Quat, phi: &mut [f64]| {
+                    let (mut fp, mut v, _) = truth.fields_at(pm, phi);
+                    if let Some((dp, dv)) = truth.sensors.as_ref().and_then(|t| t.at(st.station, pm, qm)) {
+                        fp += dp;
+                        v += dv;
+                    }
+                    (fp, v)
+                };
+                let (mut pm, mut qm) = (pt, qt);
                 for _ in 0..60 {
-                    let (fp, _, _) = truth.fields_at(&pm, &mut phi);
+                    let (fp, v) = total(&pm, &qm, &mut phi);
                     pm = pt - fp;
+                    if truth.sensors.is_some() {
+                        qm = canonical(error_rotation(&v).unwrap().inverse() * qt);
+                    }
                 }
-                let (fp, v, _) = truth.fields_at(&pm, &mut phi);
+                let (fp, v) = total(&pm, &qm, &mut phi);
                 if (pm + fp - pt).norm() > 1e-11 {
                     continue 'pose;
                 }
@@ -371,6 +383,19 @@ pub(crate) mod tests {
         poses: &[(Vec3, Quat)],
         seed: u64,
     ) -> (CompiledModel, FitData) {
+        synthetic_with_terms(object, basis, degree, boundaries, poses, seed, None)
+    }
+
+    /// [`synthetic_with`], the receivers also with these sensor terms.
+    pub(crate) fn synthetic_with_terms(
+        object: &Object,
+        basis: BasisKind,
+        degree: usize,
+        boundaries: Vec<f64>,
+        poses: &[(Vec3, Quat)],
+        seed: u64,
+        terms: Option<crate::model::sensors::SensorTerms>,
+    ) -> (CompiledModel, FitData) {
         let b = Basis::new(basis, degree);
         let mut rng = Rng::new(seed);
         let nz = boundaries.len() + 1;
@@ -405,7 +430,9 @@ pub(crate) mod tests {
             })
             .collect();
         for _ in 0..60 {
-            let truth = model_of(basis, degree, zones.clone(), boundaries.clone()).compile();
+            let mut model = model_of(basis, degree, zones.clone(), boundaries.clone());
+            model.sensor_terms = terms.clone();
+            let truth = model.compile();
             let data = measure(&truth, object, poses);
             // box centre of the measured data in zone 0
             let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);

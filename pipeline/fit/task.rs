@@ -26,7 +26,7 @@ use crate::model::uncertainty::{CONFIDENCE, Plane, Uncertainty, Volume, Widening
 use crate::workspace::Workspace;
 
 /// Version of the fit stage's output.
-pub const STAGE_VERSION: u32 = 5;
+pub const STAGE_VERSION: u32 = 6;
 
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -92,12 +92,18 @@ pub fn run(
     };
     let mut bare = Model::bare(&fit.params.shape(), fit.fitted.zones.clone());
     bare.blend_mm = variant.stages.apply.blend_mm;
+    bare.sensor_terms = fit
+        .fitted
+        .sensor_terms
+        .as_ref()
+        .map(|t| crate::model::sensors::SensorTerms::of(t, object));
     // the pair errors after correction are measured against the refined object, if any
     let refined = fit.fitted.refined.as_ref().map(|r| r.object.clone());
     let geometry = refined.as_ref().unwrap_or(object);
     let uncertainty = uncertainty_of(geometry, &bare, &cal, calibration_volume(variant), &fit.fitted);
     let mut model = assemble(study, variant, sessions, cal, &fit);
     model.uncertainty = uncertainty;
+    model.sensor_terms = bare.sensor_terms.clone();
     model.object_refined = fit
         .fitted
         .refined

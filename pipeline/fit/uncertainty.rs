@@ -172,7 +172,8 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
             for f in frames {
                 let mut ok = true;
                 for s in 0..k {
-                    let c = model.correct(&data.p[f * k + s], &data.q[f * k + s], &mut phi);
+                    let station = Some(object.stations[s].station);
+                    let c = model.correct_station(station, &data.p[f * k + s], &data.q[f * k + s], &mut phi);
                     ok &= c.ok;
                     (cp[s], cq[s]) = (c.p, c.q);
                 }

@@ -26,7 +26,7 @@ use crate::model::uncertainty::{Evaluator, Reach, Sensor, UncertaintyError};
 /// The value of `format` in every model file.
 pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
 /// The model file version this tool writes and reads.
-pub const MODEL_VERSION: u32 = 5;
+pub const MODEL_VERSION: u32 = 6;
 
 /// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -174,6 +174,9 @@ pub struct CandidateScore {
     pub degree: usize,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ridge: Option<RidgeReport>,
+    /// With `fit.sensor_terms`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sensor_terms: bool,
     /// Mean over folds of (distance ratio + rotation ratio) / 2; absent when refused.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub score: Option<f64>,
@@ -204,6 +207,8 @@ pub struct SelectionReport {
     pub chosen_degree: usize,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub chosen_ridge: Option<RidgeReport>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub chosen_sensor_terms: bool,
 }
 
 /// Ridge regularisation that was used.
@@ -257,7 +262,8 @@ pub struct Provenance {
 pub struct Model {
     /// Always `pipeline-distortion-model`.
     pub format: String,
-    /// Model file version (this tool: 5; version 1 had no `uncertainty`, 4 no `object_refined`).
+    /// Model file version (this tool: 6; version 1 had no `uncertainty`, 4 no `object_refined`,
+    /// 5 no `sensor_terms`).
     pub version: u32,
     /// What the numbers mean.
     pub about: String,
@@ -283,10 +289,13 @@ pub struct Model {
     /// errors after correction are measured against them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub object_refined: Option<crate::model::object::ObjectRefined>,
+    /// Each station's receiver coil error (`fit.sensor_terms`), corrected on its records.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_terms: Option<crate::model::sensors::SensorTerms>,
 }
 
 /// What the `about` field says.
-pub const ABOUT: &str = "Distortion model of an electromagnetic tracker. For a measured position p (mm, transmitter frame) in zone z (by |p|): u = (p - centre_mm) / scale_mm per axis; f_p(p) = sum_t position.c[t] * phi_t(u) (mm) and v = f_q(p) = sum_t orientation.c[t] * phi_t(u), with phi_t the basis term of exponents[t] (monomials u^a, or Legendre products P_a). Corrected pose: p' = p + f_p(p); q' = q_e * q (Hamilton, w first, error applied on the left in the transmitter frame) with q_e = (sqrt(1 - |v|^2), v); records with |v| >= 1 are refused. When constants.frame is given (constants fixed by a reference), the corrected pose is then moved by it: p'' = r p' + t, q'' = r * q'.";
+pub const ABOUT: &str = "Distortion model of an electromagnetic tracker. For a measured position p (mm, transmitter frame) in zone z (by |p|): u = (p - centre_mm) / scale_mm per axis; f_p(p) = sum_t position.c[t] * phi_t(u) (mm) and v = f_q(p) = sum_t orientation.c[t] * phi_t(u), with phi_t the basis term of exponents[t] (monomials u^a, or Legendre products P_a). Corrected pose: p' = p + f_p(p); q' = q_e * q (Hamilton, w first, error applied on the left in the transmitter frame) with q_e = (sqrt(1 - |v|^2), v); records with |v| >= 1 are refused. When sensor_terms is given, a record of one of its stations adds that station's terms to f_p and v first (see sensor_terms.form). When constants.frame is given (constants fixed by a reference), the corrected pose is then moved by it: p'' = r p' + t, q'' = r * q'.";
 
 /// Why a model file cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -333,6 +342,8 @@ pub enum Inconsistent {
     Uncertainty(#[from] crate::model::uncertainty::UncertaintyError),
     #[error(transparent)]
     RefinedObject(#[from] crate::model::object::Mismatch),
+    #[error("sensor_terms: {0}")]
+    SensorTerms(String),
 }
 
 impl Model {
@@ -389,6 +400,7 @@ impl Model {
             },
             uncertainty: None,
             object_refined: None,
+            sensor_terms: None,
         }
     }
 
@@ -454,6 +466,9 @@ impl Model {
             }
         }
         self.evaluator().transpose()?;
+        if let Some(t) = &self.sensor_terms {
+            t.check()?;
+        }
         Ok(())
     }
 
@@ -474,6 +489,7 @@ impl Model {
             // uncertainty
             uncertainty: self.evaluator().and_then(Result::ok),
             reach: None,
+            sensors: self.sensor_terms.as_ref().map(|t| t.compile()),
             model: self.clone(),
         }
     }
@@ -504,6 +520,8 @@ pub struct CompiledModel {
     /// The calibration coverage dilated by the apply's extrapolation distance
     /// ([`CompiledModel::with_reach`]); none: `extrapolated` is `outside_box`.
     pub reach: Option<std::sync::Arc<Reach>>,
+    /// `sensor_terms`, by station.
+    pub sensors: Option<crate::model::sensors::CompiledTerms>,
     pub model: Model,
 }
 
@@ -595,10 +613,20 @@ impl CompiledModel {
         }
     }
 
-    /// Corrects a measured pose.
+    /// Corrects a measured pose by the fields alone (no station: no sensor terms).
     #[inline]
     pub fn correct(&self, p: &Vec3, q: &Quat, phi: &mut [f64]) -> Corrected {
-        let (fp, v, zone) = self.fields_at(p, phi);
+        self.correct_station(None, p, q, phi)
+    }
+
+    /// Corrects a measured pose of `station` (its sensor terms, if any, with the fields).
+    #[inline]
+    pub fn correct_station(&self, station: Option<u8>, p: &Vec3, q: &Quat, phi: &mut [f64]) -> Corrected {
+        let (mut fp, mut v, zone) = self.fields_at(p, phi);
+        if let Some((dp, dv)) = station.and_then(|s| self.sensors.as_ref()?.at(s, p, q)) {
+            fp += dp;
+            v += dv;
+        }
         let zb = &self.model.zones[zone];
         let outside_box = (0..3).any(|a| p[a] < zb.box_min_mm[a] || p[a] > zb.box_max_mm[a]);
         let extrapolated = self.reach.as_ref().map_or(outside_box, |r| r.extrapolated(p));
@@ -648,147 +676,5 @@ pub fn model_schema() -> serde_json::Value {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::common::geometry::{angle_deg, quat_from_fastrak_euler_deg};
-
-    /// A degree-1 monomial model of `zones` (boundaries between them), each zone centred
-    /// at 0 with unit scale and a box of ±500 mm: `f_p = (a x, 0, 0)` and `f_q = (0, 0, s)`
-    /// in zone `z`, `(a, s)` given per zone.
-    fn linear(fields: &[(f64, f64)], boundaries: Vec<f64>) -> Model {
-        let zones_def = Zones {
-            boundaries_mm: boundaries,
-        };
-        let shape = Shape {
-            basis: BasisKind::Monomial,
-            degree: 1,
-            zones: &zones_def,
-            straddling: Straddling::Joint,
-            method: "difference",
-        };
-        let basis = Basis::new(BasisKind::Monomial, 1);
-        let term = |e: [u8; 3]| basis.terms.iter().position(|t| *t == e).unwrap();
-        let zones = fields
-            .iter()
-            .enumerate()
-            .map(|(z, &(a, s))| {
-                let mut position = Field3::zeros(basis.len());
-                position.x[term([1, 0, 0])] = a;
-                let mut orientation = Field3::zeros(basis.len());
-                orientation.z[term([0, 0, 0])] = s;
-                let (r_min_mm, r_max_mm) = zones_def.range(z);
-                ModelZone {
-                    index: z,
-                    r_min_mm,
-                    r_max_mm,
-                    centre_mm: [0.0; 3],
-                    scale_mm: [1.0; 3],
-                    box_min_mm: [-500.0; 3],
-                    box_max_mm: [500.0; 3],
-                    frames: 100,
-                    position,
-                    orientation,
-                }
-            })
-            .collect();
-        Model::bare(&shape, zones)
-    }
-
-    #[test]
-    fn a_pose_is_corrected_by_the_fields_of_its_zone() {
-        let m = linear(&[(0.01, 0.002)], vec![]).compile();
-        let mut phi = vec![0.0; m.basis.len()];
-        let (p, q) = (
-            Vec3::new(300.0, -20.0, 40.0),
-            quat_from_fastrak_euler_deg(30.0, 10.0, -5.0),
-        );
-        let c = m.correct(&p, &q, &mut phi);
-        assert!(c.ok && !c.outside_box && c.zone == 0);
-        // p' = p + f_p(p), f_p = (0.01 x, 0, 0)
-        assert!((c.p - Vec3::new(303.0, -20.0, 40.0)).norm() < 1e-12, "{:?}", c.p);
-        // q' = q_e q, q_e = (sqrt(1 - s²), 0, 0, s): a rotation by 2 asin(s) about z
-        let qe = c.q * q.inverse();
-        assert!((angle_deg(&qe) - (2.0 * 0.002f64.asin()).to_degrees()).abs() < 1e-9);
-        assert!((qe.axis().unwrap().into_inner() - Vec3::z()).norm() < 1e-9);
-        assert!(c.q.w >= 0.0, "canonical sign");
-    }
-
-    #[test]
-    fn an_undefined_orientation_correction_is_refused_not_clipped() {
-        let m = linear(&[(0.0, 1.5)], vec![]).compile();
-        let mut phi = vec![0.0; m.basis.len()];
-        let (p, q) = (Vec3::new(100.0, 0.0, 0.0), Quat::identity());
-        let c = m.correct(&p, &q, &mut phi);
-        assert!(!c.ok);
-        assert_eq!((c.p, c.q), (p, q), "the measured pose is kept");
-    }
-
-    #[test]
-    fn zones_are_chosen_by_distance_and_blended_across_a_boundary() {
-        let mut model = linear(&[(0.01, 0.0), (0.03, 0.0)], vec![400.0]);
-        let m = model.compile();
-        let mut phi = vec![0.0; m.basis.len()];
-        assert_eq!(m.zone(&Vec3::new(399.9, 0.0, 0.0)), 0);
-        assert_eq!(
-            m.zone(&Vec3::new(400.0, 0.0, 0.0)),
-            1,
-            "a boundary belongs to the zone above"
-        );
-        let fx = |m: &CompiledModel, x: f64, phi: &mut [f64]| m.fields_at(&Vec3::new(x, 0.0, 0.0), phi).0.x;
-        assert!((fx(&m, 300.0, &mut phi) - 3.0).abs() < 1e-12);
-        assert!((fx(&m, 500.0, &mut phi) - 15.0).abs() < 1e-12);
-        // a 20 mm band: the midpoint takes half of each zone's field, its edges either one
-        model.blend_mm = 20.0;
-        let m = model.compile();
-        assert!((fx(&m, 400.0, &mut phi) - (4.0 + 12.0) / 2.0).abs() < 1e-12);
-        assert!((fx(&m, 390.0, &mut phi) - 3.9).abs() < 1e-9);
-        assert!((fx(&m, 410.0 + 1e-9, &mut phi) - 12.3).abs() < 1e-6);
-        assert!((fx(&m, 395.0, &mut phi) - (0.75 * 3.95 + 0.25 * 11.85)).abs() < 1e-9);
-    }
-
-    #[test]
-    fn the_constants_frame_moves_corrected_poses_rigidly_and_the_box_is_flagged() {
-        let mut model = linear(&[(0.01, 0.0)], vec![]);
-        let r = quat_from_fastrak_euler_deg(90.0, 0.0, 0.0);
-        let t = Vec3::new(1.0, 2.0, 3.0);
-        model.constants.frame = Some(RigidMotion::new(&r, &t));
-        let m = model.compile();
-        let mut phi = vec![0.0; m.basis.len()];
-        let c = m.correct(&Vec3::new(600.0, 0.0, 0.0), &Quat::identity(), &mut phi);
-        // p'' = r (p + f_p) + t; a 90° azimuth turns x into y
-        assert!((c.p - (r * Vec3::new(606.0, 0.0, 0.0) + t)).norm() < 1e-9, "{:?}", c.p);
-        assert!((c.p - Vec3::new(1.0, 608.0, 3.0)).norm() < 1e-9, "{:?}", c.p);
-        assert!(angle_deg(&(c.q * r.inverse())) < 1e-9);
-        assert!(c.outside_box, "600 mm is beyond the ±500 mm box");
-    }
-
-    #[test]
-    fn model_files_of_another_version_or_inconsistent_are_refused() {
-        let model = linear(&[(0.01, 0.0)], vec![]);
-        let text = serde_json::to_string(&model).unwrap();
-        assert_eq!(Model::parse(&text, "m.json").unwrap(), model);
-        // a version-4 file (before object_refined) is refused with what to do
-        let other = text.replace("\"version\":5", "\"version\":4");
-        let e = Model::parse(&other, "m.json").unwrap_err();
-        assert!(matches!(e, ModelError::Version { found: 4, .. }), "{e}");
-        assert!(e.to_string().contains("refit the model"), "{e}");
-        let mut broken = model.clone();
-        broken.boundaries_mm = vec![400.0];
-        let e = Model::parse(&serde_json::to_string(&broken).unwrap(), "m.json").unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ModelError::Invalid {
-                    source: Inconsistent::Zones {
-                        zones: 1,
-                        boundaries: 1
-                    },
-                    ..
-                }
-            ),
-            "{e}"
-        );
-        let e = Model::parse("{\"format\": \"something else\"}", "m.json").unwrap_err();
-        assert!(e.to_string().contains("not a model file"), "{e}");
-    }
-}
+#[path = "file_tests.rs"]
+mod tests;

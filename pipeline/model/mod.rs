@@ -11,6 +11,7 @@
 //! - [`load`]: reading a model file from disk.
 //! - [`object`]: `object_refined`, the stations as `fit.refine_object` estimated them.
 //! - [`receiver`]: a receiver's own coil errors to first order (the physics of sensor terms).
+//! - [`sensors`]: `sensor_terms`, each station's coil error as `fit.sensor_terms` estimated it.
 //! - [`uncertainty`]: what a model knows of its own error (covariance, noise by distance,
 //!   calibration coverage) and the 95 % bounds at a pose and a pair.
 
@@ -20,4 +21,5 @@ pub mod file;
 pub mod load;
 pub mod object;
 pub mod receiver;
+pub mod sensors;
 pub mod uncertainty;

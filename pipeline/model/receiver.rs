@@ -1,5 +1,6 @@
 //! A receiver's own coil errors to first order (issue 14, point 3: the physics of
-//! `stages.fit.sensor_terms`, derived here; the fit's terms are not built yet).
+//! `stages.fit.sensor_terms`, derived here; the fit's terms are `fit::refine::sensors`,
+//! the model file's `model::sensors`).
 //!
 //! **Measurement model.** An AC tracker measures the 3×3 coupling `S = Rᵀ G(p)` between
 //! its transmitter's coils (columns) and the receiver's coils (rows, in the receiver's
@@ -57,48 +58,107 @@ pub fn component(k: usize) -> Matrix3<f64> {
     m
 }
 
+/// What the first-order response needs of a reported position: the free-space coupling
+/// and the normal equations of the firmware's two inversions there (at unit distance).
+struct Inversion {
+    range: f64,
+    g0: Matrix3<f64>,
+    h: Matrix3<f64>,
+    d_gram: [Matrix3<f64>; 3],
+    d_g0: [Matrix3<f64>; 3],
+    jtj_inv: Matrix3<f64>,
+    sylvester: Matrix3<f64>,
+}
+
+impl Inversion {
+    fn at(p: &Vec3) -> Inversion {
+        let range = p.norm();
+        // at unit distance: δp scales with r, θ does not
+        let u = p / range;
+        let g0 = 3.0 * u * u.transpose() - Matrix3::identity();
+        let h = g0 * g0;
+        let outer = u * u.transpose();
+        let e = |a: usize| {
+            let mut v = Vec3::zeros();
+            v[a] = 1.0;
+            v
+        };
+        let d_gram: [Matrix3<f64>; 3] = std::array::from_fn(|a| {
+            -6.0 * u[a] * Matrix3::identity() - 24.0 * u[a] * outer
+                + 3.0 * (e(a) * u.transpose() + u * e(a).transpose())
+        });
+        let d_g0: [Matrix3<f64>; 3] = std::array::from_fn(|a| {
+            -15.0 * u[a] * outer
+                + 3.0 * (e(a) * u.transpose() + u * e(a).transpose())
+                + 3.0 * u[a] * Matrix3::identity()
+        });
+        // the normal equations of the position's least squares (Frobenius products)
+        let jtj = Matrix3::from_fn(|a, b| d_gram[a].dot(&d_gram[b]));
+        Inversion {
+            range,
+            g0,
+            h,
+            d_gram,
+            d_g0,
+            jtj_inv: jtj.try_inverse().unwrap_or_else(Matrix3::zeros),
+            sylvester: (Matrix3::identity() * h.trace() - h)
+                .try_inverse()
+                .unwrap_or_else(Matrix3::zeros),
+        }
+    }
+
+    /// The position's (mm) and the orientation's (rotation vector, radians, transmitter
+    /// frame, on the left) first-order change for the coil error `et` in transmitter axes.
+    fn of(&self, et: &Matrix3<f64>) -> (Vec3, Vec3) {
+        let (g0, h) = (&self.g0, &self.h);
+        let dgram = 2.0 * g0 * et * g0;
+        let step = self.jtj_inv * Vec3::from_fn(|a, _| self.d_gram[a].dot(&dgram));
+        let dg = self.d_g0[0] * step[0] + self.d_g0[1] * step[1] + self.d_g0[2] * step[2];
+        let delta = dg * g0 + h * et;
+        let skew = delta - delta.transpose();
+        let vee = Vec3::new(skew[(2, 1)], skew[(0, 2)], skew[(1, 0)]);
+        (step * self.range, self.sylvester * vee)
+    }
+}
+
 /// The first-order change of a receiver's reported pose per unit of each component of its
 /// coil error `E` ([`component`]), at its reported position `p` (mm, transmitter frame) and
 /// orientation `r` (the receiver's axes in the transmitter frame): the position's (mm) and
 /// the orientation's (a rotation vector in radians, transmitter frame, on the left).
 pub fn response(p: &Vec3, r: &Matrix3<f64>) -> ([Vec3; 6], [Vec3; 6]) {
-    let range = p.norm();
-    // at unit distance: δp scales with r, θ does not
-    let u = p / range;
-    let g0 = 3.0 * u * u.transpose() - Matrix3::identity();
-    let h = g0 * g0;
-    let outer = u * u.transpose();
-    let e = |a: usize| {
-        let mut v = Vec3::zeros();
-        v[a] = 1.0;
-        v
-    };
-    let d_gram: [Matrix3<f64>; 3] = std::array::from_fn(|a| {
-        -6.0 * u[a] * Matrix3::identity() - 24.0 * u[a] * outer + 3.0 * (e(a) * u.transpose() + u * e(a).transpose())
-    });
-    let d_g0: [Matrix3<f64>; 3] = std::array::from_fn(|a| {
-        -15.0 * u[a] * outer + 3.0 * (e(a) * u.transpose() + u * e(a).transpose()) + 3.0 * u[a] * Matrix3::identity()
-    });
-    // the normal equations of the position's least squares (Frobenius products)
-    let jtj = Matrix3::from_fn(|a, b| d_gram[a].dot(&d_gram[b]));
-    let jtj_inv = jtj.try_inverse().unwrap_or_else(Matrix3::zeros);
-    let sylvester = (Matrix3::identity() * h.trace() - h)
-        .try_inverse()
-        .unwrap_or_else(Matrix3::zeros);
+    let inv = Inversion::at(p);
     let mut dp = [Vec3::zeros(); 6];
     let mut theta = [Vec3::zeros(); 6];
     for k in 0..6 {
-        let et = r * component(k) * r.transpose();
-        let dgram = 2.0 * g0 * et * g0;
-        let step = jtj_inv * Vec3::from_fn(|a, _| d_gram[a].dot(&dgram));
-        let dg = d_g0[0] * step[0] + d_g0[1] * step[1] + d_g0[2] * step[2];
-        let delta = dg * g0 + h * et;
-        let skew = delta - delta.transpose();
-        let vee = Vec3::new(skew[(2, 1)], skew[(0, 2)], skew[(1, 0)]);
-        dp[k] = step * range;
-        theta[k] = sylvester * vee;
+        (dp[k], theta[k]) = inv.of(&(r * component(k) * r.transpose()));
     }
     (dp, theta)
+}
+
+/// The first-order change of the reported pose for the coil error `e` (receiver axes), as
+/// [`response`] (linear in `e`: the same as `Σ_k e_k response_k`, in one evaluation).
+pub fn response_to(p: &Vec3, r: &Matrix3<f64>, e: &Matrix3<f64>) -> (Vec3, Vec3) {
+    Inversion::at(p).of(&(r * e * r.transpose()))
+}
+
+/// The position's change for the coil error `e_position` and the orientation's for
+/// `e_orientation`, at one pose (one evaluation of the inversion for both).
+pub fn pose_change(
+    p: &Vec3,
+    r: &Matrix3<f64>,
+    e_orientation: &Matrix3<f64>,
+    e_position: &Matrix3<f64>,
+) -> (Vec3, Vec3) {
+    let inv = Inversion::at(p);
+    (
+        inv.of(&(r * e_position * r.transpose())).0,
+        inv.of(&(r * e_orientation * r.transpose())).1,
+    )
+}
+
+/// The symmetric matrix of the components `(xx, yy, zz, xy, xz, yz)` ([`component`]).
+pub fn matrix(e: &[f64; 6]) -> Matrix3<f64> {
+    (0..6).map(|k| component(k) * e[k]).sum()
 }
 
 #[cfg(test)]
@@ -143,6 +203,30 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// One evaluation for a whole coil error is the sum of the components' responses.
+    #[test]
+    fn the_response_to_a_coil_error_is_the_sum_of_its_components() {
+        let p = Vec3::new(-300.0, 250.0, 400.0);
+        let r = *quat_from_fastrak_euler_deg(40.0, -20.0, 75.0)
+            .to_rotation_matrix()
+            .matrix();
+        let e = [2e-3, -1e-3, 0.5e-3, 0.7e-3, -0.3e-3, 1.1e-3];
+        let (dp, theta) = response(&p, &r);
+        let (want_p, want_t) = (0..6).fold((Vec3::zeros(), Vec3::zeros()), |(a, b), k| {
+            (a + dp[k] * e[k], b + theta[k] * e[k])
+        });
+        let (got_p, got_t) = response_to(&p, &r, &matrix(&e));
+        assert!(
+            (got_p - want_p).norm() < 1e-12 * want_p.norm().max(1.0),
+            "{got_p} {want_p}"
+        );
+        assert!((got_t - want_t).norm() < 1e-12, "{got_t} {want_t}");
+        // a uniform gain moves the position along itself by a third, and not the orientation
+        let (gp, gt) = response_to(&p, &r, &Matrix3::identity());
+        assert!((gp + p / 3.0).norm() < 1e-9, "{gp}");
+        assert!(gt.norm() < 1e-12, "{gt}");
     }
 
     /// The antisymmetric part of a coil error turns the reported orientation by a constant

@@ -57,7 +57,7 @@ use crate::model::uncertainty::BlockCovariance;
 
 use geometry::{Geometry, complement, constrained_step, orientation_spread};
 use schur::{Linear, Schur};
-use sensors::{COMPONENTS, SENSOR_SEPARABLE, SensorFit, Terms};
+use sensors::{COMPONENTS, SensorFit, Terms};
 
 /// The stations have settled when an alternation moves none by more than this (mm, or mm
 /// at the object's size for a rotation).
@@ -368,8 +368,8 @@ impl Joint<'_> {
     }
 
     /// The step of a linearisation in the constrained directions (the stations' gauge,
-    /// the sensor terms'), refused when the stations or the terms cannot be told from the
-    /// field, with what the covariance needs.
+    /// the sensor terms'), refused when the stations cannot be told from the field, with
+    /// what the covariance needs.
     fn station_step(&self, which: Target, sys: &Schur) -> Result<StationStep, FitError> {
         let (ms, base, m) = (self.ms(), self.base(which), self.m(which));
         let station_basis = self.stations.then(|| {
@@ -401,19 +401,10 @@ impl Joint<'_> {
             }
             separability = checked;
         }
-        let mut sensor_separability = f64::INFINITY;
-        if let Some(n) = &sensor_basis {
-            let checked = sub(base, m, n);
-            if checked < SENSOR_SEPARABLE {
-                return Err(FitError::SensorsInseparable {
-                    stage: which.name(),
-                    ratio: checked,
-                    limit: SENSOR_SEPARABLE,
-                    motion: orientation_spread(&self.prep, self.data),
-                });
-            }
-            sensor_separability = checked;
-        }
+        // the sensor terms are told from the field by the stations' differences even when
+        // the object never turns (each station's term is its own function of position,
+        // the field is common): their information is reported, not refused
+        let sensor_separability = sensor_basis.as_ref().map_or(f64::INFINITY, |n| sub(base, m, n));
         Ok(StationStep {
             ds,
             h,
@@ -712,3 +703,5 @@ mod schur;
 pub mod sensors;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_sensors;

@@ -156,9 +156,9 @@ impl Joint<'_> {
             let sol = d.solve(&self.prep.rhs(d, b, method, lin.y, ridge, mine));
             let r = d.r_factor();
             let ry = &r * &sol;
-            let cross = self
-                .prep
-                .cross_products(b, method, Some(lin.weights), m, |f, pi, out| columns.entries(f, pi, out));
+            let cross = self.prep.cross_products(b, method, Some(lin.weights), m, |f, pi, out| {
+                columns.entries(f, pi, out)
+            });
             let z = solve_upper_transposed(&r, cross);
             for a in 0..m {
                 g[a] -= dot3(&z, &ry, 3 * a, 0);

@@ -34,10 +34,6 @@ use super::geometry::complement;
 /// Components of a station's term.
 pub const COMPONENTS: usize = 6;
 
-/// The smallest eigenvalue of the sensor terms' information (in their constrained
-/// directions), relative to the largest, below which they cannot be told from the field.
-pub const SENSOR_SEPARABLE: f64 = 1e-4;
-
 /// Per station, a stage's six components.
 pub(crate) type Terms = Vec<[f64; COMPONENTS]>;
 
@@ -51,7 +47,8 @@ pub struct SensorFit {
     pub orientation_se: Terms,
     pub position_se: Terms,
     /// The terms' information, smallest eigenvalue over largest (orientation stage,
-    /// position stage).
+    /// position stage), given the field: reported, not refused (even a calibration that
+    /// never turns the object separates the terms exactly, `tests_sensors`).
     pub separability: [f64; 2],
 }
 

@@ -20,7 +20,7 @@ pub(crate) fn mounted_off(mm: f64, deg: f64, seed: u64) -> Object {
     g.translated(&[0.0; 9]).object
 }
 
-fn worst(a: &Object, b: &Object) -> (f64, f64) {
+pub(super) fn worst(a: &Object, b: &Object) -> (f64, f64) {
     a.stations
         .iter()
         .zip(&b.stations)
@@ -58,7 +58,7 @@ fn known_mounting_errors_are_recovered_exactly_with_the_field() {
 
 /// Poses whose orientation turns only by `deg` about `axis` (and a little noise-free
 /// jitter of none): what a sweep that never turns the object gives.
-fn poses_turning(n: usize, seed: u64, axis: Vec3, deg: f64) -> Vec<(Vec3, Quat)> {
+pub(super) fn poses_turning(n: usize, seed: u64, axis: Vec3, deg: f64) -> Vec<(Vec3, Quat)> {
     let mut rng = Rng::new(seed);
     poses(n, seed, 250.0, 650.0)
         .into_iter()
