@@ -2,7 +2,9 @@
 //! and seeds not used while developing. Mounting errors of 1 mm / 0.5° on stations 2–4
 //! are recovered to 0.2 mm / 0.1° (relative poses between stations, at the nominal size)
 //! and the validation errors come within 10 % of the exact geometry's; on sessions without
-//! mounting errors the refinement changes them by 3 % at most.
+//! mounting errors the refinement changes them by 3 % at most. Receivers with their own
+//! coil errors are corrected by the sensor terms (with the refinement) to the issue's
+//! reductions.
 
 use std::path::Path;
 
@@ -32,6 +34,12 @@ fn physics_scene() -> Scene {
 /// validation means after correction (filtered frames: distance mm, rotation °) and the
 /// model file.
 fn run(scene: &Scene, dir: &Path, seed: u64, fit: &str) -> ((f64, f64), serde_json::Value) {
+    let (_, after, model) = run_before_after(scene, dir, seed, fit);
+    (after, model)
+}
+
+/// [`run`], with the pooled validation means before correction first.
+fn run_before_after(scene: &Scene, dir: &Path, seed: u64, fit: &str) -> ((f64, f64), (f64, f64), serde_json::Value) {
     let output = log_format(
         pipeline::config::raw::RawFormat::FastrakAscii,
         &[2, 4, 1],
@@ -64,20 +72,20 @@ fn run(scene: &Scene, dir: &Path, seed: u64, fit: &str) -> ((f64, f64), serde_js
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
-    let mut means = (f64::NAN, f64::NAN);
+    let (mut before, mut after) = ((f64::NAN, f64::NAN), (f64::NAN, f64::NAN));
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();
         if f[col("session")] == "pooled" && f[col("scope")] == "filtered" && f[col("group")] == "overall" {
-            let v: f64 = f[col("after_mean")].parse().unwrap();
+            let (b, a): (f64, f64) = (f[col("before_mean")].parse().unwrap(), f[col("after_mean")].parse().unwrap());
             match f[col("metric")] {
-                "distance" => means.0 = v,
-                "rotation" => means.1 = v,
+                "distance" => (before.0, after.0) = (b, a),
+                "rotation" => (before.1, after.1) = (b, a),
                 _ => {}
             }
         }
     }
     let model = serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
-    (means, model)
+    (before, after, model)
 }
 
 /// The refined object of a model file.
@@ -151,6 +159,42 @@ fn mounting_errors_are_refined_away_on_an_unseen_scene() {
             (a - e).abs() <= 0.03 * e,
             "{what} without mounting errors: {a} refined, {e} not"
         );
+    }
+}
+
+/// Both options together on the unseen scene with receivers of 1 % and 0.3 % coil errors
+/// (the same receivers in both sessions, a receiver seed of its own): the validation
+/// reductions reach 50 % and 65 % in distance and rotation; without either effect the
+/// options change the errors by 3 % at most.
+#[test]
+fn coil_errors_are_corrected_by_the_sensor_terms_on_an_unseen_scene() {
+    let seed = 9417;
+    let both = "    refine_object: true\n    sensor_terms: true\n";
+    let reduction = |b: (f64, f64), a: (f64, f64)| (1.0 - a.0 / b.0, 1.0 - a.1 / b.1);
+    for (error, target) in [(0.01, 0.50), (0.003, 0.65)] {
+        let mut scene = physics_scene();
+        scene.receiver_error = error;
+        scene.receiver_seed = 6113;
+        let dirs: Vec<tempfile::TempDir> = (0..2).map(|_| tempfile::tempdir().unwrap()).collect();
+        let (b0, a0, _) = run_before_after(&scene, dirs[0].path(), seed, "");
+        let (b1, a1, model) = run_before_after(&scene, dirs[1].path(), seed, both);
+        let (plain, with) = (reduction(b0, a0), reduction(b1, a1));
+        eprintln!(
+            "coil errors {error}: validation before {b1:?}, after {a0:?} plain (reductions {plain:?}), {a1:?} with both options (reductions {with:?})"
+        );
+        assert!(
+            with.0 >= target && with.1 >= target,
+            "coil errors {error}: reductions {with:?}, target {target}"
+        );
+        assert_eq!(model["sensor_terms"]["stations"].as_array().unwrap().len(), 4);
+    }
+    let scene = physics_scene();
+    let dirs: Vec<tempfile::TempDir> = (0..2).map(|_| tempfile::tempdir().unwrap()).collect();
+    let (plain, _) = run(&scene, dirs[0].path(), seed, "");
+    let (with, _) = run(&scene, dirs[1].path(), seed, both);
+    eprintln!("neither effect: validation after {plain:?} plain, {with:?} with both options");
+    for (a, e, what) in [(with.0, plain.0, "distance"), (with.1, plain.1, "rotation")] {
+        assert!((a - e).abs() <= 0.03 * e, "{what} without either effect: {a} with, {e} without");
     }
 }
 
