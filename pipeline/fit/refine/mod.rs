@@ -239,7 +239,11 @@ impl Joint<'_> {
 
     /// The stage's extra columns.
     fn m(&self, which: Target) -> usize {
-        self.base(which) + self.beta.as_ref().map_or(0, |_| COMPONENTS * self.prep.k)
+        self.base(which)
+            + self
+                .beta
+                .as_ref()
+                .map_or(0, |_| sensors::columns_per_station(which) * self.prep.k)
     }
 
     fn field(&self, which: Target, c: &Coefs, terms: &Terms) -> Vec<Vec3> {
@@ -442,6 +446,9 @@ impl Joint<'_> {
         let (ms, base) = (self.ms(), self.base(which));
         let slot = usize::from(which == Target::Position);
         let uniform = self.params.huber_k.is_none();
+        if which == Target::Position {
+            sensors::share(&mut self.terms);
+        }
         let mut slopes = Vec::new();
         let mut y = self
             .targets(which, (&self.coefs.q, &self.coefs.p), &self.terms, Some(&mut slopes))
@@ -494,11 +501,7 @@ impl Joint<'_> {
             };
             let mut terms = self.terms.clone();
             if self.beta.is_some() {
-                for (s, t) in terms[slot].iter_mut().enumerate() {
-                    for (kk, v) in t.iter_mut().enumerate() {
-                        *v += ds[base + COMPONENTS * s + kk];
-                    }
-                }
+                sensors::step(which, &mut terms[slot], &ds[base..]);
             }
             self.prep.set_object(self.data, &geo.object);
             let mut slopes_new = Vec::new();
@@ -677,22 +680,27 @@ impl Joint<'_> {
     /// The sensor terms, their standard errors from the stages' fold-out changes.
     fn sensor_fit(&self, o: &Finished, p: &Finished) -> SensorFit {
         let k = self.prep.k;
-        let se = |fin: &Finished, which: Target| -> Terms {
-            let base = self.base(which);
-            (0..k)
-                .map(|s| {
-                    std::array::from_fn(|kk| {
-                        let i = base + COMPONENTS * s + kk;
-                        fin.station_folds.iter().map(|d| d[i] * d[i]).sum::<f64>().sqrt()
-                    })
+        let var = |fin: &Finished, i: usize| fin.station_folds.iter().map(|d| d[i] * d[i]).sum::<f64>();
+        let (bo, bp) = (self.base(Target::Orientation), self.base(Target::Position));
+        let orientation_var: Vec<[f64; COMPONENTS]> = (0..k)
+            .map(|s| std::array::from_fn(|kk| var(o, bo + COMPONENTS * s + kk)))
+            .collect();
+        // the position stage's terms are the orientation stage's with its own traces (a
+        // unit trace direction moves each diagonal component by 1/√3): the two stages'
+        // fold-out changes taken as independent
+        let position_se = (0..k)
+            .map(|s| {
+                std::array::from_fn(|kk| {
+                    let own = if kk < 3 { var(p, bp + s) / 3.0 } else { 0.0 };
+                    (orientation_var[s][kk] + own).sqrt()
                 })
-                .collect()
-        };
+            })
+            .collect();
         SensorFit {
             orientation: self.terms[0].clone(),
             position: self.terms[1].clone(),
-            orientation_se: se(o, Target::Orientation),
-            position_se: se(p, Target::Position),
+            orientation_se: orientation_var.iter().map(|v| v.map(f64::sqrt)).collect(),
+            position_se,
             separability: [o.separability[1], p.separability[1]],
         }
     }

@@ -59,12 +59,15 @@ struct Columns<'a> {
     lin: &'a Linear<'a>,
     /// The stage's sensor-term columns per sensor.
     beta: Option<&'a [[Vec3; COMPONENTS]]>,
+    /// The sensor terms' columns are each station's trace (the position stage).
+    traces: bool,
 }
 
 impl Columns<'_> {
     /// The non-zero extra columns on pair `pi` of frame `f`, as `(column, value)` in
     /// ascending columns: the stations' `(δ_si − δ_sj) M e_c`, the twist's, and the sensor
-    /// terms' `(δ_sj − δ_si) β_k(s)` (the field's difference form).
+    /// terms' `(δ_sj − δ_si) β_k(s)` (the field's difference form; in the position stage one
+    /// a station, its trace direction `(β_xx + β_yy + β_zz)/√3`).
     fn entries(&self, f: usize, pi: usize, out: &mut Vec<(usize, Vec3)>) {
         out.clear();
         let (np, k) = (self.pairs.len(), self.k);
@@ -84,8 +87,13 @@ impl Columns<'_> {
         }
         if let Some(beta) = self.beta {
             for (s, sign) in [(pr.i, -1.0), (pr.j, 1.0)] {
-                for (kk, bk) in beta[f * k + s].iter().enumerate() {
-                    out.push((self.base + COMPONENTS * s + kk, bk * sign));
+                let b = &beta[f * k + s];
+                if self.traces {
+                    out.push((self.base + s, (b[0] + b[1] + b[2]) * (sign / 3f64.sqrt())));
+                } else {
+                    for (kk, bk) in b.iter().enumerate() {
+                        out.push((self.base + COMPONENTS * s + kk, bk * sign));
+                    }
                 }
             }
         }
@@ -117,6 +125,7 @@ impl Joint<'_> {
                 .beta
                 .as_ref()
                 .map(|b| &b[usize::from(which == Target::Position)][..]),
+            traces: which == Target::Position,
         };
         for (b, d) in self.blocks.iter().zip(designs) {
             // the full-space products over the block's pairs, fold by fold in parallel,

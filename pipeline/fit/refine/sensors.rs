@@ -13,8 +13,13 @@
 //! form `β(j) − β(i)` on a pair), and are estimated with the stations' columns by the same
 //! Schur complement (`fit::refine::schur`).
 //!
-//! **Each stage estimates its own `e`** (as each has its own field): two estimates of the
-//! same coil error, whose agreement `model.json` lets a reader check.
+//! **One coil error a station.** The orientation stage estimates `E`'s traceless part (it
+//! cannot see the trace, below); the position stage takes it and estimates each station's
+//! trace alone (one column a station, the trace direction `(β_xx + β_yy + β_zz)/√3`).
+//! Letting the position stage re-estimate all six (each stage its own `E`, as each has its
+//! own field) was measured first: it took up more of a degree-4 field's misfit (on the
+//! unseen scene without either effect, the validation distance error +4.9 % against +3.7 %
+//! with the traces alone) and cost 23 columns instead of 3.
 //!
 //! **Gauge.** A receiver's uniform gain (`E = ε I`) reports the same orientation and the
 //! position scaled by `1 − ε/3`: the orientation stage cannot see any station's trace
@@ -88,9 +93,47 @@ pub(crate) fn basis(which: Target, k: usize) -> DMatrix<f64> {
             }
             n
         }
-        Target::Position => {
-            let all: Vec<f64> = (0..k).flat_map(|_| trace).collect();
-            complement(&all)
+        // one column a station (its trace direction), their sum held
+        Target::Position => complement(&vec![1.0; k]),
+    }
+}
+
+/// The sensor-term columns of a station in a stage: the six components (orientation), the
+/// trace direction alone (position: the rest is the orientation stage's).
+pub(crate) fn columns_per_station(which: Target) -> usize {
+    match which {
+        Target::Orientation => COMPONENTS,
+        Target::Position => 1,
+    }
+}
+
+/// A stage's terms moved by its step `ds` (its sensor-term columns, [`columns_per_station`]).
+pub(crate) fn step(which: Target, terms: &mut Terms, ds: &[f64]) {
+    for (s, t) in terms.iter_mut().enumerate() {
+        match which {
+            Target::Orientation => {
+                for (kk, v) in t.iter_mut().enumerate() {
+                    *v += ds[COMPONENTS * s + kk];
+                }
+            }
+            Target::Position => {
+                for v in &mut t[..3] {
+                    *v += ds[s] / 3f64.sqrt();
+                }
+            }
+        }
+    }
+}
+
+/// The position stage's terms: the orientation stage's (traceless) with the position
+/// stage's own traces.
+pub(crate) fn share(terms: &mut [Terms; 2]) {
+    let [q, p] = terms;
+    for (ps, qs) in p.iter_mut().zip(q.iter()) {
+        let trace = (ps[0] + ps[1] + ps[2]) / 3.0;
+        *ps = *qs;
+        for v in &mut ps[..3] {
+            *v += trace;
         }
     }
 }
