@@ -270,6 +270,86 @@ fn the_sample_mounting_errors_are_refined_within_their_standard_errors() {
     );
 }
 
+/// The sample sessions of `configs/errors-coil.yaml` (0.3 % coil errors, receiver seed
+/// 2009): its `both` variant estimates each station's coil error near the simulator's
+/// (the symmetric part without its trace, which the orientation cannot see), and
+/// `pipeline apply` corrects every record of a station with its terms as the run does.
+#[test]
+fn the_sample_coil_errors_are_estimated_and_applied_by_station() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("out");
+    let config = crate::util::repo().join("configs/errors-coil.yaml");
+    let r = pipeline(
+        d,
+        &[
+            "run",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--progress",
+            "none",
+        ],
+    );
+    assert_eq!(r.code, 0, "{}", r.all());
+    let model_path = out.join("variants/both/model.json");
+    let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&model_path).unwrap()).unwrap();
+    let mut scene = Scene::default_scene();
+    scene.receiver_error = 0.003;
+    let receivers = scene.receivers();
+    let stations = model["sensor_terms"]["stations"].as_array().unwrap();
+    let (mut worst, mut scale) = (0.0f64, 0.0f64);
+    for (s, st) in stations.iter().enumerate() {
+        assert_eq!(st["station"].as_u64().unwrap() as usize, s + 1);
+        let n = receivers[s].as_ref().unwrap().n;
+        let e = (n + n.transpose()) / 2.0;
+        let mean = e.trace() / 3.0;
+        let truth = [
+            e[(0, 0)] - mean,
+            e[(1, 1)] - mean,
+            e[(2, 2)] - mean,
+            e[(0, 1)],
+            e[(0, 2)],
+            e[(1, 2)],
+        ];
+        let got: Vec<f64> = st["orientation"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        for kk in 0..6 {
+            worst = worst.max((got[kk] - truth[kk]).abs());
+            scale = scale.max(truth[kk].abs());
+        }
+    }
+    eprintln!(
+        "sample coil errors: the traceless part estimated within {worst:.2e} (largest true component {scale:.2e})"
+    );
+    assert!(worst < 0.25 * scale, "{worst} against {scale}");
+    // pipeline apply, from the model file alone, as the run
+    let val = crate::util::repo().join("sample_sessions/val5_coil.log.zst");
+    let a = pipeline(
+        d,
+        &[
+            "apply",
+            model_path.to_str().unwrap(),
+            val.to_str().unwrap(),
+            "--out",
+            "applied",
+        ],
+    );
+    assert_eq!(a.code, 0, "{}", a.all());
+    let read = |p: &Path| pipeline::io::parquet::read::read_table(p).unwrap();
+    let applied = read(&d.join("applied/sessions/val5_coil/corrected.parquet"));
+    let run = read(&out.join("variants/both/sessions/val/corrected.parquet"));
+    let plain = read(&out.join("variants/plain/sessions/val/corrected.parquet"));
+    for c in ["corrected_x_mm", "corrected_qx"] {
+        assert_eq!(applied.f64s(c).unwrap(), run.f64s(c).unwrap(), "{c}");
+        assert_ne!(plain.f64s(c).unwrap(), run.f64s(c).unwrap(), "{c}");
+    }
+}
+
 #[test]
 fn the_direct_fit_refuses_to_refine_the_object_with_the_yaml_path() {
     let dir = tempfile::tempdir().unwrap();
@@ -281,4 +361,11 @@ fn the_direct_fit_refuses_to_refine_the_object_with_the_yaml_path() {
     let r = pipeline(dir.path(), &["check", "study.yaml"]);
     assert_eq!(r.code, 3, "{}", r.all());
     assert!(r.all().contains("stages.fit.refine_object"), "{}", r.all());
+    default_study(dir.path(), sessions, |t| {
+        t.replace("  fit:\n", "  fit:\n    sensor_terms: true\n    method: direct\n")
+            .replace("    method: difference\n", "")
+    });
+    let r = pipeline(dir.path(), &["check", "study.yaml"]);
+    assert_eq!(r.code, 3, "{}", r.all());
+    assert!(r.all().contains("stages.fit.sensor_terms"), "{}", r.all());
 }

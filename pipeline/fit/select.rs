@@ -251,4 +251,46 @@ mod tests {
         );
         assert_eq!(chosen.degree, 1);
     }
+
+    #[test]
+    fn cross_validation_says_whether_the_sensor_terms_pay() {
+        // receivers with coil errors: the terms pay on held-out frames; without, the two
+        // candidates tie (both exact) and the first, no terms, is kept
+        let object = tetra();
+        let e = [2e-3, -3e-3, 1e-3, 1.5e-3, -1e-3, 2.5e-3];
+        let terms = crate::model::sensors::SensorTerms {
+            form: String::new(),
+            stations: object
+                .stations
+                .iter()
+                .map(|st| crate::model::sensors::SensorStation {
+                    station: st.station,
+                    orientation: e,
+                    orientation_se: [0.0; 6],
+                    position: e,
+                    position_se: [0.0; 6],
+                })
+                .collect(),
+            separability: [0.0; 2],
+        };
+        let sp = SelectParams {
+            degrees: vec![2],
+            ridges: vec![None],
+            sensor_terms: vec![false, true],
+            folds: 4,
+        };
+        let ps = poses(400, 7, 250.0, 700.0);
+        for (with, expected) in [(Some(terms), true), (None, false)] {
+            let (_, data) =
+                crate::fit::solve::tests::synthetic_with_terms(&object, BasisKind::Legendre, 2, vec![], &ps, 11, with);
+            let (chosen, rep) = select(&object, &data, &FitParams::default_for(2), &sp).unwrap();
+            let scores: Vec<f64> = rep.candidates.iter().map(|c| c.score.unwrap()).collect();
+            assert_eq!(chosen.sensor_terms, expected, "{scores:?}");
+            assert_eq!(rep.chosen_sensor_terms, expected);
+            assert!(rep.candidates[1].sensor_terms && !rep.candidates[0].sensor_terms);
+            if expected {
+                assert!(scores[1] < 1e-4 && scores[0] > 10.0 * scores[1], "{scores:?}");
+            }
+        }
+    }
 }

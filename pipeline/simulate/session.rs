@@ -244,7 +244,9 @@ impl Scene {
         }
     }
 
-    fn receivers(&self) -> Vec<Option<Receiver>> {
+    /// Each station's receiver (its coil errors `N`, none for ideal receivers), in the
+    /// object's station order.
+    pub fn receivers(&self) -> Vec<Option<Receiver>> {
         if self.receiver_error == 0.0 {
             return vec![None; self.object.stations.len()];
         }
