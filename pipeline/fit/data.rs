@@ -99,7 +99,22 @@ pub struct Fitted {
     /// The refined object (`fit.refine_object`).
     pub refined: Option<crate::fit::refine::RefinedObject>,
     /// The sensor terms (`fit.sensor_terms`).
-    pub sensor_terms: Option<crate::fit::refine::sensors::SensorFit>,
+    pub sensor_terms: Option<SensorFit>,
+}
+
+/// The sensor terms the fit estimated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SensorFit {
+    /// Per station (object order): the coil error's components as the orientation stage
+    /// and the position stage estimated them (dimensionless), and their standard errors.
+    pub orientation: Vec<[f64; 6]>,
+    pub position: Vec<[f64; 6]>,
+    pub orientation_se: Vec<[f64; 6]>,
+    pub position_se: Vec<[f64; 6]>,
+    /// The terms' information, smallest eigenvalue over largest (orientation stage,
+    /// position stage), given the field: reported, not refused (even a calibration that
+    /// never turns the object separates the terms exactly, `tests_sensors`).
+    pub separability: [f64; 2],
 }
 
 /// Per fitted block, each field's estimation covariance.

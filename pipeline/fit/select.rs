@@ -23,7 +23,6 @@ use crate::fit::data::FitData;
 use crate::fit::data::FitError;
 use crate::fit::solve::fit;
 use crate::model::file::{CandidateScore, Model, RidgeReport, SelectionReport};
-use crate::model::sensors::SensorTerms;
 
 fn report(r: &Option<Ridge>) -> Option<RidgeReport> {
     r.map(|r| RidgeReport {
@@ -132,7 +131,7 @@ pub fn select(
                 Ok(fitted) => {
                     let refined = fitted.refined.map(|r| r.object);
                     let mut model = Model::bare(&params.shape(), fitted.zones);
-                    model.sensor_terms = fitted.sensor_terms.as_ref().map(|t| SensorTerms::of(t, object));
+                    model.sensor_terms = fitted.sensor_terms.as_ref().map(|t| t.to_file(object));
                     let model = model.compile();
                     let after = refined.as_ref().unwrap_or(object);
                     let (d, r, refused) = held_out_ratios((object, after), &model, &held);

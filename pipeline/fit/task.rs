@@ -92,11 +92,7 @@ pub fn run(
     };
     let mut bare = Model::bare(&fit.params.shape(), fit.fitted.zones.clone());
     bare.blend_mm = variant.stages.apply.blend_mm;
-    bare.sensor_terms = fit
-        .fitted
-        .sensor_terms
-        .as_ref()
-        .map(|t| crate::model::sensors::SensorTerms::of(t, object));
+    bare.sensor_terms = fit.fitted.sensor_terms.as_ref().map(|t| t.to_file(object));
     // the pair errors after correction are measured against the refined object, if any
     let refined = fit.fitted.refined.as_ref().map(|r| r.object.clone());
     let geometry = refined.as_ref().unwrap_or(object);

@@ -342,8 +342,8 @@ pub enum Inconsistent {
     Uncertainty(#[from] crate::model::uncertainty::UncertaintyError),
     #[error(transparent)]
     RefinedObject(#[from] crate::model::object::Mismatch),
-    #[error("sensor_terms: {0}")]
-    SensorTerms(String),
+    #[error(transparent)]
+    SensorTerms(#[from] crate::model::sensors::Invalid),
 }
 
 impl Model {

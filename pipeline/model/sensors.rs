@@ -13,7 +13,6 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::common::geometry::{Quat, Vec3};
-use crate::common::object::Object;
 use crate::model::receiver::{matrix, pose_change};
 
 /// What `sensor_terms.form` says.
@@ -42,30 +41,9 @@ pub struct SensorStation {
 }
 
 impl SensorTerms {
-    /// The file's record of the fit's terms (`object`: the study's, for the stations'
-    /// numbers).
-    pub fn of(fit: &crate::fit::refine::sensors::SensorFit, object: &Object) -> SensorTerms {
-        SensorTerms {
-            form: FORM.into(),
-            stations: object
-                .stations
-                .iter()
-                .enumerate()
-                .map(|(s, st)| SensorStation {
-                    station: st.station,
-                    orientation: fit.orientation[s],
-                    orientation_se: fit.orientation_se[s],
-                    position: fit.position[s],
-                    position_se: fit.position_se[s],
-                })
-                .collect(),
-            separability: fit.separability,
-        }
-    }
-
     /// Each station once, every value finite.
-    pub fn check(&self) -> Result<(), crate::model::file::Inconsistent> {
-        let bad = |m: String| Err(crate::model::file::Inconsistent::SensorTerms(m));
+    pub fn check(&self) -> Result<(), Invalid> {
+        let bad = |m: String| Err(Invalid(m));
         for (i, s) in self.stations.iter().enumerate() {
             if self.stations[..i].iter().any(|o| o.station == s.station) {
                 return bad(format!("station {} is listed twice", s.station));
@@ -86,6 +64,11 @@ impl SensorTerms {
         CompiledTerms { by_station }
     }
 }
+
+/// `sensor_terms` that cannot be used: what is wrong.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("sensor_terms: {0}")]
+pub struct Invalid(pub String);
 
 /// The terms by station number: `(E_q, E_p)`.
 #[derive(Clone, Debug, PartialEq)]

@@ -55,9 +55,10 @@ use crate::fit::uncertainty::{FOLDS, block_covariance};
 use crate::model::file::StageReport;
 use crate::model::uncertainty::BlockCovariance;
 
+use crate::fit::data::SensorFit;
 use geometry::{Geometry, complement, constrained_step, orientation_spread};
 use schur::{Linear, Schur};
-use sensors::{COMPONENTS, SensorFit, Terms};
+use sensors::{COMPONENTS, Terms};
 
 /// The stations have settled when an alternation moves none by more than this (mm, or mm
 /// at the object's size for a rotation).

@@ -30,9 +30,10 @@
 use nalgebra::DMatrix;
 
 use crate::common::geometry::Vec3;
-use crate::fit::data::FitData;
+use crate::fit::data::{FitData, SensorFit};
 use crate::fit::field::Target;
 use crate::model::receiver::response;
+use crate::model::sensors::{FORM, SensorStation, SensorTerms};
 
 use super::geometry::complement;
 
@@ -42,19 +43,27 @@ pub const COMPONENTS: usize = 6;
 /// Per station, a stage's six components.
 pub(crate) type Terms = Vec<[f64; COMPONENTS]>;
 
-/// The sensor terms the fit estimated.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SensorFit {
-    /// Per station (object order): the coil error's components as the orientation stage
-    /// and the position stage estimated them (dimensionless), and their standard errors.
-    pub orientation: Terms,
-    pub position: Terms,
-    pub orientation_se: Terms,
-    pub position_se: Terms,
-    /// The terms' information, smallest eigenvalue over largest (orientation stage,
-    /// position stage), given the field: reported, not refused (even a calibration that
-    /// never turns the object separates the terms exactly, `tests_sensors`).
-    pub separability: [f64; 2],
+impl SensorFit {
+    /// The model file's record of the terms (`object`: the study's, for the stations'
+    /// numbers).
+    pub fn to_file(&self, object: &crate::common::object::Object) -> SensorTerms {
+        SensorTerms {
+            form: FORM.into(),
+            stations: object
+                .stations
+                .iter()
+                .enumerate()
+                .map(|(s, st)| SensorStation {
+                    station: st.station,
+                    orientation: self.orientation[s],
+                    orientation_se: self.orientation_se[s],
+                    position: self.position[s],
+                    position_se: self.position_se[s],
+                })
+                .collect(),
+            separability: self.separability,
+        }
+    }
 }
 
 /// Every calibration sensor's columns `β_k` (frame-major sensors): orientation, position.

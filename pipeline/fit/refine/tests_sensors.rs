@@ -8,6 +8,7 @@ use crate::common::random::Rng;
 use crate::fit::solve::fit as fit_model;
 use crate::fit::solve::tests::{field_error, model_of, poses, synthetic_with_terms, tetra};
 use crate::model::basis::BasisKind;
+use crate::model::file::CompiledModel;
 use crate::model::sensors::{SensorStation, SensorTerms};
 
 /// Random coil errors of about `scale` per station, each station's trace 0 (the gauge of
@@ -52,7 +53,7 @@ fn poses_about_all(n: usize, seed: u64, deg: f64) -> Vec<(Vec3, crate::common::g
 }
 
 /// The largest difference between the fitted and the true components, both stages.
-fn terms_off(fit: &sensors::SensorFit, truth: &SensorTerms) -> f64 {
+fn terms_off(fit: &crate::fit::data::SensorFit, truth: &SensorTerms) -> f64 {
     let mut worst = 0.0f64;
     for (s, t) in truth.stations.iter().enumerate() {
         for kk in 0..COMPONENTS {
@@ -64,17 +65,16 @@ fn terms_off(fit: &sensors::SensorFit, truth: &SensorTerms) -> f64 {
     worst
 }
 
-#[test]
-fn known_coil_errors_are_recovered_exactly_with_the_field() {
-    let object = tetra();
-    let truth_terms = coil_errors(&object, 3e-3, 5);
-    let ps = poses_about_all(500, 13, 180.0);
+/// Exact data of a degree-2 field and receivers with the coil errors of seed 5 at `poses`,
+/// fitted with the sensor terms; the terms are checked to be recovered to 1e-6.
+fn recovered(object: &Object, poses: &[(Vec3, crate::common::geometry::Quat)]) -> (CompiledModel, FitData, Fitted) {
+    let truth_terms = coil_errors(object, 3e-3, 5);
     let (truth, data) = synthetic_with_terms(
-        &object,
+        object,
         BasisKind::Legendre,
         2,
         vec![],
-        &ps,
+        poses,
         3,
         Some(truth_terms.clone()),
     );
@@ -83,10 +83,17 @@ fn known_coil_errors_are_recovered_exactly_with_the_field() {
         max_iterations: 60,
         ..FitParams::default_for(2)
     };
-    let fitted = fit_model(&object, &data, &params).unwrap();
+    let fitted = fit_model(object, &data, &params).unwrap();
+    let off = terms_off(fitted.sensor_terms.as_ref().unwrap(), &truth_terms);
+    assert!(off < 1e-6, "coil errors off by {off:e}");
+    (truth, data, fitted)
+}
+
+#[test]
+fn known_coil_errors_are_recovered_exactly_with_the_field() {
+    let object = tetra();
+    let (truth, data, fitted) = recovered(&object, &poses_about_all(500, 13, 180.0));
     let terms = fitted.sensor_terms.as_ref().unwrap();
-    let off = terms_off(terms, &truth_terms);
-    assert!(off < 1e-6, "coil errors off by {off:e}: {terms:?}");
     let model = model_of(BasisKind::Legendre, 2, fitted.zones.clone(), vec![]).compile();
     let (ep, eq) = field_error(&model, &truth, &data.p);
     assert!(ep < 1e-6 && eq < 1e-6, "fields off by {ep:e}, {eq:e} (relative)");
@@ -168,26 +175,8 @@ fn a_gain_common_to_all_sensors_is_the_fields_and_the_traces_are_held() {
 fn a_calibration_that_never_turns_still_separates_the_sensor_terms() {
     // unlike a mounting error, a coil error moves each station by its own function of
     // position when the object never turns, which the common field cannot follow
-    let object = tetra();
-    let truth_terms = coil_errors(&object, 3e-3, 5);
     let z = Vec3::new(0.0, 0.0, 1.0);
-    let (_, data) = synthetic_with_terms(
-        &object,
-        BasisKind::Legendre,
-        2,
-        vec![],
-        &poses_turning(400, 5, z, 0.0),
-        3,
-        Some(truth_terms.clone()),
-    );
-    let params = FitParams {
-        sensor_terms: true,
-        max_iterations: 60,
-        ..FitParams::default_for(2)
-    };
-    let fitted = fit_model(&object, &data, &params).unwrap();
+    let (_, _, fitted) = recovered(&tetra(), &poses_turning(400, 5, z, 0.0));
     let terms = fitted.sensor_terms.as_ref().unwrap();
-    let off = terms_off(terms, &truth_terms);
-    assert!(off < 1e-6, "coil errors off by {off:e}");
     assert!(terms.separability.iter().all(|&r| r > 1e-4), "{:?}", terms.separability);
 }
