@@ -497,3 +497,73 @@ fn the_direct_fit_without_a_truth_is_refused_when_the_study_is_checked() {
         r.all()
     );
 }
+
+/// Issue 14 point 6: sessions without a registration dwell (seeds not used elsewhere). The
+/// ingest registers the lab frame from the measured poses nearest the transmitter (250 mm
+/// away, where the raw errors are millimetres) and the clock from the speed profiles; after
+/// apply both are refined jointly against the corrected poses of every frame
+/// (`truth::joint`): the one-minute validation session's offset within 2 ms of the
+/// simulator's, within three of its stated standard errors.
+#[test]
+fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_the_corrected_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (id, protocol, seed, extra) in [
+        ("cal", "calibration", "7301", &["--dwell", "2", "--transition", "1"][..]),
+        ("val", "validation", "7302", &["--seconds", "60"][..]),
+    ] {
+        let mut args = vec![
+            "simulate",
+            "--out",
+            ".",
+            "--id",
+            id,
+            "--protocol",
+            protocol,
+            "--seed",
+            seed,
+        ];
+        args.extend(extra);
+        args.extend(["--output-list", "2,4,1", "--units", "in", "--optical", "csv"]);
+        let r = pipeline(d, &args);
+        assert_eq!(r.code, 0, "{}", r.all());
+    }
+    let text = std::fs::read_to_string(repo().join("configs/optical-truth.yaml")).unwrap();
+    let text = text
+        .replace("../sample_sessions/cal_optical.optical.csv.zst", "cal.optical.csv")
+        .replace("../sample_sessions/cal_optical.log.zst", "cal.log")
+        .replace("../sample_sessions/val_optical.optical.c3d.zst", "val.optical.csv")
+        .replace("../sample_sessions/val_optical.log.zst", "val.log")
+        .replace("output: ../out/optical-truth", "output: out")
+        // no dwell: the nearest sensors of the sweeps are 250-350 mm away
+        .replace("register_within_mm: 200 ", "register_within_mm: 350 ");
+    std::fs::write(d.join("truth.yaml"), text).unwrap();
+    let r = pipeline(d, &["run", "truth.yaml", "--progress", "none"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let report = |variant: &str, session: &str| -> serde_json::Value {
+        let path = d.join(format!("out/variants/{variant}/sessions/{session}_optical/truth.json"));
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let truth_offset = pipeline::simulate::optical::OpticalSpec::default_for(7302).offset_s;
+    let t = report("object_only", "val");
+    let num = |v: &serde_json::Value| v.as_f64().unwrap();
+    let (ingest, refined, u) = (
+        num(&t["offset_s"]) - truth_offset,
+        num(&t["refined_offset_s"]) - truth_offset,
+        num(&t["refined_offset_uncertainty_s"]),
+    );
+    let direct = report("direct", "val");
+    eprintln!(
+        "no dwell, one-minute session: clock offset off by {:.2} ms at ingest (stated {:.2} ms), {:.2} ms refined (stated {:.2} ms); absolute errors after correction {:.3} mm / {:.3}° object-only, {:.3} mm / {:.3}° direct",
+        ingest * 1e3,
+        num(&t["offset_uncertainty_s"]) * 1e3,
+        refined * 1e3,
+        u * 1e3,
+        num(&t["mean_position_mm"][1]),
+        num(&t["mean_orientation_deg"][1]),
+        num(&direct["mean_position_mm"][1]),
+        num(&direct["mean_orientation_deg"][1]),
+    );
+    assert!(refined.abs() < 2e-3, "refined offset off by {refined} s");
+    assert!(refined.abs() <= 3.0 * u.max(1e-4), "{refined} s off, stated {u} s");
+}

@@ -41,7 +41,7 @@ pub struct ApplyOutcome {
     /// validation sessions).
     pub means: Option<([f64; 2], [f64; 2])>,
     /// The absolute errors' report, for sessions with an optical truth.
-    pub truth: Option<TruthReport>,
+    pub truth: Option<Box<TruthReport>>,
 }
 
 /// Why a session could not be corrected.
@@ -311,7 +311,7 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     Ok(ApplyOutcome {
         stats,
         means,
-        truth: truth_report,
+        truth: truth_report.map(Box::new),
     })
 }
 

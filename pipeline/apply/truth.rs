@@ -2,7 +2,7 @@
 //! correction → `absolute.parquet` and the variant's `truth.json` (see
 //! [`crate::truth::absolute`] for the registrations: the truth before correction is
 //! registered by the ingest's transform, after correction by one refined onto the
-//! corrected poses).
+//! corrected poses, jointly with the clock offset: [`crate::truth::joint`]).
 
 use crate::common::frameset::FrameSet;
 use crate::common::geometry::{Quat, Vec3, angle_deg};
@@ -15,7 +15,7 @@ use crate::io::json::write_json;
 use crate::io::parquet::{error::ParquetError, write::write_table};
 use crate::layout;
 use crate::truth::absolute::{self, AbsoluteError, TruthReport};
-use crate::truth::registration::{Registration, register};
+use crate::truth::registration::Registration;
 use crate::workspace::Workspace;
 
 /// Why the absolute errors could not be computed.
@@ -53,21 +53,25 @@ pub fn absolute_errors(
     let map = object.station_map(&frames.stations)?;
     let truth = ws.sensor_truth(session, object, frames)?;
     let reg_before = Registration::from_ingest(&truth.ingest);
-    let (mut lab, mut trk) = (Vec::new(), Vec::new());
-    for (f, t) in truth.poses.iter().enumerate() {
-        if let (Some(t), true) = (t, ok[f]) {
-            for (s, &i) in map.iter().enumerate() {
-                lab.push(t[s].0);
-                trk.push(corrected.p[i][f]);
-            }
-        }
-    }
-    let reg_after = register(&lab, &trk).ok_or_else(|| TruthError::TooFew {
+    // the registration and the clock offset refined jointly against the corrected poses
+    let track = ws.track(session)?;
+    let joint = crate::truth::joint::estimate(
+        object,
+        &track,
+        &frames.time_s,
+        &|f, s| ok[f].then(|| corrected.p[map[s]][f]),
+        truth.ingest.offset_s,
+        &reg_before,
+    )
+    .ok_or_else(|| TruthError::TooFew {
         session: session.id.clone(),
-        frames: lab.len() / map.len().max(1),
+        frames: (0..frames.len()).filter(|&f| ok[f] && truth.poses[f].is_some()).count(),
     })?;
+    let reg_after = joint.registration.clone();
+    let truth_after = crate::truth::track::sensor_truth(object, &track, &frames.time_s, joint.offset_s);
     let errors = absolute::absolute_errors(
         &truth.poses,
+        &truth_after,
         &|f, s| (frames.p[map[s]][f], frames.q[map[s]][f]),
         &|f, s| ok[f].then(|| (corrected.p[map[s]][f], corrected.q[map[s]][f])),
         &reg_before,
@@ -84,7 +88,12 @@ pub fn absolute_errors(
         let v: Vec<f64> = errors.iter().map(g).filter(|x| !x.is_nan()).collect();
         v.iter().sum::<f64>() / v.len().max(1) as f64
     };
-    let centroid = lab.iter().sum::<Vec3>() / lab.len() as f64;
+    let lab: Vec<Vec3> = truth_after
+        .iter()
+        .flatten()
+        .flat_map(|t| t.iter().map(|x| x.0))
+        .collect();
+    let centroid = lab.iter().sum::<Vec3>() / lab.len().max(1) as f64;
     let report = TruthReport {
         offset_s: truth.ingest.offset_s,
         offset_uncertainty_s: truth.ingest.offset_uncertainty_s,
@@ -93,6 +102,10 @@ pub fn absolute_errors(
             .norm(),
         registration: reg_before,
         refined: reg_after,
+        refined_offset_s: joint.offset_s,
+        refined_offset_uncertainty_s: joint.offset_uncertainty_s,
+        refined_rotation_uncertainty_deg: joint.rotation_uncertainty_deg,
+        refined_translation_uncertainty_mm: joint.translation_uncertainty_mm,
         frames: frames.len(),
         frames_with_truth: truth.poses.iter().filter(|t| t.is_some()).count(),
         mean_position_mm: [mean(&|e| e.position_mm[0]), mean(&|e| e.position_mm[1])],

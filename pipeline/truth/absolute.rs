@@ -47,9 +47,11 @@ pub struct AbsoluteError {
 }
 
 /// The absolute errors of `before` and `after` poses (`[frame][sensor]`) against the
-/// truth (`[frame][sensor]`, lab frame), registered by `reg_before` and `reg_after`.
+/// truth (`[frame][sensor]`, lab frame) registered by `reg_before`, and against the truth
+/// at the refined clock offset (`truth_after`) registered by `reg_after`.
 pub fn absolute_errors(
     truth: &[Option<Vec<(Vec3, Quat)>>],
+    truth_after: &[Option<Vec<(Vec3, Quat)>>],
     before: &dyn Fn(usize, usize) -> (Vec3, Quat),
     after: &dyn Fn(usize, usize) -> Option<(Vec3, Quat)>,
     reg_before: &Registration,
@@ -61,12 +63,12 @@ pub fn absolute_errors(
         for (s, (tp, tq)) in t.iter().enumerate() {
             let (bp, bq) = before(f, s);
             let (rp, rq) = reg_before.map(tp, tq);
-            let (pa, qa) = match after(f, s) {
-                Some((ap, aq)) => {
-                    let (rp2, rq2) = reg_after.map(tp, tq);
+            let (pa, qa) = match (after(f, s), &truth_after[f]) {
+                (Some((ap, aq)), Some(ta)) => {
+                    let (rp2, rq2) = reg_after.map(&ta[s].0, &ta[s].1);
                     ((ap - rp2).norm(), angle_deg(&(aq * rq2.inverse())))
                 }
-                None => (f64::NAN, f64::NAN),
+                _ => (f64::NAN, f64::NAN),
             };
             out.push(AbsoluteError {
                 frame: f,
@@ -158,6 +160,12 @@ pub struct TruthReport {
     /// constants leave (nearly nothing when they were fixed from the truth, `constants.method:
     /// truth`; the unobservable rigid motion of METHOD.md 5.4 otherwise).
     pub refined: Registration,
+    /// The clock offset refined with it (`truth::joint`), s, and the standard errors of
+    /// the refined offset (s), rotation (°) and translation (mm) by a block jackknife.
+    pub refined_offset_s: f64,
+    pub refined_offset_uncertainty_s: f64,
+    pub refined_rotation_uncertainty_deg: f64,
+    pub refined_translation_uncertainty_mm: f64,
     /// Between the two: rotation (°) and displacement at the centroid of the session's
     /// true sensor positions (mm).
     pub refinement_deg: f64,
