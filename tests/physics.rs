@@ -97,6 +97,23 @@ fn run_before_after(scene: &Scene, dir: &Path, seed: u64, fit: &str) -> ((f64, f
     (before, after, model)
 }
 
+/// Runs `configs/NAME.yaml` with its outputs in `out`.
+fn run_config(dir: &Path, name: &str, out: &Path) {
+    let config = crate::util::repo().join(format!("configs/{name}.yaml"));
+    let r = pipeline(
+        dir,
+        &[
+            "run",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--progress",
+            "none",
+        ],
+    );
+    assert_eq!(r.code, 0, "{}", r.all());
+}
+
 /// The refined object of a model file.
 fn refined(model: &serde_json::Value) -> Object {
     let nominal = tetrahedron(200.0);
@@ -223,19 +240,7 @@ fn coil_errors_are_corrected_by_the_sensor_terms_on_an_unseen_scene() {
 fn the_sample_mounting_errors_are_refined_within_their_standard_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let config = crate::util::repo().join("configs/errors-mounting.yaml");
-    let r = pipeline(
-        dir.path(),
-        &[
-            "run",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--progress",
-            "none",
-        ],
-    );
-    assert_eq!(r.code, 0, "{}", r.all());
+    run_config(dir.path(), "errors-mounting", &out);
     let model: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("variants/refine/model.json")).unwrap()).unwrap();
     let object = refined(&model);
@@ -279,19 +284,7 @@ fn the_sample_coil_errors_are_estimated_and_applied_by_station() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let out = d.join("out");
-    let config = crate::util::repo().join("configs/errors-coil.yaml");
-    let r = pipeline(
-        d,
-        &[
-            "run",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--progress",
-            "none",
-        ],
-    );
-    assert_eq!(r.code, 0, "{}", r.all());
+    run_config(d, "errors-coil", &out);
     let model_path = out.join("variants/both/model.json");
     let model: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&model_path).unwrap()).unwrap();
     let mut scene = Scene::default_scene();

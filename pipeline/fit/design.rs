@@ -196,6 +196,19 @@ impl Prepared {
         }
     }
 
+    /// The row writer of a block's gradient rows without weights (the scores' and the
+    /// cross products' unreduced rows).
+    fn unweighted_gradient_rows<'a>(&'a self, block: &'a Block) -> Rows<'a> {
+        Rows {
+            prep: self,
+            block,
+            reduced: false,
+            sqrt_w: None,
+            shared: None,
+            grad: vec![0.0; self.r],
+        }
+    }
+
     /// `diag(√w) Δ` of frame `f` (pairs × sensors).
     fn incidence(&self, f: usize, sqrt_w: Option<&[f64]>) -> Vec<Vec<f64>> {
         let np = self.npairs();
@@ -469,14 +482,7 @@ impl Prepared {
         // `Φᵀ` and `Hᵀ` of a chunk of frames, one contiguous column a row of the design;
         // the chunks in parallel, summed in their order (the same bits on any threads)
         let chunk = |frames: &[usize]| {
-            let mut rows = Rows {
-                prep: self,
-                block,
-                reduced: false,
-                sqrt_w: None,
-                shared: None,
-                grad: vec![0.0; r],
-            };
+            let mut rows = self.unweighted_gradient_rows(block);
             let (mut phi, mut buf, mut e) = (Vec::new(), vec![0.0; np * ncols], Vec::new());
             let nrows = frames.len() * per_frame;
             let (mut ut, mut ht) = (vec![0.0; nrows * ncols], vec![0.0; nrows * 3 * n]);
@@ -554,14 +560,7 @@ impl Prepared {
             .frames
             .par_chunks(per_block.max(1))
             .map(|frames| {
-                let mut rows = Rows {
-                    prep: self,
-                    block,
-                    reduced: false,
-                    sqrt_w: None,
-                    shared: None,
-                    grad: vec![0.0; r],
-                };
+                let mut rows = self.unweighted_gradient_rows(block);
                 let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
                 let mut g = vec![[0.0; 3]; ncols];
                 if method == Method::Difference {
