@@ -31,7 +31,7 @@ use crate::truth::absolute::TruthReport;
 use crate::workspace::{SessionTables, Workspace};
 
 /// Version of the apply stage's output.
-pub const STAGE_VERSION: u32 = 5;
+pub const STAGE_VERSION: u32 = 6;
 
 /// What the apply task produced.
 #[derive(Clone, Debug, PartialEq)]
