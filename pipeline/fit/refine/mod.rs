@@ -34,6 +34,11 @@
 //! then include the stations' (`−Σ_k X_k δs_k`). A rotation's error adds the twist's
 //! (`d_s² Var(α)`, the two stages taken as independent).
 //!
+//! **Sensor terms.** With `stages.fit.sensor_terms` the same driver carries each station's
+//! coil-error terms as more extra columns, after the stations' (or alone, without
+//! `refine_object`: then one pass of the two stages suffices, the orientation stage not
+//! depending on the position one); their columns, gauge and step are [`sensors`]'s.
+//!
 //! **Refusal.** When the object's orientations do not vary, a mounting rotation or offset
 //! is exactly a linear field: the Schur complement is singular. A smallest eigenvalue below
 //! [`SEPARABLE`] of the largest (in the stations' constrained directions) is refused, with
