@@ -51,26 +51,30 @@ pub fn absolute_errors(
 ) -> Result<TruthReport, TruthError> {
     let (frames, corrected, ok) = (c.frames, c.corrected, c.ok);
     let map = object.station_map(&frames.stations)?;
-    let truth = ws.sensor_truth(session, object, frames)?;
-    let reg_before = Registration::from_ingest(&truth.ingest);
-    // the registration and the clock offset refined jointly against the corrected poses
+    // the track read once: the truth at the ingest's offset, then at the refined one
+    let ingest = ws.ingest_truth(session)?;
     let track = ws.track(session)?;
+    let truth_before = crate::truth::track::sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
+    let reg_before = Registration::from_ingest(&ingest);
+    // the registration and the clock offset refined jointly against the corrected poses
     let joint = crate::truth::joint::estimate(
         object,
         &track,
         &frames.time_s,
         &|f, s| ok[f].then(|| corrected.p[map[s]][f]),
-        truth.ingest.offset_s,
+        ingest.offset_s,
         &reg_before,
     )
     .ok_or_else(|| TruthError::TooFew {
         session: session.id.clone(),
-        frames: (0..frames.len()).filter(|&f| ok[f] && truth.poses[f].is_some()).count(),
+        frames: (0..frames.len())
+            .filter(|&f| ok[f] && truth_before[f].is_some())
+            .count(),
     })?;
     let reg_after = joint.registration.clone();
     let truth_after = crate::truth::track::sensor_truth(object, &track, &frames.time_s, joint.offset_s);
     let errors = absolute::absolute_errors(
-        &truth.poses,
+        &truth_before,
         &truth_after,
         &|f, s| (frames.p[map[s]][f], frames.q[map[s]][f]),
         &|f, s| ok[f].then(|| (corrected.p[map[s]][f], corrected.q[map[s]][f])),
@@ -95,8 +99,8 @@ pub fn absolute_errors(
         .collect();
     let centroid = lab.iter().sum::<Vec3>() / lab.len().max(1) as f64;
     let report = TruthReport {
-        offset_s: truth.ingest.offset_s,
-        offset_uncertainty_s: truth.ingest.offset_uncertainty_s,
+        offset_s: ingest.offset_s,
+        offset_uncertainty_s: ingest.offset_uncertainty_s,
         refinement_deg: angle_deg(&(reg_after.rotation() * reg_before.rotation().inverse())),
         refinement_mm: (reg_after.map(&centroid, &Quat::identity()).0 - reg_before.map(&centroid, &Quat::identity()).0)
             .norm(),
@@ -107,7 +111,7 @@ pub fn absolute_errors(
         refined_rotation_uncertainty_deg: joint.rotation_uncertainty_deg,
         refined_translation_uncertainty_mm: joint.translation_uncertainty_mm,
         frames: frames.len(),
-        frames_with_truth: truth.poses.iter().filter(|t| t.is_some()).count(),
+        frames_with_truth: truth_before.iter().filter(|t| t.is_some()).count(),
         mean_position_mm: [mean(&|e| e.position_mm[0]), mean(&|e| e.position_mm[1])],
         mean_orientation_deg: [mean(&|e| e.orientation_deg[0]), mean(&|e| e.orientation_deg[1])],
     };

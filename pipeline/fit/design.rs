@@ -370,67 +370,32 @@ impl Prepared {
         ridge: Option<(f64, bool)>,
         coefs: &Coefs,
     ) -> Mat<f64> {
-        let np = self.npairs();
-        self.rhs_many(
-            d,
-            block,
-            method,
-            1,
-            |f, out| out.copy_from_slice(&targets[f * np..(f + 1) * np]),
-            ridge,
-            coefs,
-        )
-    }
-
-    /// The right-hand sides of `n` targets at once (`3n` columns, three a target):
-    /// `value(f, out)` writes frame `f`'s values, pair-major (`out[pi · n + t]`). The ridge
-    /// rows penalise the first target's `coefs` (the others are increments' columns with
-    /// nothing there).
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn rhs_many(
-        &self,
-        d: &Design,
-        block: &Block,
-        method: Method,
-        n: usize,
-        mut value: impl FnMut(usize, &mut [Vec3]),
-        ridge: Option<(f64, bool)>,
-        coefs: &Coefs,
-    ) -> Mat<f64> {
         let (r, np) = (self.r, self.npairs());
-        let mut b = Mat::<f64>::zeros(d.rows, 3 * n);
+        let mut b = Mat::<f64>::zeros(d.rows, 3);
         let mut row = 0;
         let sw = |f: usize, pi: usize| d.sqrt_w.as_ref().map_or(1.0, |s| s[f * np + pi]);
-        let mut y = vec![Vec3::zeros(); np * n];
-        let mut acc = vec![[0.0; 3]; n];
         for (fi, &f) in block.frames.iter().enumerate() {
-            value(f, &mut y);
+            let y = &targets[f * np..(f + 1) * np];
             if method == Method::Difference {
                 let qt = &d.reductions[if d.sqrt_w.is_none() { 0 } else { fi }];
                 for qrow in qt {
-                    acc.iter_mut().for_each(|a| *a = [0.0; 3]);
-                    for pi in 0..np {
+                    let mut a = [0.0; 3];
+                    for (pi, v) in y.iter().enumerate() {
                         let w = qrow[pi] * sw(f, pi);
-                        for (a, v) in acc.iter_mut().zip(&y[pi * n..(pi + 1) * n]) {
-                            for c in 0..3 {
-                                a[c] += w * v[c];
-                            }
+                        for c in 0..3 {
+                            a[c] += w * v[c];
                         }
                     }
-                    for (t, a) in acc.iter().enumerate() {
-                        for c in 0..3 {
-                            b[(row, 3 * t + c)] = a[c];
-                        }
+                    for c in 0..3 {
+                        b[(row, c)] = a[c];
                     }
                     row += 1;
                 }
             } else {
-                for pi in 0..np {
+                for (pi, v) in y.iter().enumerate() {
                     let w = sw(f, pi);
-                    for (t, v) in y[pi * n..(pi + 1) * n].iter().enumerate() {
-                        for c in 0..3 {
-                            b[(row, 3 * t + c)] = w * v[c];
-                        }
+                    for c in 0..3 {
+                        b[(row, c)] = w * v[c];
                     }
                     row += 1;
                 }
