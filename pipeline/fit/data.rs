@@ -57,6 +57,10 @@ pub enum FitError {
     #[error("the fit failed numerically: {0}")]
     Numerical(String),
     #[error(
+        "the fit's temporary file (its factorisation of a long calibration, in the temporary directory: TMPDIR, else /tmp) could not be written or read back: {0}; free some space there, or point TMPDIR at a disk with room"
+    )]
+    Spill(String),
+    #[error(
         "fit.refine_object needs an object of at least 3 stations ({stations} here): with fewer the mounting cannot be told from the field"
     )]
     RefineNeedsStations { stations: usize },
@@ -83,6 +87,13 @@ pub enum FitError {
         "the fit failed numerically: model selection: no candidate could be fitted on every fold (first: {first}); lower the degrees, add ridge candidates or record more frames"
     )]
     NoCandidate { first: String },
+}
+
+impl FitError {
+    /// The error of the fit's temporary file ([`FitError::Spill`]).
+    pub(crate) fn spill(e: std::io::Error) -> FitError {
+        FitError::Spill(e.to_string())
+    }
 }
 
 /// The fitted zones and the fit's diagnostics.

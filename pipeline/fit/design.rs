@@ -75,6 +75,9 @@ enum Factor {
     },
 }
 
+/// Frames whose basis values the scores evaluate at a time (about 1 MB of them).
+const SCORE_FRAMES: usize = 1024;
+
 /// Rows of the design built (and factored) at a time: the whole matrix never exists at once.
 const DESIGN_BLOCK: usize = 8192;
 
@@ -316,7 +319,7 @@ impl Prepared {
                 for i in 0..chunks.len() {
                     next.clear();
                     let following = chunks.get(i + 1);
-                    rayon::join(
+                    let (pushed, ()) = rayon::join(
                         || qr.push(&cur),
                         || {
                             if let Some(c) = following {
@@ -324,9 +327,10 @@ impl Prepared {
                             }
                         },
                     );
+                    pushed.map_err(FitError::spill)?;
                     std::mem::swap(&mut cur, &mut next);
                 }
-                qr.push(&ridge_rows);
+                qr.push(&ridge_rows).map_err(FitError::spill)?;
                 let sv = qr.r().singular_values().map_err(|e| numerical(&e))?;
                 let n = qr.rows();
                 (Factor::Qr(qr), sv, n)
@@ -528,30 +532,37 @@ impl Prepared {
                 let mut rows = self.unweighted_gradient_rows(block);
                 let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
                 let mut g = vec![[0.0; 3]; ncols];
-                if method == Method::Difference {
-                    self.basis_of_frames(frames, &mut phi);
-                }
-                for (fi, &f) in frames.iter().enumerate() {
-                    let yf = &y[f * np..(f + 1) * np];
+                // difference rows: per component, the columns' sums (`gc[c][column]`), each
+                // summed over the sensors in their order as `g` would be
+                let mut gc = [vec![0.0; ncols], vec![0.0; ncols], vec![0.0; ncols]];
+                let mut h = vec![[0.0; 3]; k];
+                for part in frames.chunks(SCORE_FRAMES) {
                     if method == Method::Difference {
-                        let mut h = vec![[0.0; 3]; k];
-                        for (pi, pr) in self.pairs.iter().enumerate() {
-                            for c in 0..3 {
-                                h[pr.i][c] -= w(f, pi) * yf[pi][c];
-                                h[pr.j][c] += w(f, pi) * yf[pi][c];
-                            }
-                        }
-                        for (s, hs) in h.iter().enumerate() {
-                            let z = self.zone[f * k + s];
-                            let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
-                            let ph = &phi[(fi * k + s) * r..(fi * k + s + 1) * r];
-                            for t in sk..r {
+                        self.basis_of_frames(part, &mut phi);
+                    }
+                    for (pf, &f) in part.iter().enumerate() {
+                        let yf = &y[f * np..(f + 1) * np];
+                        if method == Method::Difference {
+                            h.iter_mut().for_each(|x| *x = [0.0; 3]);
+                            for (pi, pr) in self.pairs.iter().enumerate() {
                                 for c in 0..3 {
-                                    g[off + t - sk][c] += ph[t] * hs[c];
+                                    h[pr.i][c] -= w(f, pi) * yf[pi][c];
+                                    h[pr.j][c] += w(f, pi) * yf[pi][c];
                                 }
                             }
+                            for (s, hs) in h.iter().enumerate() {
+                                let z = self.zone[f * k + s];
+                                let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
+                                let ph = &phi[(pf * k + s) * r + sk..(pf * k + s + 1) * r];
+                                for (c, gcc) in gc.iter_mut().enumerate() {
+                                    let hc = hs[c];
+                                    for (a, &p) in gcc[off..off + r - sk].iter_mut().zip(ph) {
+                                        *a += p * hc;
+                                    }
+                                }
+                            }
+                            continue;
                         }
-                    } else {
                         buf.iter_mut().for_each(|x| *x = 0.0);
                         rows.emit_gradients(f, &mut buf);
                         for (pi, row) in buf.chunks_exact(ncols).enumerate() {
@@ -561,6 +572,11 @@ impl Prepared {
                                 }
                             }
                         }
+                    }
+                }
+                if method == Method::Difference {
+                    for (t, gt) in g.iter_mut().enumerate() {
+                        *gt = [gc[0][t], gc[1][t], gc[2][t]];
                     }
                 }
                 g
@@ -660,16 +676,19 @@ impl Design {
                         rows[i * n + j] = si * v[(j, i)];
                     }
                 }
+                // n × n values: far below the spill limit, so in memory
                 let mut qr = TallQr::new(n, s.len());
-                qr.push(&rows);
+                qr.push(&rows).expect("in memory: no file to fail");
                 qr.r()
             }
         }
     }
 
-    pub(crate) fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
+    /// The least-squares solution for each column of `b`; the error is the temporary
+    /// file's, when the Householder vectors spilled.
+    pub(crate) fn solve(&self, b: &Mat<f64>) -> Result<Mat<f64>, FitError> {
         match &self.factor {
-            Factor::Qr(qr) => qr.solve(b),
+            Factor::Qr(qr) => qr.solve(b).map_err(FitError::spill),
             Factor::Svd { u, s, v } => {
                 let smax = s.iter().cloned().fold(0.0, f64::max);
                 let mut x = Mat::<f64>::zeros(v.nrows(), b.ncols());
@@ -684,7 +703,7 @@ impl Design {
                         }
                     }
                 }
-                x
+                Ok(x)
             }
         }
     }

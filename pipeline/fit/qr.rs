@@ -12,6 +12,14 @@
 //! -- qr`). The chunks' Householder vectors are kept, so `Qᵀb` for any right-hand side is
 //! applied chunk by chunk in the order they were made.
 //!
+//! Those vectors are as large as the design itself (8 bytes a row and column: 178 MB for
+//! the 654,000 × 34 design of a four-hour calibration), the one structure of a fit that
+//! grows with its frames faster than the frames themselves. Up to [`SPILL_VALUES`] of them
+//! stay in memory; beyond that they go to an unnamed temporary file (in `TMPDIR`, removed
+//! by the system when the file is closed, even after a crash) and each `Qᵀb` reads them
+//! back a window of [`WINDOW_VALUES`] at a time, in the same order: the same values, the
+//! same bits, a bounded memory.
+//!
 //! The loops use the widest vector instructions the processor has (chosen at run time by
 //! `pulp`, with fused multiply–adds where there are some), as faer's own kernels do: the
 //! result is the same bit for bit on a given processor, whatever the number of threads, and
@@ -21,6 +29,70 @@
 /// `R`.
 pub const CHUNK: usize = 128;
 
+/// Householder vector values (f64) kept in memory before a factorisation spills them to a
+/// temporary file: 32 MiB.
+pub const SPILL_VALUES: usize = 4 << 20;
+
+/// Values written to, and read back from, the temporary file at a time: 4 MiB.
+pub const WINDOW_VALUES: usize = 1 << 19;
+
+/// The chunks' Householder vectors, in the order they were made: in memory, or (beyond
+/// `limit` values) in a temporary file followed by the values not yet written.
+struct Vectors {
+    mem: Vec<f64>,
+    file: Option<std::fs::File>,
+    /// Values in the file.
+    written: usize,
+    limit: usize,
+}
+
+impl Vectors {
+    fn push(&mut self, v: &[f64]) -> std::io::Result<()> {
+        self.mem.extend_from_slice(v);
+        if self.file.is_none() && self.mem.len() > self.limit {
+            self.file = Some(tempfile::tempfile()?);
+        }
+        if self.file.is_some() && self.mem.len() >= self.window() {
+            use std::os::unix::fs::FileExt;
+            let file = self.file.as_ref().expect("spilled");
+            file.write_all_at(bytemuck::cast_slice(&self.mem), (self.written * 8) as u64)?;
+            self.written += self.mem.len();
+            self.mem.clear();
+            self.mem.shrink_to(WINDOW_VALUES);
+        }
+        Ok(())
+    }
+
+    /// Values `start..end`: borrowed from memory, or read into `buf`.
+    fn read<'a>(&'a self, start: usize, end: usize, buf: &'a mut Vec<f64>) -> std::io::Result<&'a [f64]> {
+        let Some(file) = &self.file else {
+            return Ok(&self.mem[start..end]);
+        };
+        if start >= self.written {
+            return Ok(&self.mem[start - self.written..end - self.written]);
+        }
+        use std::os::unix::fs::FileExt;
+        buf.clear();
+        buf.resize(end - start, 0.0);
+        let from_file = end.min(self.written) - start;
+        file.read_exact_at(bytemuck::cast_slice_mut(&mut buf[..from_file]), (start * 8) as u64)?;
+        if end > self.written {
+            buf[from_file..].copy_from_slice(&self.mem[..end - self.written]);
+        }
+        Ok(&buf[..])
+    }
+
+    /// Values written or read back at a time (fewer when the limit is lower, as in tests).
+    fn window(&self) -> usize {
+        WINDOW_VALUES.min(self.limit.max(1))
+    }
+
+    /// Whether some of the values are in the temporary file.
+    fn spilled(&self) -> bool {
+        self.file.is_some()
+    }
+}
+
 /// A QR factorisation built row chunk by row chunk. `push` rows, then read [`TallQr::r`] or
 /// [`TallQr::solve`].
 pub struct TallQr {
@@ -28,7 +100,7 @@ pub struct TallQr {
     /// `R`, row-major `n × n` (the upper triangle is meaningful).
     r: Vec<f64>,
     /// Every chunk's Householder vectors, column-major within the chunk (`rows × n`).
-    v: Vec<f64>,
+    v: Vectors,
     /// Every chunk's `n` reflection coefficients.
     tau: Vec<f64>,
     /// Rows of each chunk.
@@ -41,10 +113,21 @@ pub struct TallQr {
 impl TallQr {
     /// A factorisation of `ncols` columns, with room for about `rows` rows.
     pub fn new(ncols: usize, rows: usize) -> TallQr {
+        TallQr::with_spill(ncols, rows, SPILL_VALUES)
+    }
+
+    /// The same, spilling the Householder vectors to a temporary file beyond `limit`
+    /// values.
+    pub fn with_spill(ncols: usize, rows: usize, limit: usize) -> TallQr {
         TallQr {
             n: ncols,
             r: vec![0.0; ncols * ncols],
-            v: Vec::with_capacity(rows * ncols),
+            v: Vectors {
+                mem: Vec::with_capacity((rows * ncols).min(limit + CHUNK * ncols)),
+                file: None,
+                written: 0,
+                limit,
+            },
             tau: Vec::with_capacity(rows.div_ceil(CHUNK) * ncols),
             chunk_rows: Vec::with_capacity(rows.div_ceil(CHUNK)),
             rows: 0,
@@ -57,12 +140,18 @@ impl TallQr {
         self.rows
     }
 
-    /// Factors these rows (row-major, `ncols` values per row) after the earlier ones.
-    pub fn push(&mut self, rows: &[f64]) {
+    /// Whether the Householder vectors went (in part) to a temporary file.
+    pub fn spilled(&self) -> bool {
+        self.v.spilled()
+    }
+
+    /// Factors these rows (row-major, `ncols` values per row) after the earlier ones. The
+    /// error is the temporary file's, when the vectors spill.
+    pub fn push(&mut self, rows: &[f64]) -> std::io::Result<()> {
         let n = self.n;
         assert_eq!(rows.len() % n.max(1), 0, "rows of {n} values");
         if n == 0 {
-            return;
+            return Ok(());
         }
         for chunk in rows.chunks(CHUNK * n) {
             let m = chunk.len() / n;
@@ -82,10 +171,11 @@ impl TallQr {
                 m,
                 n,
             });
-            self.v.extend_from_slice(&self.buf);
+            self.v.push(&self.buf)?;
             self.chunk_rows.push(m);
             self.rows += m;
         }
+        Ok(())
     }
 
     /// `R` (`n × n`, upper triangular).
@@ -96,7 +186,8 @@ impl TallQr {
 
     /// The least-squares solution of `A x = b` for each column of `b` (`rows × k`). A zero
     /// pivot (a column with no weight) gives a zero coefficient; rank is the caller's check.
-    pub fn solve(&self, b: &faer::Mat<f64>) -> faer::Mat<f64> {
+    /// The error is the temporary file's, when the vectors spilled.
+    pub fn solve(&self, b: &faer::Mat<f64>) -> std::io::Result<faer::Mat<f64>> {
         assert_eq!(b.nrows(), self.rows, "one right-hand side value per factored row");
         let (n, k) = (self.n, b.ncols());
         let col = |c: usize| b.col(c).try_as_col_major().expect("contiguous column").as_slice();
@@ -120,17 +211,17 @@ impl TallQr {
                     qr: self,
                     b: std::array::from_fn(|i| col(c + i)),
                     z: [z0, z1, z2, z3, z4, z5],
-                }),
+                })?,
                 [z0, z1, z2] => pulp::Arch::new().dispatch(ApplyQt {
                     qr: self,
                     b: [col(c), col(c + 1), col(c + 2)],
                     z: [z0, z1, z2],
-                }),
+                })?,
                 [z0] => pulp::Arch::new().dispatch(ApplyQt {
                     qr: self,
                     b: [col(c)],
                     z: [z0],
-                }),
+                })?,
                 _ => unreachable!("chunks of 6, 3 or 1"),
             }
             c += take;
@@ -147,7 +238,7 @@ impl TallQr {
                 x[(j, c)] = if d == 0.0 { 0.0 } else { s / d };
             }
         }
-        x
+        Ok(x)
     }
 }
 
@@ -221,34 +312,50 @@ struct ApplyQt<'a, const N: usize> {
 }
 
 impl<const N: usize> pulp::WithSimd for ApplyQt<'_, N> {
-    type Output = ();
+    type Output = std::io::Result<()>;
 
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, simd: S) {
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> std::io::Result<()> {
         let ApplyQt { qr, b, z } = self;
         let n = qr.n;
         let mut part = [[0.0; CHUNK]; N];
-        let (mut row, mut at) = (0, 0);
-        for (ci, &m) in qr.chunk_rows.iter().enumerate() {
-            for (p, col) in part.iter_mut().zip(&b) {
-                p[..m].copy_from_slice(&col[row..row + m]);
+        let mut buf = Vec::new();
+        // whole chunks at a time: all of them when the vectors are in memory, about a
+        // window's worth when they are read back from the temporary file
+        let window = if qr.v.spilled() { qr.v.window() } else { usize::MAX };
+        let (mut row, mut at, mut ci) = (0, 0, 0);
+        while ci < qr.chunk_rows.len() {
+            let (mut cj, mut end) = (ci, at);
+            while cj < qr.chunk_rows.len() && (cj == ci || end - at + qr.chunk_rows[cj] * n <= window) {
+                end += qr.chunk_rows[cj] * n;
+                cj += 1;
             }
-            let tau = &qr.tau[ci * n..(ci + 1) * n];
-            for j in 0..n {
-                if tau[j] == 0.0 {
-                    continue;
+            let vs = qr.v.read(at, end, &mut buf)?;
+            let mut local = 0;
+            for (ci, &m) in qr.chunk_rows.iter().enumerate().take(cj).skip(ci) {
+                for (p, col) in part.iter_mut().zip(&b) {
+                    p[..m].copy_from_slice(&col[row..row + m]);
                 }
-                let v = &qr.v[at + j * m..at + (j + 1) * m];
-                let d = dots(simd, part.each_ref().map(|p| &p[..m]), v);
-                let w: [f64; N] = std::array::from_fn(|c| tau[j] * (z[c][j] + d[c]));
-                for c in 0..N {
-                    z[c][j] -= w[c];
+                let tau = &qr.tau[ci * n..(ci + 1) * n];
+                for j in 0..n {
+                    if tau[j] == 0.0 {
+                        continue;
+                    }
+                    let v = &vs[local + j * m..local + (j + 1) * m];
+                    let d = dots(simd, part.each_ref().map(|p| &p[..m]), v);
+                    let w: [f64; N] = std::array::from_fn(|c| tau[j] * (z[c][j] + d[c]));
+                    for c in 0..N {
+                        z[c][j] -= w[c];
+                    }
+                    axpys(simd, w.map(|x| -x), v, part.each_mut().map(|p| &mut p[..m]));
                 }
-                axpys(simd, w.map(|x| -x), v, part.each_mut().map(|p| &mut p[..m]));
+                row += m;
+                local += m * n;
             }
-            row += m;
-            at += m * n;
+            at = end;
+            ci = cj;
         }
+        Ok(())
     }
 }
 
@@ -312,7 +419,7 @@ mod tests {
         let m = a.len() / n;
         let step = m.div_ceil(pushes);
         for part in a.chunks(step * n) {
-            qr.push(part);
+            qr.push(part).unwrap();
         }
         qr
     }
@@ -321,10 +428,10 @@ mod tests {
     fn hand_solvable_least_squares() {
         // the mean of 1, 2, 6 and a line through (0,1), (1,3), (2,5), (3,7) exactly
         let qr = factor(&[1.0, 1.0, 1.0], 1, 1);
-        let x = qr.solve(&faer::Mat::from_fn(3, 1, |i, _| [1.0, 2.0, 6.0][i]));
+        let x = qr.solve(&faer::Mat::from_fn(3, 1, |i, _| [1.0, 2.0, 6.0][i])).unwrap();
         assert!((x[(0, 0)] - 3.0).abs() < 1e-15);
         let qr = factor(&[1.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1.0, 3.0], 2, 1);
-        let x = qr.solve(&faer::Mat::from_fn(4, 1, |i, _| 1.0 + 2.0 * i as f64));
+        let x = qr.solve(&faer::Mat::from_fn(4, 1, |i, _| 1.0 + 2.0 * i as f64)).unwrap();
         assert!((x[(0, 0)] - 1.0).abs() < 1e-14 && (x[(1, 0)] - 2.0).abs() < 1e-14);
         // |R| of a column is its norm
         assert!((qr.r()[(0, 0)].abs() - 2.0).abs() < 1e-15);
@@ -341,7 +448,7 @@ mod tests {
         for pushes in [1, 3, 1000] {
             let qr = factor(&a, n, pushes);
             assert_eq!(qr.rows(), m);
-            let x = qr.solve(&b);
+            let x = qr.solve(&b).unwrap();
             for i in 0..n {
                 for c in 0..3 {
                     assert!(
@@ -369,10 +476,38 @@ mod tests {
         let qr = factor(&a, n, 2);
         assert_eq!(qr.r()[(2, 2)], 0.0);
         let b = faer::Mat::from_fn(m, 1, |i, _| a[i * n] + 2.0 * a[i * n + 3]);
-        let x = qr.solve(&b);
+        let x = qr.solve(&b).unwrap();
         let want = [1.0, 0.0, 0.0, 2.0];
         for i in 0..n {
             assert!((x[(i, 0)] - want[i]).abs() < 1e-12, "x[{i}] = {}", x[(i, 0)]);
+        }
+    }
+
+    #[test]
+    fn spilled_vectors_give_the_same_bits() {
+        // the vectors of a 1000 × 34 design (34,000 values) in memory, or beyond 1,000
+        // values in a temporary file read back about 1,000 at a time (one chunk a window;
+        // the last values still in memory), for 1, 3 and 7 right-hand sides
+        let (m, n) = (1000, 34);
+        let a = random(m, n, 11);
+        for k in [1, 3, 7] {
+            let b = faer::Mat::from_fn(m, k, |i, j| ((i * 5 + j * 7) % 13) as f64 - 6.0);
+            let mut solutions = Vec::new();
+            for limit in [SPILL_VALUES, 1000, 20_000] {
+                let mut qr = TallQr::with_spill(n, m, limit);
+                for part in a.chunks(300 * n) {
+                    qr.push(part).unwrap();
+                }
+                assert_eq!(qr.spilled(), limit < m * n, "limit {limit}");
+                solutions.push(qr.solve(&b).unwrap());
+            }
+            for x in &solutions[1..] {
+                for i in 0..n {
+                    for c in 0..k {
+                        assert_eq!(x[(i, c)].to_bits(), solutions[0][(i, c)].to_bits(), "x[{i},{c}], {k} sides");
+                    }
+                }
+            }
         }
     }
 }

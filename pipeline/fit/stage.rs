@@ -256,7 +256,7 @@ pub(crate) fn run(
     for it in 1..=params.max_iterations {
         iterations = it;
         let current = st.mine(coefs);
-        let dx = design.solve(&prep.rhs(&design, block, params.method, &y, ridge, &current));
+        let dx = design.solve(&prep.rhs(&design, block, params.method, &y, ridge, &current))?;
         let cand = st.step(&current, &dx);
         let (q_new, p_new) = match which {
             Target::Orientation => (cand.clone(), coefs.p.clone()),

@@ -162,7 +162,7 @@ impl Joint<'_> {
             }
             // the field's responses: the targets' through the factorisation, the
             // columns' from their cross products and the triangular factor
-            let sol = d.solve(&self.prep.rhs(d, b, method, lin.y, ridge, mine));
+            let sol = d.solve(&self.prep.rhs(d, b, method, lin.y, ridge, mine))?;
             let r = d.r_factor();
             let ry = &r * &sol;
             let cross = self.prep.cross_products(b, method, Some(lin.weights), m, |f, pi, out| {
