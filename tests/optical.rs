@@ -503,7 +503,11 @@ fn the_direct_fit_without_a_truth_is_refused_when_the_study_is_checked() {
 /// away, where the raw errors are millimetres) and the clock from the speed profiles; after
 /// apply both are refined jointly against the corrected poses of every frame
 /// (`truth::joint`): the one-minute validation session's offset within 2 ms of the
-/// simulator's, within three of its stated standard errors.
+/// simulator's, within three of its stated standard errors. The absolute errors after
+/// correction of the object-only fit against the direct fit, at the same degree: within
+/// 10 % at degrees 5 and 6 (asserted); degree 4, the study's, is printed (its rotation
+/// misses: the simulated field has structure beyond degree 4, which difference rows fit
+/// in gradients rather than in values).
 #[test]
 fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_the_corrected_poses() {
     let dir = tempfile::tempdir().unwrap();
@@ -536,7 +540,12 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
         .replace("../sample_sessions/val_optical.log.zst", "val.log")
         .replace("output: ../out/optical-truth", "output: out")
         // no dwell: the nearest sensors of the sweeps are 250-350 mm away
-        .replace("register_within_mm: 200 ", "register_within_mm: 350 ");
+        .replace("register_within_mm: 200 ", "register_within_mm: 350 ")
+        .replace(
+            "    set: {fit.method: direct}\n",
+            "    set: {fit.method: direct}\n  - name: object_only_5\n    set: {fit.degree: 5}\n  - name: direct_5\n    set: {fit.method: direct, fit.degree: 5}\n  - name: object_only_6\n    set: {fit.degree: 6}\n  - name: direct_6\n    set: {fit.method: direct, fit.degree: 6}\n",
+        );
+    assert!(text.contains("name: direct_6"), "the variants were added");
     std::fs::write(d.join("truth.yaml"), text).unwrap();
     let r = pipeline(d, &["run", "truth.yaml", "--progress", "none"]);
     assert_eq!(r.code, 0, "{}", r.all());
@@ -552,18 +561,41 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
         num(&t["refined_offset_s"]) - truth_offset,
         num(&t["refined_offset_uncertainty_s"]),
     );
-    let direct = report("direct", "val");
     eprintln!(
-        "no dwell, one-minute session: clock offset off by {:.2} ms at ingest (stated {:.2} ms), {:.2} ms refined (stated {:.2} ms); absolute errors after correction {:.3} mm / {:.3}° object-only, {:.3} mm / {:.3}° direct",
+        "no dwell, one-minute session: clock offset off by {:.2} ms at ingest (stated {:.2} ms), {:.2} ms refined (stated {:.2} ms)",
         ingest * 1e3,
         num(&t["offset_uncertainty_s"]) * 1e3,
         refined * 1e3,
         u * 1e3,
-        num(&t["mean_position_mm"][1]),
-        num(&t["mean_orientation_deg"][1]),
-        num(&direct["mean_position_mm"][1]),
-        num(&direct["mean_orientation_deg"][1]),
     );
     assert!(refined.abs() < 2e-3, "refined offset off by {refined} s");
     assert!(refined.abs() <= 3.0 * u.max(1e-4), "{refined} s off, stated {u} s");
+    for degree in [4, 5, 6] {
+        let suffix = if degree == 4 {
+            String::new()
+        } else {
+            format!("_{degree}")
+        };
+        let (o, d) = (
+            report(&format!("object_only{suffix}"), "val"),
+            report(&format!("direct{suffix}"), "val"),
+        );
+        let ratio = |key: &str| num(&o[key][1]) / num(&d[key][1]) - 1.0;
+        let (rp, rq) = (ratio("mean_position_mm"), ratio("mean_orientation_deg"));
+        eprintln!(
+            "no dwell, degree {degree}: absolute errors after correction {:.3} mm / {:.3}° object-only, {:.3} mm / {:.3}° direct ({:+.1} % / {:+.1} %)",
+            num(&o["mean_position_mm"][1]),
+            num(&o["mean_orientation_deg"][1]),
+            num(&d["mean_position_mm"][1]),
+            num(&d["mean_orientation_deg"][1]),
+            100.0 * rp,
+            100.0 * rq
+        );
+        if degree > 4 {
+            assert!(
+                rp <= 0.10 && rq <= 0.10,
+                "degree {degree}: object-only {rp:+.3} / {rq:+.3} of direct"
+            );
+        }
+    }
 }

@@ -431,7 +431,9 @@ mod tests {
         let x = qr.solve(&faer::Mat::from_fn(3, 1, |i, _| [1.0, 2.0, 6.0][i])).unwrap();
         assert!((x[(0, 0)] - 3.0).abs() < 1e-15);
         let qr = factor(&[1.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1.0, 3.0], 2, 1);
-        let x = qr.solve(&faer::Mat::from_fn(4, 1, |i, _| 1.0 + 2.0 * i as f64)).unwrap();
+        let x = qr
+            .solve(&faer::Mat::from_fn(4, 1, |i, _| 1.0 + 2.0 * i as f64))
+            .unwrap();
         assert!((x[(0, 0)] - 1.0).abs() < 1e-14 && (x[(1, 0)] - 2.0).abs() < 1e-14);
         // |R| of a column is its norm
         assert!((qr.r()[(0, 0)].abs() - 2.0).abs() < 1e-15);
@@ -504,7 +506,11 @@ mod tests {
             for x in &solutions[1..] {
                 for i in 0..n {
                     for c in 0..k {
-                        assert_eq!(x[(i, c)].to_bits(), solutions[0][(i, c)].to_bits(), "x[{i},{c}], {k} sides");
+                        assert_eq!(
+                            x[(i, c)].to_bits(),
+                            solutions[0][(i, c)].to_bits(),
+                            "x[{i},{c}], {k} sides"
+                        );
                     }
                 }
             }
