@@ -83,22 +83,29 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("qr");
     g.sample_size(10);
     g.throughput(Throughput::Elements((2 * m * n * n) as u64));
-    g.bench_function("300000x34/factor/ours", |bch| {
-        bch.iter(|| {
-            let mut qr = TallQr::new(n, m);
-            for part in a.chunks(8192 * n) {
-                qr.push(part);
-            }
-            qr
-        })
+    // ours with the Householder vectors in memory (the kernel), and as a fit of this size
+    // keeps them: beyond 32 MiB in a temporary file
+    let factor = |limit: usize| {
+        let mut qr = TallQr::with_spill(n, m, limit);
+        for part in a.chunks(8192 * n) {
+            qr.push(part).unwrap();
+        }
+        qr
+    };
+    g.bench_function("300000x34/factor/ours", |bch| bch.iter(|| factor(usize::MAX)));
+    g.bench_function("300000x34/factor/ours-spilled", |bch| {
+        bch.iter(|| factor(pipeline::fit::qr::SPILL_VALUES))
     });
     g.bench_function("300000x34/factor/faer", |bch| {
         bch.iter(|| faer::MatRef::from_row_major_slice(&a, m, n).qr())
     });
-    let mut qr = TallQr::new(n, m);
-    qr.push(&a);
+    let (qr, spilled) = (factor(usize::MAX), factor(pipeline::fit::qr::SPILL_VALUES));
+    assert!(spilled.spilled() && !qr.spilled());
     g.throughput(Throughput::Elements((4 * m * n * 3) as u64));
-    g.bench_function("300000x34/solve3/ours", |bch| bch.iter(|| qr.solve(&b)));
+    g.bench_function("300000x34/solve3/ours", |bch| bch.iter(|| qr.solve(&b).unwrap()));
+    g.bench_function("300000x34/solve3/ours-spilled", |bch| {
+        bch.iter(|| spilled.solve(&b).unwrap())
+    });
     g.finish();
 
     // apply: one model, a million records

@@ -41,6 +41,8 @@ pub const WINDOW_VALUES: usize = 1 << 19;
 struct Vectors {
     mem: Vec<f64>,
     file: Option<std::fs::File>,
+    /// Where the file goes (none: the system's temporary directory).
+    dir: Option<std::path::PathBuf>,
     /// Values in the file.
     written: usize,
     limit: usize,
@@ -50,11 +52,14 @@ impl Vectors {
     fn push(&mut self, v: &[f64]) -> std::io::Result<()> {
         self.mem.extend_from_slice(v);
         if self.file.is_none() && self.mem.len() > self.limit {
-            self.file = Some(tempfile::tempfile()?);
+            self.file = Some(match &self.dir {
+                Some(d) => tempfile::tempfile_in(d)?,
+                None => tempfile::tempfile()?,
+            });
         }
-        if self.file.is_some() && self.mem.len() >= self.window() {
+        let window = self.window();
+        if let Some(file) = self.file.as_ref().filter(|_| self.mem.len() >= window) {
             use std::os::unix::fs::FileExt;
-            let file = self.file.as_ref().expect("spilled");
             file.write_all_at(bytemuck::cast_slice(&self.mem), (self.written * 8) as u64)?;
             self.written += self.mem.len();
             self.mem.clear();
@@ -119,12 +124,18 @@ impl TallQr {
     /// The same, spilling the Householder vectors to a temporary file beyond `limit`
     /// values.
     pub fn with_spill(ncols: usize, rows: usize, limit: usize) -> TallQr {
+        TallQr::with_spill_in(ncols, rows, limit, None)
+    }
+
+    /// The same, the temporary file in `dir` (none: `TMPDIR`, else `/tmp`).
+    pub fn with_spill_in(ncols: usize, rows: usize, limit: usize, dir: Option<&std::path::Path>) -> TallQr {
         TallQr {
             n: ncols,
             r: vec![0.0; ncols * ncols],
             v: Vectors {
-                mem: Vec::with_capacity((rows * ncols).min(limit + CHUNK * ncols)),
+                mem: Vec::with_capacity((rows * ncols).min(limit.saturating_add(CHUNK * ncols))),
                 file: None,
+                dir: dir.map(std::path::Path::to_path_buf),
                 written: 0,
                 limit,
             },
@@ -515,5 +526,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_temporary_directory_that_cannot_be_written_is_an_error_that_says_so() {
+        let (m, n) = (200, 10);
+        let a = random(m, n, 5);
+        let dir = std::path::Path::new("/nonexistent-pipeline-spill-dir");
+        let mut qr = TallQr::with_spill_in(n, m, 500, Some(dir));
+        let e = qr.push(&a).expect_err("no such directory");
+        let message = crate::fit::data::FitError::spill(e).to_string();
+        assert!(
+            message.contains("temporary file") && message.contains("TMPDIR"),
+            "{message}"
+        );
+        // below the limit nothing is written, so the same directory is no error
+        let mut qr = TallQr::with_spill_in(n, m, m * n, Some(dir));
+        qr.push(&a).unwrap();
+        assert!(!qr.spilled());
     }
 }
