@@ -506,23 +506,58 @@ impl pulp::WithSimd for Project<'_> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) {
-        let (oh, ot) = S::as_mut_simd_f32s(self.out);
-        for (t, &vt) in self.v.iter().enumerate() {
+        let Project { rows, stride, v, out } = self;
+        let (oh, ot) = S::as_mut_simd_f32s(out);
+        // four vectors of `out` at a time, held in registers over every term (each value
+        // summed in the terms' order, as one vector at a time would)
+        let mut start = 0;
+        while start < oh.len() {
+            let n = (oh.len() - start).min(4);
+            let group = &mut oh[start..start + n];
+            if n == 4 {
+                project_group::<S, 4>(simd, rows, stride, v, start, group.try_into().expect("4 vectors"));
+            } else {
+                for (i, o) in group.iter_mut().enumerate() {
+                    project_group::<S, 1>(simd, rows, stride, v, start + i, std::array::from_mut(o));
+                }
+            }
+            start += n;
+        }
+        let lanes = oh.len() * (std::mem::size_of::<S::f32s>() / 4);
+        for (t, &vt) in v.iter().enumerate() {
             if vt == 0.0 {
                 continue;
             }
             let vt = vt as f32;
-            let row = &self.rows[t * self.stride..(t + 1) * self.stride];
-            let (rh, rt) = S::as_simd_f32s(row);
-            let w = simd.splat_f32s(vt);
-            for (o, r) in oh.iter_mut().zip(rh) {
-                *o = simd.mul_add_e_f32s(w, *r, *o);
-            }
-            for (o, r) in ot.iter_mut().zip(rt) {
+            for (o, r) in ot.iter_mut().zip(&rows[t * stride + lanes..(t + 1) * stride]) {
                 *o += vt * *r;
             }
         }
     }
+}
+
+/// `out[i] += Σ_t v_t rows[t][at + i]` for `N` vectors of `out` from vector `at`.
+#[inline(always)]
+fn project_group<S: pulp::Simd, const N: usize>(
+    simd: S,
+    rows: &[f32],
+    stride: usize,
+    v: &[f64],
+    at: usize,
+    out: &mut [S::f32s; N],
+) {
+    let mut acc = *out;
+    for (t, &vt) in v.iter().enumerate() {
+        if vt == 0.0 {
+            continue;
+        }
+        let w = simd.splat_f32s(vt as f32);
+        let (rh, _) = S::as_simd_f32s(&rows[t * stride..(t + 1) * stride]);
+        for (a, r) in acc.iter_mut().zip(&rh[at..at + N]) {
+            *a = simd.mul_add_e_f32s(w, *r, *a);
+        }
+    }
+    *out = acc;
 }
 
 /// A model's uncertainty, ready to evaluate at poses and pairs.
