@@ -40,7 +40,9 @@ pub const WINDOW_VALUES: usize = 1 << 19;
 /// `limit` values) in a temporary file followed by the values not yet written.
 struct Vectors {
     mem: Vec<f64>,
-    file: Option<std::fs::File>,
+    /// The temporary file, once the values spilled (behind a lock: `Qᵀb` reads it through
+    /// `&self`, and a read moves its cursor).
+    file: Option<std::sync::Mutex<std::fs::File>>,
     /// Where the file goes (none: the system's temporary directory).
     dir: Option<std::path::PathBuf>,
     /// Values in the file.
@@ -50,17 +52,20 @@ struct Vectors {
 
 impl Vectors {
     fn push(&mut self, v: &[f64]) -> std::io::Result<()> {
+        use std::io::{Seek, SeekFrom, Write};
         self.mem.extend_from_slice(v);
         if self.file.is_none() && self.mem.len() > self.limit {
-            self.file = Some(match &self.dir {
+            let file = match &self.dir {
                 Some(d) => tempfile::tempfile_in(d)?,
                 None => tempfile::tempfile()?,
-            });
+            };
+            self.file = Some(std::sync::Mutex::new(file));
         }
         let window = self.window();
-        if let Some(file) = self.file.as_ref().filter(|_| self.mem.len() >= window) {
-            use std::os::unix::fs::FileExt;
-            file.write_all_at(bytemuck::cast_slice(&self.mem), (self.written * 8) as u64)?;
+        if let Some(file) = self.file.as_mut().filter(|_| self.mem.len() >= window) {
+            let file = file.get_mut().map_err(|_| poisoned())?;
+            file.seek(SeekFrom::Start((self.written * 8) as u64))?;
+            file.write_all(bytemuck::cast_slice(&self.mem))?;
             self.written += self.mem.len();
             self.mem.clear();
             self.mem.shrink_to(WINDOW_VALUES);
@@ -70,17 +75,21 @@ impl Vectors {
 
     /// Values `start..end`: borrowed from memory, or read into `buf`.
     fn read<'a>(&'a self, start: usize, end: usize, buf: &'a mut Vec<f64>) -> std::io::Result<&'a [f64]> {
+        use std::io::{Read, Seek, SeekFrom};
         let Some(file) = &self.file else {
             return Ok(&self.mem[start..end]);
         };
         if start >= self.written {
             return Ok(&self.mem[start - self.written..end - self.written]);
         }
-        use std::os::unix::fs::FileExt;
         buf.clear();
         buf.resize(end - start, 0.0);
         let from_file = end.min(self.written) - start;
-        file.read_exact_at(bytemuck::cast_slice_mut(&mut buf[..from_file]), (start * 8) as u64)?;
+        {
+            let mut file = file.lock().map_err(|_| poisoned())?;
+            file.seek(SeekFrom::Start((start * 8) as u64))?;
+            file.read_exact(bytemuck::cast_slice_mut(&mut buf[..from_file]))?;
+        }
         if end > self.written {
             buf[from_file..].copy_from_slice(&self.mem[..end - self.written]);
         }
@@ -96,6 +105,11 @@ impl Vectors {
     fn spilled(&self) -> bool {
         self.file.is_some()
     }
+}
+
+/// The error of a temporary file whose lock a panicking reader left behind.
+fn poisoned() -> std::io::Error {
+    std::io::Error::other("the temporary file's lock was poisoned by a panic")
 }
 
 /// A QR factorisation built row chunk by row chunk. `push` rows, then read [`TallQr::r`] or
