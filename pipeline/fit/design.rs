@@ -529,20 +529,15 @@ impl Prepared {
             .frames
             .par_chunks(per_block.max(1))
             .map(|frames| {
-                let mut rows = self.unweighted_gradient_rows(block);
-                let (mut phi, mut buf) = (Vec::new(), vec![0.0; np * ncols]);
-                let mut g = vec![[0.0; 3]; ncols];
-                // difference rows: per component, the columns' sums (`gc[c][column]`), each
-                // summed over the sensors in their order as `g` would be
-                let mut gc = [vec![0.0; ncols], vec![0.0; ncols], vec![0.0; ncols]];
-                let mut h = vec![[0.0; 3]; k];
-                for part in frames.chunks(SCORE_FRAMES) {
-                    if method == Method::Difference {
+                if method == Method::Difference {
+                    // per component, the columns' sums (`gc[c][column]`), each summed over
+                    // the sensors in their order; the basis 1,024 frames at a time
+                    let mut gc = [vec![0.0; ncols], vec![0.0; ncols], vec![0.0; ncols]];
+                    let (mut phi, mut h) = (Vec::new(), vec![[0.0; 3]; k]);
+                    for part in frames.chunks(SCORE_FRAMES) {
                         self.basis_of_frames(part, &mut phi);
-                    }
-                    for (pf, &f) in part.iter().enumerate() {
-                        let yf = &y[f * np..(f + 1) * np];
-                        if method == Method::Difference {
+                        for (pf, &f) in part.iter().enumerate() {
+                            let yf = &y[f * np..(f + 1) * np];
                             h.iter_mut().for_each(|x| *x = [0.0; 3]);
                             for (pi, pr) in self.pairs.iter().enumerate() {
                                 for c in 0..3 {
@@ -554,29 +549,29 @@ impl Prepared {
                                 let z = self.zone[f * k + s];
                                 let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
                                 let ph = &phi[(pf * k + s) * r + sk..(pf * k + s + 1) * r];
-                                for (c, gcc) in gc.iter_mut().enumerate() {
-                                    let hc = hs[c];
+                                for (gcc, &hc) in gc.iter_mut().zip(hs) {
                                     for (a, &p) in gcc[off..off + r - sk].iter_mut().zip(ph) {
                                         *a += p * hc;
                                     }
                                 }
                             }
-                            continue;
-                        }
-                        buf.iter_mut().for_each(|x| *x = 0.0);
-                        rows.emit_gradients(f, &mut buf);
-                        for (pi, row) in buf.chunks_exact(ncols).enumerate() {
-                            for (gt, a) in g.iter_mut().zip(row) {
-                                for c in 0..3 {
-                                    gt[c] += w(f, pi) * a * yf[pi][c];
-                                }
-                            }
                         }
                     }
+                    return (0..ncols).map(|t| [gc[0][t], gc[1][t], gc[2][t]]).collect();
                 }
-                if method == Method::Difference {
-                    for (t, gt) in g.iter_mut().enumerate() {
-                        *gt = [gc[0][t], gc[1][t], gc[2][t]];
+                let mut rows = self.unweighted_gradient_rows(block);
+                let mut buf = vec![0.0; np * ncols];
+                let mut g = vec![[0.0; 3]; ncols];
+                for &f in frames {
+                    let yf = &y[f * np..(f + 1) * np];
+                    buf.iter_mut().for_each(|x| *x = 0.0);
+                    rows.emit_gradients(f, &mut buf);
+                    for (pi, row) in buf.chunks_exact(ncols).enumerate() {
+                        for (gt, a) in g.iter_mut().zip(row) {
+                            for c in 0..3 {
+                                gt[c] += w(f, pi) * a * yf[pi][c];
+                            }
+                        }
                     }
                 }
                 g
@@ -676,8 +671,8 @@ impl Design {
                         rows[i * n + j] = si * v[(j, i)];
                     }
                 }
-                // n × n values: far below the spill limit, so in memory
-                let mut qr = TallQr::new(n, s.len());
+                // n × n values, never spilled: no file to fail
+                let mut qr = TallQr::with_spill(n, s.len(), usize::MAX);
                 qr.push(&rows).expect("in memory: no file to fail");
                 qr.r()
             }
