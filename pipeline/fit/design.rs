@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::common::geometry::Vec3;
 use crate::fit::config::{Method, Solver};
 use crate::fit::data::FitError;
-use crate::fit::prepare::{Block, Prepared};
+use crate::fit::prepare::{Block, Prepared, fold_len};
 use crate::fit::qr::TallQr;
 use crate::model::basis::LANES;
 
@@ -302,12 +302,19 @@ impl Prepared {
                 );
             }
         };
+        let fold_grams = std::cell::OnceCell::new();
         let (factor, singular_values, n) = match solver {
             Solver::Qr => {
                 let mut qr = TallQr::new(ncols, block.frames.len() * per_frame + ridge_rows.len() / ncols);
                 // the next block's rows are built while this one is factored (on another
                 // thread when there is one): the same rows, pushed in the same order
-                let chunks: Vec<&[usize]> = block.frames.chunks(DESIGN_BLOCK.div_ceil(per_frame)).collect();
+                let per_chunk = DESIGN_BLOCK.div_ceil(per_frame);
+                let chunks: Vec<&[usize]> = block.frames.chunks(per_chunk).collect();
+                // with uniform weights (the design the covariance will use), the jackknife
+                // folds' Gram matrices from the same rows, on the thread that builds them
+                let mut grams = weights
+                    .is_none()
+                    .then(|| FoldGrams::new(block.frames.len(), per_frame, ncols));
                 let (mut cur, mut next) = (
                     Vec::with_capacity(DESIGN_BLOCK * ncols),
                     Vec::with_capacity(DESIGN_BLOCK * ncols),
@@ -315,6 +322,9 @@ impl Prepared {
                 let mut phi = Vec::new();
                 if let Some(first) = chunks.first() {
                     emit(first, &mut cur, &mut phi);
+                    if let Some(g) = &mut grams {
+                        g.add(0, &cur);
+                    }
                 }
                 for i in 0..chunks.len() {
                     next.clear();
@@ -324,6 +334,9 @@ impl Prepared {
                         || {
                             if let Some(c) = following {
                                 emit(c, &mut next, &mut phi);
+                                if let Some(g) = &mut grams {
+                                    g.add((i + 1) * per_chunk, &next);
+                                }
                             }
                         },
                     );
@@ -331,6 +344,9 @@ impl Prepared {
                     std::mem::swap(&mut cur, &mut next);
                 }
                 qr.push(&ridge_rows).map_err(FitError::spill)?;
+                if let Some(g) = grams {
+                    let _ = fold_grams.set(g.finish());
+                }
                 let sv = qr.r().singular_values().map_err(|e| numerical(&e))?;
                 let n = qr.rows();
                 (Factor::Qr(qr), sv, n)
@@ -359,7 +375,7 @@ impl Prepared {
             reductions,
             sqrt_w,
             rows: n,
-            fold_grams: std::cell::OnceCell::new(),
+            fold_grams,
         })
     }
 
@@ -621,15 +637,65 @@ impl Prepared {
                         g: &mut g,
                     });
                 }
-                // the lower triangle from the upper
-                for a in 0..n {
-                    for b in 0..a {
-                        g[a * n + b] = g[b * n + a];
-                    }
-                }
+                lower_from_upper(&mut g, n);
                 g
             })
             .collect()
+    }
+}
+
+/// The jackknife folds' Gram matrices (`fold_len` frames each, in the block's order)
+/// summed as the design's rows are built: the rows of [`Prepared::fold_grams`], added by
+/// the same kernel in the same order, so the same bits.
+struct FoldGrams {
+    per_fold: usize,
+    /// Values of a frame's rows.
+    frame_values: usize,
+    n: usize,
+    grams: Vec<Vec<f64>>,
+}
+
+impl FoldGrams {
+    fn new(frames: usize, per_frame: usize, n: usize) -> FoldGrams {
+        let per_fold = fold_len(frames);
+        FoldGrams {
+            per_fold,
+            frame_values: per_frame * n,
+            n,
+            grams: vec![vec![0.0; n * n]; frames.div_ceil(per_fold)],
+        }
+    }
+
+    /// The rows of the block's frames from position `start` on.
+    fn add(&mut self, start: usize, rows: &[f64]) {
+        let end = start + rows.len() / self.frame_values;
+        let mut at = start;
+        while at < end {
+            let fold = at / self.per_fold;
+            let to = ((fold + 1) * self.per_fold).min(end);
+            pulp::Arch::new().dispatch(Syrk {
+                rows: &rows[(at - start) * self.frame_values..(to - start) * self.frame_values],
+                n: self.n,
+                g: &mut self.grams[fold],
+            });
+            at = to;
+        }
+    }
+
+    fn finish(mut self) -> Vec<Vec<f64>> {
+        for g in &mut self.grams {
+            lower_from_upper(g, self.n);
+        }
+        self.grams
+    }
+}
+
+/// The lower triangle of `g` (`n × n`, row-major) from its upper.
+fn lower_from_upper(g: &mut [f64], n: usize) {
+    for a in 0..n {
+        for b in 0..a {
+            g[a * n + b] = g[b * n + a];
+        }
     }
 }
 

@@ -10,6 +10,15 @@ use crate::fit::data::{FitData, FitError};
 use crate::model::basis::{Basis, LANES, term_count};
 use crate::model::file::{Field3, ModelZone};
 
+/// Folds of the jackknife (ARCHITECTURE.md says how it was chosen): contiguous runs of a
+/// block's frames, [`fold_len`] each (the last may be shorter).
+pub const FOLDS: usize = 10;
+
+/// Frames of each jackknife fold of a block of `frames` frames.
+pub(crate) fn fold_len(frames: usize) -> usize {
+    frames.div_ceil(FOLDS).max(1)
+}
+
 /// One least-squares problem: the zones it solves for and where their columns are.
 pub(crate) struct Block {
     pub(crate) zones: Vec<usize>,

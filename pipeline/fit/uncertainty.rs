@@ -24,7 +24,7 @@ use crate::common::object::{Object, Pair};
 use crate::fit::config::Method;
 use crate::fit::data::{FieldCovariance, FitData};
 use crate::fit::design::Design;
-use crate::fit::prepare::{Block, Prepared};
+use crate::fit::prepare::{Block, Prepared, fold_len};
 use crate::model::coverage::{Grid, squared_distances};
 use crate::model::file::CompiledModel;
 use crate::model::uncertainty::{
@@ -33,8 +33,6 @@ use crate::model::uncertainty::{
 };
 use rayon::prelude::*;
 
-/// Folds of the jackknife (ARCHITECTURE.md says how it was chosen).
-pub const FOLDS: usize = 10;
 /// Cell edge of the calibration coverage, mm.
 pub const COVERAGE_CELL_MM: f64 = 10.0;
 /// Width of the noise model's distance bins, mm, and the fewest pairs a bin holds (a
@@ -100,7 +98,7 @@ pub(crate) fn block_covariance(
     weights: Option<&[f64]>,
 ) -> BlockCovariance {
     let n = block.ncols;
-    let per = block.frames.len().div_ceil(FOLDS).max(1);
+    let per = fold_len(block.frames.len());
     let folds: Vec<&[usize]> = block.frames.chunks(per).collect();
     let scores = prep.scores(block, method, weights, y, per);
     let grams = design
@@ -325,7 +323,7 @@ pub fn widening(
         let (Some(pos), Some(ori)) = (cov.position.get(b), cov.orientation.get(b)) else {
             continue;
         };
-        let per = frames.len().div_ceil(FOLDS).max(1);
+        let per = fold_len(frames.len());
         let folds: Vec<&[usize]> = frames.chunks(per).collect();
         let scale = ((folds.len().saturating_sub(1)) as f64 / folds.len().max(1) as f64).sqrt();
         let stride = (frames.len() / HELD_OUT_FRAMES).max(1);
@@ -649,6 +647,7 @@ pub fn coverage(data: &FitData) -> Coverage {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fit::prepare::FOLDS;
 
     #[test]
     fn growth_recovers_a_power_law_and_is_clamped() {
@@ -704,6 +703,37 @@ mod tests {
         assert!((b[0] + 0.5).abs() < 1e-12 && (b[1] - 2.0).abs() < 1e-12, "{b:?}");
         let mut singular = vec![1.0, 1.0, 1.0, 1.0];
         assert!(cholesky(&mut singular, 2, &[1.0, 1.0]).is_none());
+    }
+
+    /// The design with uniform weights sums its folds' Gram matrices as it builds its rows
+    /// (folds cut across its chunks of rows here: 9,001 frames, folds of 901, chunks of
+    /// 2,731): the very bits of the matrices built from the rows again, which the
+    /// covariance used before; a weighted design leaves them to be built so.
+    #[test]
+    fn the_designs_fold_grams_are_those_of_its_rows_built_again() {
+        use crate::fit::config::{FitParams, Method, Solver};
+        use crate::fit::prepare::{blocks, fold_len, prepare};
+        use crate::fit::solve::tests::{poses, synthetic, tetra};
+        use crate::model::basis::BasisKind;
+        for (method, frames) in [(Method::Difference, 9001), (Method::Gradient, 3001)] {
+            let (_, data) = synthetic(BasisKind::Legendre, 3, vec![], &poses(frames, 17, 250.0, 700.0), 3);
+            let params = FitParams {
+                method,
+                ..FitParams::default_for(3)
+            };
+            let prep = prepare(&tetra(), &data, &params).unwrap();
+            let block = &blocks(&prep, &params).unwrap()[0];
+            let folds: Vec<&[usize]> = block.frames.chunks(fold_len(block.frames.len())).collect();
+            let design = prep.design(block, method, None, None, Solver::Qr).unwrap();
+            let built = design.fold_grams.get().expect("summed with the rows");
+            let again = prep.fold_grams(block, method, None, &folds);
+            assert_eq!(built.len(), FOLDS);
+            let bits = |g: &Vec<Vec<f64>>| g.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(built), bits(&again), "{method:?}");
+            let w = vec![1.0; frames * prep.npairs()];
+            let weighted = prep.design(block, method, Some(&w), None, Solver::Qr).unwrap();
+            assert!(weighted.fold_grams.get().is_none());
+        }
     }
 
     /// The record bound covers the correction's own error 95 % of the time, on an exact

@@ -52,11 +52,11 @@ use crate::fit::config::FitParams;
 use crate::fit::data::{FieldCovariance, FitData, FitError, Fitted};
 use crate::fit::design::{Coefs, Design};
 use crate::fit::field::{Target, field_values, targets_and_slopes};
-use crate::fit::prepare::{Block, Prepared};
+use crate::fit::prepare::{Block, Prepared, fold_len};
 use crate::fit::stage::{
     FieldCoefs, check_rank, fix_constants, huber_weights, merge, objective, penalty, residual_rms, stage_ridge, step,
 };
-use crate::fit::uncertainty::{FOLDS, block_covariance};
+use crate::fit::uncertainty::block_covariance;
 use crate::model::file::StageReport;
 use crate::model::uncertainty::BlockCovariance;
 
@@ -607,7 +607,7 @@ impl Joint<'_> {
         let mut station_folds = Vec::new();
         for ((b, d), x) in self.blocks.iter().zip(&w.designs).zip(&sys.x) {
             let mut cov = block_covariance(&self.prep, b, self.params.method, d, &y, weights);
-            let per = b.frames.len().div_ceil(FOLDS).max(1);
+            let per = fold_len(b.frames.len());
             let scores = self.prep.scores(b, self.params.method, weights, &y, per);
             let folds = scores.len();
             let scale = ((folds.saturating_sub(1)) as f64 / folds.max(1) as f64).sqrt();

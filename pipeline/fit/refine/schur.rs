@@ -18,8 +18,8 @@ use crate::common::geometry::Vec3;
 use crate::fit::data::FitError;
 use crate::fit::design::Design;
 use crate::fit::field::Target;
+use crate::fit::prepare::fold_len;
 use crate::fit::stage::stage_ridge;
-use crate::fit::uncertainty::FOLDS;
 
 use super::Joint;
 use super::sensors::COMPONENTS;
@@ -130,7 +130,7 @@ impl Joint<'_> {
         for (b, d) in self.blocks.iter().zip(designs) {
             // the full-space products over the block's pairs, fold by fold in parallel,
             // summed in the folds' order (the same bits on any number of threads)
-            let per = b.frames.len().div_ceil(FOLDS).max(1);
+            let per = fold_len(b.frames.len());
             let folds: Vec<(Vec<f64>, Vec<f64>)> = b
                 .frames
                 .par_chunks(per)
