@@ -260,15 +260,23 @@ pub enum UncertaintyError {
     Widening(usize),
 }
 
-/// The `q` quantile (type 7) of `v`, which it sorts.
+/// The `q` quantile (type 7) of `v`, which it reorders: the two order statistics around
+/// `q` (in `f64::total_cmp`'s order) are found by selection, in linear time — the values
+/// a sort would put there, so the same quantile to the bit.
 pub fn quantile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(f64::total_cmp);
     let h = (v.len() - 1) as f64 * q;
     let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-    v[lo] + (h - lo as f64) * (v[hi] - v[lo])
+    let (_, a, right) = v.select_nth_unstable_by(lo, f64::total_cmp);
+    let a = *a;
+    let b = if hi > lo {
+        right.iter().copied().min_by(f64::total_cmp).unwrap_or(a)
+    } else {
+        a
+    };
+    a + (h - lo as f64) * (b - a)
 }
 
 /// The 95 % bound of `|e|` for `e` normal with independent components of variances `v`.
