@@ -66,17 +66,26 @@ fn quantiles(v: &mut [f64], q: [f64; 2]) -> [f64; 2] {
 
 /// The statistics of `v` (NaN values are ignored).
 pub fn stats(v: &[f64]) -> Stats {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+    // one pass copies the values (for the quantiles' selection) and sums them, their
+    // squares and their maximum, each in the values' order from `Sum`'s `-0.0`: the same
+    // bits as a pass for each
+    let mut s: Vec<f64> = Vec::with_capacity(v.len());
+    let (mut sum, mut squares, mut max) = (-0.0, -0.0, f64::NAN);
+    for &x in v.iter().filter(|x| !x.is_nan()) {
+        s.push(x);
+        sum += x;
+        squares += x * x;
+        max = f64::max(max, x);
+    }
     let n = s.len();
     let nf = n as f64;
-    let mean = s.iter().sum::<f64>() / nf;
+    let mean = sum / nf;
     let sd = if n > 1 {
         (s.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
     } else {
         f64::NAN
     };
-    let rms = (s.iter().map(|x| x * x).sum::<f64>() / nf).sqrt();
-    let max = s.iter().copied().fold(f64::NAN, f64::max);
+    let rms = (squares / nf).sqrt();
     let [median, p95] = quantiles(&mut s, [0.5, 0.95]);
     Stats {
         n,
@@ -591,6 +600,35 @@ mod tests {
         assert_eq!(s.median, 2.5);
         assert!((s.p95 - 3.85).abs() < 1e-12); // numpy.percentile([1,2,3,4], 95)
         assert_eq!(s.max, 4.0);
+    }
+
+    /// The one-pass sums are those of a pass for each (`Iterator::sum`, `fold(NaN, max)`),
+    /// to the bit, NaN values left out.
+    #[test]
+    fn one_pass_statistics_are_those_of_a_pass_each() {
+        let mut rng = crate::common::random::Rng::new(8);
+        for n in [1usize, 2, 7, 1000, 4099] {
+            let v: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i % 13 == 5 {
+                        f64::NAN
+                    } else {
+                        rng.range(0.0, 9.0).powi(3)
+                    }
+                })
+                .collect();
+            let s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+            let nf = s.len() as f64;
+            let got = stats(&v);
+            assert_eq!(got.n, s.len());
+            assert_eq!(got.mean.to_bits(), (s.iter().sum::<f64>() / nf).to_bits());
+            assert_eq!(
+                got.rms.to_bits(),
+                (s.iter().map(|x| x * x).sum::<f64>() / nf).sqrt().to_bits()
+            );
+            assert_eq!(got.max.to_bits(), s.iter().copied().fold(f64::NAN, f64::max).to_bits());
+        }
+        assert_eq!(stats(&[-0.0]).mean.to_bits(), (-0.0f64).to_bits());
     }
 
     #[test]
