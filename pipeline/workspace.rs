@@ -240,9 +240,13 @@ impl<'w> SessionTables<'w> {
         )
     }
 
-    /// Chunk `j`'s frame index (`frames.parquet`).
+    /// Chunk `j`'s frame index (`frames.parquet`; not its `session` strings, which nothing
+    /// reads: a string a row to allocate and free).
     pub fn index(&self, j: usize) -> Result<FrameIndex, IoError> {
-        let t = self.frames.read(Some(&[j]), None, &[])?;
+        let mut columns = vec!["frame".to_string(), "time_s".to_string()];
+        columns.extend(self.session.tracker.stations.iter().map(|s| format!("s{s}_record")));
+        let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
+        let t = self.frames.read(Some(&[j]), Some(&columns), &[])?;
         crate::ingest::frames::from_table(&t, &self.session.tracker.stations)
             .map_err(|e| IoError::decode(self.frames.path(), e))
     }
