@@ -12,7 +12,9 @@ use pipeline::config::raw::{RawFormat, RawLengthUnit};
 use pipeline::io::parquet::read::read_table;
 use pipeline::simulate::session::{Defects, Protocol, Scene};
 
-use crate::util::{assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree};
+use crate::util::{
+    all_files, assert_no_temporaries, log_format, pipeline, repo, short_session, sim_session, study, tree,
+};
 
 fn f64s(t: &pipeline::common::columns::NamedTable, c: &str) -> Vec<f64> {
     match t.column(c) {
@@ -118,6 +120,22 @@ fn one_or_two_threads_give_the_same_bytes() {
     assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>());
     for (k, v) in &ta {
         assert!(v == &tb[k], "{k} differs between --jobs 1 and --jobs 2");
+    }
+    // the stamps too: each task's outputs are recorded on its own thread, whatever the
+    // threads that drew them (the summaries' figures, drawn in parallel, were missing from
+    // their stamp at --jobs 2)
+    let stamps = |d: &Path| all_files(&d.join("stamps"));
+    let (sa, sb) = (stamps(a.path()), stamps(b.path()));
+    assert_eq!(sa.keys().collect::<Vec<_>>(), sb.keys().collect::<Vec<_>>());
+    for (k, v) in &sa {
+        assert!(v == &sb[k], "stamps/{k} differs between --jobs 1 and --jobs 2");
+    }
+    let summarize = String::from_utf8(sb["summarize.default.json"].clone()).unwrap();
+    for figure in tb.keys().filter(|k| k.starts_with("variants/default/figures/")) {
+        assert!(
+            summarize.contains(&format!("\"{figure}\"")),
+            "{figure} is not in the summaries' stamp"
+        );
     }
 }
 

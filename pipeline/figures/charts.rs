@@ -484,8 +484,31 @@ pub fn map_chart(title: &str, value_label: &str, panels: &[MapPanel], vmax: f64,
 
 /// Writes `stem.svg` and `stem.png` atomically.
 pub fn write(c: &Canvas, stem: &std::path::Path) -> std::io::Result<()> {
-    crate::io::atomic::write_atomic(&stem.with_extension("svg"), c.to_svg().as_bytes())?;
-    crate::io::atomic::write_atomic(&stem.with_extension("png"), &c.to_png())
+    render(c).write(stem)
+}
+
+/// A figure drawn, not yet written: its SVG and PNG bytes.
+pub struct Rendered {
+    svg: String,
+    png: Vec<u8>,
+}
+
+/// Draws `c` as SVG and PNG, in memory: figures are drawn on any thread, and written by
+/// [`Rendered::write`] on the task's own (where its outputs are recorded for its stamp,
+/// `io::atomic::record`).
+pub fn render(c: &Canvas) -> Rendered {
+    Rendered {
+        svg: c.to_svg(),
+        png: c.to_png(),
+    }
+}
+
+impl Rendered {
+    /// Writes `STEM.svg` and `STEM.png`, atomically.
+    pub fn write(&self, stem: &std::path::Path) -> std::io::Result<()> {
+        crate::io::atomic::write_atomic(&stem.with_extension("svg"), self.svg.as_bytes())?;
+        crate::io::atomic::write_atomic(&stem.with_extension("png"), &self.png)
+    }
 }
 
 #[cfg(test)]

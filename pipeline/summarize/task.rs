@@ -267,14 +267,18 @@ fn draw_figures(
             canvases.push((c, format!("absolute-frames-{id}")));
         }
     }
-    let drawn: Vec<Result<(), IoError>> = canvases
+    // drawn in parallel, written here in drawing order: on this thread, where the task's
+    // outputs are recorded for its stamp (a file committed on another thread would be
+    // missing from it, or in another task's)
+    let drawn: Vec<(crate::figures::charts::Rendered, String)> = canvases
         .into_par_iter()
-        .map(|(c, stem)| {
-            let p = layout::figure(&dir, &stem);
-            crate::figures::charts::write(&c, &p).map_err(|e| IoError::file(&p.with_extension("svg"), e))
-        })
+        .map(|(c, stem)| (crate::figures::charts::render(&c), stem))
         .collect();
-    // the first failure in drawing order
-    drawn.into_iter().collect::<Result<Vec<()>, IoError>>()?;
+    for (figure, stem) in drawn {
+        let p = layout::figure(&dir, &stem);
+        figure
+            .write(&p)
+            .map_err(|e| IoError::file(&p.with_extension("svg"), e))?;
+    }
     Ok(())
 }
