@@ -26,31 +26,64 @@ impl Target {
     }
 }
 
+/// Sensors of a zone whose field values one task computes (a multiple of [`LANES`]).
+const FIELD_BLOCK: usize = 512 * LANES;
+
+/// Frames whose targets one task computes.
+const TARGET_FRAMES: usize = 2048;
+
 /// Every sensor's field value, zone by zone, [`LANES`] sensors at a time, compiled for the
 /// widest vector instructions the processor has (chosen at run time by `pulp`; the
-/// arithmetic, and so the result, is the same on every path).
+/// arithmetic, and so the result, is the same on every path). Blocks of a zone's sensors
+/// are computed in parallel, each by its own dispatch of the kernel (a closure inside a
+/// kernel would be compiled without the kernel's instructions), lane group by lane group
+/// as one pass would: the same bits on any number of threads.
 /// Written into `out` (reused across iterations: fresh buffers of this size cost their page
 /// faults every time).
 pub(crate) fn field_values(prep: &Prepared, coefs: &Coefs, out: &mut Vec<Vec3>) {
+    use rayon::prelude::*;
     out.clear();
     out.resize(prep.u.len(), Vec3::zeros());
     if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
         return;
     }
-    pulp::Arch::new().dispatch(FieldValues {
-        fused: fused_multiply_add(),
-        prep,
-        coefs,
-        out,
-    })
+    let fused = fused_multiply_add();
+    let blocks: Vec<(usize, usize)> = (0..prep.by_zone.len())
+        .flat_map(|z| (0..prep.by_zone[z].len().div_ceil(FIELD_BLOCK)).map(move |b| (z, b)))
+        .collect();
+    let values: Vec<Vec<Vec3>> = blocks
+        .par_iter()
+        .map(|&(z, b)| {
+            let sensors = &prep.by_zone[z][b * FIELD_BLOCK..((b + 1) * FIELD_BLOCK).min(prep.by_zone[z].len())];
+            let lanes = &prep.lanes[z][b * FIELD_BLOCK / LANES..];
+            let mut v = Vec::with_capacity(sensors.len());
+            pulp::Arch::new().dispatch(FieldValues {
+                fused,
+                basis: &prep.basis,
+                sensors,
+                lanes,
+                coefs: &coefs[z],
+                out: &mut v,
+            });
+            v
+        })
+        .collect();
+    for (&(z, b), v) in blocks.iter().zip(values) {
+        for (&i, value) in prep.by_zone[z][b * FIELD_BLOCK..].iter().zip(v) {
+            out[i] = value;
+        }
+    }
 }
 
+/// The field values of a zone's `sensors` (`lanes`: their positions from the first).
 struct FieldValues<'a> {
     /// Fused multiply–adds: what `pulp` dispatches to has them.
     fused: bool,
-    prep: &'a Prepared,
-    coefs: &'a Coefs,
-    out: &'a mut [Vec3],
+    basis: &'a crate::model::basis::Basis,
+    sensors: &'a [usize],
+    lanes: &'a [[[f64; LANES]; 3]],
+    coefs: &'a [[f64; 3]],
+    out: &'a mut Vec<Vec3>,
 }
 
 impl pulp::WithSimd for FieldValues<'_> {
@@ -58,17 +91,14 @@ impl pulp::WithSimd for FieldValues<'_> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let (prep, out) = (self.prep, self.out);
-        for (z, sensors) in prep.by_zone.iter().enumerate() {
-            for (chunk, u) in sensors.chunks(LANES).zip(&prep.lanes[z]) {
-                let v = if self.fused {
-                    prep.basis.field_lanes::<true>(u, &self.coefs[z])
-                } else {
-                    prep.basis.field_lanes::<false>(u, &self.coefs[z])
-                };
-                for (l, &i) in chunk.iter().enumerate() {
-                    out[i] = Vec3::new(v[0][l], v[1][l], v[2][l]);
-                }
+        for (chunk, u) in self.sensors.chunks(LANES).zip(self.lanes) {
+            let v = if self.fused {
+                self.basis.field_lanes::<true>(u, self.coefs)
+            } else {
+                self.basis.field_lanes::<false>(u, self.coefs)
+            };
+            for l in 0..chunk.len() {
+                self.out.push(Vec3::new(v[0][l], v[1][l], v[2][l]));
             }
         }
     }
@@ -121,18 +151,47 @@ pub(crate) fn targets_and_slopes(
     prep: &Prepared,
     data: &FitData,
     which: Target,
-    (vq, vp): (&[Vec3], &[Vec3]),
+    fields: (&[Vec3], &[Vec3]),
     out: &mut Vec<Vec3>,
-    mut slopes: Option<&mut Vec<nalgebra::Matrix3<f64>>>,
+    slopes: Option<&mut Vec<nalgebra::Matrix3<f64>>>,
 ) -> Option<()> {
-    let (k, np) = (prep.k, prep.npairs());
-    let n = data.frames();
+    use rayon::prelude::*;
+    let np = prep.npairs();
+    let n = data.frames() * np;
     out.clear();
-    out.reserve(n * np);
-    if let Some(m) = slopes.as_deref_mut() {
-        m.clear();
-        m.reserve(n * np);
-    }
+    out.resize(n, Vec3::zeros());
+    // the frames in parallel chunks, each pair's target computed alone: the same bits on
+    // any number of threads
+    let chunk = TARGET_FRAMES * np;
+    let ok = match slopes {
+        None => out
+            .par_chunks_mut(chunk)
+            .enumerate()
+            .all(|(c, o)| frame_targets(prep, data, which, fields, c * TARGET_FRAMES, o, None)),
+        Some(m) => {
+            m.clear();
+            m.resize(n, nalgebra::Matrix3::zeros());
+            out.par_chunks_mut(chunk)
+                .zip(m.par_chunks_mut(chunk))
+                .enumerate()
+                .all(|(c, (o, m))| frame_targets(prep, data, which, fields, c * TARGET_FRAMES, o, Some(m)))
+        }
+    };
+    ok.then_some(())
+}
+
+/// The targets (and slopes) of the frames from `first` on, one per pair, into `out`;
+/// `false` when `|f_q| >= 1` at some sensor.
+fn frame_targets(
+    prep: &Prepared,
+    data: &FitData,
+    which: Target,
+    (vq, vp): (&[Vec3], &[Vec3]),
+    first: usize,
+    out: &mut [Vec3],
+    mut slopes: Option<&mut [nalgebra::Matrix3<f64>]>,
+) -> bool {
+    let (k, np) = (prep.k, prep.npairs());
     let slope = slopes.is_some();
     // each sensor's corrected orientation times its station's inverse: the object's
     // orientation as that sensor sees it, so that `q_i r_ij q_jᵀ = w_i w_jᵀ` and
@@ -140,10 +199,14 @@ pub(crate) fn targets_and_slopes(
     let mut w = vec![Quat::identity(); k];
     let mut wm = vec![nalgebra::Matrix3::<f64>::identity(); k];
     let mut corrected_p = vec![Vec3::zeros(); k];
-    for f in 0..n {
+    for (fo, o) in out.chunks_exact_mut(np).enumerate() {
+        let f = first + fo;
         for s in 0..k {
             let i = f * k + s;
-            w[s] = error_rotation(&vq[i])? * prep.q_obj[i];
+            let Some(e) = error_rotation(&vq[i]) else {
+                return false;
+            };
+            w[s] = e * prep.q_obj[i];
             if which == Target::Position || slope {
                 // residual targets at the current coefficients: with corrected positions
                 // the difference rows' residual is exactly y₀ − A c, so both methods
@@ -155,26 +218,25 @@ pub(crate) fn targets_and_slopes(
             }
         }
         for (pi, pr) in prep.pairs.iter().enumerate() {
-            let y = match which {
+            o[pi] = match which {
                 Target::Orientation => {
                     let d = canonical(w[pr.i] * w[pr.j].inverse());
                     let v = Vec3::new(d.i, d.j, d.k);
                     if let Some(m) = slopes.as_deref_mut() {
                         let a = nalgebra::Matrix3::from_diagonal_element(d.w) - v.cross_matrix();
-                        m.push(a * wm[pr.i] / 2.0);
+                        m[fo * np + pi] = a * wm[pr.i] / 2.0;
                     }
                     v
                 }
                 Target::Position => {
                     let wp = (wm[pr.i] + wm[pr.j]) / 2.0;
                     if let Some(m) = slopes.as_deref_mut() {
-                        m.push(wp);
+                        m[fo * np + pi] = wp;
                     }
                     wp * prep.d_obj[pi] - (corrected_p[pr.j] - corrected_p[pr.i])
                 }
             };
-            out.push(y);
         }
     }
-    Some(())
+    true
 }
