@@ -206,7 +206,9 @@ fn main() {
         t.elapsed().as_secs_f64()
     );
     let dir = tempfile::tempdir().unwrap();
-    let s = study(dir.path(), &cal, &vals);
+    // the study next to its logs, for interleaved A/B runs of two builds
+    // (`pipeline/benches/ab.sh OLD NEW PAIRS JOBS target/bench-data/e2e/e2e.yaml`)
+    let s = study(cal.parent().expect("the logs' folder"), &cal, &vals);
     let out = dir.path().join("out");
     for jobs in [1, 2] {
         let (mut walls, mut mems) = (Vec::new(), Vec::new());
