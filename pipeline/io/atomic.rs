@@ -1,6 +1,8 @@
 //! Atomic file writes: every output is written to a hidden temporary file in the target's
-//! folder, flushed to disk, and renamed over the target only when complete. A crash, a
-//! kill or a Ctrl-C leaves either the previous file or the new one, never half of one;
+//! folder, flushed to disk, and renamed over the target only when complete (a long file's
+//! write-back starts behind its writer, every 16 MiB, so that the final flush has little
+//! left to wait for). A crash, a kill or a Ctrl-C leaves either the previous file or the
+//! new one, never half of one;
 //! an abandoned temporary (`.NAME.tmp-PID`) is removed when its writer is dropped, and
 //! [`remove_stale_temporaries`] sweeps those a killed process left behind.
 
@@ -11,6 +13,11 @@ use std::path::{Path, PathBuf};
 /// Marker in temporary file names.
 pub const TMP_MARK: &str = ".tmp-";
 
+/// Bytes written between two write-backs started behind a long file's writer: the data
+/// goes to disk while the file is still being written, and the commit's own sync waits
+/// only for the rest.
+const SYNC_BEHIND_BYTES: u64 = 16 << 20;
+
 /// A file being written atomically.
 pub struct AtomicFile {
     target: PathBuf,
@@ -19,6 +26,10 @@ pub struct AtomicFile {
     /// The bytes written so far, hashed (for [`record`]).
     hasher: blake3::Hasher,
     bytes: u64,
+    /// Bytes handed to the last write-back behind the writer, and that write-back (a
+    /// `sync_data` of another handle to the file, on a thread of its own).
+    synced: u64,
+    syncing: Option<std::thread::JoinHandle<io::Result<()>>>,
 }
 
 /// A committed output, as [`record`] reports it.
@@ -66,6 +77,8 @@ impl AtomicFile {
             file: Some(BufWriter::with_capacity(1 << 20, file)),
             hasher: blake3::Hasher::new(),
             bytes: 0,
+            synced: 0,
+            syncing: None,
         })
     }
 
@@ -78,6 +91,7 @@ impl AtomicFile {
     pub fn commit(mut self) -> io::Result<()> {
         let w = self.file.take().expect("not committed twice");
         let f = w.into_inner().map_err(|e| e.into_error())?;
+        self.wait_for_sync()?;
         f.sync_all()?;
         drop(f);
         crate::io::fault::point(crate::io::fault::Point::Commit);
@@ -102,11 +116,42 @@ impl AtomicFile {
     }
 }
 
+impl AtomicFile {
+    /// Starts writing what was written so far to disk, behind the writer (once the last
+    /// such write-back is done): the commit's sync then has little left to wait for. Only
+    /// the commit's own sync makes the file durable; this one just starts early.
+    fn sync_behind(&mut self) -> io::Result<()> {
+        if self.syncing.as_ref().is_some_and(|h| !h.is_finished()) {
+            return Ok(());
+        }
+        self.wait_for_sync()?;
+        let w = self.file.as_mut().expect("open");
+        w.flush()?;
+        let other = w.get_ref().try_clone()?;
+        self.syncing = Some(std::thread::spawn(move || other.sync_data()));
+        self.synced = self.bytes;
+        Ok(())
+    }
+
+    /// The last write-back behind the writer, finished (its error, if any).
+    fn wait_for_sync(&mut self) -> io::Result<()> {
+        match self.syncing.take() {
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(io::Error::other("the write-back thread panicked"))),
+            None => Ok(()),
+        }
+    }
+}
+
 impl Write for AtomicFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
         let n = self.file.as_mut().expect("open").write(buf)?;
         self.hasher.update(&buf[..n]);
         self.bytes += n as u64;
+        if self.bytes - self.synced >= SYNC_BEHIND_BYTES {
+            self.sync_behind()?;
+        }
         Ok(n)
     }
     fn flush(&mut self) -> io::Result<()> {
@@ -204,6 +249,29 @@ mod tests {
         });
         let paths: Vec<PathBuf> = outer.into_iter().map(|c| c.path).collect();
         assert_eq!(paths, [p("a"), p("c")]);
+    }
+
+    /// A file long enough for write-backs behind its writer (40 MiB, in pieces of odd
+    /// sizes): the same bytes, and the recorded size and hash are those of the bytes.
+    #[test]
+    fn a_long_file_written_while_it_syncs_behind_has_its_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("long.bin");
+        let piece: Vec<u8> = (0..999_983u32).map(|i| (i % 251) as u8).collect();
+        let mut want = Vec::new();
+        let ((), written) = record(|| {
+            let mut f = AtomicFile::create(&target).unwrap();
+            while want.len() < 40 << 20 {
+                f.write_all(&piece).unwrap();
+                want.extend_from_slice(&piece);
+            }
+            assert!(f.synced > 0, "a write-back started behind the writer");
+            f.commit().unwrap();
+        });
+        assert_eq!(fs::read(&target).unwrap(), want);
+        assert_eq!(written.len(), 1);
+        assert_eq!(written[0].bytes, want.len() as u64);
+        assert_eq!(written[0].blake3, blake3::hash(&want).to_hex().to_string());
     }
 
     #[test]
