@@ -128,7 +128,11 @@ impl AtomicFile {
         let w = self.file.as_mut().expect("open");
         w.flush()?;
         let other = w.get_ref().try_clone()?;
-        self.syncing = Some(std::thread::spawn(move || other.sync_data()));
+        // a thread that cannot be started leaves it all to the commit's sync
+        self.syncing = std::thread::Builder::new()
+            .name("write-back".into())
+            .spawn(move || other.sync_data())
+            .ok();
         self.synced = self.bytes;
         Ok(())
     }
