@@ -21,6 +21,7 @@
 use crate::common::geometry::{Quat, Vec3};
 use crate::common::metrics::pair_errors;
 use crate::common::object::{Object, Pair};
+use crate::common::quantile::quantile;
 use crate::fit::config::Method;
 use crate::fit::data::{FieldCovariance, FitData};
 use crate::fit::design::Design;
@@ -29,7 +30,7 @@ use crate::model::coverage::{Grid, squared_distances};
 use crate::model::file::CompiledModel;
 use crate::model::uncertainty::{
     Beyond, BlockCovariance, BlockZone, Coverage, Evaluator, NoiseModel, Sensor, Steps, Volume, WIDENING_CAP_MM,
-    WIDENING_CELL_MM, Widening, quantile,
+    WIDENING_CELL_MM, Widening,
 };
 use rayon::prelude::*;
 

@@ -114,9 +114,7 @@ impl AtomicFile {
         }
         Ok(())
     }
-}
 
-impl AtomicFile {
     /// Starts writing what was written so far to disk, behind the writer (once the last
     /// such write-back is done): the commit's sync then has little left to wait for. Only
     /// the commit's own sync makes the file durable; this one just starts early.

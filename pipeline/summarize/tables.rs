@@ -16,6 +16,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
+use crate::common::quantile::quantiles;
 
 /// The session name of the rows pooling every validation session's pairs.
 pub const POOLED: &str = "pooled";
@@ -30,38 +31,6 @@ pub struct Stats {
     pub median: f64,
     pub p95: f64,
     pub max: f64,
-}
-
-/// Linear-interpolation quantile (type 7) of `v`, which it reorders: the two order
-/// statistics around `q` are found by selection, in linear time.
-#[cfg(test)]
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    quantiles(v, [q, q])[0]
-}
-
-/// The quantiles `q[0] <= q[1]` of `v` (as [`quantile`] gives each), the second selected
-/// among the values above the first's order statistic: the same order statistics, so the
-/// same values, in about half the time.
-fn quantiles(v: &mut [f64], q: [f64; 2]) -> [f64; 2] {
-    if v.is_empty() {
-        return [f64::NAN; 2];
-    }
-    let n = v.len();
-    let h = q.map(|q| (n - 1) as f64 * q);
-    let lo = h.map(|h| h.floor() as usize);
-    let (_, a, right) = v.select_nth_unstable_by(lo[0], f64::total_cmp);
-    let a = *a;
-    let min = |s: &[f64]| s.iter().copied().fold(f64::INFINITY, f64::min);
-    let b = if h[0] > lo[0] as f64 { min(right) } else { a };
-    let first = a + (h[0] - lo[0] as f64) * (b - a);
-    let (a2, right2) = if lo[1] == lo[0] {
-        (a, right)
-    } else {
-        let (_, a2, r2) = right.select_nth_unstable_by(lo[1] - lo[0] - 1, f64::total_cmp);
-        (*a2, r2)
-    };
-    let b2 = if h[1] > lo[1] as f64 { min(right2) } else { a2 };
-    [first, a2 + (h[1] - lo[1] as f64) * (b2 - a2)]
 }
 
 /// The statistics of `v` (NaN values are ignored).
@@ -629,27 +598,6 @@ mod tests {
             assert_eq!(got.max.to_bits(), s.iter().copied().fold(f64::NAN, f64::max).to_bits());
         }
         assert_eq!(stats(&[-0.0]).mean.to_bits(), (-0.0f64).to_bits());
-    }
-
-    #[test]
-    fn quantiles_by_selection_match_those_of_the_sorted_data() {
-        let mut rng = crate::common::random::Rng::new(5);
-        for n in [1usize, 2, 3, 10, 101, 1000] {
-            let v: Vec<f64> = (0..n).map(|_| (rng.range(0.0, 20.0)).round() / 4.0).collect();
-            let mut sorted = v.clone();
-            sorted.sort_by(f64::total_cmp);
-            for q in [0.0, 0.05, 0.5, 0.95, 1.0] {
-                let h = (n - 1) as f64 * q;
-                let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-                let want = sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]);
-                let got = quantile(&mut v.clone(), q);
-                assert!((got - want).abs() < 1e-12, "n {n} q {q}: {got} vs {want}");
-                // with the median first, the same bits
-                let [m, p] = quantiles(&mut v.clone(), [0.5, q.max(0.5)]);
-                assert_eq!(m.to_bits(), quantile(&mut v.clone(), 0.5).to_bits());
-                assert_eq!(p.to_bits(), quantile(&mut v.clone(), q.max(0.5)).to_bits());
-            }
-        }
     }
 
     fn obs(r: f64, zone: Option<usize>, before: f64, after: f64, kept: bool) -> PairObs {

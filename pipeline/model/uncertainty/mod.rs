@@ -260,25 +260,6 @@ pub enum UncertaintyError {
     Widening(usize),
 }
 
-/// The `q` quantile (type 7) of `v`, which it reorders: the two order statistics around
-/// `q` (in `f64::total_cmp`'s order) are found by selection, in linear time — the values
-/// a sort would put there, so the same quantile to the bit.
-pub fn quantile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let h = (v.len() - 1) as f64 * q;
-    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-    let (_, a, right) = v.select_nth_unstable_by(lo, f64::total_cmp);
-    let a = *a;
-    let b = if hi > lo {
-        right.iter().copied().min_by(f64::total_cmp).unwrap_or(a)
-    } else {
-        a
-    };
-    a + (h - lo as f64) * (b - a)
-}
-
 /// The 95 % bound of `|e|` for `e` normal with independent components of variances `v`.
 pub fn norm_bound(v: &[f64]) -> f64 {
     let s: f64 = v.iter().sum();

@@ -2,30 +2,6 @@
 
 use super::*;
 
-/// The quantile by selection is the one of the sorted values (type 7), to the bit: known
-/// answers, then random samples with ties, of every length up to 60 and at many `q`.
-#[test]
-fn quantiles_by_selection_are_those_of_the_sorted_values() {
-    assert_eq!(quantile(&mut [3.0, 1.0, 2.0, 4.0], 0.5), 2.5);
-    assert_eq!(quantile(&mut [5.0], 0.95), 5.0);
-    assert!(quantile(&mut [], 0.5).is_nan());
-    // (n − 1) q = 0.95 · 19 = 18.05: 0.95 of the way from the 19th value to the 20th
-    let mut v: Vec<f64> = (1..=20).rev().map(f64::from).collect();
-    assert!((quantile(&mut v, 0.95) - 19.05).abs() < 1e-12);
-    let mut rng = crate::common::random::Rng::new(5);
-    for n in 1..60 {
-        for q in [0.0, 0.05, 0.5, 0.95, 0.999, 1.0] {
-            let v: Vec<f64> = (0..n).map(|_| (rng.range(0.0, 8.0) * 4.0).floor() / 4.0).collect();
-            let mut sorted = v.clone();
-            sorted.sort_by(f64::total_cmp);
-            let h = (n - 1) as f64 * q;
-            let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-            let want = sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]);
-            assert_eq!(quantile(&mut v.clone(), q).to_bits(), want.to_bits(), "{n} {q}");
-        }
-    }
-}
-
 #[test]
 fn norm_bounds_match_chi_square_quantiles() {
     // exact: sqrt(χ²_3(0.95)) = 2.7955, sqrt(χ²_1(0.95)) = 1.9600
