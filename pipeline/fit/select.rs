@@ -9,7 +9,7 @@
 //! score is the mean of the two error ratios after/before correction of its pairs (mean
 //! distance error, mean rotation error), so that millimetres and degrees weigh alike and a
 //! score of 1 means "no better than no correction". The candidate's score is the mean over
-//! folds; the lowest wins (ties: the first listed). A candidate that some fold cannot fit
+//! folds; the lowest wins (ties, within [`TIE`]: the first listed). A candidate that some fold cannot fit
 //! (too few frames, rank-deficient) is refused with the reason, never chosen. Held-out
 //! sensors whose orientation correction is undefined (`|f_q| ≥ 1`) leave their frame out of
 //! the score, and are counted.
@@ -23,6 +23,12 @@ use crate::fit::data::FitData;
 use crate::fit::data::FitError;
 use crate::fit::solve::fit;
 use crate::model::file::{CandidateScore, Model, RidgeReport, SelectionReport};
+
+/// Scores (ratios) within this of each other are tied, and the first listed wins: two
+/// fits that are both exact score about 1e-8 and differ by rounding alone (4e-15 measured:
+/// the sensor terms, estimated with their own field, are 1e-12 and not 0), and the
+/// simpler candidate is listed first.
+pub const TIE: f64 = 1e-9;
 
 fn report(r: &Option<Ridge>) -> Option<RidgeReport> {
     r.map(|r| RidgeReport {
@@ -159,7 +165,7 @@ pub fn select(
         .enumerate()
         .filter_map(|(i, (_, c))| c.score.map(|s| (i, s)))
         .fold(None, |acc: Option<(usize, f64)>, (i, s)| match acc {
-            Some((_, b)) if b <= s => acc,
+            Some((_, b)) if b <= s + TIE => acc,
             _ => Some((i, s)),
         });
     let Some((best, _)) = best else {
@@ -207,7 +213,7 @@ mod tests {
         assert!(scores[0] > 0.1, "{scores:?}");
         assert!(scores[1] < 1e-4 && scores[2] < 1e-4, "{scores:?}");
         // the choice is the first candidate of the lowest score, and it is what is returned
-        let best = (0..scores.len()).fold(0, |b, i| if scores[i] < scores[b] { i } else { b });
+        let best = (0..scores.len()).fold(0, |b, i| if scores[i] + TIE < scores[b] { i } else { b });
         assert_eq!(chosen.degree, sp.degrees[best], "{scores:?}");
         assert_eq!(rep.chosen_degree, chosen.degree);
         // a candidate's score is the mean over folds of (distance ratio + rotation ratio) / 2
