@@ -176,6 +176,7 @@ stages:
     resplit_fused: true
   fit:
     degree: 9
+    nuisance_degree: 0
   summarize:
     bin_mm: wide
 ";
@@ -186,12 +187,13 @@ stages:
     for needle in [
         // structural
         "both.yaml:11:5: error: stages.ingest.resplit_fused: unknown key",
-        "both.yaml:15:13: error: stages.summarize.bin_mm: expected a number",
+        "both.yaml:16:13: error: stages.summarize.bin_mm: expected a number",
         // semantic, in the same pass
         "both.yaml:13:13: error: stages.fit.degree: unsupported degree",
+        "both.yaml:14:22: error: stages.fit.nuisance_degree: unsupported degree",
         "error: object: calibration and validation sessions need the calibration object",
         "both.yaml:6:10: error: tracker.units: a FASTRAK log records inches or centimetres, nothing else",
-        "5 problem(s)",
+        "6 problem(s)",
     ] {
         assert!(e.contains(needle), "missing {needle:?} in:\n{e}");
     }
@@ -202,6 +204,7 @@ stages:
         .replace("units: mm", "units: in")
         .replace("    resplit_fused: true\n", "    resplit_fused_lines: true\n")
         .replace("degree: 9", "degree: 4")
+        .replace("nuisance_degree: 0", "nuisance_degree: 5")
         .replace("bin_mm: wide", "bin_mm: 100")
         + &pipeline::simulate::session::tetrahedron_yaml(200.0);
     std::fs::write(dir.path().join("both.yaml"), fixed).unwrap();

@@ -448,13 +448,13 @@ fn bad_inputs_of_the_correction() {
     std::fs::copy(base.path().join("variants/default/model.json"), &good).unwrap();
     let text = std::fs::read_to_string(&good)
         .unwrap()
-        .replacen("\"version\": 6,", "\"version\": 5,", 1);
-    std::fs::write(d.join("v5.json"), text).unwrap();
+        .replacen("\"version\": 7,", "\"version\": 6,", 1);
+    std::fs::write(d.join("v6.json"), text).unwrap();
     let r = pipeline(
         d,
         &[
             "apply",
-            "v5.json",
+            "v6.json",
             s.join("val_a.log.zst").to_str().unwrap(),
             "--out",
             "c",
@@ -463,14 +463,14 @@ fn bad_inputs_of_the_correction() {
     assert_eq!(r.code, 1, "{}", r.all());
     assert!(
         r.stderr
-            .contains("v5.json: model file version 5 is not supported by this tool (it reads version 6)"),
+            .contains("v6.json: model file version 6 is not supported by this tool (it reads version 7)"),
         "{}",
         r.stderr
     );
     sample_study(
         d,
         "oldmodel",
-        "  apply: {model: v5.json}\n",
+        "  apply: {model: v6.json}\n",
         Some(&format!(
             "  - {{id: val_a, role: validation, file: {}/val_a.log.zst}}\n  - {{id: m, role: measurement, file: {}/val_b.log.zst}}\n",
             s.display(),
@@ -480,7 +480,7 @@ fn bad_inputs_of_the_correction() {
     let r = run(d, "oldmodel");
     assert_eq!(r.code, 4, "{}", r.all());
     assert!(
-        r.stdout.contains("FAILED apply default/val_a") && r.stdout.contains("model file version 5 is not supported"),
+        r.stdout.contains("FAILED apply default/val_a") && r.stdout.contains("model file version 6 is not supported"),
         "{}",
         r.stdout
     );

@@ -266,12 +266,12 @@ fn bad_spacings_grids_boxes_and_model_versions_are_refused() {
     // a model file of another format version
     let text = std::fs::read_to_string(&model)
         .unwrap()
-        .replacen("\"version\": 6", "\"version\": 5", 1);
-    std::fs::write(d.join("v5.json"), text).unwrap();
-    let r = pipeline(d, &["export-field", "v5.json", "--spacing", "50", "--out", "g.nrrd"]);
+        .replacen("\"version\": 7", "\"version\": 6", 1);
+    std::fs::write(d.join("v6.json"), text).unwrap();
+    let r = pipeline(d, &["export-field", "v6.json", "--spacing", "50", "--out", "g.nrrd"]);
     assert_eq!(r.code, 1, "{}", r.all());
     assert!(
-        r.stderr.contains("model file version 5 is not supported"),
+        r.stderr.contains("model file version 6 is not supported"),
         "{}",
         r.stderr
     );

@@ -191,8 +191,9 @@ fn mounting_errors_are_refined_away_on_an_unseen_scene() {
 /// Both options together on the unseen scene with receivers of 1 % and 0.3 % coil errors
 /// (the same receivers in both sessions, a receiver seed of its own): the validation
 /// reductions reach 50 % and 65 % in distance and rotation. Without either effect the
-/// options change the errors by 3 % at most with a degree-6 field; the default degree 4's
-/// change is printed (it is more: the options take up some of the field's misfit).
+/// options change the errors by 3 % at most, with the default degree-4 field (the
+/// stations and terms estimated with the degree-6 nuisance field, then held) and with a
+/// degree-6 one.
 #[test]
 fn coil_errors_are_corrected_by_the_sensor_terms_on_an_unseen_scene() {
     let seed = 9417;
@@ -215,11 +216,11 @@ fn coil_errors_are_corrected_by_the_sensor_terms_on_an_unseen_scene() {
         );
         assert_eq!(model["sensor_terms"]["stations"].as_array().unwrap().len(), 4);
     }
-    // without either effect: the options take up some of a degree-4 field's misfit (the
-    // stations move by 0.1-0.2 mm), which a field that fits the scene (degree 6) leaves
-    // nothing of; the 3 % holds there
+    // without either effect: estimated with the study's degree-4 field, the stations and
+    // terms took up some of its misfit (+3.7 % / +2.6 %; `nuisance_degree: 4` gives that
+    // one joint fit again); estimated with a field that follows the scene they do not
     let scene = physics_scene();
-    for (degree, check) in [("", false), ("    degree: 6\n", true)] {
+    for degree in ["", "    degree: 6\n"] {
         let dirs: Vec<tempfile::TempDir> = (0..2).map(|_| tempfile::tempdir().unwrap()).collect();
         let (plain, _) = run(&scene, dirs[0].path(), seed, degree);
         let (with, _) = run(&scene, dirs[1].path(), seed, &format!("{degree}{both}"));
@@ -227,9 +228,7 @@ fn coil_errors_are_corrected_by_the_sensor_terms_on_an_unseen_scene() {
         eprintln!(
             "neither effect{degree:?}: validation after {plain:?} plain, {with:?} with both options (changes {change:?})"
         );
-        if check {
-            assert!(change.0.abs() <= 0.03 && change.1.abs() <= 0.03, "{change:?}");
-        }
+        assert!(change.0.abs() <= 0.03 && change.1.abs() <= 0.03, "{change:?}");
     }
 }
 

@@ -71,6 +71,11 @@ pub struct FitParams {
     pub refine_object: bool,
     /// Estimate each station's receiver coil errors with the fields (`fit::refine::sensors`).
     pub sensor_terms: bool,
+    /// The degree of the field the stations and the sensor terms are estimated with
+    /// (`fit::refine`, "The nuisance field"); the fit's own degree when that is higher.
+    pub nuisance_degree: usize,
+    /// At most this many calibration frames (every n-th) for that estimate.
+    pub nuisance_frames: usize,
 }
 
 impl FitParams {
@@ -90,6 +95,24 @@ impl FitParams {
             straddling: Straddling::Joint,
             refine_object: false,
             sensor_terms: false,
+            nuisance_degree: DEFAULT_NUISANCE_DEGREE,
+            nuisance_frames: DEFAULT_NUISANCE_FRAMES,
+        }
+    }
+
+    /// The degree the stations and the sensor terms are estimated with: the nuisance
+    /// field's, or the fit's own when that is higher.
+    pub fn nuisance_field_degree(&self) -> usize {
+        self.nuisance_degree.max(self.degree)
+    }
+
+    /// What `refine_object` and `sensor_terms` add to the fields, in words.
+    pub fn extra_parameters(&self) -> &'static str {
+        match (self.refine_object, self.sensor_terms) {
+            (true, true) => "the stations and sensor terms",
+            (true, false) => "the stations",
+            (false, true) => "the sensor terms",
+            (false, false) => "nothing",
         }
     }
 
@@ -180,6 +203,28 @@ pub struct RawFit {
     /// `sensor_terms`; apply corrects every record of a station with them.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub sensor_terms: bool,
+    /// With `refine_object` or `sensor_terms`: the total degree (1 to 6) of the field the
+    /// stations and the sensor terms are estimated with, before the study's field is
+    /// fitted with them held. A field that cannot follow the distortion leaves a misfit
+    /// that the extra parameters take up; estimated with a field that can, they do not.
+    /// The fit's own degree when that is higher.
+    #[serde(default = "default_nuisance_degree")]
+    pub nuisance_degree: usize,
+    /// The calibration frames that estimate uses, at most (every n-th frame, in recording
+    /// order): its cost bounded whatever the calibration's length.
+    #[serde(default = "default_nuisance_frames")]
+    pub nuisance_frames: usize,
+}
+
+/// The nuisance field's degree by default: the highest this tool fits.
+pub const DEFAULT_NUISANCE_DEGREE: usize = 6;
+/// The nuisance estimate's frames by default, at most.
+pub const DEFAULT_NUISANCE_FRAMES: usize = 4096;
+fn default_nuisance_degree() -> usize {
+    DEFAULT_NUISANCE_DEGREE
+}
+fn default_nuisance_frames() -> usize {
+    DEFAULT_NUISANCE_FRAMES
 }
 
 /// A station's known pose over a time window of a session.
@@ -282,6 +327,8 @@ impl Default for RawFit {
             select: None,
             refine_object: false,
             sensor_terms: false,
+            nuisance_degree: default_nuisance_degree(),
+            nuisance_frames: default_nuisance_frames(),
         }
     }
 }
@@ -329,6 +376,23 @@ pub fn validate(
     if !(rf.huber_k.is_finite() && rf.huber_k > 0.0) {
         f.errors
             .push(Problem::error(fi.key("huber_k"), "must be positive").found(rf.huber_k.to_string()));
+    }
+    if !(1..=6).contains(&rf.nuisance_degree) {
+        f.errors.push(
+            Problem::error(fi.key("nuisance_degree"), "unsupported degree")
+                .found(rf.nuisance_degree.to_string())
+                .expected("1 to 6"),
+        );
+    }
+    if rf.nuisance_frames < 100 {
+        f.errors.push(
+            Problem::error(
+                fi.key("nuisance_frames"),
+                "too few frames to estimate the stations and terms from",
+            )
+            .found(rf.nuisance_frames.to_string())
+            .expected("100 or more"),
+        );
     }
     if rf.max_iterations == 0 {
         f.errors
@@ -415,6 +479,8 @@ pub fn validate(
         straddling,
         refine_object: rf.refine_object,
         sensor_terms: rf.sensor_terms,
+        nuisance_degree: rf.nuisance_degree.clamp(1, 6),
+        nuisance_frames: rf.nuisance_frames.max(100),
     };
     if rf.sensor_terms && rf.method == Method::Direct {
         f.errors.push(

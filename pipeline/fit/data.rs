@@ -18,6 +18,22 @@ impl FitData {
     pub fn frames(&self) -> usize {
         self.p.len().checked_div(self.k).unwrap_or(0)
     }
+
+    /// Every `stride`-th frame, from the first (in recording order).
+    pub fn every(&self, stride: usize) -> FitData {
+        let (k, stride) = (self.k, stride.max(1));
+        let frames = (0..self.frames()).step_by(stride);
+        FitData {
+            k,
+            p: frames
+                .clone()
+                .flat_map(|f| self.p[f * k..(f + 1) * k].iter().copied())
+                .collect(),
+            q: frames
+                .flat_map(|f| self.q[f * k..(f + 1) * k].iter().copied())
+                .collect(),
+        }
+    }
 }
 
 /// Why a fit was refused.
@@ -87,6 +103,15 @@ pub enum FitError {
         "the fit failed numerically: model selection: no candidate could be fitted on every fold (first: {first}); lower the degrees, add ridge candidates or record more frames"
     )]
     NoCandidate { first: String },
+    #[error(
+        "estimating {what} with a degree-{degree} field on {frames} calibration frames (fit.nuisance_degree, fit.nuisance_frames): {source}"
+    )]
+    Nuisance {
+        what: &'static str,
+        degree: usize,
+        frames: usize,
+        source: Box<FitError>,
+    },
 }
 
 impl FitError {
@@ -111,6 +136,8 @@ pub struct Fitted {
     pub refined: Option<crate::fit::refine::RefinedObject>,
     /// The sensor terms (`fit.sensor_terms`).
     pub sensor_terms: Option<SensorFit>,
+    /// The field those were estimated with, when not the model's.
+    pub nuisance: Option<crate::model::file::NuisanceReport>,
 }
 
 /// The sensor terms the fit estimated.

@@ -107,6 +107,7 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
         covariance: Some(covariance),
         refined: None,
         sensor_terms: None,
+        nuisance: None,
     })
 }
 
@@ -178,6 +179,7 @@ pub fn fit_direct(
         covariance: None,
         refined: None,
         sensor_terms: None,
+        nuisance: None,
     })
 }
 

@@ -222,6 +222,7 @@ fn assemble(study: &Study, variant: &Variant, sessions: &[&Session], cal: Calibr
             position: fitted.position.clone(),
             warnings: warnings.clone(),
             selection: selection.clone(),
+            nuisance: fitted.nuisance.clone(),
         },
         tracker: sessions
             .first()

@@ -648,4 +648,4 @@ pub fn coverage(data: &FitData) -> Coverage {
 
 #[cfg(test)]
 #[path = "uncertainty_tests.rs"]
-mod tests;
+pub(crate) mod tests;

@@ -102,7 +102,7 @@ fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
     use crate::fit::solve::tests::{poses, synthetic, tetra};
     use crate::model::basis::BasisKind;
     use crate::model::file::Model;
-    use crate::model::uncertainty::{Sensor, Uncertainty};
+    use crate::model::uncertainty::Uncertainty;
     let degree = 2;
     let at = poses(60, 99, 300.0, 650.0);
     let (mut inside, mut total, mut ratio) = (0usize, 0usize, 0.0);
@@ -148,17 +148,8 @@ fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
             "{w:?}"
         );
         model.uncertainty = Some(u);
-        let m = model.compile();
-        let (mut phi, mut s) = (vec![0.0; m.basis.len()], Sensor::default());
-        for (p, _) in &at {
-            let (fp, _, _) = m.fields_at(p, &mut phi);
-            let (tp, _, _) = truth.fields_at(p, &mut phi);
-            let (bound, _) = m.record_bounds(0, p, &mut phi, &mut s);
-            let error = (fp - tp).norm();
-            inside += usize::from(error <= bound);
-            total += 1;
-            ratio += error / bound;
-        }
+        let (i, t, r) = bound_coverage(&model.compile(), &truth, &at);
+        (inside, total, ratio) = (inside + i, total + t, ratio + r);
     }
     let frac = inside as f64 / total as f64;
     // measured: 0.958 (mean error / bound 0.52)
@@ -167,4 +158,24 @@ fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
         "{frac} (mean error/bound {})",
         ratio / total as f64
     );
+}
+
+/// Of a model's record bounds at `at` (station 0), how many cover its position field's
+/// error against `truth`: (inside, total, the sum of error / bound).
+pub(crate) fn bound_coverage(
+    m: &crate::model::file::CompiledModel,
+    truth: &crate::model::file::CompiledModel,
+    at: &[(Vec3, crate::common::geometry::Quat)],
+) -> (usize, usize, f64) {
+    let (mut phi, mut s) = (vec![0.0; m.basis.len()], crate::model::uncertainty::Sensor::default());
+    let (mut inside, mut ratio) = (0, 0.0);
+    for (p, _) in at {
+        let (fp, _, _) = m.fields_at(p, &mut phi);
+        let (tp, _, _) = truth.fields_at(p, &mut phi);
+        let (bound, _) = m.record_bounds(0, p, &mut phi, &mut s);
+        let error = (fp - tp).norm();
+        inside += usize::from(error <= bound);
+        ratio += error / bound;
+    }
+    (inside, at.len(), ratio)
 }

@@ -26,7 +26,7 @@ use crate::model::uncertainty::{Evaluator, Reach, Sensor, UncertaintyError};
 /// The value of `format` in every model file.
 pub const MODEL_FORMAT: &str = "pipeline-distortion-model";
 /// The model file version this tool writes and reads.
-pub const MODEL_VERSION: u32 = 6;
+pub const MODEL_VERSION: u32 = 7;
 
 /// Three polynomials (x, y, z components), coefficients in the order of `exponents`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -166,6 +166,22 @@ pub struct FitReport {
     /// How the degree and ridge were chosen by cross-validation (`fit.select`), if they were.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub selection: Option<SelectionReport>,
+    /// The field `object_refined` and `sensor_terms` were estimated with, when it is not
+    /// the model's (`fit.nuisance_degree`, `fit.nuisance_frames`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nuisance: Option<NuisanceReport>,
+}
+
+/// The field the stations and the sensor terms were estimated with, before the model's
+/// field was fitted with them held (`fit::refine`, "The nuisance field").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NuisanceReport {
+    /// Its total degree.
+    pub degree: usize,
+    /// The calibration frames it was fitted on (every `stride`-th of the model's).
+    pub frames: usize,
+    pub stride: usize,
 }
 
 /// One candidate's result.
@@ -262,8 +278,8 @@ pub struct Provenance {
 pub struct Model {
     /// Always `pipeline-distortion-model`.
     pub format: String,
-    /// Model file version (this tool: 6; version 1 had no `uncertainty`, 4 no `object_refined`,
-    /// 5 no `sensor_terms`).
+    /// Model file version (this tool: 7; version 1 had no `uncertainty`, 4 no `object_refined`,
+    /// 5 no `sensor_terms`, 6 no `fit.nuisance`).
     pub version: u32,
     /// What the numbers mean.
     pub about: String,
@@ -389,6 +405,7 @@ impl Model {
                 position: stage,
                 warnings: Vec::new(),
                 selection: None,
+                nuisance: None,
             },
             tracker: TrackerInfo::default(),
             provenance: Provenance {

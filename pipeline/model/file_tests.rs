@@ -119,10 +119,10 @@ fn model_files_of_another_version_or_inconsistent_are_refused() {
     let model = linear(&[(0.01, 0.0)], vec![]);
     let text = serde_json::to_string(&model).unwrap();
     assert_eq!(Model::parse(&text, "m.json").unwrap(), model);
-    // a version-5 file (before sensor_terms) is refused with what to do
-    let other = text.replace("\"version\":6", "\"version\":5");
+    // a version-6 file (before fit.nuisance) is refused with what to do
+    let other = text.replace("\"version\":7", "\"version\":6");
     let e = Model::parse(&other, "m.json").unwrap_err();
-    assert!(matches!(e, ModelError::Version { found: 5, .. }), "{e}");
+    assert!(matches!(e, ModelError::Version { found: 6, .. }), "{e}");
     assert!(e.to_string().contains("refit the model"), "{e}");
     let mut broken = model.clone();
     broken.boundaries_mm = vec![400.0];

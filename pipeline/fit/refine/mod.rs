@@ -39,6 +39,22 @@
 //! `refine_object`: then one pass of the two stages suffices, the orientation stage not
 //! depending on the position one); their columns, gauge and step are [`sensors`]'s.
 //!
+//! **The nuisance field** (`nuisance`). A field that cannot follow the distortion leaves
+//! a misfit, and the stations and terms, estimated jointly with it, take up the part of
+//! that misfit they can: on a simulated scene without either effect, with the default
+//! degree-4 field, the stations moved 0.1–0.2 mm and the validation errors rose by
+//! +3.7 % / +2.6 %. So they are estimated jointly with a field of degree
+//! `fit.nuisance_degree` (default 6, the highest this tool fits; the fit's own when that
+//! is higher), on every n-th calibration frame (at most `fit.nuisance_frames`, default
+//! 4096: its cost bounded), and then **held** while the study's field is fitted on every
+//! frame. The study's field's covariance still carries their fold-out changes: the last
+//! linearisation has their columns, with the nuisance fit's fold-out changes in place of
+//! its own (fold `f` of `F` taking the nuisance fit's fold `⌊f F_n / F⌋`, the same span of
+//! the recording). Their standard errors are the nuisance fit's (of an estimate from
+//! fewer frames: honest for the values written). `model.json`'s `fit.nuisance` says which
+//! field and frames. With `nuisance_degree` at or below the study's degree, one joint fit
+//! as below.
+//!
 //! **Refusal.** When the object's orientations do not vary, a mounting rotation or offset
 //! is exactly a linear field: the Schur complement is singular. A smallest eigenvalue below
 //! [`SEPARABLE`] of the largest (in the stations' constrained directions) is refused, with
@@ -57,11 +73,12 @@ use crate::fit::stage::{
     FieldCoefs, check_rank, fix_constants, huber_weights, merge, objective, penalty, residual_rms, stage_ridge, step,
 };
 use crate::fit::uncertainty::block_covariance;
-use crate::model::file::StageReport;
+use crate::model::file::{NuisanceReport, StageReport};
 use crate::model::uncertainty::BlockCovariance;
 
-use crate::fit::data::SensorFit;
 use geometry::{Geometry, complement, constrained_step, orientation_spread};
+use nuisance::Held;
+pub(crate) use nuisance::fit;
 use schur::{Linear, Schur};
 use sensors::{COMPONENTS, Terms};
 
@@ -99,10 +116,20 @@ pub struct RefinedObject {
 /// A stage's covariance at the end of the joint fit.
 struct Finished {
     covariance: Vec<BlockCovariance>,
-    /// The stations' fold-out changes (`√((F−1)/F) δs_f`), all blocks' folds.
-    station_folds: Vec<Vec<f64>>,
+    /// Per block, the extra columns' fold-out changes (`√((F−1)/F) δs_f`), fold by fold.
+    station_folds: Vec<Vec<Vec<f64>>>,
     /// The stations' separability, the sensor terms' (infinite when not estimated).
     separability: [f64; 2],
+    /// The orientation field's response to a unit twist at the final state (zero without
+    /// the stations, and in the position stage).
+    twist: Coefs,
+}
+
+impl Finished {
+    /// The fold-out changes of extra column `i`, squared and summed over every fold.
+    fn var(&self, i: usize) -> f64 {
+        self.station_folds.iter().flatten().map(|d| d[i] * d[i]).sum()
+    }
 }
 
 /// The stations' step of one linearisation: the step `δs`, the Schur complement `H` in
@@ -136,37 +163,45 @@ struct Joint<'a> {
     /// The sensor terms' columns per stage (`sensor_terms`), and their current values.
     beta: Option<[Vec<[Vec3; COMPONENTS]>; 2]>,
     terms: [Terms; 2],
+    /// The sensor terms are estimated (else, with `beta`, held at `terms`).
+    term_columns: bool,
 }
 
-/// Fits the fields jointly with the object's stations (`refine_object`), the sensor terms
-/// (`sensor_terms`) or both (see the module's docs).
-pub(crate) fn fit(
+/// The joint fit; with `held`, the stations and terms are held at the nuisance fit's and
+/// only the fields move (their covariance still carries the held ones' fold-out changes).
+/// Returns what a study's fit would hold of this one, too.
+fn joint(
     object: &Object,
     data: &FitData,
     params: &FitParams,
     prep: Prepared,
     blocks: &[Block],
     warnings: Vec<String>,
-) -> Result<Fitted, FitError> {
+    held: Option<Held>,
+) -> Result<(Fitted, Held), FitError> {
     let (r, nz, k) = (prep.r, params.zones.count(), prep.k);
-    if params.refine_object && k < 3 {
-        return Err(FitError::RefineNeedsStations { stations: k });
-    }
     let mut j = Joint {
         prep,
         data,
         blocks,
         params,
-        geo: Geometry::new(object),
+        geo: Geometry::new(held.as_ref().map_or(object, |h| &h.object)),
         coefs: FieldCoefs {
             q: vec![vec![[0.0; 3]; r]; nz],
             p: vec![vec![[0.0; 3]; r]; nz],
         },
         cache: [None, None],
-        stations: params.refine_object,
+        stations: params.refine_object && held.is_none(),
         beta: params.sensor_terms.then(|| sensors::columns(data)),
-        terms: [vec![[0.0; COMPONENTS]; k], vec![[0.0; COMPONENTS]; k]],
+        terms: held.as_ref().map_or_else(
+            || [vec![[0.0; COMPONENTS]; k], vec![[0.0; COMPONENTS]; k]],
+            |h| h.terms.clone(),
+        ),
+        term_columns: held.is_none(),
     };
+    if held.is_some() {
+        j.prep.set_object(data, &j.geo.object);
+    }
     let mut first: Option<(f64, f64)> = None;
     let mut alternations = 0;
     let mut settled = false;
@@ -187,12 +222,18 @@ pub(crate) fn fit(
     }
     let (o, p, twist) = last.expect("one alternation");
     let (first_o, first_p) = first.expect("one alternation");
-    let stop = match (j.stations, settled) {
-        (false, _) => None,
-        (true, true) => Some(format!(
+    let stop = match (j.stations, settled, &held) {
+        (_, _, Some(h)) => Some(format!(
+            "{} held at those of a degree-{} field on {} frames",
+            params.extra_parameters(),
+            h.report.degree,
+            h.report.frames
+        )),
+        (false, _, None) => None,
+        (true, true, None) => Some(format!(
             "stations settled after {alternations} alternations with the other stage"
         )),
-        (true, false) => Some(format!(
+        (true, false, None) => Some(format!(
             "{MAX_ALTERNATIONS} alternations with the other stage without the stations settling"
         )),
     };
@@ -202,10 +243,22 @@ pub(crate) fn fit(
         rms_before,
         ..s.clone()
     };
-    let o_end = j.finish(Target::Orientation, None)?;
-    let p_end = j.finish(Target::Position, j.stations.then_some(&twist))?;
-    let refined = j.stations.then(|| j.refined(&o_end, &p_end, alternations));
-    let sensor_terms = j.beta.is_some().then(|| j.sensor_fit(&o_end, &p_end));
+    // the covariance with every extra column, held or not
+    if let Some(h) = &held {
+        j.stations = h.stations;
+        j.term_columns = true;
+    }
+    let folds = |stage: usize| held.as_ref().map(|h| &h.folds[stage][..]);
+    let o_end = j.finish(Target::Orientation, None, folds(0))?;
+    let twist = if held.is_some() { o_end.twist.clone() } else { twist };
+    let p_end = j.finish(Target::Position, j.stations.then_some(&twist), folds(1))?;
+    let (refined, sensor_terms) = match &held {
+        Some(h) => (h.refined.clone(), h.sensor_terms.clone()),
+        None => (
+            j.stations.then(|| j.refined(&o_end, &p_end, alternations)),
+            j.beta.is_some().then(|| j.sensor_fit(&o_end, &p_end)),
+        ),
+    };
     let mut zones = j.prep.zones.clone();
     for (z, zone) in zones.iter_mut().enumerate() {
         for c in 0..3 {
@@ -214,7 +267,20 @@ pub(crate) fn fit(
         }
     }
     let used: usize = blocks.iter().map(|b| b.frames.len()).sum();
-    Ok(Fitted {
+    let mine = Held {
+        object: j.geo.object.clone(),
+        terms: j.terms.clone(),
+        stations: j.stations,
+        folds: [o_end.station_folds.clone(), p_end.station_folds.clone()],
+        refined: refined.clone(),
+        sensor_terms: sensor_terms.clone(),
+        report: NuisanceReport {
+            degree: params.degree,
+            frames: data.frames(),
+            stride: 1,
+        },
+    };
+    let fitted = Fitted {
         zones,
         orientation: report(&o, first_o, iterations[0]),
         position: report(&p, first_p, iterations[1]),
@@ -228,7 +294,9 @@ pub(crate) fn fit(
         }),
         refined,
         sensor_terms,
-    })
+        nuisance: held.map(|h| h.report),
+    };
+    Ok((fitted, mine))
 }
 
 impl Joint<'_> {
@@ -249,6 +317,7 @@ impl Joint<'_> {
             + self
                 .beta
                 .as_ref()
+                .filter(|_| self.term_columns)
                 .map_or(0, |_| sensors::columns_per_station(which) * self.prep.k)
     }
 
@@ -387,8 +456,21 @@ impl Joint<'_> {
             constraint.resize(base, 0.0);
             complement(&constraint)
         });
-        let sensor_basis = self.beta.as_ref().map(|_| sensors::basis(which, self.prep.k));
+        let sensor_basis = self
+            .beta
+            .as_ref()
+            .filter(|_| self.term_columns)
+            .map(|_| sensors::basis(which, self.prep.k));
         let basis = sensors::block_diagonal(station_basis.clone(), sensor_basis.clone());
+        if m == 0 {
+            // everything held: the fields alone move
+            return Ok(StationStep {
+                ds: Vec::new(),
+                h: DMatrix::zeros(0, 0),
+                basis,
+                separability: [f64::INFINITY; 2],
+            });
+        }
         let (ds, h, _) = constrained_step(&sys.s, &sys.g, &basis);
         debug_assert_eq!(ds.len(), m);
         let sub = |from: usize, to: usize, n: &DMatrix<f64>| {
@@ -455,9 +537,16 @@ impl Joint<'_> {
         if which == Target::Position {
             sensors::share(&mut self.terms);
         }
+        // the slopes make the stations' columns: none while everything is held
+        let with_slopes = self.m(which) > 0;
         let mut slopes = Vec::new();
         let mut y = self
-            .targets(which, (&self.coefs.q, &self.coefs.p), &self.terms, Some(&mut slopes))
+            .targets(
+                which,
+                (&self.coefs.q, &self.coefs.p),
+                &self.terms,
+                with_slopes.then_some(&mut slopes),
+            )
             .ok_or(FitError::OrientationOutOfRange)?;
         let frames: Vec<usize> = self.blocks.iter().flat_map(|b| b.frames.iter().copied()).collect();
         let rms_before = residual_rms(&y, &frames, np, which);
@@ -506,12 +595,12 @@ impl Joint<'_> {
                 self.coefs.p.clone()
             };
             let mut terms = self.terms.clone();
-            if self.beta.is_some() {
+            if self.beta.is_some() && self.term_columns {
                 sensors::step(which, &mut terms[slot], &ds[base..]);
             }
             self.prep.set_object(self.data, &geo.object);
             let mut slopes_new = Vec::new();
-            let Some(y_new) = self.targets(which, (&q, &p), &terms, Some(&mut slopes_new)) else {
+            let Some(y_new) = self.targets(which, (&q, &p), &terms, with_slopes.then_some(&mut slopes_new)) else {
                 self.prep.set_object(self.data, &self.geo.object);
                 stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
                 break;
@@ -569,7 +658,7 @@ impl Joint<'_> {
     /// δc for a unit twist (`δa = d`): `−Σ_k d_k X_k`, zone by zone.
     fn twist_response(&self, sys: &Schur) -> Coefs {
         let v = self.geo.stacked();
-        let (r, ms) = (self.prep.r, v.len());
+        let (r, ms) = (self.prep.r, if self.stations { v.len() } else { 0 });
         let mut resp = vec![vec![[0.0; 3]; r]; self.prep.zones.len()];
         for (b, x) in self.blocks.iter().zip(&sys.x) {
             for &z in &b.zones {
@@ -585,8 +674,14 @@ impl Joint<'_> {
     }
 
     /// A stage's covariance at the final state (its last weights and designs): the fields'
-    /// fold-out changes with the extra columns', and those columns' own.
-    fn finish(&mut self, which: Target, twist: Option<&Coefs>) -> Result<Finished, FitError> {
+    /// fold-out changes with the extra columns', and those columns' own (`held`: the
+    /// nuisance fit's, per block, its folds mapped onto this fit's by their place in time).
+    fn finish(
+        &mut self,
+        which: Target,
+        twist: Option<&Coefs>,
+        held: Option<&[Vec<Vec<f64>>]>,
+    ) -> Result<Finished, FitError> {
         let m = self.m(which);
         let uniform = self.params.huber_k.is_none();
         let mut slopes = Vec::new();
@@ -605,14 +700,18 @@ impl Joint<'_> {
         let weights = (!uniform).then_some(&w.weights[..]);
         let mut covariance = Vec::new();
         let mut station_folds = Vec::new();
-        for ((b, d), x) in self.blocks.iter().zip(&w.designs).zip(&sys.x) {
+        for (bi, ((b, d), x)) in self.blocks.iter().zip(&w.designs).zip(&sys.x).enumerate() {
             let mut cov = block_covariance(&self.prep, b, self.params.method, d, &y, weights);
             let per = fold_len(b.frames.len());
             let scores = self.prep.scores(b, self.params.method, weights, &y, per);
             let folds = scores.len();
             let scale = ((folds.saturating_sub(1)) as f64 / folds.max(1) as f64).sqrt();
             let mut by_fold = Vec::with_capacity(folds);
-            for (f, sc) in scores.iter().enumerate() {
+            if let Some(h) = held {
+                let given = &h[bi];
+                by_fold.extend((0..folds).map(|f| given[f * given.len() / folds].clone()));
+            }
+            for (f, sc) in scores.iter().enumerate().filter(|_| held.is_none()) {
                 // the fold's profiled scores
                 let u: Vec<f64> = (0..m)
                     .map(|kk| {
@@ -642,80 +741,30 @@ impl Joint<'_> {
                     }
                 }
             }
-            station_folds.extend(by_fold);
+            station_folds.push(by_fold);
             covariance.push(cov);
         }
+        let twist = match which {
+            Target::Orientation => self.twist_response(&sys),
+            Target::Position => vec![vec![[0.0; 3]; self.prep.r]; self.prep.zones.len()],
+        };
         Ok(Finished {
             covariance,
             station_folds,
             separability,
+            twist,
         })
     }
 }
 
-impl Joint<'_> {
-    /// The refined object, its standard errors from the stages' fold-out changes.
-    fn refined(&self, o: &Finished, p: &Finished, alternations: usize) -> RefinedObject {
-        let k = self.prep.k;
-        let ms = 3 * (k - 1);
-        let var = |folds: &[Vec<f64>], i: usize| folds.iter().map(|d| d[i] * d[i]).sum::<f64>();
-        let offsets = self.geo.offsets();
-        let twist_var = var(&p.station_folds, ms) / (self.geo.size * self.geo.size);
-        let mut position_se_mm = vec![[0.0; 3]];
-        let mut rotation_se_deg = vec![[0.0; 3]];
-        for s in 1..k {
-            let i = 3 * (s - 1);
-            position_se_mm.push([0, 1, 2].map(|c| var(&p.station_folds, i + c).sqrt()));
-            rotation_se_deg.push([0, 1, 2].map(|c| {
-                (var(&o.station_folds, i + c) + offsets[s - 1][c].powi(2) * twist_var)
-                    .sqrt()
-                    .to_degrees()
-            }));
-        }
-        RefinedObject {
-            object: self.geo.object.clone(),
-            position_se_mm,
-            rotation_se_deg,
-            alternations,
-            separability: [o.separability[0], p.separability[0]],
-        }
-    }
-}
-
-impl Joint<'_> {
-    /// The sensor terms, their standard errors from the stages' fold-out changes.
-    fn sensor_fit(&self, o: &Finished, p: &Finished) -> SensorFit {
-        let k = self.prep.k;
-        let var = |fin: &Finished, i: usize| fin.station_folds.iter().map(|d| d[i] * d[i]).sum::<f64>();
-        let (bo, bp) = (self.base(Target::Orientation), self.base(Target::Position));
-        let orientation_var: Vec<[f64; COMPONENTS]> = (0..k)
-            .map(|s| std::array::from_fn(|kk| var(o, bo + COMPONENTS * s + kk)))
-            .collect();
-        // the position stage's terms are the orientation stage's with its own traces (a
-        // unit trace direction moves each diagonal component by 1/√3): the two stages'
-        // fold-out changes taken as independent
-        let position_se = (0..k)
-            .map(|s| {
-                std::array::from_fn(|kk| {
-                    let own = if kk < 3 { var(p, bp + s) / 3.0 } else { 0.0 };
-                    (orientation_var[s][kk] + own).sqrt()
-                })
-            })
-            .collect();
-        SensorFit {
-            orientation: self.terms[0].clone(),
-            position: self.terms[1].clone(),
-            orientation_se: orientation_var.iter().map(|v| v.map(f64::sqrt)).collect(),
-            position_se,
-            separability: [o.separability[1], p.separability[1]],
-        }
-    }
-}
-
 mod geometry;
+mod nuisance;
+mod results;
 mod schur;
 pub mod sensors;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_nuisance;
 #[cfg(test)]
 mod tests_sensors;

@@ -124,10 +124,21 @@ impl Joint<'_> {
             beta: self
                 .beta
                 .as_ref()
+                .filter(|_| self.term_columns)
                 .map(|b| &b[usize::from(which == Target::Position)][..]),
             traces: which == Target::Position,
         };
         for (b, d) in self.blocks.iter().zip(designs) {
+            if m == 0 {
+                // every extra parameter held: the targets' response alone
+                let sol = d.solve(&self.prep.rhs(d, b, method, lin.y, ridge, mine))?;
+                x.push(BlockSolve {
+                    y: sol,
+                    cols: Vec::new(),
+                    fold_scores: Vec::new(),
+                });
+                continue;
+            }
             // the full-space products over the block's pairs, fold by fold in parallel,
             // summed in the folds' order (the same bits on any number of threads)
             let per = fold_len(b.frames.len());

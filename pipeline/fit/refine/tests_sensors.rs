@@ -13,7 +13,7 @@ use crate::model::sensors::{SensorStation, SensorTerms};
 
 /// Random coil errors of about `scale` per station, each station's trace 0 (the gauge of
 /// both stages: what the fit can return exactly).
-fn coil_errors(object: &Object, scale: f64, seed: u64) -> SensorTerms {
+pub(super) fn coil_errors(object: &Object, scale: f64, seed: u64) -> SensorTerms {
     let mut rng = Rng::new(seed);
     let stations = object
         .stations
@@ -41,7 +41,7 @@ fn coil_errors(object: &Object, scale: f64, seed: u64) -> SensorTerms {
 }
 
 /// Poses turned at random about every axis by up to `deg`.
-fn poses_about_all(n: usize, seed: u64, deg: f64) -> Vec<(Vec3, crate::common::geometry::Quat)> {
+pub(super) fn poses_about_all(n: usize, seed: u64, deg: f64) -> Vec<(Vec3, crate::common::geometry::Quat)> {
     let mut rng = Rng::new(seed + 1);
     poses(n, seed, 250.0, 650.0)
         .into_iter()
@@ -53,7 +53,7 @@ fn poses_about_all(n: usize, seed: u64, deg: f64) -> Vec<(Vec3, crate::common::g
 }
 
 /// The largest difference between the fitted and the true components, both stages.
-fn terms_off(fit: &crate::fit::data::SensorFit, truth: &SensorTerms) -> f64 {
+pub(super) fn terms_off(fit: &crate::fit::data::SensorFit, truth: &SensorTerms) -> f64 {
     let mut worst = 0.0f64;
     for (s, t) in truth.stations.iter().enumerate() {
         for kk in 0..COMPONENTS {
