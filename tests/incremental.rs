@@ -58,6 +58,27 @@ fn a_rerun_with_nothing_changed_reuses_every_task_and_changes_no_byte() {
 }
 
 #[test]
+fn the_same_study_opened_by_another_path_from_another_folder_reuses_every_task() {
+    // the default study names its sessions by absolute paths: opened as `study.yaml` in
+    // its folder, then by its absolute path from elsewhere, it shows its files the same
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let path = study(d, CAL_VAL_A, |t| t);
+    let r = pipeline(d, &["run", "study.yaml", "--progress", "none"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let elsewhere = tempfile::tempdir().unwrap();
+    let r = pipeline(elsewhere.path(), &["run", path.to_str().unwrap(), "--dry-run"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    assert!(!r.stdout.lines().any(|l| l.starts_with("run ")), "{}", r.stdout);
+    assert_eq!(
+        r.stdout.lines().filter(|l| l.starts_with("reuse ")).count(),
+        11,
+        "{}",
+        r.stdout
+    );
+}
+
+#[test]
 fn a_changed_parameter_reruns_what_it_feeds_and_says_why() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

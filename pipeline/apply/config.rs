@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::config::paths::clean_path;
+use crate::config::paths::{as_written, clean_path};
 use crate::config::problem::{Findings, Problem, YamlPath};
 
 /// Parameters of apply.
@@ -64,6 +64,8 @@ impl Default for RawApply {
 pub struct ApplyParams {
     /// A model file to use instead of fitting one.
     pub model: Option<PathBuf>,
+    /// That file as the study names it (`config::paths::as_written`).
+    pub model_file: Option<String>,
     pub blend_mm: f64,
     pub csv: bool,
     pub allow_other_tracker_settings: bool,
@@ -107,6 +109,11 @@ pub fn validate(ap: &RawApply, b: &[f64], base_dir: &Path, at: &YamlPath, f: &mu
         p
     });
     ApplyParams {
+        model_file: ap
+            .model
+            .as_ref()
+            .zip(model.as_ref())
+            .map(|(m, p)| as_written(p, m, base_dir)),
         model,
         blend_mm: ap.blend_mm,
         csv: ap.csv,

@@ -42,8 +42,25 @@ pub fn clean_path(path: &Path) -> PathBuf {
     }
 }
 
+///
+/// Callers show a study's files with [`as_written`], which knows how the study named them.
 pub fn relative_display(path: &Path, base: &Path) -> String {
     pathdiff(path, &clean_path(base)).to_string_lossy().replace('\\', "/")
+}
+
+/// A file the study names as `written` (a path or a glob pattern), resolved to `path`
+/// against the study's folder `base`, as the study's provenance shows it: relative to the
+/// study's folder when written relative, absolute (cleaned) when written absolute. So the
+/// same study shows the same whether it is opened by a relative or an absolute path, from
+/// any working directory (the stamps hold it: a study of absolute paths opened once as
+/// `dir/study.yaml` and once as `/abs/dir/study.yaml` showed `/abs/dir/cal.log` the first
+/// time and `cal.log` the second, and every task ran again).
+pub fn as_written(path: &Path, written: &str, base: &Path) -> String {
+    if Path::new(written).is_absolute() {
+        clean_path(path).to_string_lossy().replace('\\', "/")
+    } else {
+        relative_display(path, base)
+    }
 }
 
 /// `path` relative to `base` when both are relative or both absolute (`../x` allowed).
@@ -84,6 +101,22 @@ mod tests {
             pathdiff(Path::new("configs/x.log"), Path::new("configs")),
             PathBuf::from("x.log")
         );
+        // as the study wrote it, whether the study's folder is relative or absolute
+        for base in [
+            Path::new("target/e2e").to_path_buf(),
+            Path::new("/w/target/e2e").to_path_buf(),
+        ] {
+            assert_eq!(as_written(&base.join("cal.log"), "cal.log", &base), "cal.log");
+            assert_eq!(
+                as_written(&clean_path(&base.join("../s/v.log")), "../s/v.log", &base),
+                "../s/v.log"
+            );
+            assert_eq!(
+                as_written(Path::new("/w/target/e2e/cal.log"), "/w/target/e2e/cal.log", &base),
+                "/w/target/e2e/cal.log"
+            );
+            assert_eq!(as_written(Path::new("/w/a/x.log"), "/w/a/*.log", &base), "/w/a/x.log");
+        }
         assert_eq!(stem(Path::new("d/val_01.log.zst")), "val_01");
         assert!(valid_id("cal-01.a") && !valid_id(".hidden") && !valid_id("a b") && !valid_id(""));
     }

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use crate::common::geometry::Vec3;
 use crate::common::object::Object;
 use crate::config::object::validate_object;
-use crate::config::paths::{clean_path, relative_display, stem, valid_id};
+use crate::config::paths::{as_written, clean_path, stem, valid_id};
 use crate::config::problem::{Findings, Problem, YamlPath};
 use crate::config::raw::{RawOpticalSetup, RawRole, RawSession, RawStudy, RawTrackerOverride};
 use crate::config::stages::validate_stages;
@@ -152,13 +152,13 @@ fn validate_sessions(
                                 .found(p.to_string_lossy().to_string()),
                         );
                     }
-                    let shown = relative_display(&p, base_dir);
+                    let shown = as_written(&p, o, base_dir);
                     (p, shown)
                 });
                 sessions.push(Session {
                     id,
                     role: s.role,
-                    file: relative_display(&path, base_dir),
+                    file: as_written(&path, s.file.as_deref().or(s.glob.as_deref()).unwrap_or(""), base_dir),
                     path,
                     tracker: t.clone(),
                     entry: i,

@@ -48,8 +48,10 @@ pub fn task_inputs(study: &Study, task: &Task) -> (serde_json::Value, Vec<(PathB
         | Task::Apply { variant, .. }
         | Task::Summarize { variant } => {
             let v = &study.variants[variant];
-            if let (Task::Apply { .. }, Some(m)) = (task, &v.stages.apply.model) {
-                sources.push((m.clone(), m.display().to_string()));
+            if let (Task::Apply { .. }, Some(m), Some(shown)) =
+                (task, &v.stages.apply.model, &v.stages.apply.model_file)
+            {
+                sources.push((m.clone(), shown.clone()));
             }
             json!({
                 "study": study.name,
