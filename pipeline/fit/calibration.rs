@@ -154,6 +154,10 @@ pub fn gather(
             frames_used: kept,
         });
     }
+    // the kept frames grew by doubling: up to twice their size held through the fit
+    // (12 MB of the long bench's 61 MB)
+    c.data.p.shrink_to_fit();
+    c.data.q.shrink_to_fit();
     Ok(c)
 }
 

@@ -154,13 +154,13 @@ impl Rows<'_> {
             if straddling || zi != zj {
                 for (sensor, z, sign) in [(si, zi, -w), (sj, zj, w)] {
                     let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
-                    prep.basis.eval(prep.u[sensor], &mut self.grad);
+                    prep.basis.eval(prep.u(sensor), &mut self.grad);
                     for t in sk..r {
                         row[off + t - sk] += sign * self.grad[t];
                     }
                 }
             } else {
-                let (ui, uj) = (prep.u[si], prep.u[sj]);
+                let (ui, uj) = (prep.u(si), prep.u(sj));
                 let um = [0, 1, 2].map(|x| (ui[x] + uj[x]) / 2.0);
                 let du = [0, 1, 2].map(|x| uj[x] - ui[x]);
                 prep.basis.eval_directional(um, du, &mut self.grad);
@@ -236,7 +236,7 @@ impl Prepared {
             let mut u = [[0.0; LANES]; 3];
             for (l, &i) in chunk.iter().enumerate() {
                 for a in 0..3 {
-                    u[a][l] = self.u[i][a];
+                    u[a][l] = self.u(i)[a];
                 }
             }
             self.basis.eval_lanes(&u, &mut each);

@@ -43,7 +43,7 @@ const TARGET_FRAMES: usize = 2048;
 pub(crate) fn field_values(prep: &Prepared, coefs: &Coefs, out: &mut Vec<Vec3>) {
     use rayon::prelude::*;
     out.clear();
-    out.resize(prep.u.len(), Vec3::zeros());
+    out.resize(prep.sensors(), Vec3::zeros());
     if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
         return;
     }

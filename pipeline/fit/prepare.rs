@@ -46,8 +46,10 @@ pub(crate) struct Prepared {
     pub(crate) by_zone: Vec<Vec<usize>>,
     /// `u` of `by_zone`'s sensors, [`LANES`] at a time, axis-major (the last chunk padded).
     pub(crate) lanes: Vec<Vec<[[f64; LANES]; 3]>>,
-    /// Normalised positions (in the sensor's zone).
-    pub(crate) u: Vec<[f64; 3]>,
+    /// Each sensor's place in its zone's `by_zone` (and `lanes`): its normalised position
+    /// is read there ([`Prepared::u`]), not held twice (21 MB for the long bench's 218k
+    /// frames).
+    pub(crate) slot: Vec<u32>,
     pub(crate) zones: Vec<ModelZone>,
 }
 
@@ -100,12 +102,38 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
         });
     }
     let mut by_zone = vec![Vec::new(); nz];
-    let mut u = Vec::with_capacity(data.p.len());
-    for (i, p) in data.p.iter().enumerate() {
-        let zz = &zones[zone[i]];
-        u.push([0, 1, 2].map(|a| (p[a] - zz.centre_mm[a]) / zz.scale_mm[a]));
+    let mut slot = Vec::with_capacity(data.p.len());
+    for i in 0..data.p.len() {
+        slot.push(u32::try_from(by_zone[zone[i]].len()).map_err(|_| {
+            FitError::Numerical(format!(
+                "{} calibration sensors in one zone: at most 2^32",
+                data.p.len()
+            ))
+        })?);
         by_zone[zone[i]].push(i);
     }
+    let u = |i: usize| {
+        let (p, zz) = (&data.p[i], &zones[zone[i]]);
+        [0, 1, 2].map(|a| (p[a] - zz.centre_mm[a]) / zz.scale_mm[a])
+    };
+    let lanes = by_zone
+        .iter()
+        .map(|sensors| {
+            sensors
+                .chunks(LANES)
+                .map(|chunk| {
+                    let mut l = [[0.0; LANES]; 3];
+                    for (j, &i) in chunk.iter().enumerate() {
+                        let ui = u(i);
+                        for a in 0..3 {
+                            l[a][j] = ui[a];
+                        }
+                    }
+                    l
+                })
+                .collect()
+        })
+        .collect();
     let pairs = object.pairs();
     let rho_inv: Vec<Quat> = object.stations.iter().map(|st| st.r.inverse()).collect();
     let q_obj = data.q.iter().enumerate().map(|(i, q)| q * rho_inv[i % k]).collect();
@@ -121,25 +149,9 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
         q_obj,
         d_obj,
         zone,
-        lanes: by_zone
-            .iter()
-            .map(|sensors| {
-                sensors
-                    .chunks(LANES)
-                    .map(|chunk| {
-                        let mut l = [[0.0; LANES]; 3];
-                        for (j, &i) in chunk.iter().enumerate() {
-                            for a in 0..3 {
-                                l[a][j] = u[i][a];
-                            }
-                        }
-                        l
-                    })
-                    .collect()
-            })
-            .collect(),
+        lanes,
         by_zone,
-        u,
+        slot,
         zones,
     })
 }
@@ -157,6 +169,20 @@ impl Prepared {
         for (d, pr) in self.d_obj.iter_mut().zip(&self.pairs) {
             *d = object.stations[pr.j].t - object.stations[pr.i].t;
         }
+    }
+
+    /// Sensor `i`'s normalised position (in its zone).
+    #[inline]
+    pub(crate) fn u(&self, i: usize) -> [f64; 3] {
+        let s = self.slot[i] as usize;
+        let l = &self.lanes[self.zone[i]][s / LANES];
+        let j = s % LANES;
+        [l[0][j], l[1][j], l[2][j]]
+    }
+
+    /// How many calibration sensors (frames × stations).
+    pub(crate) fn sensors(&self) -> usize {
+        self.slot.len()
     }
 
     pub(crate) fn npairs(&self) -> usize {

@@ -210,7 +210,7 @@ fn direct_zone(
     let mut a = Mat::<f64>::zeros(n, r);
     let mut b = Mat::<f64>::zeros(n, 6);
     for (row, &i) in sensors.iter().enumerate() {
-        prep.basis.eval(prep.u[i], &mut phi);
+        prep.basis.eval(prep.u(i), &mut phi);
         for t in 0..r {
             a[(row, t)] = phi[t];
         }
