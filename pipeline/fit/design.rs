@@ -133,7 +133,7 @@ impl Rows<'_> {
         for (crow, row) in comb.iter().zip(rows.chunks_exact_mut(block.ncols)) {
             for s in 0..k {
                 let coef = crow[s];
-                let z = prep.zone[f * k + s];
+                let z = prep.zone(f * k + s);
                 let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
                 let (ph, dst) = (&phi[s * r + sk..(s + 1) * r], &mut row[off..off + r - sk]);
                 for (d, p) in dst.iter_mut().zip(ph) {
@@ -150,7 +150,7 @@ impl Rows<'_> {
         for ((pi, pr), row) in prep.pairs.iter().enumerate().zip(rows.chunks_exact_mut(block.ncols)) {
             let w = self.sqrt_w.map_or(1.0, |s| s[f * np + pi]);
             let (si, sj) = (f * k + pr.i, f * k + pr.j);
-            let (zi, zj) = (prep.zone[si], prep.zone[sj]);
+            let (zi, zj) = (prep.zone(si), prep.zone(sj));
             if straddling || zi != zj {
                 for (sensor, z, sign) in [(si, zi, -w), (sj, zj, w)] {
                     let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
@@ -477,7 +477,7 @@ impl Prepared {
             for (fi, &f) in frames.iter().enumerate() {
                 if reduced {
                     for s in 0..k {
-                        let z = self.zone[f * k + s];
+                        let z = self.zone(f * k + s);
                         let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
                         let row = fi * k + s;
                         let ph = &phi[row * r + sk..(row + 1) * r];
@@ -562,7 +562,7 @@ impl Prepared {
                                 }
                             }
                             for (s, hs) in h.iter().enumerate() {
-                                let z = self.zone[f * k + s];
+                                let z = self.zone(f * k + s);
                                 let (off, sk) = (block.offset[z].expect("zone in block"), block.skip[z]);
                                 let ph = &phi[(pf * k + s) * r + sk..(pf * k + s + 1) * r];
                                 for (gcc, &hc) in gc.iter_mut().zip(hs) {

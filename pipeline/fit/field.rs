@@ -206,7 +206,7 @@ fn frame_targets(
             let Some(e) = error_rotation(&vq[i]) else {
                 return false;
             };
-            w[s] = e * prep.q_obj[i];
+            w[s] = e * prep.q_obj(data, i);
             if which == Target::Position || slope {
                 // residual targets at the current coefficients: with corrected positions
                 // the difference rows' residual is exactly y₀ − A c, so both methods

@@ -36,12 +36,13 @@ pub(crate) struct Prepared {
     pub(crate) basis: Basis,
     pub(crate) r: usize,
     pub(crate) pairs: Vec<Pair>,
-    /// `q R_sᵀ` of every sensor (frame-major): its measured rotation times its station's
-    /// inverse, the object's rotation as the uncorrected sensor sees it.
-    pub(crate) q_obj: Vec<Quat>,
+    /// Each station's inverse rotation `R_sᵀ` (see [`Prepared::q_obj`]).
+    pub(crate) rho_inv: Vec<Quat>,
     /// `t_j − t_i` of each pair, object frame.
     pub(crate) d_obj: Vec<Vec3>,
-    pub(crate) zone: Vec<usize>,
+    /// Each sensor's zone ([`Prepared::zone`]; two bytes, not eight: 21 MB for 872k kept
+    /// frames).
+    zone_of: Vec<u16>,
     /// The sensors (frame-major indices) of each zone.
     pub(crate) by_zone: Vec<Vec<usize>>,
     /// `u` of `by_zone`'s sensors, [`LANES`] at a time, axis-major (the last chunk padded).
@@ -59,6 +60,9 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
     let basis = Basis::new(params.basis, params.degree);
     let r = basis.len();
     let nz = params.zones.count();
+    if nz > usize::from(u16::MAX) {
+        return Err(FitError::Numerical(format!("{nz} zones: at most {}", u16::MAX)));
+    }
     let zone: Vec<usize> = data.p.iter().map(|p| params.zones.of(p.norm())).collect();
     let mut lo = vec![[f64::INFINITY; 3]; nz];
     let mut hi = vec![[f64::NEG_INFINITY; 3]; nz];
@@ -136,7 +140,6 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
         .collect();
     let pairs = object.pairs();
     let rho_inv: Vec<Quat> = object.stations.iter().map(|st| st.r.inverse()).collect();
-    let q_obj = data.q.iter().enumerate().map(|(i, q)| q * rho_inv[i % k]).collect();
     let d_obj = pairs
         .iter()
         .map(|pr| object.stations[pr.j].t - object.stations[pr.i].t)
@@ -146,9 +149,9 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
         basis,
         r,
         pairs,
-        q_obj,
+        rho_inv,
         d_obj,
-        zone,
+        zone_of: zone.iter().map(|&z| z as u16).collect(),
         lanes,
         by_zone,
         slot,
@@ -158,24 +161,34 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
 
 impl Prepared {
     /// Takes the station poses of `object` (same stations, e.g. refined ones) for the
-    /// residual targets: `q_obj`, `d_obj` and the pairs.
-    pub(crate) fn set_object(&mut self, data: &FitData, object: &Object) {
-        let k = self.k;
-        let rho_inv: Vec<Quat> = object.stations.iter().map(|st| st.r.inverse()).collect();
-        for (i, (qo, q)) in self.q_obj.iter_mut().zip(&data.q).enumerate() {
-            *qo = q * rho_inv[i % k];
-        }
+    /// residual targets: `rho_inv`, `d_obj` and the pairs.
+    pub(crate) fn set_object(&mut self, object: &Object) {
+        self.rho_inv = object.stations.iter().map(|st| st.r.inverse()).collect();
         self.pairs = object.pairs();
         for (d, pr) in self.d_obj.iter_mut().zip(&self.pairs) {
             *d = object.stations[pr.j].t - object.stations[pr.i].t;
         }
     }
 
+    /// `q R_sᵀ` of sensor `i` (frame-major) of `data`: its measured rotation times its
+    /// station's inverse, the object's rotation as the uncorrected sensor sees it. Computed
+    /// where it is used, not held (32 bytes a sensor: 111 MB for 872k kept frames).
+    #[inline]
+    pub(crate) fn q_obj(&self, data: &FitData, i: usize) -> Quat {
+        data.q[i] * self.rho_inv[i % self.k]
+    }
+
+    /// Sensor `i`'s zone.
+    #[inline]
+    pub(crate) fn zone(&self, i: usize) -> usize {
+        usize::from(self.zone_of[i])
+    }
+
     /// Sensor `i`'s normalised position (in its zone).
     #[inline]
     pub(crate) fn u(&self, i: usize) -> [f64; 3] {
         let s = self.slot[i] as usize;
-        let l = &self.lanes[self.zone[i]][s / LANES];
+        let l = &self.lanes[self.zone(i)][s / LANES];
         let j = s % LANES;
         [l[0][j], l[1][j], l[2][j]]
     }
@@ -190,12 +203,12 @@ impl Prepared {
     }
 
     pub(crate) fn frames(&self) -> usize {
-        self.zone.len() / self.k
+        self.zone_of.len() / self.k
     }
 
     /// Whether frame `f`'s sensors fall in different zones.
     pub(crate) fn straddles(&self, f: usize) -> bool {
-        (1..self.k).any(|s| self.zone[f * self.k + s] != self.zone[f * self.k])
+        (1..self.k).any(|s| self.zone_of[f * self.k + s] != self.zone_of[f * self.k])
     }
 }
 
@@ -208,8 +221,8 @@ pub(crate) fn blocks(prep: &Prepared, params: &FitParams) -> Result<Vec<Block>, 
         Straddling::Joint => {
             for b in 0..nz - 1 {
                 let tied = (0..n).any(|f| {
-                    let zs = &prep.zone[f * k..(f + 1) * k];
-                    zs.contains(&b) && zs.contains(&(b + 1))
+                    let zs = &prep.zone_of[f * k..(f + 1) * k];
+                    zs.contains(&(b as u16)) && zs.contains(&(b as u16 + 1))
                 });
                 if !tied {
                     return Err(FitError::NoStraddling {
@@ -239,7 +252,7 @@ pub(crate) fn blocks(prep: &Prepared, params: &FitParams) -> Result<Vec<Block>, 
                 offset[z] = Some(0);
                 let mut skip = vec![0; nz];
                 skip[z] = 1;
-                let frames: Vec<usize> = (0..n).filter(|&f| (0..k).all(|s| prep.zone[f * k + s] == z)).collect();
+                let frames: Vec<usize> = (0..n).filter(|&f| (0..k).all(|s| prep.zone(f * k + s) == z)).collect();
                 Block {
                     zones: vec![z],
                     offset,

@@ -127,7 +127,7 @@ pub(crate) fn orientation_spread(prep: &Prepared, data: &FitData) -> String {
         return "no frames".into();
     }
     // the first station's object orientation, frame by frame
-    let w: Vec<Quat> = (0..n).map(|f| prep.q_obj[f * k]).collect();
+    let w: Vec<Quat> = (0..n).map(|f| prep.q_obj(data, f * k)).collect();
     let mut mean = w[0];
     for _ in 0..5 {
         let mut acc = Vec3::zeros();

@@ -200,7 +200,7 @@ fn joint(
         term_columns: held.is_none(),
     };
     if held.is_some() {
-        j.prep.set_object(data, &j.geo.object);
+        j.prep.set_object(&j.geo.object);
     }
     let mut first: Option<(f64, f64)> = None;
     let mut alternations = 0;
@@ -373,11 +373,11 @@ impl Joint<'_> {
         let mut ys = Vec::with_capacity(2);
         for sign in [1.0, -1.0] {
             let g = self.geo.twisted(sign * alpha);
-            self.prep.set_object(self.data, &g.object);
+            self.prep.set_object(&g.object);
             let q = self.q_twisted(&self.coefs.q, response, sign * alpha);
             ys.push(self.targets(Target::Position, (&q, &self.coefs.p), &self.terms, None));
         }
-        self.prep.set_object(self.data, &self.geo.object);
+        self.prep.set_object(&self.geo.object);
         let (yp, ym) = (ys[0].as_ref()?, ys[1].as_ref()?);
         Some(yp.iter().zip(ym).map(|(a, b)| -(a - b) / (2.0 * h)).collect())
     }
@@ -598,16 +598,16 @@ impl Joint<'_> {
             if self.beta.is_some() && self.term_columns {
                 sensors::step(which, &mut terms[slot], &ds[base..]);
             }
-            self.prep.set_object(self.data, &geo.object);
+            self.prep.set_object(&geo.object);
             let mut slopes_new = Vec::new();
             let Some(y_new) = self.targets(which, (&q, &p), &terms, with_slopes.then_some(&mut slopes_new)) else {
-                self.prep.set_object(self.data, &self.geo.object);
+                self.prep.set_object(&self.geo.object);
                 stop = "the increment made |f_q| >= 1 (previous iterate kept)".into();
                 break;
             };
             let obj_new = self.objective(which, &y_new, &w.weights, &cand);
             if obj_new > obj {
-                self.prep.set_object(self.data, &self.geo.object);
+                self.prep.set_object(&self.geo.object);
                 stop = "the objective increased (previous iterate kept)".into();
                 break;
             }
