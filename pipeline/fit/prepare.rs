@@ -105,7 +105,12 @@ pub(crate) fn prepare(object: &Object, data: &FitData, params: &FitParams) -> Re
             orientation: Field3::zeros(r),
         });
     }
-    let mut by_zone = vec![Vec::new(); nz];
+    // each zone's list at its size (grown by doubling, one zone's was up to twice that)
+    let mut counts = vec![0usize; nz];
+    for &z in &zone {
+        counts[z] += 1;
+    }
+    let mut by_zone: Vec<Vec<usize>> = counts.iter().map(|&c| Vec::with_capacity(c)).collect();
     let mut slot = Vec::with_capacity(data.p.len());
     for i in 0..data.p.len() {
         slot.push(u32::try_from(by_zone[zone[i]].len()).map_err(|_| {
