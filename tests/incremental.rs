@@ -79,6 +79,44 @@ fn the_same_study_opened_by_another_path_from_another_folder_reuses_every_task()
 }
 
 #[test]
+fn a_stage_whose_inputs_are_out_of_date_and_left_out_says_so_and_fails_nothing() {
+    // `--stage fit` after a filter parameter changed: the filters are stale and not in
+    // this run, so the fit cannot run; nothing failed, and the run says which input
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    study(d, CAL_VAL_A, |t| t);
+    assert_eq!(pipeline(d, &["run", "study.yaml", "--progress", "none"]).code, 0);
+    study(d, CAL_VAL_A, |t| t.replace("max_radius_mm: 750", "max_radius_mm: 700"));
+    let r = pipeline(d, &["run", "study.yaml", "--stage", "fit", "--progress", "lines"]);
+    assert_eq!(r.code, 4, "{}", r.all());
+    let fit = r.stderr.lines().find(|l| l.starts_with("fit default")).unwrap();
+    assert!(
+        fit.contains("not run: filter default/cal is out of date and not in this run"),
+        "{fit}"
+    );
+    assert!(
+        !r.all().contains("FAILED") && !r.stdout.contains("skipped after a failure"),
+        "{}",
+        r.all()
+    );
+    assert!(
+        r.stdout
+            .contains("0 failed, 1 not run: an input out of date and not in this run"),
+        "{}",
+        r.stdout
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/manifest.json")).unwrap()).unwrap();
+    let entry = m["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["label"] == "fit default")
+        .unwrap();
+    assert_eq!(entry["status"], "skipped", "{entry}");
+}
+
+#[test]
 fn a_changed_parameter_reruns_what_it_feeds_and_says_why() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

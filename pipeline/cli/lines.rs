@@ -49,7 +49,7 @@ pub fn task_line(r: &TaskReport) -> String {
         Ok(TaskOutput::Summarize(_)) => format!("{head} ok  {secs:.2} s"),
         Ok(TaskOutput::StudyTables(c)) => format!("{head} ok  {} variant(s)  {secs:.2} s", c.variants),
         Err(e) if e.is_interruption() => format!("{head} interrupted"),
-        Err(e @ (TaskError::Skipped(_) | TaskError::NotSelected(_))) => format!("{head} {e}"),
+        Err(e @ (TaskError::Skipped(_) | TaskError::Waiting(_) | TaskError::NotSelected(_))) => format!("{head} {e}"),
         Err(e) => format!("{head} FAILED  {e}"),
     };
     match &r.why {

@@ -309,18 +309,17 @@ fn peak_memory_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-/// The run's last lines, and its exit code: 130 interrupted, 4 a task failed, 5 a
+/// The run's last lines, and its exit code: 130 interrupted, 4 a task failed or could not
+/// run (its inputs failed, or are out of date and not in this run), 5 a
 /// validation session flagged by the health check, else 0.
 fn finish(report: &RunReport, health: &Recorded) -> ExitCode {
     let ok = report.tasks.iter().filter(|t| t.result.is_ok()).count();
-    let skipped = report
-        .tasks
-        .iter()
-        .filter(|t| matches!(t.result, Err(TaskError::Skipped(_))))
-        .count();
+    let count = |f: fn(&TaskError) -> bool| report.tasks.iter().filter(|t| t.result.as_ref().is_err_and(f)).count();
+    let skipped = count(|e| matches!(e, TaskError::Skipped(_)));
+    let waiting = count(|e| matches!(e, TaskError::Waiting(_)));
     let failed: Vec<&TaskReport> = report
         .failed()
-        .filter(|t| !matches!(t.result, Err(TaskError::Skipped(_))))
+        .filter(|t| !matches!(t.result, Err(TaskError::Skipped(_) | TaskError::Waiting(_))))
         .collect();
     let reused = report
         .tasks
@@ -328,10 +327,15 @@ fn finish(report: &RunReport, health: &Recorded) -> ExitCode {
         .filter(|t| matches!(t.result, Ok(TaskOutput::Reused(_))))
         .count();
     println!(
-        "\n{ok} task(s) ok ({reused} reused), {} failed{}{} in {:.2} s; outputs in {}",
+        "\n{ok} task(s) ok ({reused} reused), {} failed{}{}{} in {:.2} s; outputs in {}",
         failed.len(),
         if skipped > 0 {
             format!(", {skipped} skipped after a failure")
+        } else {
+            String::new()
+        },
+        if waiting > 0 {
+            format!(", {waiting} not run: an input out of date and not in this run")
         } else {
             String::new()
         },
@@ -368,7 +372,7 @@ fn finish(report: &RunReport, health: &Recorded) -> ExitCode {
         );
         return ExitCode::from(exit::INTERRUPTED);
     }
-    if !(failed.is_empty() && skipped == 0) {
+    if !(failed.is_empty() && skipped == 0 && waiting == 0) {
         ExitCode::from(exit::SESSIONS_FAILED)
     } else if !flagged.is_empty() {
         println!(

@@ -182,6 +182,12 @@ fn run_task(cx: &Context, i: usize, reports: &[Option<TaskReport>], options: &Op
         return r;
     }
     let name = |j: usize| reports[j].as_ref().map_or_else(String::new, |r| r.label.clone());
+    // an input left out of this run and not fresh (not a failure)
+    let left_out = |j: usize| {
+        reports[j]
+            .as_ref()
+            .is_some_and(|r| matches!(r.result, Err(TaskError::NotSelected(_)) | Err(TaskError::Waiting(_))))
+    };
     let failed_required = planned.requires.iter().find(|&&j| cx.done[j] != Some(true));
     let used: Vec<usize> = planned
         .uses
@@ -192,10 +198,20 @@ fn run_task(cx: &Context, i: usize, reports: &[Option<TaskReport>], options: &Op
     let r = if cx.cancel.load(Ordering::Relaxed) {
         report(Err(TaskError::NotStarted), None, None)
     } else if let Some(&j) = failed_required {
-        report(Err(TaskError::Skipped(name(j))), None, None)
+        let e = if left_out(j) {
+            TaskError::Waiting(name(j))
+        } else {
+            TaskError::Skipped(name(j))
+        };
+        report(Err(e), None, None)
     } else if !planned.uses.is_empty() && used.is_empty() {
         let names = planned.uses.iter().map(|&j| name(j)).collect::<Vec<_>>().join(", ");
-        report(Err(TaskError::Skipped(names)), None, None)
+        let e = if planned.uses.iter().all(|&j| left_out(j)) {
+            TaskError::Waiting(names)
+        } else {
+            TaskError::Skipped(names)
+        };
+        report(Err(e), None, None)
     } else {
         // the tasks whose outputs this one reads, with their keys
         let upstream = upstream_keys(reports, planned.requires.iter().chain(&used));

@@ -76,7 +76,7 @@ pub fn of_run(study: &crate::config::study::Study, report: &RunReport, started: 
                 Ok(crate::run::report::TaskOutput::Reused(_)) => ("reused", None),
                 Ok(_) => ("ran", None),
                 Err(e) if e.is_interruption() => ("interrupted", None),
-                Err(e @ TaskError::Skipped(_)) => ("skipped", Some(e.to_string())),
+                Err(e @ (TaskError::Skipped(_) | TaskError::Waiting(_))) => ("skipped", Some(e.to_string())),
                 Err(e @ TaskError::NotSelected(_)) => ("not_selected", Some(e.to_string())),
                 Err(e) => ("failed", Some(e.to_string())),
             };

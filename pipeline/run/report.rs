@@ -68,6 +68,10 @@ pub enum TaskError {
     StudyTables(#[from] StudyTablesError),
     #[error("skipped: {0} failed")]
     Skipped(String),
+    /// An input's task is out of date and left out of this run (`--stage`, `--shard`):
+    /// nothing failed, but this task cannot run on outputs that are not current.
+    #[error("not run: {0} is out of date and not in this run (run its stage too, or the whole study)")]
+    Waiting(String),
     #[error("interrupted before it started")]
     NotStarted,
     #[error("not in this run ({0})")]
