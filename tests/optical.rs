@@ -388,7 +388,7 @@ fn constants_from_a_reference_pose_agree_with_the_truth() {
             "  - name: reference\n    set:\n      fit.reference_pose: {{session: cal_optical, station: 1, from_s: {from}, to_s: {to}, position_mm: [{}, {}, {}], euler_deg: [{}, {}, {}]}}\n",
             p.x, p.y, p.z, e[0], e[1], e[2]
         );
-    std::fs::write(d.join("truth.yaml"), text).unwrap();
+    std::fs::write(d.join("truth.yaml"), &text).unwrap();
     let r = pipeline(
         d,
         &[
@@ -487,7 +487,7 @@ fn the_direct_fit_without_a_truth_is_refused_when_the_study_is_checked() {
         .unwrap()
         .replace("    optical: ../sample_sessions/cal_optical.optical.csv.zst\n", "")
         .replace("../sample_sessions", repo().join("sample_sessions").to_str().unwrap());
-    std::fs::write(d.join("truth.yaml"), text).unwrap();
+    std::fs::write(d.join("truth.yaml"), &text).unwrap();
     let r = pipeline(d, &["check", "truth.yaml"]);
     assert_eq!(r.code, 3, "{}", r.all());
     assert!(
@@ -546,7 +546,7 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
             "    set: {fit.method: direct}\n  - name: object_only_5\n    set: {fit.degree: 5}\n  - name: direct_5\n    set: {fit.method: direct, fit.degree: 5}\n  - name: object_only_6\n    set: {fit.degree: 6}\n  - name: direct_6\n    set: {fit.method: direct, fit.degree: 6}\n",
         );
     assert!(text.contains("name: direct_6"), "the variants were added");
-    std::fs::write(d.join("truth.yaml"), text).unwrap();
+    std::fs::write(d.join("truth.yaml"), &text).unwrap();
     let r = pipeline(d, &["run", "truth.yaml", "--progress", "none"]);
     assert_eq!(r.code, 0, "{}", r.all());
     let report = |variant: &str, session: &str| -> serde_json::Value {
@@ -597,5 +597,56 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
                 "degree {degree}: object-only {rp:+.3} / {rq:+.3} of direct"
             );
         }
+    }
+    // an ingest as far off as the issue's: the clock 5.8 ms off (configured) and the
+    // registration from every frame within 800 mm with that clock; the refinement
+    // arrives at the same offset and the same absolute errors
+    let off = text
+        .replace("register_within_mm: 350 ", "register_within_mm: 800 ")
+        .replace(
+            "  max_lag_s: 2\n",
+            &format!("  max_lag_s: 2\n  offset_s: {}\n", truth_offset + 5.8e-3),
+        )
+        .replace("output: out\n", "output: out-off\n");
+    assert!(
+        off.contains("offset_s:") && off.contains("out-off"),
+        "the start was put off"
+    );
+    std::fs::write(d.join("truth-off.yaml"), off).unwrap();
+    let r = pipeline(d, &["run", "truth-off.yaml", "--progress", "none"]);
+    assert_eq!(r.code, 0, "{}", r.all());
+    let path = d.join("out-off/variants/object_only/sessions/val_optical/truth.json");
+    let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    eprintln!(
+        "no dwell, the ingest 5.8 ms and a registration within 800 mm off: refined by {:.3}° / {:.2} mm and {:.2} ms; offset {:.3} ms off (stated {:.3} ms); absolute errors {:.3} mm / {:.3}° (from the good start {:.3} / {:.3})",
+        num(&o["refinement_deg"]),
+        num(&o["refinement_mm"]),
+        (num(&o["offset_s"]) - num(&o["refined_offset_s"])) * 1e3,
+        (num(&o["refined_offset_s"]) - truth_offset) * 1e3,
+        num(&o["refined_offset_uncertainty_s"]) * 1e3,
+        num(&o["mean_position_mm"][1]),
+        num(&o["mean_orientation_deg"][1]),
+        num(&t["mean_position_mm"][1]),
+        num(&t["mean_orientation_deg"][1]),
+    );
+    // the direct fit is trained on the ingest's clock and registration (not iterated):
+    // printed, the docs say so
+    let path = d.join("out-off/variants/direct/sessions/val_optical/truth.json");
+    let dd: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    eprintln!(
+        "no dwell, that off start, the direct fit: {:.3} mm / {:.3}° (from the good start {:.3} / {:.3})",
+        num(&dd["mean_position_mm"][1]),
+        num(&dd["mean_orientation_deg"][1]),
+        num(&report("direct", "val")["mean_position_mm"][1]),
+        num(&report("direct", "val")["mean_orientation_deg"][1]),
+    );
+    assert!(num(&o["refinement_deg"]) > 0.1, "the start was off: {o}");
+    assert!((num(&o["refined_offset_s"]) - truth_offset).abs() < 2e-3, "{o}");
+    for key in ["mean_position_mm", "mean_orientation_deg"] {
+        let (a, b) = (num(&o[key][1]), num(&t[key][1]));
+        assert!(
+            (a - b).abs() <= 1e-6 * b,
+            "{key}: {a} from the off start, {b} from the good one"
+        );
     }
 }
