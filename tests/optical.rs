@@ -629,8 +629,8 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
         num(&t["mean_position_mm"][1]),
         num(&t["mean_orientation_deg"][1]),
     );
-    // the direct fit is trained on the ingest's clock and registration (not iterated):
-    // printed, the docs say so
+    // the direct fit, trained on the calibration's truth, refines the calibration's clock
+    // and registration too (`fit::direct`): the same errors from either start
     let path = d.join("out-off/variants/direct/sessions/val_optical/truth.json");
     let dd: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     eprintln!(
@@ -640,6 +640,13 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
         num(&report("direct", "val")["mean_position_mm"][1]),
         num(&report("direct", "val")["mean_orientation_deg"][1]),
     );
+    for key in ["mean_position_mm", "mean_orientation_deg"] {
+        let (a, b) = (num(&dd[key][1]), num(&report("direct", "val")[key][1]));
+        assert!(
+            (a - b).abs() <= 1e-4 * b,
+            "direct {key}: {a} from the off start, {b} from the good one"
+        );
+    }
     assert!(num(&o["refinement_deg"]) > 0.1, "the start was off: {o}");
     assert!((num(&o["refined_offset_s"]) - truth_offset).abs() < 2e-3, "{o}");
     for key in ["mean_position_mm", "mean_orientation_deg"] {

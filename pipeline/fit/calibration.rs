@@ -36,6 +36,24 @@ pub struct Calibration {
     /// memory stays bounded whatever the sessions' length). Empty for a direct fit.
     pub beyond: FitData,
     thinning: Thinning,
+    /// The direct fit's sessions: what refining their clock and registration needs
+    /// (`fit::direct`). Empty for object-only fits.
+    pub direct: Vec<DirectSession>,
+}
+
+/// A calibration session of the direct fit: its kept frames' times, where they are in
+/// [`Calibration::data`], its optical track, and the clock offset and registration its
+/// truth is at.
+#[derive(Clone, Debug)]
+pub struct DirectSession {
+    pub id: String,
+    /// The tracker times of its kept frames, in the order of `data`.
+    pub times: Vec<f64>,
+    /// Its first frame in `data`.
+    pub first: usize,
+    pub track: crate::truth::track::Track,
+    pub offset_s: f64,
+    pub registration: Registration,
 }
 
 /// The most frames [`Calibration::beyond`] holds (twice what the widening uses of them).
@@ -245,13 +263,23 @@ fn gather_direct(
     let frames = &aligned.0;
     let fates = ws.selection_all(&variant.name, s)?;
     let map = object.station_map(&frames.stations)?;
-    let truth = ws.sensor_truth(s, object, frames)?;
-    let reg = Registration::from_ingest(&truth.ingest);
+    let ingest = ws.ingest_truth(s)?;
+    let track = ws.track(s)?;
+    let poses = crate::truth::track::sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
+    let reg = Registration::from_ingest(&ingest);
     let kept: Vec<usize> = (0..frames.len())
-        .filter(|&f| fates[f].is_none() && truth.poses[f].is_some())
+        .filter(|&f| fates[f].is_none() && poses[f].is_some())
         .collect();
+    c.direct.push(DirectSession {
+        id: s.id.clone(),
+        times: kept.iter().map(|&f| frames.time_s[f]).collect(),
+        first: c.data.frames(),
+        track,
+        offset_s: ingest.offset_s,
+        registration: reg.clone(),
+    });
     for &f in &kept {
-        for (p, q) in truth.poses[f].as_ref().expect("kept") {
+        for (p, q) in poses[f].as_ref().expect("kept") {
             let (p, q) = reg.map(p, q);
             c.truth_p.push(p);
             c.truth_q.push(q);

@@ -20,6 +20,7 @@ pub mod config;
 pub mod constants;
 pub mod data;
 pub mod design;
+pub mod direct;
 pub mod field;
 pub mod prepare;
 pub mod qr;

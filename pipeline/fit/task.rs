@@ -26,8 +26,9 @@ use crate::model::file::{FitReport, Model, Provenance, RidgeReport, SelectionRep
 use crate::model::uncertainty::{CONFIDENCE, Plane, Uncertainty, Volume, Widening};
 use crate::workspace::Workspace;
 
-/// Version of the fit stage's output.
-pub const STAGE_VERSION: u32 = 6;
+/// Version of the fit stage's output (7: the nuisance field of `refine_object` and
+/// `sensor_terms`, and the direct fit's clocks and registrations refined, `fit::direct`).
+pub const STAGE_VERSION: u32 = 7;
 
 /// What the fit task produced.
 #[derive(Clone, Debug, PartialEq)]
@@ -66,7 +67,7 @@ pub fn run(
 ) -> Result<FitOutcome, FitTaskError> {
     let object = study.object()?;
     let direct = variant.stages.fit.method == Method::Direct;
-    let cal = calibration::gather(ws, variant, sessions, object, direct)?;
+    let mut cal = calibration::gather(ws, variant, sessions, object, direct)?;
     let (params, selection) = match &variant.stages.select {
         Some(sp) => {
             let (p, r) = crate::fit::select::select(object, &cal.data, &variant.stages.fit, sp)?;
@@ -75,7 +76,7 @@ pub fn run(
         None => (variant.stages.fit.clone(), None),
     };
     let fitted = if direct {
-        solve::fit_direct(object, &cal.data, &cal.truth_p, &cal.truth_q, &params)?
+        crate::fit::direct::fit(object, &mut cal, &params)?
     } else {
         solve::fit(object, &cal.data, &params)?
     };
