@@ -138,7 +138,11 @@ impl Stage<'_> {
         self.block
             .frames
             .iter()
-            .map(|&f| objective(&y[f * np..(f + 1) * np], &w[f * np..(f + 1) * np]))
+            .map(|&f| match w.is_empty() {
+                // uniform: `1 · |y|²` is `|y|²`, the same bits
+                true => y[f * np..(f + 1) * np].iter().map(|v| v.norm_squared()).sum(),
+                false => objective(&y[f * np..(f + 1) * np], &w[f * np..(f + 1) * np]),
+            })
             .sum::<f64>()
             + self.penalty(c)
     }
@@ -238,9 +242,10 @@ pub(crate) fn run(
     st.targets_at(&coefs.q, &coefs.p, &mut y)
         .ok_or(FitError::OrientationOutOfRange)?;
     let rms_before = residual_rms(&y, &block.frames, np, which);
-    let mut weights = vec![1.0; y.len()];
-    st.reweight(&y, &mut weights);
     let uniform = params.huber_k.is_none();
+    // uniform weights are not held (8 bytes a pair): `objective_of` takes none as ones
+    let mut weights = if uniform { Vec::new() } else { vec![1.0; y.len()] };
+    st.reweight(&y, &mut weights);
     // the design is fixed unless the IRLS weights change: factor it once (or take the
     // orientation stage's, when it is the same matrix)
     let mut design = match reuse {
