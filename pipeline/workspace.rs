@@ -154,7 +154,7 @@ impl Workspace {
         let ingest = self.ingest_truth(session)?;
         let track = self.track(session)?;
         let poses = crate::truth::track::sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
-        Ok(SensorTruth { ingest, poses })
+        Ok(SensorTruth { ingest, poses, track })
     }
 }
 
@@ -163,6 +163,8 @@ impl Workspace {
 pub struct SensorTruth {
     pub ingest: IngestTruth,
     pub poses: Vec<Option<Vec<(Vec3, Quat)>>>,
+    /// The optical track they were read from (the direct fit refines the clock on it).
+    pub track: Track,
 }
 
 /// A session's chunked tables: its records and frames opened, read a chunk at a time.

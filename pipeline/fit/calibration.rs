@@ -16,7 +16,7 @@ use crate::io::parquet::read::read_metadata;
 use crate::layout;
 use crate::model::file::SourceSession;
 use crate::truth::registration::Registration;
-use crate::workspace::Workspace;
+use crate::workspace::{SensorTruth, Workspace};
 
 /// The calibration frames of a fit, with what they came from.
 #[derive(Clone, Debug, Default)]
@@ -263,9 +263,7 @@ fn gather_direct(
     let frames = &aligned.0;
     let fates = ws.selection_all(&variant.name, s)?;
     let map = object.station_map(&frames.stations)?;
-    let ingest = ws.ingest_truth(s)?;
-    let track = ws.track(s)?;
-    let poses = crate::truth::track::sensor_truth(object, &track, &frames.time_s, ingest.offset_s);
+    let SensorTruth { ingest, poses, track } = ws.sensor_truth(s, object, frames)?;
     let reg = Registration::from_ingest(&ingest);
     let kept: Vec<usize> = (0..frames.len())
         .filter(|&f| fates[f].is_none() && poses[f].is_some())
