@@ -543,7 +543,7 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
         .replace("register_within_mm: 200 ", "register_within_mm: 350 ")
         .replace(
             "    set: {fit.method: direct}\n",
-            "    set: {fit.method: direct}\n  - name: object_only_5\n    set: {fit.degree: 5}\n  - name: direct_5\n    set: {fit.method: direct, fit.degree: 5}\n  - name: object_only_6\n    set: {fit.degree: 6}\n  - name: direct_6\n    set: {fit.method: direct, fit.degree: 6}\n",
+            "    set: {fit.method: direct}\n  - name: object_only_5\n    set: {fit.degree: 5}\n  - name: direct_5\n    set: {fit.method: direct, fit.degree: 5}\n  - name: object_only_6\n    set: {fit.degree: 6}\n  - name: direct_6\n    set: {fit.method: direct, fit.degree: 6}\n  - name: object_only_select\n    set: {fit.select: {degrees: [4, 5, 6]}}\n",
         );
     assert!(text.contains("name: direct_6"), "the variants were added");
     std::fs::write(d.join("truth.yaml"), &text).unwrap();
@@ -598,6 +598,28 @@ fn without_a_registration_dwell_the_clock_and_the_registration_are_refined_on_th
             );
         }
     }
+    // the object-only fit whose degree cross-validation chooses on the calibration's own
+    // pairs (it never sees the truth), against the direct fit of that degree
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/variants/object_only_select/model.json")).unwrap())
+            .unwrap();
+    let chosen = model["fit"]["selection"]["chosen_degree"].as_u64().unwrap();
+    assert!((5..=6).contains(&chosen), "cross-validation chose degree {chosen}");
+    let (o, dd) = (
+        report("object_only_select", "val"),
+        report(&format!("direct_{chosen}"), "val"),
+    );
+    let ratio = |key: &str| num(&o[key][1]) / num(&dd[key][1]) - 1.0;
+    let (rp, rq) = (ratio("mean_position_mm"), ratio("mean_orientation_deg"));
+    eprintln!(
+        "no dwell, the degree fit.select chooses ({chosen}): object-only {:+.1} % / {:+.1} % of the direct fit's absolute errors",
+        100.0 * rp,
+        100.0 * rq
+    );
+    assert!(
+        rp <= 0.10 && rq <= 0.10,
+        "selected: object-only {rp:+.3} / {rq:+.3} of direct"
+    );
     // an ingest as far off as the issue's: the clock 5.8 ms off (configured) and the
     // registration from every frame within 800 mm with that clock; the refinement
     // arrives at the same offset and the same absolute errors

@@ -360,4 +360,20 @@ fn the_direct_fit_refuses_to_refine_the_object_with_the_yaml_path() {
     let r = pipeline(dir.path(), &["check", "study.yaml"]);
     assert_eq!(r.code, 3, "{}", r.all());
     assert!(r.all().contains("stages.fit.sensor_terms"), "{}", r.all());
+    // cross-validation scores fits without the truth: every candidate of a direct fit
+    // would fail at the fit, so the check says it first
+    default_study(dir.path(), sessions, |t| {
+        t.replace(
+            "  fit:\n",
+            "  fit:\n    select: {degrees: [3, 4]}\n    method: direct\n",
+        )
+        .replace("    method: difference\n", "")
+    });
+    let r = pipeline(dir.path(), &["check", "study.yaml"]);
+    assert_eq!(r.code, 3, "{}", r.all());
+    assert!(
+        r.all().contains("stages.fit.select") && r.all().contains("the direct fit cannot be selected"),
+        "{}",
+        r.all()
+    );
 }

@@ -420,10 +420,15 @@ pub fn validate(
                 "at least one candidate (true or false)",
             ));
         }
-        if sel.sensor_terms.as_ref().is_some_and(|s| s.contains(&true)) && rf.method == Method::Direct {
+        // the candidates are scored on held-out pairs of fits without the truth
+        // (`fit::select`): the direct fit would have nothing to be scored by
+        if rf.method == Method::Direct {
             f.errors.push(
-                Problem::error(at.key("sensor_terms"), "the direct fit has no sensor terms")
-                    .expected("[false], or method: difference or gradient"),
+                Problem::error(
+                    at.clone(),
+                    "cross-validation scores fits of the object's pairs, not of the optical truth: the direct fit cannot be selected by it",
+                )
+                .expected("no `select` with method: direct (set `degree`), or method: difference or gradient"),
             );
         }
         if sel.ridge.is_empty() {
