@@ -1,7 +1,7 @@
 //! Types every stage shares and that import nothing from the stages: geometry and
 //! rotation conventions, the calibration object and its pair relations, the pair metrics,
-//! seeded random streams, column contracts, dates, LaTeX tables, quantiles, and a session's frames as
-//! the numerical stages use them.
+//! seeded random streams, column contracts, dates, LaTeX tables, quantiles, a stable sort by
+//! buckets, and a session's frames as the numerical stages use them.
 
 pub mod base64;
 pub mod columns;
@@ -13,5 +13,6 @@ pub mod object;
 pub mod provenance;
 pub mod quantile;
 pub mod random;
+pub mod sort;
 pub mod time;
 pub mod zones;

@@ -190,9 +190,9 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
             out
         })
         .collect();
-    let mut all: Vec<PairNoise> = chunks.into_iter().flatten().collect();
-    // a stable sort (in parallel): the one order, whatever the threads
-    all.par_sort_by(|a, b| a.0.total_cmp(&b.0));
+    // a stable sort (by buckets, in parallel): the one order, whatever the threads
+    let all: Vec<PairNoise> = crate::common::sort::stable_by_key(&chunks, |e| e.0);
+    drop(chunks);
     let groups: Vec<(f64, f64, &[PairNoise])> = bins(&all, |e| e.0, NOISE_BIN_MM, NOISE_BIN_PAIRS)
         .into_iter()
         .map(|(lo, hi, range)| (lo, hi, &all[range]))
