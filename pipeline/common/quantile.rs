@@ -2,7 +2,8 @@
 //! (type 7, NumPy's default), the order statistics found in `f64::total_cmp`'s order
 //! without sorting — the values a sort would put there, so the same quantiles to the bit.
 //! Used by the summaries' tables and by the model's uncertainty (its noise bins and its
-//! widening).
+//! widening). Long samples are read in place instead, through a histogram of their
+//! values' leading bits ([`quantiles_by_histogram`]): the same order statistics.
 
 /// The `q` quantile of `v`, which it reorders (NaN for no value).
 pub fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -35,9 +36,158 @@ pub fn quantiles(v: &mut [f64], q: [f64; 2]) -> [f64; 2] {
     [first, a2 + (h[1] - lo[1] as f64) * (b2 - a2)]
 }
 
+/// Bits of a value's order key that make its histogram bin: sign, exponent and four
+/// mantissa bits (16 bins an octave), 65,536 counters.
+const BIN_BITS: u32 = 16;
+
+/// `x`'s place in [`f64::total_cmp`]'s order, as an unsigned integer.
+fn order_key(x: f64) -> u64 {
+    let b = x.to_bits();
+    if b >> 63 == 1 { !b } else { b | 1 << 63 }
+}
+
+fn bin_of(x: f64) -> usize {
+    (order_key(x) >> (64 - BIN_BITS)) as usize
+}
+
+/// [`quantiles`] of the values of `v` that are not NaN, leaving `v` as it is: a first pass
+/// counts the values in bins of their leading bits in total order (a non-decreasing
+/// function of the value), which places each wanted order statistic in a bin; a second
+/// copies the values of those bins, among which each is selected. The same order
+/// statistics, so the same quantiles to the bit, without copying or reordering the sample:
+/// for long samples (a long session's summaries: millions of values a group).
+pub fn quantiles_by_histogram(v: &[f64], q: [f64; 2]) -> [f64; 2] {
+    let mut h = Histogram::new();
+    for &x in v.iter().filter(|x| !x.is_nan()) {
+        h.add(x);
+    }
+    h.quantiles(v, q)
+}
+
+/// The counts of [`quantiles_by_histogram`]'s first pass, for a caller that reads the
+/// sample in a pass of its own (the summaries' sums).
+pub struct Histogram {
+    counts: Vec<u32>,
+    n: usize,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Histogram {
+    pub fn new() -> Histogram {
+        Histogram {
+            counts: vec![0; 1 << BIN_BITS],
+            n: 0,
+        }
+    }
+
+    /// Counts `x`, which is not NaN.
+    #[inline]
+    pub fn add(&mut self, x: f64) {
+        self.counts[bin_of(x)] += 1;
+        self.n += 1;
+    }
+
+    /// The quantiles of the values of `v` that are not NaN, every one of which was
+    /// [`Self::add`]ed (and nothing else).
+    pub fn quantiles(&self, v: &[f64], q: [f64; 2]) -> [f64; 2] {
+        let (hist, n) = (&self.counts, self.n);
+        if n == 0 {
+            return [f64::NAN; 2];
+        }
+        if n > u32::MAX as usize {
+            let mut s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+            return quantiles(&mut s, q);
+        }
+        let h = q.map(|q| (n - 1) as f64 * q);
+        let lo = h.map(|h| h.floor() as usize);
+        // the order statistics of both quantiles and the ones after them, each in its bin
+        let ranks = [lo[0], lo[0] + 1, lo[1], lo[1] + 1].map(|r| r.min(n - 1));
+        let mut order: Vec<usize> = (0..4).collect();
+        order.sort_by_key(|&i| ranks[i]);
+        let (mut bin, mut below) = ([0usize; 4], [0usize; 4]);
+        let (mut b, mut cum) = (0usize, 0usize);
+        for &i in &order {
+            while cum + hist[b] as usize <= ranks[i] {
+                cum += hist[b] as usize;
+                b += 1;
+            }
+            (bin[i], below[i]) = (b, cum);
+        }
+        let mut wanted: Vec<(usize, Vec<f64>)> = Vec::with_capacity(4);
+        for &b in &bin {
+            if !wanted.iter().any(|w| w.0 == b) {
+                wanted.push((b, Vec::with_capacity(hist[b] as usize)));
+            }
+        }
+        for &x in v.iter().filter(|x| !x.is_nan()) {
+            let b = bin_of(x);
+            if let Some(w) = wanted.iter_mut().find(|w| w.0 == b) {
+                w.1.push(x);
+            }
+        }
+        let mut stat = |i: usize| -> f64 {
+            let w = wanted.iter_mut().find(|w| w.0 == bin[i]).expect("the bin was copied");
+            *w.1.select_nth_unstable_by(ranks[i] - below[i], f64::total_cmp).1
+        };
+        let a = stat(0);
+        let b = if h[0] > lo[0] as f64 { stat(1) } else { a };
+        let first = a + (h[0] - lo[0] as f64) * (b - a);
+        let a2 = stat(2);
+        let b2 = if h[1] > lo[1] as f64 { stat(3) } else { a2 };
+        [first, a2 + (h[1] - lo[1] as f64) * (b2 - a2)]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// By histogram, the same quantiles as by selection in a copy without the NaN, to the
+    /// bit: long and short samples, ties, both zeros, negative values, a narrow range
+    /// (every value in one bin), a wide one, infinities, and no value at all.
+    #[test]
+    fn quantiles_by_histogram_are_those_by_selection() {
+        let mut rng = crate::common::random::Rng::new(9);
+        let samples: Vec<Vec<f64>> = vec![
+            (0..200_000).map(|_| rng.range(0.0, 9.0)).collect(),
+            (0..50_000).map(|_| (rng.range(0.0, 8.0) * 4.0).floor() / 4.0).collect(),
+            (0..30_000)
+                .map(|_| if rng.range(0.0, 1.0) < 0.5 { -0.0 } else { 0.0 })
+                .collect(),
+            (0..30_000).map(|_| rng.range(-5.0, 5.0)).collect(),
+            (0..40_000).map(|_| 1.5 + rng.range(0.0, 1e-9)).collect(),
+            (0..40_000).map(|_| rng.range(-30.0, 30.0).exp()).collect(),
+            (0..20_000)
+                .map(|i| match i % 97 {
+                    0 => f64::NAN,
+                    1 => f64::INFINITY,
+                    2 => f64::NEG_INFINITY,
+                    _ => rng.range(0.0, 2.0),
+                })
+                .collect(),
+            vec![2.0, f64::NAN, 1.0],
+            vec![7.0],
+            vec![f64::NAN; 5],
+            vec![],
+        ];
+        for (k, v) in samples.iter().enumerate() {
+            for q in [[0.5, 0.95], [0.0, 1.0], [0.05, 0.05], [0.25, 0.999]] {
+                let mut copy: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+                let want = quantiles(&mut copy, q);
+                let got = quantiles_by_histogram(v, q);
+                assert_eq!(
+                    got.map(f64::to_bits),
+                    want.map(f64::to_bits),
+                    "sample {k} {q:?}: {got:?} {want:?}"
+                );
+            }
+        }
+    }
 
     /// The quantile by selection is the one of the sorted values (type 7), to the bit: known
     /// answers, then random samples with ties, of every length up to 60 and at many `q`.

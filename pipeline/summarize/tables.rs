@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
-use crate::common::quantile::quantiles;
+use crate::common::quantile::{Histogram, quantiles};
 
 /// The session name of the rows pooling every validation session's pairs.
 pub const POOLED: &str = "pooled";
@@ -35,27 +35,33 @@ pub struct Stats {
 
 /// The statistics of `v` (NaN values are ignored).
 pub fn stats(v: &[f64]) -> Stats {
-    // one pass copies the values (for the quantiles' selection) and sums them, their
-    // squares and their maximum, each in the values' order from `Sum`'s `-0.0`: the same
-    // bits as a pass for each
-    let mut s: Vec<f64> = Vec::with_capacity(v.len());
-    let (mut sum, mut squares, mut max) = (-0.0, -0.0, f64::NAN);
-    for &x in v.iter().filter(|x| !x.is_nan()) {
-        s.push(x);
+    // the sums, the squares and the maximum in the values' order from `Sum`'s `-0.0`: the
+    // same bits as a pass for each; the quantiles of a long sample read in place through
+    // a histogram, of a short one selected in a copy: the same order statistics
+    let values = || v.iter().copied().filter(|x| !x.is_nan());
+    let mut hist = (v.len() >= HISTOGRAM_VALUES).then(Histogram::new);
+    let (mut sum, mut squares, mut max, mut n) = (-0.0, -0.0, f64::NAN, 0usize);
+    for x in values() {
         sum += x;
         squares += x * x;
         max = f64::max(max, x);
+        n += 1;
+        if let Some(h) = &mut hist {
+            h.add(x);
+        }
     }
-    let n = s.len();
     let nf = n as f64;
     let mean = sum / nf;
     let sd = if n > 1 {
-        (s.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
+        (values().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt()
     } else {
         f64::NAN
     };
     let rms = (squares / nf).sqrt();
-    let [median, p95] = quantiles(&mut s, [0.5, 0.95]);
+    let [median, p95] = match hist {
+        Some(h) => h.quantiles(v, [0.5, 0.95]),
+        None => quantiles(&mut values().collect::<Vec<f64>>(), [0.5, 0.95]),
+    };
     Stats {
         n,
         mean,
@@ -66,6 +72,10 @@ pub fn stats(v: &[f64]) -> Stats {
         max,
     }
 }
+
+/// Samples from this many values take their quantiles by histogram: below, clearing its
+/// 65,536 counters costs more than a copy and a selection.
+const HISTOGRAM_VALUES: usize = 1 << 14;
 
 /// Mean and sample SD (NaN for one value), as in [`stats`].
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
