@@ -141,14 +141,17 @@ fn uncertainty_of(
             "Direct fit: no covariance (the bounds are null); the noise and the coverage only.",
         ),
     };
+    // the coverage (one thread's work) alongside the noise model (the run's threads)
+    let compiled = model.compile();
+    let (noise, coverage) = rayon::join(|| noise_model(object, data, &compiled), || coverage(data));
     let mut u = Uncertainty {
         method: method.into(),
         confidence: CONFIDENCE,
         folds: FOLDS,
         orientation: cov.orientation.clone(),
         position: cov.position.clone(),
-        noise: noise_model(object, data, &model.compile()),
-        coverage: coverage(data),
+        noise,
+        coverage,
         widening: Widening::none(),
     };
     let mut unwidened = model.clone();
