@@ -582,11 +582,12 @@ mod tests {
     }
 
     /// The one-pass sums are those of a pass for each (`Iterator::sum`, `fold(NaN, max)`),
-    /// to the bit, NaN values left out.
+    /// and the quantiles those selected in a copy, to the bit, NaN values left out: short
+    /// samples and long ones (whose quantiles come from a histogram).
     #[test]
     fn one_pass_statistics_are_those_of_a_pass_each() {
         let mut rng = crate::common::random::Rng::new(8);
-        for n in [1usize, 2, 7, 1000, 4099] {
+        for n in [1usize, 2, 7, 1000, 4099, HISTOGRAM_VALUES, 70_001] {
             let v: Vec<f64> = (0..n)
                 .map(|i| {
                     if i % 13 == 5 {
@@ -606,6 +607,15 @@ mod tests {
                 (s.iter().map(|x| x * x).sum::<f64>() / nf).sqrt().to_bits()
             );
             assert_eq!(got.max.to_bits(), s.iter().copied().fold(f64::NAN, f64::max).to_bits());
+            let mean = s.iter().sum::<f64>() / nf;
+            let sd = (s.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0)).sqrt();
+            assert_eq!(got.sd.to_bits(), if s.len() > 1 { sd } else { f64::NAN }.to_bits());
+            let [median, p95] = quantiles(&mut s.clone(), [0.5, 0.95]);
+            assert_eq!(
+                [got.median, got.p95].map(f64::to_bits),
+                [median, p95].map(f64::to_bits),
+                "n {n}"
+            );
         }
         assert_eq!(stats(&[-0.0]).mean.to_bits(), (-0.0f64).to_bits());
     }
