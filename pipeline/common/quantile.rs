@@ -3,7 +3,7 @@
 //! without sorting — the values a sort would put there, so the same quantiles to the bit.
 //! Used by the summaries' tables and by the model's uncertainty (its noise bins and its
 //! widening). Long samples are read in place instead, through a histogram of their
-//! values' leading bits ([`quantiles_by_histogram`]): the same order statistics.
+//! values' leading bits ([`Histogram`]): the same order statistics.
 
 /// The `q` quantile of `v`, which it reorders (NaN for no value).
 pub fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -50,22 +50,13 @@ fn bin_of(x: f64) -> usize {
     (order_key(x) >> (64 - BIN_BITS)) as usize
 }
 
-/// [`quantiles`] of the values of `v` that are not NaN, leaving `v` as it is: a first pass
-/// counts the values in bins of their leading bits in total order (a non-decreasing
-/// function of the value), which places each wanted order statistic in a bin; a second
-/// copies the values of those bins, among which each is selected. The same order
-/// statistics, so the same quantiles to the bit, without copying or reordering the sample:
-/// for long samples (a long session's summaries: millions of values a group).
-pub fn quantiles_by_histogram(v: &[f64], q: [f64; 2]) -> [f64; 2] {
-    let mut h = Histogram::new();
-    for &x in v.iter().filter(|x| !x.is_nan()) {
-        h.add(x);
-    }
-    h.quantiles(v, q)
-}
-
-/// The counts of [`quantiles_by_histogram`]'s first pass, for a caller that reads the
-/// sample in a pass of its own (the summaries' sums).
+/// [`quantiles`] of the values of a sample that are not NaN, leaving the sample as it is: a
+/// first pass counts the values in bins of their leading bits in total order (a
+/// non-decreasing function of the value, [`Histogram::add`]), which places each wanted order
+/// statistic in a bin; a second copies the values of those bins, among which each is
+/// selected ([`Histogram::quantiles`]). The same order statistics, so the same quantiles to
+/// the bit, without copying or reordering the sample: for long samples (a long session's
+/// summaries: millions of values a group), whose caller counts them in a pass of its own.
 pub struct Histogram {
     counts: Vec<u32>,
     n: usize,
@@ -152,6 +143,13 @@ mod tests {
     /// (every value in one bin), a wide one, infinities, and no value at all.
     #[test]
     fn quantiles_by_histogram_are_those_by_selection() {
+        let quantiles_by_histogram = |v: &[f64], q: [f64; 2]| {
+            let mut h = Histogram::new();
+            for &x in v.iter().filter(|x| !x.is_nan()) {
+                h.add(x);
+            }
+            h.quantiles(v, q)
+        };
         let mut rng = crate::common::random::Rng::new(9);
         let samples: Vec<Vec<f64>> = vec![
             (0..200_000).map(|_| rng.range(0.0, 9.0)).collect(),

@@ -8,8 +8,10 @@
 //! sorted alone, stably and in parallel. Items of equal keys share a bucket and keep their
 //! order, and every key of a bucket is below every key of the next: the result is the stable
 //! sort's, item for item. Keys that are not all finite take the plain stable sort. A long
-//! session's noise model sorts 1.3 M pairs by distance: 0.14 s by a parallel merge sort, a
-//! fraction of that so (`fit::uncertainty::noise_model`).
+//! session's noise model sorts 1.3 M pairs by distance (`fit::uncertainty::noise_model`):
+//! by a parallel merge sort that took 0.14 s of the e2e bench's fit at `--jobs 1`
+//! (temporary instrumentation, not kept); so, the fit stage is 4 % shorter (ARCHITECTURE,
+//! "Where the time goes").
 
 use rayon::prelude::*;
 
