@@ -236,7 +236,7 @@ impl<'w> SessionTables<'w> {
             (path, j),
             || {
                 let t = self.records.read(Some(&[j]), Some(&records::READ), &["status"])?;
-                RecordBuf::from_table(&t, &self.reported).map_err(|e| IoError::decode(path, e))
+                RecordBuf::from_table(t, &self.reported).map_err(|e| IoError::decode(path, e))
             },
             |r| r.len() * 82,
         )

@@ -232,6 +232,36 @@ impl NamedTable {
         }
     }
 
+    /// Moves the column called `name` out of the table (an empty column of its type left
+    /// behind).
+    pub fn take(&mut self, name: &str) -> Option<ColumnData> {
+        let i = self.names.iter().position(|n| n == name)?;
+        let c = &mut self.table.columns[i];
+        let empty = match c {
+            ColumnData::U64(_) => ColumnData::U64(Vec::new()),
+            ColumnData::U8(_) => ColumnData::U8(Vec::new()),
+            ColumnData::F64(_) => ColumnData::F64(Vec::new()),
+            _ => return Some(c.clone()),
+        };
+        Some(std::mem::replace(c, empty))
+    }
+
+    /// Moves the f64 column `name` out of the table.
+    pub fn take_f64s(&mut self, name: &str) -> Result<Vec<f64>, ColumnError> {
+        match self.take(name) {
+            Some(ColumnData::F64(v)) => Ok(v),
+            _ => Err(Self::missing(name, "f64")),
+        }
+    }
+
+    /// Moves the u64 column `name` out of the table.
+    pub fn take_u64s(&mut self, name: &str) -> Result<Vec<u64>, ColumnError> {
+        match self.take(name) {
+            Some(ColumnData::U64(v)) => Ok(v),
+            _ => Err(Self::missing(name, "u64")),
+        }
+    }
+
     /// The f64 column `name`.
     pub fn f64s(&self, name: &str) -> Result<&[f64], ColumnError> {
         match self.column(name) {

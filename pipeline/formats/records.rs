@@ -195,8 +195,7 @@ impl RecordBuf {
     /// Rebuilds a buffer from records read back (the columns [`READ`] names; `line` and
     /// `byte_offset` stay empty when not read), the quaternions of the `reported` stations
     /// normalised.
-    pub fn from_table(t: &NamedTable, reported: &[u8]) -> Result<RecordBuf, DecodeError> {
-        let opt_u64 = |name: &str| t.u64s(name).map_or_else(|_| Vec::new(), <[u64]>::to_vec);
+    pub fn from_table(mut t: NamedTable, reported: &[u8]) -> Result<RecordBuf, DecodeError> {
         let status = match t.column("status") {
             Some(ColumnData::Labels(k, v)) => k
                 .iter()
@@ -211,8 +210,8 @@ impl RecordBuf {
                 .into());
             }
         };
-        let station = match t.column("station") {
-            Some(ColumnData::U8(v)) => v.clone(),
+        let station = match t.take("station") {
+            Some(ColumnData::U8(v)) => v,
             _ => {
                 return Err(crate::common::columns::ColumnError {
                     name: "station".into(),
@@ -221,22 +220,21 @@ impl RecordBuf {
                 .into());
             }
         };
-        let f = |name: &str| t.f64s(name).map(<[f64]>::to_vec);
         let mut r = RecordBuf {
-            line: opt_u64("line"),
-            byte_offset: opt_u64("byte_offset"),
+            line: t.take_u64s("line").unwrap_or_default(),
+            byte_offset: t.take_u64s("byte_offset").unwrap_or_default(),
             station,
             status,
-            cycle: t.u64s("cycle")?.to_vec(),
-            time_s: f("time_s")?,
+            cycle: t.take_u64s("cycle")?,
+            time_s: t.take_f64s("time_s")?,
             pose: PoseColumns {
-                x: f("x_mm")?,
-                y: f("y_mm")?,
-                z: f("z_mm")?,
-                qw: f("qw")?,
-                qx: f("qx")?,
-                qy: f("qy")?,
-                qz: f("qz")?,
+                x: t.take_f64s("x_mm")?,
+                y: t.take_f64s("y_mm")?,
+                z: t.take_f64s("z_mm")?,
+                qw: t.take_f64s("qw")?,
+                qx: t.take_f64s("qx")?,
+                qy: t.take_f64s("qy")?,
+                qz: t.take_f64s("qz")?,
             },
         };
         r.normalise(reported);

@@ -12,8 +12,8 @@ use std::sync::Arc;
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float64Type, Int64Type, UInt8Type, UInt16Type, UInt32Type, UInt64Type};
 use arrow_array::{
-    Array, ArrayRef, BooleanArray, DictionaryArray, Float64Array, Int64Array, StringArray, UInt8Array, UInt16Array,
-    UInt32Array, UInt64Array,
+    Array, ArrayRef, ArrowPrimitiveType, BooleanArray, DictionaryArray, Float64Array, Int64Array, StringArray,
+    UInt8Array, UInt16Array, UInt32Array, UInt64Array,
 };
 use arrow_schema::DataType;
 
@@ -106,6 +106,34 @@ pub fn empty(t: &DataType, nullable: bool, labels: bool) -> ColumnData {
         _ if labels => ColumnData::Labels(Vec::new(), Arc::from(Vec::<String>::new())),
         _ => ColumnData::Str(Vec::new()),
     }
+}
+
+/// The values of a primitive array without nulls, moved out of its buffer when nothing
+/// else holds it (the reader's batches are built on vectors: no copy), copied otherwise.
+fn values_of<T: ArrowPrimitiveType>(arr: ArrayRef) -> Vec<T::Native> {
+    let p = arr.as_primitive::<T>().clone();
+    drop(arr);
+    let (_, values, _) = p.into_parts();
+    values
+        .into_inner()
+        .into_vec::<T::Native>()
+        .unwrap_or_else(|shared| shared.typed_data::<T::Native>().to_vec())
+}
+
+/// Appends an array read from a file to a column, moving its buffer in when the column
+/// is empty and the array is a primitive one without nulls (a batch as long as the read:
+/// a row group's values are then decoded once and never copied).
+pub fn append_owned(col: &mut ColumnData, arr: ArrayRef) -> Result<(), Mismatch> {
+    let plain = arr.null_count() == 0 && col.is_empty();
+    match col {
+        ColumnData::U64(v) if plain && arr.data_type() == &DataType::UInt64 => *v = values_of::<UInt64Type>(arr),
+        ColumnData::U32(v) if plain && arr.data_type() == &DataType::UInt32 => *v = values_of::<UInt32Type>(arr),
+        ColumnData::U8(v) if plain && arr.data_type() == &DataType::UInt8 => *v = values_of::<UInt8Type>(arr),
+        ColumnData::I64(v) if plain && arr.data_type() == &DataType::Int64 => *v = values_of::<Int64Type>(arr),
+        ColumnData::F64(v) if plain && arr.data_type() == &DataType::Float64 => *v = values_of::<Float64Type>(arr),
+        _ => append(col, arr.as_ref())?,
+    }
+    Ok(())
 }
 
 /// Appends an array read from a file to a column.

@@ -15,12 +15,13 @@ use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder};
 use parquet::file::metadata::KeyValue;
 
-use super::arrays::{append, empty, label_type};
+use super::arrays::{append_owned, empty, label_type};
 use super::error::ParquetError;
 use crate::common::columns::{ColumnData, NamedTable, Table};
 
-/// Rows decoded per batch.
-const BATCH_ROWS: usize = 1 << 16;
+/// Rows decoded per batch at most: a read of fewer rows (a row group, a small file) is
+/// one batch, whose vectors become the columns without a copy.
+const BATCH_ROWS: usize = 1 << 22;
 
 /// A Parquet file whose footer has been read.
 #[derive(Clone)]
@@ -151,9 +152,13 @@ impl ParquetFile {
             .iter()
             .map(|f| empty(f.data_type(), f.is_nullable(), as_label(f)))
             .collect();
+        let rows: usize = match groups {
+            Some(g) => g.iter().map(|&i| self.row_group_rows(i)).sum(),
+            None => self.metadata.metadata().file_metadata().num_rows() as usize,
+        };
         let reader = b
             .with_projection(mask)
-            .with_batch_size(BATCH_ROWS)
+            .with_batch_size(rows.clamp(1, BATCH_ROWS))
             .build()
             .map_err(perr)?;
         for batch in reader {
@@ -161,8 +166,9 @@ impl ParquetFile {
                 path: path.to_path_buf(),
                 source,
             })?;
-            for (col, arr) in out.iter_mut().zip(batch.columns()) {
-                append(col, arr.as_ref()).map_err(|mismatch| ParquetError::Contract {
+            let (_, arrays, _) = batch.into_parts();
+            for (col, arr) in out.iter_mut().zip(arrays) {
+                append_owned(col, arr).map_err(|mismatch| ParquetError::Contract {
                     path: path.to_path_buf(),
                     mismatch,
                 })?;

@@ -475,6 +475,35 @@ mod tests {
     }
 
     #[test]
+    fn a_read_gives_the_values_whether_it_moves_them_or_copies_them() {
+        // a read is one batch: without nulls its vectors become the columns, with nulls
+        // (NaN in a nullable f64 column) they are copied; both must give the values
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.parquet");
+        let mut w = TableWriter::create(&p, &spec(), &Provenance::default()).unwrap();
+        w.write_row_group(table()).unwrap();
+        let mut b = table();
+        b.columns[1] = ColumnData::U64(vec![7, 8, 9]);
+        b.columns[2] = ColumnData::F64(vec![0.5, -0.0, 1e300]);
+        w.write_row_group(b).unwrap();
+        w.finish().unwrap();
+        let f = ParquetFile::open(&p).unwrap();
+        let second = f.read(Some(&[1]), Some(&["i", "x_mm"]), &[]).unwrap();
+        assert_eq!(second.u64s("i").unwrap(), [7, 8, 9]);
+        let x = second.f64s("x_mm").unwrap();
+        assert_eq!(
+            x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            [0.5f64, -0.0, 1e300].map(f64::to_bits)
+        );
+        let both = f.read(None, Some(&["i", "x_mm"]), &[]).unwrap();
+        assert_eq!(both.u64s("i").unwrap(), [0, 1, 2, 7, 8, 9]);
+        let x = both.f64s("x_mm").unwrap();
+        assert!(x[1].is_nan());
+        assert_eq!([x[0], x[2], x[3], x[5]], [1.5, -2.25, 0.5, 1e300]);
+        assert!(x[4] == 0.0 && x[4].is_sign_negative());
+    }
+
+    #[test]
     fn same_rows_same_bytes_whatever_the_thread_that_encodes() {
         let dir = tempfile::tempdir().unwrap();
         let (a, b, c) = (
