@@ -206,6 +206,28 @@ pub struct CorrectedRecords {
     pub stats: ApplyStats,
 }
 
+/// Where the corrected pose's seven columns start in [`spec`]'s table, and where its
+/// `corrected` flag is.
+const POSE_AT: usize = 2;
+const OK_AT: usize = POSE_AT + 7 + 2;
+
+impl CorrectedRecords {
+    /// The corrected poses (`x y z w x y z`, NaN when refused) and whether each record
+    /// was corrected, from the table.
+    fn results(&self) -> ([&[f64]; 7], &[bool]) {
+        let c = &self.table.columns;
+        let f = |i: usize| match &c[i] {
+            ColumnData::F64(v) => v.as_slice(),
+            _ => unreachable!("column {i} of the corrected records is a pose component"),
+        };
+        let ok = match &c[OK_AT] {
+            ColumnData::Bool(v) => v.as_slice(),
+            _ => unreachable!("column {OK_AT} of the corrected records is `corrected`"),
+        };
+        ([0, 1, 2, 3, 4, 5, 6].map(|k| f(POSE_AT + k)), ok)
+    }
+}
+
 /// Corrects every record of a chunk whose first record is `first` of the session.
 pub fn correct_records(
     model: &CompiledModel,
@@ -229,8 +251,7 @@ pub fn correct_records(
     let mut per_zone = vec![0u64; model.model.zones.len()];
     for i in 0..n {
         let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
-        let q = quat_wxyz(recs.pose.qw[i], recs.pose.qx[i], recs.pose.qy[i], recs.pose.qz[i])
-            .unwrap_or_else(Quat::identity);
+        let q = record_quat(recs, i);
         let c = model.correct_station(Some(recs.station[i]), &p, &q, &mut phi);
         let w = wxyz(&c.q);
         let vals = if c.ok {
@@ -303,15 +324,81 @@ pub fn correct_records(
 
 /// Corrects every pose of a frame set; per frame, whether all its poses could be.
 pub fn correct_frames(model: &CompiledModel, frames: &FrameSet) -> (FrameSet, Vec<bool>) {
+    correct_frames_knowing(model, frames, None)
+}
+
+/// The corrections of a chunk's records, for the frames made of them
+/// ([`correct_frames_knowing`]).
+pub struct KnownRecords<'a> {
+    /// The session's index of the chunk's first record.
+    pub first: u64,
+    pub recs: &'a RecordBuf,
+    pub corrected: &'a CorrectedRecords,
+}
+
+impl KnownRecords<'_> {
+    /// The correction of the record `r` of the session, if it is in the chunk and its
+    /// station, measured position and orientation (as [`correct_records`] reads it) are
+    /// bit for bit `station`, `p` and `q`: a correction depends on nothing else, so it is
+    /// the one [`CompiledModel::correct_station`] would give again.
+    fn get(&self, r: u64, station: u8, p: &Vec3, q: &Quat) -> Option<(Vec3, Quat, bool)> {
+        let i = usize::try_from(r.checked_sub(self.first)?).ok()?;
+        let rp = &self.recs.pose;
+        if i >= self.recs.len() || self.recs.station[i] != station {
+            return None;
+        }
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        if !(same(rp.x[i], p.x) && same(rp.y[i], p.y) && same(rp.z[i], p.z)) {
+            return None;
+        }
+        let rq = record_quat(self.recs, i);
+        if !wxyz(&rq).iter().zip(wxyz(q)).all(|(&a, b)| same(a, b)) {
+            return None;
+        }
+        let (c, ok) = self.corrected.results();
+        Some(match ok[i] {
+            true => (
+                Vec3::new(c[0][i], c[1][i], c[2][i]),
+                Quat::new_unchecked(nalgebra::Quaternion::new(c[3][i], c[4][i], c[5][i], c[6][i])),
+                true,
+            ),
+            false => (*p, *q, false),
+        })
+    }
+}
+
+/// Record `i`'s orientation as it is corrected.
+fn record_quat(recs: &RecordBuf, i: usize) -> Quat {
+    let p = &recs.pose;
+    quat_wxyz(p.qw[i], p.qx[i], p.qy[i], p.qz[i]).unwrap_or_else(Quat::identity)
+}
+
+/// [`correct_frames`], taking each sensor's correction from `known` where its record's
+/// is the same computation (the same station, position and orientation to the bit) —
+/// unaligned frames are their records, their orientations normalised once more, which
+/// most often changes no bit — and computing it otherwise.
+pub fn correct_frames_knowing(
+    model: &CompiledModel,
+    frames: &FrameSet,
+    known: Option<&KnownRecords>,
+) -> (FrameSet, Vec<bool>) {
     let mut out = frames.clone();
     let mut ok = vec![true; frames.len()];
     let mut phi = vec![0.0; model.basis.len()];
     for k in 0..frames.stations.len() {
+        let station = frames.stations[k];
         for f in 0..frames.len() {
-            let c = model.correct_station(Some(frames.stations[k]), &frames.p[k][f], &frames.q[k][f], &mut phi);
-            out.p[k][f] = c.p;
-            out.q[k][f] = c.q;
-            ok[f] &= c.ok;
+            let (p, q) = (&frames.p[k][f], &frames.q[k][f]);
+            let (cp, cq, good) = match known.and_then(|kn| kn.get(frames.record[k][f], station, p, q)) {
+                Some(c) => c,
+                None => {
+                    let c = model.correct_station(Some(station), p, q, &mut phi);
+                    (c.p, c.q, c.ok)
+                }
+            };
+            out.p[k][f] = cp;
+            out.q[k][f] = cq;
+            ok[f] &= good;
         }
     }
     (out, ok)
@@ -384,6 +471,107 @@ pub fn with_global_motion(model: &Model, omega: &Quat, b: &Vec3) -> impl Fn(&Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Three records of stations 1–3 and the frame made of them.
+    fn records_and_their_frame() -> (RecordBuf, FrameSet) {
+        let mut recs = RecordBuf::default();
+        let poses = [
+            (
+                Vec3::new(300.0, -20.0, 40.0),
+                crate::common::geometry::quat_from_fastrak_euler_deg(30.0, 10.0, -5.0),
+            ),
+            (
+                Vec3::new(250.0, 60.0, -10.0),
+                crate::common::geometry::quat_from_fastrak_euler_deg(-40.0, 5.0, 15.0),
+            ),
+            (
+                Vec3::new(280.0, 10.0, 90.0),
+                crate::common::geometry::quat_from_fastrak_euler_deg(80.0, -25.0, 0.0),
+            ),
+        ];
+        let mut fs = FrameSet::empty(&[1, 2, 3]);
+        fs.frame = vec![0];
+        for (k, (p, q)) in poses.iter().enumerate() {
+            recs.station.push(k as u8 + 1);
+            recs.pose.push(&[p.x, p.y, p.z], &wxyz(q));
+            fs.p[k] = vec![*p];
+            fs.q[k] = vec![record_quat(&recs, k)];
+            fs.record[k] = vec![10 + k as u64];
+        }
+        (recs, fs)
+    }
+
+    #[test]
+    fn a_frame_takes_its_records_corrections_only_where_they_are_the_same_computation() {
+        let bits = |fs: &FrameSet| {
+            let mut v = Vec::new();
+            for k in 0..fs.stations.len() {
+                v.extend([fs.p[k][0].x, fs.p[k][0].y, fs.p[k][0].z].map(f64::to_bits));
+                v.extend(wxyz(&fs.q[k][0]).map(f64::to_bits));
+            }
+            v
+        };
+        // a model that corrects every pose, and one that refuses every pose (|f_q| >= 1)
+        for fields in [(0.01, 0.002), (0.01, 1.5)] {
+            let m = crate::model::file::tests::linear(&[fields], vec![]).compile();
+            let (recs, mut frame) = records_and_their_frame();
+            let corrected = correct_records(&m, "s", 10, &recs, false);
+            let known = KnownRecords {
+                first: 10,
+                recs: &recs,
+                corrected: &corrected,
+            };
+            // the record's orientation normalised once more, one bit off: computed again
+            let q = frame.q[1][0];
+            frame.q[1][0] = Quat::new_unchecked(nalgebra::Quaternion::new(
+                f64::from_bits(q.w.to_bits() + 1),
+                q.i,
+                q.j,
+                q.k,
+            ));
+            let (direct, ok_direct) = correct_frames(&m, &frame);
+            let (reused, ok_reused) = correct_frames_knowing(&m, &frame, Some(&known));
+            assert_eq!(bits(&direct), bits(&reused));
+            assert_eq!(ok_direct, ok_reused);
+            assert_eq!(ok_direct[0], fields.1 < 1.0);
+        }
+        // the known corrections are the ones used: a doctored record shows through, but
+        // not into a frame whose pose differs from its record's
+        let m = crate::model::file::tests::linear(&[(0.01, 0.002)], vec![]).compile();
+        let (recs, mut frame) = records_and_their_frame();
+        let mut corrected = correct_records(&m, "s", 10, &recs, false);
+        for k in [0, 1] {
+            let ColumnData::F64(x) = &mut corrected.table.columns[POSE_AT] else {
+                unreachable!()
+            };
+            x[k] = 12345.0;
+        }
+        frame.p[1][0].y += 1e-9;
+        let known = KnownRecords {
+            first: 10,
+            recs: &recs,
+            corrected: &corrected,
+        };
+        let (reused, _) = correct_frames_knowing(&m, &frame, Some(&known));
+        assert_eq!(reused.p[0][0].x, 12345.0);
+        assert_ne!(reused.p[1][0].x, 12345.0);
+        // a record outside the chunk is computed
+        let known = KnownRecords {
+            first: 11,
+            recs: &recs,
+            corrected: &corrected,
+        };
+        let (reused, _) = correct_frames_knowing(&m, &frame, Some(&known));
+        assert_ne!(reused.p[0][0].x, 12345.0);
+    }
+
+    #[test]
+    fn the_corrected_pose_and_its_flag_are_where_the_results_read_them() {
+        let names: Vec<String> = spec().columns.iter().map(|c| c.name.clone()).collect();
+        assert_eq!(names[POSE_AT], "corrected_x_mm");
+        assert_eq!(names[POSE_AT + 6], "corrected_qz");
+        assert_eq!(names[OK_AT], "corrected");
+    }
 
     #[test]
     fn compatibility_of_tracker_settings() {

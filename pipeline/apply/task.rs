@@ -241,27 +241,32 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
     crate::chunks::map_ordered(
         t.chunks(),
         |j| -> Result<_, ApplyError> {
-            let recs = match &record_enc {
-                Some(enc) => {
-                    let (e, csv, s) = correct_chunk(&compiled, (&t, j), enc, variant.stages.apply.csv)?;
-                    (Some(e), csv, s)
-                }
-                None => {
-                    let r = t.records(j)?;
-                    let c = correct::correct_records(&compiled, &session.id, t.first_record(j), &r, false);
-                    (None, None, c.stats)
-                }
-            };
+            let r = t.records(j)?;
+            let first = t.first_record(j);
+            let csv = variant.stages.apply.csv && record_enc.is_some();
+            let corrected = correct::correct_records(&compiled, &session.id, first, &r, csv);
             let fr = match (object, &pairs_enc) {
-                (Some(object), Some(enc)) => Some(correct_frames(
-                    variant,
-                    (&t, j),
-                    object,
-                    &compiled,
-                    enc,
-                    FramesWanted { whole: truth, bounds },
-                )?),
+                (Some(object), Some(enc)) => {
+                    let known = correct::KnownRecords {
+                        first,
+                        recs: &r,
+                        corrected: &corrected,
+                    };
+                    Some(correct_frames(
+                        variant,
+                        (&t, j),
+                        object,
+                        (&compiled, &known),
+                        enc,
+                        FramesWanted { whole: truth, bounds },
+                    )?)
+                }
                 _ => None,
+            };
+            let CorrectedRecords { table, csv, stats } = corrected;
+            let recs = match &record_enc {
+                Some(enc) => (Some(enc.encode(table)?), csv, stats),
+                None => (None, None, stats),
             };
             Ok((recs, fr))
         },
@@ -347,14 +352,14 @@ fn correct_frames(
     variant: &Variant,
     (t, j): (&SessionTables, usize),
     object: &crate::common::object::Object,
-    compiled: &CompiledModel,
+    (compiled, known): (&CompiledModel, &correct::KnownRecords),
     encoder: &RowGroupEncoder,
     FramesWanted { whole, bounds }: FramesWanted,
 ) -> Result<FramesOut, ApplyError> {
     let mode = variant.stages.align;
     let aligned = t.aligned(mode, j)?;
     let frames = &aligned.0;
-    let (corrected, ok) = correct::correct_frames(compiled, frames);
+    let (corrected, ok) = correct::correct_frames_knowing(compiled, frames, Some(known));
     let mut after = pair_table(object, &corrected)?;
     let np = after.pairs.len();
     for (f, good) in ok.iter().enumerate() {

@@ -694,4 +694,4 @@ pub fn model_schema() -> serde_json::Value {
 
 #[cfg(test)]
 #[path = "file_tests.rs"]
-mod tests;
+pub(crate) mod tests;

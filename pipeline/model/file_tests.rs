@@ -7,7 +7,7 @@ use crate::common::geometry::{angle_deg, quat_from_fastrak_euler_deg};
 /// A degree-1 monomial model of `zones` (boundaries between them), each zone centred
 /// at 0 with unit scale and a box of ±500 mm: `f_p = (a x, 0, 0)` and `f_q = (0, 0, s)`
 /// in zone `z`, `(a, s)` given per zone.
-fn linear(fields: &[(f64, f64)], boundaries: Vec<f64>) -> Model {
+pub(crate) fn linear(fields: &[(f64, f64)], boundaries: Vec<f64>) -> Model {
     let zones_def = Zones {
         boundaries_mm: boundaries,
     };
