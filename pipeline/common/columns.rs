@@ -35,8 +35,9 @@ pub enum Storage {
     /// Byte-stream split, lz4: computed floats, whose low mantissa bytes are noise (zstd
     /// saves 3 % of them at twice the time).
     Computed,
-    /// Dictionary, zstd: floats read from decimal text (a few thousand distinct values per
-    /// row group: a third of their byte-stream-split size).
+    /// Dictionary, lz4: floats read from decimal text (a few thousand distinct values per
+    /// row group: a third of their byte-stream-split size). Four stages read them back;
+    /// lz4 rather than zstd makes their indices 9–17 % larger and a run 5 % faster.
     Reported,
     /// Delta binary packed, zstd: indices and counters.
     Delta,

@@ -78,7 +78,10 @@ fn properties(spec: &TableSpec, kv: Vec<KeyValue>) -> WriterProperties {
             b = b.set_column_statistics_enabled(path.clone(), EnabledStatistics::None);
         }
         b = match c.storage {
-            Storage::Dictionary | Storage::Reported => b.set_column_dictionary_enabled(path, true),
+            Storage::Dictionary => b.set_column_dictionary_enabled(path, true),
+            Storage::Reported => b
+                .set_column_dictionary_enabled(path.clone(), true)
+                .set_column_compression(path, Compression::LZ4_RAW),
             Storage::Delta => b.set_column_encoding(path, Encoding::DELTA_BINARY_PACKED),
             // byte-stream split puts the exponent bytes together: smaller and faster to
             // compress (readable by pyarrow >= 2 and polars)
@@ -540,6 +543,13 @@ mod tests {
         assert!(matches!(of(1).0, Compression::ZSTD(_)));
         assert!(of(1).1.contains(&Encoding::DELTA_BINARY_PACKED));
         assert!(of(3).1.contains(&Encoding::RLE_DICTIONARY));
+        // the reported decimals: a dictionary, lz4
+        s.columns[2] = s.columns[2].clone().stored(Storage::Reported);
+        write_table(&p, &s, table(), &Provenance::default()).unwrap();
+        let r = parquet::file::reader::SerializedFileReader::new(std::fs::File::open(&p).unwrap()).unwrap();
+        let c = r.metadata().row_group(0).column(2).clone();
+        assert!(matches!(c.compression(), Compression::LZ4_RAW));
+        assert!(c.encodings().any(|e| e == Encoding::RLE_DICTIONARY));
     }
 
     #[test]
