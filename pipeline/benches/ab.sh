@@ -7,8 +7,9 @@
 # target/bench-data/e2e/e2e.yaml); ARGS: more arguments of `pipeline run` (e.g.
 # `--stage fit --force-stage fit` after a first run into the same --out: the runs then
 # share one output directory, kept until the script ends).
-# Each pair runs the old then the new build; prints both ranges, both medians and the
-# median of the pairs' ratios (new / old).
+# Needs GNU time (/usr/bin/time). Each pair runs the old then the new build; prints both
+# ranges, both medians and the median of the pairs' ratios (new / old), of the wall time
+# and of the CPU time (user + system).
 set -euo pipefail
 old=$1; new=$2; n=${3:-10}; jobs=${4:-2}; study=${5:-}
 shift $(( $# < 5 ? $# : 5 ))
@@ -24,15 +25,16 @@ for _ in $(seq "$n"); do
   r=()
   for b in "$old" "$new"; do
     if [ ${#extra[@]} -eq 0 ]; then rm -rf "$out/run"; fi
-    s=$(date +%s.%N)
-    "$b" "${args[@]}" "${extra[@]}" >/dev/null 2>&1
-    e=$(date +%s.%N)
-    r+=("$(echo "$e - $s" | bc)")
+    r+=("$(/usr/bin/time -f "%e %U %S" -o "$out/time" "$b" "${args[@]}" "${extra[@]}" >/dev/null 2>&1; tail -1 "$out/time")")
   done
   echo "${r[0]} ${r[1]}"
 done | python3 -c '
 import sys, statistics as st
 rows = [tuple(map(float, l.split())) for l in sys.stdin]
-o = [a for a, b in rows]; n = [b for a, b in rows]
-print("old %.2f-%.2f s, median %.3f; new %.2f-%.2f s, median %.3f; median ratio %.3f"
-      % (min(o), max(o), st.median(o), min(n), max(n), st.median(n), st.median([b / a for a, b in rows])))'
+# each row: old wall, user, system, then new wall, user, system
+for what, of in (("wall", lambda r, i: r[i]), ("cpu", lambda r, i: r[i + 1] + r[i + 2])):
+    o = [of(r, 0) for r in rows]
+    n = [of(r, 3) for r in rows]
+    print("%s: old %.2f-%.2f s, median %.3f; new %.2f-%.2f s, median %.3f; median ratio %.3f"
+          % (what, min(o), max(o), st.median(o), min(n), max(n), st.median(n),
+             st.median([y / x for x, y in zip(o, n)])))'
