@@ -547,22 +547,19 @@ mod tests {
             x[k] = 12345.0;
         }
         frame.p[1][0].y += 1e-9;
-        let known = KnownRecords {
-            first: 10,
-            recs: &recs,
-            corrected: &corrected,
+        let with_first = |first: u64| {
+            let known = KnownRecords {
+                first,
+                recs: &recs,
+                corrected: &corrected,
+            };
+            correct_frames_knowing(&m, &frame, Some(&known)).0
         };
-        let (reused, _) = correct_frames_knowing(&m, &frame, Some(&known));
+        let reused = with_first(10);
         assert_eq!(reused.p[0][0].x, 12345.0);
         assert_ne!(reused.p[1][0].x, 12345.0);
         // a record outside the chunk is computed
-        let known = KnownRecords {
-            first: 11,
-            recs: &recs,
-            corrected: &corrected,
-        };
-        let (reused, _) = correct_frames_knowing(&m, &frame, Some(&known));
-        assert_ne!(reused.p[0][0].x, 12345.0);
+        assert_ne!(with_first(11).p[0][0].x, 12345.0);
     }
 
     #[test]
