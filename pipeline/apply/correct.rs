@@ -331,12 +331,22 @@ pub fn correct_frames(model: &CompiledModel, frames: &FrameSet) -> (FrameSet, Ve
 /// ([`correct_frames_knowing`]).
 pub struct KnownRecords<'a> {
     /// The session's index of the chunk's first record.
-    pub first: u64,
-    pub recs: &'a RecordBuf,
-    pub corrected: &'a CorrectedRecords,
+    first: u64,
+    recs: &'a RecordBuf,
+    /// The corrected poses and whether each record was corrected
+    /// ([`CorrectedRecords::results`]).
+    pose: [&'a [f64]; 7],
+    ok: &'a [bool],
 }
 
-impl KnownRecords<'_> {
+impl<'a> KnownRecords<'a> {
+    /// The records of a chunk whose first is record `first` of the session, and their
+    /// corrections.
+    pub fn new(first: u64, recs: &'a RecordBuf, corrected: &'a CorrectedRecords) -> KnownRecords<'a> {
+        let (pose, ok) = corrected.results();
+        KnownRecords { first, recs, pose, ok }
+    }
+
     /// The correction of the record `r` of the session, if it is in the chunk and its
     /// station, measured position and orientation (as [`correct_records`] reads it) are
     /// bit for bit `station`, `p` and `q`: a correction depends on nothing else, so it is
@@ -355,8 +365,8 @@ impl KnownRecords<'_> {
         if !wxyz(&rq).iter().zip(wxyz(q)).all(|(&a, b)| same(a, b)) {
             return None;
         }
-        let (c, ok) = self.corrected.results();
-        Some(match ok[i] {
+        let c = &self.pose;
+        Some(match self.ok[i] {
             true => (
                 Vec3::new(c[0][i], c[1][i], c[2][i]),
                 Quat::new_unchecked(nalgebra::Quaternion::new(c[3][i], c[4][i], c[5][i], c[6][i])),
@@ -516,11 +526,7 @@ mod tests {
             let m = crate::model::file::tests::linear(&[fields], vec![]).compile();
             let (recs, mut frame) = records_and_their_frame();
             let corrected = correct_records(&m, "s", 10, &recs, false);
-            let known = KnownRecords {
-                first: 10,
-                recs: &recs,
-                corrected: &corrected,
-            };
+            let known = KnownRecords::new(10, &recs, &corrected);
             // the record's orientation normalised once more, one bit off: computed again
             let q = frame.q[1][0];
             frame.q[1][0] = Quat::new_unchecked(nalgebra::Quaternion::new(
@@ -548,11 +554,7 @@ mod tests {
         }
         frame.p[1][0].y += 1e-9;
         let with_first = |first: u64| {
-            let known = KnownRecords {
-                first,
-                recs: &recs,
-                corrected: &corrected,
-            };
+            let known = KnownRecords::new(first, &recs, &corrected);
             correct_frames_knowing(&m, &frame, Some(&known)).0
         };
         let reused = with_first(10);

@@ -247,11 +247,7 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
             let corrected = correct::correct_records(&compiled, &session.id, first, &r, csv);
             let fr = match (object, &pairs_enc) {
                 (Some(object), Some(enc)) => {
-                    let known = correct::KnownRecords {
-                        first,
-                        recs: &r,
-                        corrected: &corrected,
-                    };
+                    let known = correct::KnownRecords::new(first, &r, &corrected);
                     Some(correct_frames(
                         variant,
                         (&t, j),

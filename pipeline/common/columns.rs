@@ -237,14 +237,21 @@ impl NamedTable {
     /// behind).
     pub fn take(&mut self, name: &str) -> Option<ColumnData> {
         let i = self.names.iter().position(|n| n == name)?;
-        let c = &mut self.table.columns[i];
-        let empty = match c {
-            ColumnData::U64(_) => ColumnData::U64(Vec::new()),
-            ColumnData::U8(_) => ColumnData::U8(Vec::new()),
-            ColumnData::F64(_) => ColumnData::F64(Vec::new()),
-            _ => return Some(c.clone()),
-        };
-        Some(std::mem::replace(c, empty))
+        use std::mem::take;
+        Some(match &mut self.table.columns[i] {
+            ColumnData::U64(v) => ColumnData::U64(take(v)),
+            ColumnData::U32(v) => ColumnData::U32(take(v)),
+            ColumnData::U8(v) => ColumnData::U8(take(v)),
+            ColumnData::OptU8(v) => ColumnData::OptU8(take(v)),
+            ColumnData::OptU64(v) => ColumnData::OptU64(take(v)),
+            ColumnData::I64(v) => ColumnData::I64(take(v)),
+            ColumnData::F64(v) => ColumnData::F64(take(v)),
+            ColumnData::Bool(v) => ColumnData::Bool(take(v)),
+            ColumnData::Str(v) => ColumnData::Str(take(v)),
+            ColumnData::Char(v) => ColumnData::Char(take(v)),
+            ColumnData::ConstStr(s, n) => ColumnData::ConstStr(take(s), take(n)),
+            ColumnData::Labels(k, v) => ColumnData::Labels(take(k), v.clone()),
+        })
     }
 
     /// Moves the f64 column `name` out of the table.
