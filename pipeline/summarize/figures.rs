@@ -122,11 +122,18 @@ pub fn frame_points(frame: &[u64], mid: [&[f64]; 3], distance: &[f64]) -> Vec<Fr
         }
         let n = (j - i) as f64;
         let c = [0, 1, 2].map(|a| mid[a][i..j].iter().sum::<f64>() / n);
-        let e: Vec<f64> = distance[i..j].iter().copied().filter(|x| !x.is_nan()).collect();
-        if !e.is_empty() && c.iter().all(|x| x.is_finite()) {
+        // the errors that are numbers, summed in order without a vector of them per frame
+        let mut count = 0usize;
+        let sum: f64 = distance[i..j]
+            .iter()
+            .copied()
+            .filter(|x| !x.is_nan())
+            .inspect(|_| count += 1)
+            .sum();
+        if count > 0 && c.iter().all(|x| x.is_finite()) {
             out.push(FramePoint {
                 centroid: c,
-                error_mm: e.iter().sum::<f64>() / e.len() as f64,
+                error_mm: sum / count as f64,
             });
         }
         i = j;
