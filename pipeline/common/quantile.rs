@@ -25,7 +25,7 @@ pub fn quantiles(v: &mut [f64], q: [f64; 2]) -> [f64; 2] {
     let (_, a, right) = v.select_nth_unstable_by(lo[0], f64::total_cmp);
     let a = *a;
     let b = if h[0] > lo[0] as f64 { next(right, a) } else { a };
-    let first = a + (h[0] - lo[0] as f64) * (b - a);
+    let first = between(h[0], lo[0], a, b);
     let (a2, right2) = if lo[1] == lo[0] {
         (a, right)
     } else {
@@ -33,7 +33,13 @@ pub fn quantiles(v: &mut [f64], q: [f64; 2]) -> [f64; 2] {
         (*a2, r2)
     };
     let b2 = if h[1] > lo[1] as f64 { next(right2, a2) } else { a2 };
-    [first, a2 + (h[1] - lo[1] as f64) * (b2 - a2)]
+    [first, between(h[1], lo[1], a2, b2)]
+}
+
+/// Type 7's interpolation at `h` between the order statistics `lo` (value `a`) and the
+/// one after it (`b`).
+fn between(h: f64, lo: usize, a: f64, b: f64) -> f64 {
+    a + (h - lo as f64) * (b - a)
 }
 
 /// Bits of a value's order key that make its histogram bin: sign, exponent and four
@@ -125,12 +131,12 @@ impl Histogram {
             let w = wanted.iter_mut().find(|w| w.0 == bin[i]).expect("the bin was copied");
             *w.1.select_nth_unstable_by(ranks[i] - below[i], f64::total_cmp).1
         };
-        let a = stat(0);
-        let b = if h[0] > lo[0] as f64 { stat(1) } else { a };
-        let first = a + (h[0] - lo[0] as f64) * (b - a);
-        let a2 = stat(2);
-        let b2 = if h[1] > lo[1] as f64 { stat(3) } else { a2 };
-        [first, a2 + (h[1] - lo[1] as f64) * (b2 - a2)]
+        let mut at = |k: usize| {
+            let a = stat(2 * k);
+            let b = if h[k] > lo[k] as f64 { stat(2 * k + 1) } else { a };
+            between(h[k], lo[k], a, b)
+        };
+        [at(0), at(1)]
     }
 }
 

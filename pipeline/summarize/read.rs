@@ -121,25 +121,20 @@ impl<'w> SessionReader<'w> {
         let included: Vec<bool> = (0..before.errors.len())
             .map(|i| fates[i / np] != Some(crate::filter::rules::DropReason::AlignmentGap) && !after[0][i].is_nan())
             .collect();
-        // sized up front: a filtered iterator's vector would grow by doubling, copied
+        // sized up front (a filtered iterator's vector would grow by doubling, copied)
         let kept_rows = included.iter().filter(|&&b| b).count();
-        let mut pairs = Vec::with_capacity(kept_rows);
-        pairs.extend((0..before.errors.len()).filter(|&i| included[i]).map(|i| {
+        let (mut pairs, mut bounds) = (Vec::with_capacity(kept_rows), Vec::with_capacity(kept_rows));
+        for i in (0..before.errors.len()).filter(|&i| included[i]) {
             let b = &before.errors[i];
-            PairObs {
+            pairs.push(PairObs {
                 mid_r_mm: before.midpoint[i].norm(),
                 zone: zone_of[zone_key[i] as usize],
                 before: [b.distance_mm, b.vector_mm, b.rotation_deg],
                 after: [after[0][i], after[1][i], after[2][i]],
                 kept: fates[i / np].is_none(),
-            }
-        }));
-        let mut bounds = Vec::with_capacity(kept_rows);
-        bounds.extend(
-            (0..before.errors.len())
-                .filter(|&i| included[i])
-                .map(|i| [bound[0][i], bound[1][i]]),
-        );
+            });
+            bounds.push([bound[0][i], bound[1][i]]);
+        }
         let frames = if figure {
             let frame: Vec<u64> = (0..before.errors.len()).map(|i| (i / np) as u64).collect();
             let mid = |a: usize| -> Vec<f64> { before.midpoint.iter().map(|m| m[a]).collect() };
