@@ -93,32 +93,45 @@ impl Coverage {
         let pad = (reach_mm / cell).ceil().max(0.0) as usize;
         let dims = self.dims.map(|d| d + 2 * pad);
         let mut out = vec![false; dims[0] * dims[1] * dims[2]];
-        // the offsets of the ball: cells whose centre is within reach of a centre
+        // the ball's rows: for each (dy, dz) whose disc holds a centre within reach, the
+        // largest |dx| that does (the condition falls with |dx|, so the row is an interval)
         let r2 = (reach_mm / cell).powi(2);
         let p = pad as i64;
-        let mut ball = Vec::new();
+        let within = |dx: i64, dy: i64, dz: i64| ((dx * dx + dy * dy + dz * dz) as f64) <= r2 + 1e-9;
+        let mut rows = Vec::new();
         for dz in -p..=p {
             for dy in -p..=p {
-                for dx in -p..=p {
-                    if ((dx * dx + dy * dy + dz * dz) as f64) <= r2 + 1e-9 {
-                        ball.push((dx, dy, dz));
-                    }
+                if let Some(w) = (0..=p).rev().find(|&dx| within(dx, dy, dz)) {
+                    rows.push((dy, dz, w));
                 }
             }
         }
-        let [nx, ny, _] = self.dims;
-        for (i, _) in (0..nx * ny * self.dims[2])
-            .map(|i| (i, bits[i / 8] >> (i % 8) & 1))
-            .filter(|&(_, b)| b == 1)
-        {
-            let (x, y, z) = (
-                (i % nx) as i64 + p,
-                ((i / nx) % ny) as i64 + p,
-                (i / (nx * ny)) as i64 + p,
-            );
-            for &(dx, dy, dz) in &ball {
-                let j = (x + dx) as usize + dims[0] * ((y + dy) as usize + dims[1] * (z + dz) as usize);
-                out[j] = true;
+        // each run `a..=b` of occupied cells along x, widened by each of the ball's rows:
+        // the union of the balls of its cells, `a - w ..= b + w` in that row (a ball per
+        // cell wrote 27 M cells for the 222,818 of the end-to-end bench's calibration)
+        let [nx, ny, nz] = self.dims;
+        let occupied = |i: usize| bits[i / 8] >> (i % 8) & 1 == 1;
+        for z in 0..nz {
+            for y in 0..ny {
+                let row = nx * (y + ny * z);
+                let mut x = 0;
+                while x < nx {
+                    if !occupied(row + x) {
+                        x += 1;
+                        continue;
+                    }
+                    let a = x;
+                    while x < nx && occupied(row + x) {
+                        x += 1;
+                    }
+                    let b = x - 1;
+                    for &(dy, dz, w) in &rows {
+                        let (ty, tz) = ((y as i64 + p + dy) as usize, (z as i64 + p + dz) as usize);
+                        let base = dims[0] * (ty + dims[1] * tz);
+                        let (lo, hi) = ((a as i64 + p - w) as usize, (b as i64 + p + w) as usize);
+                        out[base + lo..=base + hi].fill(true);
+                    }
+                }
             }
         }
         Ok(Reach {
@@ -412,6 +425,40 @@ mod tests {
         let mut broken = back.clone();
         broken.dims[0] += 1;
         assert_eq!(broken.reach(30.0).unwrap_err(), CellsError(12 * 21));
+    }
+
+    /// The reach is the occupied cells dilated by the ball of cell offsets within it, cell
+    /// by cell (as it was first computed), on random grids of runs and single cells.
+    #[test]
+    fn reach_is_every_occupied_cells_ball() {
+        let mut rng = crate::common::random::Rng::new(31);
+        for (k, reach_mm) in [0.0, 9.0, 10.0, 30.0, 34.0, 45.0].into_iter().enumerate() {
+            let pts: Vec<Vec3> = (0..300)
+                .map(|_| Vec3::new(rng.range(-80.0, 90.0), rng.range(0.0, 60.0), rng.range(-40.0, 40.0)))
+                .chain((0..12).map(|i| Vec3::new(-80.0 + 10.0 * i as f64, 30.0, 5.0 * k as f64)))
+                .collect();
+            let c = Coverage::of(&pts, 10.0);
+            let reach = c.reach(reach_mm).unwrap();
+            let bits = c.bits().unwrap();
+            let pad = (reach_mm / 10.0_f64).ceil() as i64;
+            let [nx, ny, nz] = c.dims.map(|d| d as i64);
+            let mut want = vec![false; reach.within.len()];
+            let (wx, wy) = (nx + 2 * pad, ny + 2 * pad);
+            for i in (0..nx * ny * nz).filter(|&i| bits[i as usize / 8] >> (i % 8) & 1 == 1) {
+                let (x, y, z) = (i % nx + pad, (i / nx) % ny + pad, i / (nx * ny) + pad);
+                for dz in -pad..=pad {
+                    for dy in -pad..=pad {
+                        for dx in -pad..=pad {
+                            if ((dx * dx + dy * dy + dz * dz) as f64) <= (reach_mm / 10.0).powi(2) + 1e-9 {
+                                want[((x + dx) + wx * ((y + dy) + wy * (z + dz))) as usize] = true;
+                            }
+                        }
+                    }
+                }
+            }
+            assert_eq!(reach.within, want, "reach {reach_mm} mm");
+            assert!(want.iter().filter(|&&w| w).count() > c.occupied || reach_mm < 10.0);
+        }
     }
 
     /// The distance transform against brute force, on a random sparse grid.
