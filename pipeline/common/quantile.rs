@@ -82,23 +82,63 @@ impl Histogram {
         }
     }
 
+    /// The values counted.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
     /// Counts `x`, which is not NaN.
     #[inline]
     pub fn add(&mut self, x: f64) {
-        self.counts[bin_of(x)] += 1;
+        self.count_in(bin_of(x));
         self.n += 1;
+    }
+
+    /// The bin `x` (not NaN) is counted in.
+    #[inline]
+    pub fn bin(x: f64) -> usize {
+        bin_of(x)
+    }
+
+    /// Counts a value of bin `bin` ([`Self::bin`]) in that bin only: the caller counts
+    /// the values, and says how many with [`Self::set_len`] before asking for quantiles.
+    #[inline]
+    pub fn count_in(&mut self, bin: usize) {
+        self.counts[bin] += 1;
+    }
+
+    /// The number of values counted by [`Self::count_in`].
+    pub fn set_len(&mut self, n: usize) {
+        self.n = n;
     }
 
     /// The quantiles of the values of `v` that are not NaN, every one of which was
     /// [`Self::add`]ed (and nothing else).
     pub fn quantiles(&self, v: &[f64], q: [f64; 2]) -> [f64; 2] {
-        let (hist, n) = (&self.counts, self.n);
-        if n == 0 {
+        if self.n == 0 {
             return [f64::NAN; 2];
         }
-        if n > u32::MAX as usize {
+        let Some(plan) = self.plan(q) else {
             let mut s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
             return quantiles(&mut s, q);
+        };
+        let mut wanted = plan.wanted();
+        for &x in v.iter().filter(|x| !x.is_nan()) {
+            wanted.offer(x);
+        }
+        plan.quantiles(wanted)
+    }
+
+    /// Where the order statistics of the quantiles `q` (`q[0] <= q[1]`) lie: `None` for no
+    /// value, or more than the counters hold (the caller then selects in a copy).
+    pub fn plan(&self, q: [f64; 2]) -> Option<Plan> {
+        let (hist, n) = (&self.counts, self.n);
+        if n == 0 || n > u32::MAX as usize {
+            return None;
         }
         let h = q.map(|q| (n - 1) as f64 * q);
         let lo = h.map(|h| h.floor() as usize);
@@ -115,22 +155,89 @@ impl Histogram {
             }
             (bin[i], below[i]) = (b, cum);
         }
-        let mut wanted: Vec<(usize, Vec<f64>)> = Vec::with_capacity(4);
-        for &b in &bin {
-            if !wanted.iter().any(|w| w.0 == b) {
-                wanted.push((b, Vec::with_capacity(hist[b] as usize)));
+        let sizes = bin.map(|b| hist[b] as usize);
+        Some(Plan {
+            h,
+            lo,
+            ranks,
+            bin,
+            below,
+            sizes,
+        })
+    }
+}
+
+/// The bins of a [`Histogram`] holding the order statistics two quantiles need, and each
+/// one's rank within its bin ([`Histogram::plan`]).
+#[derive(Clone, Debug)]
+pub struct Plan {
+    h: [f64; 2],
+    lo: [usize; 2],
+    ranks: [usize; 4],
+    bin: [usize; 4],
+    below: [usize; 4],
+    sizes: [usize; 4],
+}
+
+/// The values of a sample in a [`Plan`]'s bins, gathered by [`Wanted::offer`] in any
+/// order: each order statistic is selected among them.
+#[derive(Clone, Debug)]
+pub struct Wanted {
+    /// The plan's bins, the first repeated to four (a value is tested against each).
+    bins: [usize; 4],
+    values: [Vec<f64>; 4],
+}
+
+impl Wanted {
+    /// Keeps `x` (not NaN) if it lies in one of the bins.
+    #[inline]
+    pub fn offer(&mut self, x: f64) {
+        self.offer_in(bin_of(x), x);
+    }
+
+    /// [`Self::offer`] of `x` in bin `bin` ([`Histogram::bin`]).
+    #[inline]
+    pub fn offer_in(&mut self, bin: usize, x: f64) {
+        if let Some(k) = self.bins.iter().position(|&w| w == bin) {
+            self.values[k].push(x);
+        }
+    }
+
+    /// The bins it keeps the values of.
+    pub fn bins(&self) -> [usize; 4] {
+        self.bins
+    }
+}
+
+impl Plan {
+    /// Room for the values of the plan's bins.
+    pub fn wanted(&self) -> Wanted {
+        let mut bins = [self.bin[0]; 4];
+        let mut values: [Vec<f64>; 4] = Default::default();
+        let mut k = 0;
+        for (i, &b) in self.bin.iter().enumerate() {
+            if !bins[..k].contains(&b) {
+                bins[k] = b;
+                values[k] = Vec::with_capacity(self.sizes[i]);
+                k += 1;
             }
         }
-        for &x in v.iter().filter(|x| !x.is_nan()) {
-            let b = bin_of(x);
-            if let Some(w) = wanted.iter_mut().find(|w| w.0 == b) {
-                w.1.push(x);
-            }
-        }
+        Wanted { bins, values }
+    }
+
+    /// The quantiles, from every value of the sample in the plan's bins.
+    pub fn quantiles(&self, mut wanted: Wanted) -> [f64; 2] {
         let mut stat = |i: usize| -> f64 {
-            let w = wanted.iter_mut().find(|w| w.0 == bin[i]).expect("the bin was copied");
-            *w.1.select_nth_unstable_by(ranks[i] - below[i], f64::total_cmp).1
+            let k = wanted
+                .bins
+                .iter()
+                .position(|&w| w == self.bin[i])
+                .expect("a bin of the plan");
+            *wanted.values[k]
+                .select_nth_unstable_by(self.ranks[i] - self.below[i], f64::total_cmp)
+                .1
         };
+        let (h, lo) = (self.h, self.lo);
         let mut at = |k: usize| {
             let a = stat(2 * k);
             let b = if h[k] > lo[k] as f64 { stat(2 * k + 1) } else { a };

@@ -30,8 +30,12 @@ pub struct ObsColumns {
     pub values: Vec<Vec<f64>>,
 }
 
-/// `slot` of a row in no group of a kind.
-const NO_GROUP: u32 = u32::MAX;
+use crate::summarize::grouped::{NO_GROUP, grouped_stats};
+
+/// Sessions of this many pairs or more have each column's groups summed together, in two
+/// passes over the column ([`crate::summarize::grouped`]); shorter ones copy each group
+/// out (the same figures: a histogram's 65,536 counters per group cost more there).
+const GROUPED_ROWS: usize = 1 << 16;
 
 /// The rows of one scope falling in each group of one kind (distance bins or zones), as
 /// contiguous runs of a stably sorted order.
@@ -191,7 +195,44 @@ impl ObsColumns {
         column: &(dyn Fn(usize) -> Result<std::borrow::Cow<'c, [f64]>, E> + Sync),
     ) -> Result<Vec<SummaryRow>, E> {
         use rayon::prelude::*;
-        let zones = zone_labels.len();
+        let per_column: Vec<Result<Vec<(usize, Group, Stats)>, E>> = if self.len() >= GROUPED_ROWS {
+            let groups = self.groups(zone_labels.len());
+            (0..2 * metrics.len())
+                .into_par_iter()
+                .map(|i| Ok(groups.stats(self, &column(i)?)))
+                .collect()
+        } else {
+            self.copied_stats(zone_labels.len(), 2 * metrics.len(), column)
+        };
+        let mut by_group: BTreeMap<(usize, Group), Vec<Stats>> = BTreeMap::new();
+        for column in per_column {
+            for (scope, g, s) in column? {
+                by_group.entry((scope, g)).or_default().push(s);
+            }
+        }
+        let mut rows = Vec::new();
+        for ((scope, group), s) in by_group {
+            rows.extend(group_rows(
+                (session, role),
+                (scope, group),
+                (bin_mm, zone_labels),
+                metrics,
+                |m| (s[2 * m], s[2 * m + 1]),
+            ));
+        }
+        Ok(rows)
+    }
+
+    /// Each column's statistics per scope and group, each group copied out of it: the
+    /// scope's rows, then each kind's groups scattered by a stable counting sort.
+    #[allow(clippy::type_complexity)]
+    fn copied_stats<'c, E: Send>(
+        &self,
+        zones: usize,
+        columns: usize,
+        column: &(dyn Fn(usize) -> Result<std::borrow::Cow<'c, [f64]>, E> + Sync),
+    ) -> Vec<Result<Vec<(usize, Group, Stats)>, E>> {
+        use rayon::prelude::*;
         // per scope: its rows (every row, or those kept) and their groups of each kind
         let mut scopes = Vec::new();
         for (scope, (_, keep)) in SCOPES.iter().enumerate() {
@@ -215,7 +256,7 @@ impl ObsColumns {
             }
             scopes.push((scope, sel, kinds));
         }
-        let per_column: Vec<Result<Vec<(usize, Group, Stats)>, E>> = (0..2 * metrics.len())
+        (0..columns)
             .into_par_iter()
             .map(|i| {
                 let column = column(i)?;
@@ -233,24 +274,99 @@ impl ObsColumns {
                 }
                 Ok(out)
             })
-            .collect();
-        let mut by_group: BTreeMap<(usize, Group), Vec<Stats>> = BTreeMap::new();
-        for column in per_column {
-            for (scope, g, s) in column? {
-                by_group.entry((scope, g)).or_default().push(s);
-            }
+            .collect()
+    }
+
+    /// The groups of the rows: per scope, its overall group, then its distance bins, then
+    /// (with more than one zone) its zones and the straddling pairs.
+    fn groups(&self, zones: usize) -> Groups<'_> {
+        let (lo, hi) = self
+            .bin
+            .iter()
+            .fold((i64::MAX, i64::MIN), |(lo, hi), &b| (lo.min(b), hi.max(b)));
+        // bins span a few dozen values: slot = b - lo; otherwise the present ones, sorted
+        let present = (hi.abs_diff(lo) >= 1 << 16).then(|| {
+            let mut p = self.bin.clone();
+            p.sort_unstable();
+            p.dedup();
+            p
+        });
+        let bins: Vec<i64> = match &present {
+            Some(p) => p.clone(),
+            None => (lo..=hi).collect(),
+        };
+        let zone_slots = if zones > 1 { zones + 1 } else { 0 };
+        Groups {
+            cols: self,
+            zones,
+            lo,
+            present,
+            per_scope: 1 + bins.len() + zone_slots,
+            bins,
         }
-        let mut rows = Vec::new();
-        for ((scope, group), s) in by_group {
-            rows.extend(group_rows(
-                (session, role),
-                (scope, group),
-                (bin_mm, zone_labels),
-                metrics,
-                |m| (s[2 * m], s[2 * m + 1]),
-            ));
-        }
-        Ok(rows)
+    }
+}
+
+/// A session's groups, numbered: scope `s`'s overall group is `s × per_scope`, its bins
+/// follow, then its zones ([`ObsColumns::groups`]).
+struct Groups<'a> {
+    cols: &'a ObsColumns,
+    zones: usize,
+    lo: i64,
+    present: Option<Vec<i64>>,
+    bins: Vec<i64>,
+    per_scope: usize,
+}
+
+impl Groups<'_> {
+    /// Row `i`'s groups in the scopes that hold it (all, then filtered).
+    #[inline(always)]
+    fn slots(&self, i: usize) -> [u32; 6] {
+        let c = self.cols;
+        let bin = match &self.present {
+            None => (c.bin[i] - self.lo) as u32,
+            Some(p) => p.binary_search(&c.bin[i]).expect("a bin of the rows") as u32,
+        };
+        let zone = match c.zone[i] {
+            _ if self.zones < 2 => NO_GROUP,
+            STRADDLING => self.zones as u32,
+            z if (z as usize) < self.zones => z as u32,
+            _ => NO_GROUP,
+        };
+        let of_scope = |scope: usize| {
+            let base = (scope * self.per_scope) as u32;
+            let zone = if zone == NO_GROUP {
+                NO_GROUP
+            } else {
+                base + 1 + self.bins.len() as u32 + zone
+            };
+            [base, base + 1 + bin, zone]
+        };
+        let [a, b, z] = of_scope(0);
+        let [fa, fb, fz] = if c.kept[i] { of_scope(1) } else { [NO_GROUP; 3] };
+        [a, b, z, fa, fb, fz]
+    }
+
+    /// A column's statistics per scope and group (the groups with a row).
+    fn stats(&self, cols: &ObsColumns, column: &[f64]) -> Vec<(usize, Group, Stats)> {
+        debug_assert_eq!(column.len(), cols.len());
+        let stats = grouped_stats(
+            column,
+            SCOPES.len() * self.per_scope,
+            #[inline(always)]
+            |i| self.slots(i),
+        );
+        let group = |k: usize| match k {
+            0 => Group::Overall,
+            k if k <= self.bins.len() => Group::Bin(self.bins[k - 1]),
+            k if k - 1 - self.bins.len() < self.zones => Group::Zone(k - 1 - self.bins.len()),
+            _ => Group::Straddling,
+        };
+        stats
+            .into_iter()
+            .enumerate()
+            .filter_map(|(g, s)| Some((g / self.per_scope, group(g % self.per_scope), s?)))
+            .collect()
     }
 }
 
@@ -260,11 +376,19 @@ mod tests {
     use crate::common::random::Rng;
     use crate::summarize::tables::grouped_rows;
 
+    /// Both ways of computing a column's groups (each copied out, for short sessions; all
+    /// summed together, for long ones: [`GROUPED_ROWS`]) against the observations' rows.
     #[test]
     fn rows_from_columns_are_those_of_the_observations_to_the_bit() {
-        let mut rng = Rng::new(11);
+        for n in [5000, GROUPED_ROWS + 4321] {
+            rows_from_columns_of(n);
+        }
+    }
+
+    fn rows_from_columns_of(n: usize) {
+        let mut rng = Rng::new(11 + n as u64);
         let labels: Vec<String> = vec!["0".into(), "1".into()];
-        let obs: Vec<PairObs> = (0..5000)
+        let obs: Vec<PairObs> = (0..n)
             .map(|_| {
                 let e = rng.range(0.0, 9.0);
                 PairObs {
@@ -275,7 +399,11 @@ mod tests {
                         _ => None,
                     },
                     before: [e, e * 1.1, e / 3.0],
-                    after: [e / 4.0, rng.range(0.0, 2.0), if e > 8.5 { f64::NAN } else { e / 9.0 }],
+                    after: [
+                        e / 4.0,
+                        rng.range(0.0, 2.0),
+                        if e > 8.5 { f64::NAN } else { (e * 40.0).round() / 360.0 },
+                    ],
                     kept: rng.range(0.0, 1.0) < 0.7,
                 }
             })

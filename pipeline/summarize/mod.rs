@@ -16,6 +16,7 @@ pub mod columns;
 pub mod config;
 pub mod coverage;
 pub mod figures;
+pub mod grouped;
 pub mod pooled;
 pub mod read;
 pub mod tables;
