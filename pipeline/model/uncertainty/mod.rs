@@ -27,7 +27,10 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::common::geometry::Vec3;
+
+mod project;
 pub use crate::model::coverage::{CellsError, Coverage, DistanceField, Reach};
+use project::{Project, ProjectBoth};
 
 /// The confidence of every bound.
 pub const CONFIDENCE: f64 = 0.95;
@@ -449,6 +452,42 @@ impl Compiled {
         b
     }
 
+    /// [`Self::project_phi`] of both fields at once, when each has one part for zone `z`,
+    /// with the same terms and rows of the same length (the default models): one pass over
+    /// the terms, twice the independent sums in flight, the same bits. `None` otherwise
+    /// (nothing written).
+    fn project_phi_both(fields: [&Compiled; 2], z: usize, phi: &[f64], out: &mut [Vec<f32>; 2]) -> Option<[usize; 2]> {
+        let b = fields.map(|f| f.block_of[z]);
+        let blocks = [0, 1].map(|k| &fields[k].blocks[b[k]]);
+        let part = |k: usize| {
+            let mut of_zone = blocks[k].zones.iter().filter(|bz| bz.zone == z);
+            match (of_zone.next(), of_zone.next()) {
+                (Some(bz), None) => Some(bz),
+                _ => None,
+            }
+        };
+        let (p0, p1) = (part(0)?, part(1)?);
+        if p0.skip != p1.skip || blocks[0].stride != blocks[1].stride {
+            return None;
+        }
+        let stride = blocks[0].stride;
+        for k in 0..2 {
+            out[k].clear();
+            out[k].extend(blocks[k].gauge.iter().map(|g| -g));
+        }
+        let [o0, o1] = out;
+        pulp::Arch::new().dispatch(ProjectBoth {
+            rows: [
+                &blocks[0].rows[p0.offset * stride..],
+                &blocks[1].rows[p1.offset * stride..],
+            ],
+            stride,
+            v: &phi[p0.skip..],
+            out: [o0, o1],
+        });
+        Some(b)
+    }
+
     /// `d_fc · v` for every component `c` and fold `f` (component-major), `v` over block
     /// `b`'s columns, into `out` (`width` values).
     #[cfg(test)]
@@ -479,74 +518,6 @@ impl Compiled {
                     .sum::<f64>()
         })
     }
-}
-
-/// `out += Σ_t v_t rows[t]` (rows of `stride` values, a multiple of the vector width), in
-/// vectors of the processor's width (chosen at run time by `pulp`, as the fit's kernels).
-struct Project<'a> {
-    rows: &'a [f32],
-    stride: usize,
-    v: &'a [f64],
-    out: &'a mut [f32],
-}
-
-impl pulp::WithSimd for Project<'_> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, simd: S) {
-        let Project { rows, stride, v, out } = self;
-        let (oh, ot) = S::as_mut_simd_f32s(out);
-        // four vectors of `out` at a time, held in registers over every term (each value
-        // summed in the terms' order, as one vector at a time would)
-        let mut start = 0;
-        while start < oh.len() {
-            let n = (oh.len() - start).min(4);
-            let group = &mut oh[start..start + n];
-            if n == 4 {
-                project_group::<S, 4>(simd, rows, stride, v, start, group.try_into().expect("4 vectors"));
-            } else {
-                for (i, o) in group.iter_mut().enumerate() {
-                    project_group::<S, 1>(simd, rows, stride, v, start + i, std::array::from_mut(o));
-                }
-            }
-            start += n;
-        }
-        let lanes = oh.len() * (std::mem::size_of::<S::f32s>() / 4);
-        for (t, &vt) in v.iter().enumerate() {
-            if vt == 0.0 {
-                continue;
-            }
-            let vt = vt as f32;
-            for (o, r) in ot.iter_mut().zip(&rows[t * stride + lanes..(t + 1) * stride]) {
-                *o += vt * *r;
-            }
-        }
-    }
-}
-
-/// `out[i] += Σ_t v_t rows[t][at + i]` for `N` vectors of `out` from vector `at`.
-#[inline(always)]
-fn project_group<S: pulp::Simd, const N: usize>(
-    simd: S,
-    rows: &[f32],
-    stride: usize,
-    v: &[f64],
-    at: usize,
-    out: &mut [S::f32s; N],
-) {
-    let mut acc = *out;
-    for (t, &vt) in v.iter().enumerate() {
-        if vt == 0.0 {
-            continue;
-        }
-        let w = simd.splat_f32s(vt as f32);
-        let (rh, _) = S::as_simd_f32s(&rows[t * stride..(t + 1) * stride]);
-        for (a, r) in acc.iter_mut().zip(&rh[at..at + N]) {
-            *a = simd.mul_add_e_f32s(w, *r, *a);
-        }
-    }
-    *out = acc;
 }
 
 /// A model's uncertainty, ready to evaluate at poses and pairs.
@@ -630,8 +601,16 @@ impl Evaluator {
         let Some((position, orientation)) = &self.fields else {
             return false;
         };
-        for (k, field) in [position, orientation].into_iter().enumerate() {
-            out.block[k] = field.project_phi(z, phi, &mut out.proj[k]);
+        let fields = [position, orientation];
+        match Compiled::project_phi_both(fields, z, phi, &mut out.proj) {
+            Some(b) => out.block = b,
+            None => {
+                for (k, field) in fields.into_iter().enumerate() {
+                    out.block[k] = field.project_phi(z, phi, &mut out.proj[k]);
+                }
+            }
+        }
+        for (k, field) in fields.into_iter().enumerate() {
             out.width[k] = field.blocks[out.block[k]].width;
         }
         true

@@ -139,3 +139,67 @@ fn the_jackknife_variance_keeps_the_gauge() {
         UncertaintyError::Fold { columns: 2, found: 3 }
     );
 }
+
+/// Both fields projected in one pass are each field projected alone, to the bit: the
+/// default shape (ten folds: four vectors of eight lanes a field) and a shape that falls
+/// back to one pass a field (two folds: two vectors), two zones, a zero term skipped; and
+/// fields of different terms are projected apart.
+#[test]
+fn both_fields_at_once_are_each_field_alone() {
+    let mut rng = crate::common::random::Rng::new(5);
+    for folds in [10, 2] {
+        let cols = 2 * 34 - 1;
+        let mut cov = |skip0: usize| BlockCovariance {
+            zones: vec![
+                BlockZone {
+                    zone: 0,
+                    offset: 0,
+                    skip: skip0,
+                },
+                BlockZone {
+                    zone: 1,
+                    offset: 34 - skip0,
+                    skip: 0,
+                },
+            ],
+            columns: cols + 1 - skip0,
+            frames: 100,
+            folds_skipped: 0,
+            left_out: vec![10; folds],
+            x: (0..folds)
+                .map(|_| (0..cols + 1 - skip0).map(|_| rng.range(-1.0, 1.0)).collect())
+                .collect(),
+            y: (0..folds)
+                .map(|_| (0..cols + 1 - skip0).map(|_| rng.range(-1.0, 1.0)).collect())
+                .collect(),
+            z: (0..folds)
+                .map(|_| (0..cols + 1 - skip0).map(|_| rng.range(-1.0, 1.0)).collect())
+                .collect(),
+        };
+        let phi0: Vec<f64> = (0..34).map(|t| if t == 0 { 1.0 } else { 0.1 * t as f64 }).collect();
+        let fields = [cov(1), cov(1)].map(|c| Compiled::new(&[c], 2, &phi0).unwrap());
+        // the reference zone's constant a column in one field, not the other: apart
+        let other = Compiled::new(&[cov(0)], 2, &phi0).unwrap();
+        let mut out = [Vec::new(), Vec::new()];
+        assert_eq!(
+            Compiled::project_phi_both([&fields[0], &other], 0, &phi0, &mut out),
+            None
+        );
+        for z in 0..2 {
+            let mut phi: Vec<f64> = (0..34).map(|_| rng.range(-3.0, 3.0)).collect();
+            phi[7] = 0.0;
+            let mut both = [Vec::new(), Vec::new()];
+            let got = Compiled::project_phi_both([&fields[0], &fields[1]], z, &phi, &mut both);
+            assert_eq!(got, Some([0, 0]));
+            for k in 0..2 {
+                let mut alone = Vec::new();
+                fields[k].project_phi(z, &phi, &mut alone);
+                assert_eq!(
+                    both[k].iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    alone.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    "field {k}, zone {z}"
+                );
+            }
+        }
+    }
+}
