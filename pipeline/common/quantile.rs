@@ -82,11 +82,7 @@ impl Histogram {
         }
     }
 
-    /// The values counted.
-    pub fn len(&self) -> usize {
-        self.n
-    }
-
+    /// Whether no value was counted.
     pub fn is_empty(&self) -> bool {
         self.n == 0
     }

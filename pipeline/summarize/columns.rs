@@ -6,13 +6,16 @@
 //! zone, kept: 11 bytes) and, when the values are held ([`ObsColumns::new`], for short
 //! samples), 8 bytes per metric before and after; otherwise ([`ObsColumns::keys_only`])
 //! each value column is handed over when its statistics are computed
-//! ([`ObsColumns::rows_from`], in parallel over the columns): the column's
+//! ([`ObsColumns::rows_from`], in parallel over the columns). A short session's column
 //! values of a scope are scattered by group with a stable counting sort, so each group's
-//! values stay in the session's order and [`stats`] sums them in that order — the same
-//! figures, to the bit, as [`crate::summarize::tables::grouped_rows`] of the observations.
+//! values stay in the session's order and [`stats`] sums them in that order; a long
+//! session's groups are all summed together in the rows' order
+//! ([`crate::summarize::grouped`]) — either way the same figures, to the bit, as
+//! [`crate::summarize::tables::grouped_rows`] of the observations.
 
 use std::collections::BTreeMap;
 
+use crate::summarize::grouped::{NO_GROUP, grouped_stats};
 use crate::summarize::tables::{Group, PairObs, SCOPES, Stats, SummaryRow, group_rows, stats};
 
 /// `zone` of a pair whose sensors are in different zones.
@@ -29,8 +32,6 @@ pub struct ObsColumns {
     /// Per metric `m`: the values before (`2m`) and after (`2m + 1`) correction.
     pub values: Vec<Vec<f64>>,
 }
-
-use crate::summarize::grouped::{NO_GROUP, grouped_stats};
 
 /// Sessions of this many pairs or more have each column's groups summed together, in two
 /// passes over the column ([`crate::summarize::grouped`]); shorter ones copy each group
@@ -199,7 +200,7 @@ impl ObsColumns {
             let groups = self.groups(zone_labels.len());
             (0..2 * metrics.len())
                 .into_par_iter()
-                .map(|i| Ok(groups.stats(self, &column(i)?)))
+                .map(|i| Ok(groups.stats(&column(i)?)))
                 .collect()
         } else {
             self.copied_stats(zone_labels.len(), 2 * metrics.len(), column)
@@ -285,22 +286,21 @@ impl ObsColumns {
             .iter()
             .fold((i64::MAX, i64::MIN), |(lo, hi), &b| (lo.min(b), hi.max(b)));
         // bins span a few dozen values: slot = b - lo; otherwise the present ones, sorted
-        let present = (hi.abs_diff(lo) >= 1 << 16).then(|| {
+        let dense = hi.abs_diff(lo) < 1 << 16;
+        let bins: Vec<i64> = if dense {
+            (lo..=hi).collect()
+        } else {
             let mut p = self.bin.clone();
             p.sort_unstable();
             p.dedup();
             p
-        });
-        let bins: Vec<i64> = match &present {
-            Some(p) => p.clone(),
-            None => (lo..=hi).collect(),
         };
         let zone_slots = if zones > 1 { zones + 1 } else { 0 };
         Groups {
             cols: self,
             zones,
             lo,
-            present,
+            dense,
             per_scope: 1 + bins.len() + zone_slots,
             bins,
         }
@@ -313,7 +313,8 @@ struct Groups<'a> {
     cols: &'a ObsColumns,
     zones: usize,
     lo: i64,
-    present: Option<Vec<i64>>,
+    /// The bins are `lo..`, every value: a row's slot is its bin less `lo`.
+    dense: bool,
     bins: Vec<i64>,
     per_scope: usize,
 }
@@ -323,9 +324,10 @@ impl Groups<'_> {
     #[inline(always)]
     fn slots(&self, i: usize) -> [u32; 6] {
         let c = self.cols;
-        let bin = match &self.present {
-            None => (c.bin[i] - self.lo) as u32,
-            Some(p) => p.binary_search(&c.bin[i]).expect("a bin of the rows") as u32,
+        let bin = if self.dense {
+            (c.bin[i] - self.lo) as u32
+        } else {
+            self.bins.binary_search(&c.bin[i]).expect("a bin of the rows") as u32
         };
         let zone = match c.zone[i] {
             _ if self.zones < 2 => NO_GROUP,
@@ -348,8 +350,8 @@ impl Groups<'_> {
     }
 
     /// A column's statistics per scope and group (the groups with a row).
-    fn stats(&self, cols: &ObsColumns, column: &[f64]) -> Vec<(usize, Group, Stats)> {
-        debug_assert_eq!(column.len(), cols.len());
+    fn stats(&self, column: &[f64]) -> Vec<(usize, Group, Stats)> {
+        debug_assert_eq!(column.len(), self.cols.len());
         let stats = grouped_stats(
             column,
             SCOPES.len() * self.per_scope,
@@ -388,7 +390,7 @@ mod tests {
     fn rows_from_columns_of(n: usize) {
         let mut rng = Rng::new(11 + n as u64);
         let labels: Vec<String> = vec!["0".into(), "1".into()];
-        let obs: Vec<PairObs> = (0..n)
+        let mut obs: Vec<PairObs> = (0..n)
             .map(|_| {
                 let e = rng.range(0.0, 9.0);
                 PairObs {
@@ -408,25 +410,33 @@ mod tests {
                 }
             })
             .collect();
+        // two pairs far out: bins spanning more than 65,536 values are numbered as present
+        for o in &mut obs[n / 2..n / 2 + 2] {
+            o.mid_r_mm = 7.0e8;
+        }
         let names = ["distance", "vector", "rotation"];
         let want = grouped_rows("s", "validation", &obs, 100.0, &labels, &names);
         let mut c = ObsColumns::new(3);
         c.extend(&obs[..1234], 100.0);
         c.extend(&obs[1234..], 100.0);
         let got = c.rows("s", "validation", 100.0, &labels, &names);
-        assert_eq!(got.len(), want.len());
-        for (g, w) in got.iter().zip(&want) {
-            assert_eq!(
-                (&g.scope, &g.group, &g.group_value, &g.metric),
-                (&w.scope, &w.group, &w.group_value, &w.metric)
-            );
-            for (a, b) in [(g.before, w.before), (g.after, w.after)] {
-                assert_eq!(a.n, b.n);
-                for (x, y) in a.values().iter().zip(b.values()) {
-                    assert_eq!(x.to_bits(), y.to_bits(), "{} {} {}", g.group, g.group_value, g.metric);
+        // the same rows, every figure to the bit (NaN included: a group's SD of one value)
+        let same = |got: &[SummaryRow], want: &[SummaryRow]| {
+            assert_eq!(got.len(), want.len());
+            for (g, w) in got.iter().zip(want) {
+                assert_eq!(
+                    (&g.scope, &g.group, &g.group_value, &g.metric),
+                    (&w.scope, &w.group, &w.group_value, &w.metric)
+                );
+                for (a, b) in [(g.before, w.before), (g.after, w.after)] {
+                    assert_eq!(a.n, b.n);
+                    for (x, y) in a.values().iter().zip(b.values()) {
+                        assert_eq!(x.to_bits(), y.to_bits(), "{} {} {}", g.group, g.group_value, g.metric);
+                    }
                 }
             }
-        }
+        };
+        same(&got, &want);
         // the keys held, the values handed over a column at a time: the same rows
         let mut keys = ObsColumns::keys_only();
         keys.extend(&obs, 100.0);
@@ -435,7 +445,8 @@ mod tests {
         let streamed = keys
             .rows_from("s", "validation", 100.0, &labels, &names, &column)
             .unwrap();
-        assert_eq!(streamed, got);
+        same(&streamed, &got);
+        assert!(got.iter().any(|r| r.group_value == "700000000-700000100 mm"));
         // one zone: no zone rows
         let one = c.rows("s", "validation", 100.0, &labels[..1], &names);
         assert!(one.iter().all(|r| r.group != "zone"));
