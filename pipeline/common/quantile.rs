@@ -75,9 +75,12 @@ impl Default for Histogram {
 }
 
 impl Histogram {
+    /// Its bins ([`Self::bin`] is below this).
+    pub const BINS: usize = 1 << BIN_BITS;
+
     pub fn new() -> Histogram {
         Histogram {
-            counts: vec![0; 1 << BIN_BITS],
+            counts: vec![0; Self::BINS],
             n: 0,
         }
     }

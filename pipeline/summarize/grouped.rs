@@ -80,7 +80,7 @@ pub fn grouped_stats<const K: usize>(
     let plans: Vec<Option<Plan>> = hist.iter().map(|h| h.plan([0.5, 0.95])).collect();
     let mut wanted: Vec<Option<Wanted>> = plans.iter().map(|p| p.as_ref().map(Plan::wanted)).collect();
     // the bins any group wants: most values are in none, and are not offered
-    let mut any = vec![0u64; (1 << 16) / 64];
+    let mut any = vec![0u64; Histogram::BINS.div_ceil(64)];
     for w in wanted.iter().flatten() {
         for b in w.bins() {
             any[b / 64] |= 1 << (b % 64);
