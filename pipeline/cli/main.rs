@@ -22,6 +22,7 @@ mod exit;
 mod export_field;
 mod inspect;
 mod lines;
+mod memory;
 mod progress;
 mod run;
 mod schemas;
@@ -63,6 +64,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    memory::tune();
     match Cli::parse().command {
         Command::Run(args) => run::exec(&args),
         Command::Check(args) => check::exec(&args),
