@@ -6,15 +6,16 @@
 //! Every stage decodes and encodes its session chunk by chunk: columns of 0.5–2 MB,
 //! allocated and freed about twenty times a second a thread. glibc serves blocks above
 //! its mmap threshold (128 KiB, growing to at most 32 MiB as it sees them freed) with
-//! fresh mappings and returns them at `free`; the e2e bench's run took 165,000–180,000
-//! minor page faults, 650–700 MB of fresh pages. With blocks up to 32 MiB served from
-//! the arenas (`M_MMAP_THRESHOLD`) and up to 64 MiB of free space kept at the top of an
-//! arena before it is trimmed (`M_TRIM_THRESHOLD`), 90,000–105,000 (the rest is what
-//! grows: the fit's kept frames, the summaries' columns), and the run is about 7 % faster
-//! at `--jobs 1` and at `--jobs 2`, for a peak about 20 MiB higher (ARCHITECTURE.md,
-//! issue 12's "Where the time goes"). A larger trim threshold (256 MiB) or threshold
-//! (64 MiB) gave fewer faults still but peaks of 400–470 MiB at `--jobs 2`: each thread's
-//! arena keeps its own free space.
+//! fresh mappings and returns them at `free`; the e2e bench's run took 165,000–195,000
+//! minor page faults, 650–780 MB of fresh pages. With blocks up to 32 MiB served from
+//! the arenas (`M_MMAP_THRESHOLD`) and up to 32 MiB of free space kept at the top of an
+//! arena before it is trimmed (`M_TRIM_THRESHOLD`), 100,000–123,000 (the rest is what
+//! grows: the fit's kept frames, the summaries' columns), and the run is about 5–8 %
+//! faster, for the same peak within its run-to-run spread (ARCHITECTURE.md, issue 12's
+//! "Where the time goes"). Measured the same hour, four runs each at `--jobs 2`: a trim
+//! threshold of 64 MiB gave peaks up to 392 MiB (one bench run), 256 MiB 397 MiB, a
+//! threshold of 64 MiB with a trim threshold of 128 MiB 471 MiB (each thread's arena
+//! keeps its own free space), a threshold of 16 MiB as many faults as none.
 //!
 //! A user's own `GLIBC_TUNABLES` naming a `glibc.malloc.` setting wins: nothing is set
 //! then. Elsewhere than glibc (musl, other systems) nothing is set.
@@ -22,7 +23,7 @@
 /// Blocks up to this size come from the arenas, not from mappings of their own.
 pub const MMAP_THRESHOLD: i32 = 32 << 20;
 /// Free space an arena keeps at its top before giving it back.
-pub const TRIM_THRESHOLD: i32 = 64 << 20;
+pub const TRIM_THRESHOLD: i32 = 32 << 20;
 
 /// Whether to set the allocator's thresholds, given the environment's `GLIBC_TUNABLES`.
 fn wanted(tunables: Option<&str>) -> bool {
