@@ -3,19 +3,19 @@
 //! again at the next allocation (a page fault, and on a virtual machine often a fault of
 //! the host too).
 //!
-//! Every stage decodes and encodes its session chunk by chunk: columns of 0.5–2 MB,
-//! allocated and freed about twenty times a second a thread. glibc serves blocks above
-//! its mmap threshold (128 KiB, growing to at most 32 MiB as it sees them freed) with
-//! fresh mappings and returns them at `free`; the e2e bench's run took 165,000–195,000
-//! minor page faults, 650–780 MB of fresh pages. With blocks up to 32 MiB served from
-//! the arenas (`M_MMAP_THRESHOLD`) and up to 32 MiB of free space kept at the top of an
-//! arena before it is trimmed (`M_TRIM_THRESHOLD`), 100,000–123,000 (the rest is what
-//! grows: the fit's kept frames, the summaries' columns), and the run is about 5–8 %
-//! faster, for the same peak within its run-to-run spread (ARCHITECTURE.md, issue 12's
-//! "Where the time goes"). Measured the same hour, four runs each at `--jobs 2`: a trim
-//! threshold of 64 MiB gave peaks up to 392 MiB (one bench run), 256 MiB 397 MiB, a
-//! threshold of 64 MiB with a trim threshold of 128 MiB 471 MiB (each thread's arena
-//! keeps its own free space), a threshold of 16 MiB as many faults as none.
+//! Every stage decodes and encodes its session chunk by chunk, columns of 0.5–2 MB
+//! allocated and freed for each chunk. glibc serves blocks above its mmap threshold (128
+//! KiB, growing to at most 32 MiB as it sees them freed) with fresh mappings and returns
+//! them at `free`; a run of the e2e bench's study took 165,000–195,000 minor page faults,
+//! 650–780 MB of fresh pages. With blocks up to 32 MiB served from the arenas
+//! (`M_MMAP_THRESHOLD`) and up to 32 MiB of free space kept at the top of an arena before
+//! it is trimmed (`M_TRIM_THRESHOLD`), 100,000–123,000 (the rest is what grows: the fit's
+//! kept frames, the summaries' columns); `--jobs 2` about 7 % faster (within the noise at
+//! `--jobs 1`), the peak within its run-to-run spread (ARCHITECTURE.md, issue 12's "Where
+//! the time goes"). Measured the same hour at `--jobs 2`: a trim threshold of 64 MiB
+//! gave a bench run peaking at 392 MiB; single runs with 256 MiB, and with a threshold of
+//! 64 MiB and a trim threshold of 128 MiB, 388 and 460 MiB (each thread's arena keeps its
+//! own free space); a threshold of 16 MiB as many faults as none (four runs).
 //!
 //! A user's own `GLIBC_TUNABLES` naming a `glibc.malloc.` setting wins: nothing is set
 //! then. Elsewhere than glibc (musl, other systems) nothing is set.
