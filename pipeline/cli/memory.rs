@@ -17,6 +17,11 @@
 //! 64 MiB and a trim threshold of 128 MiB, 388 and 460 MiB (each thread's arena keeps its
 //! own free space); a threshold of 16 MiB as many faults as none (four runs).
 //!
+//! The price: each arena may hold up to 32 MiB it no longer uses, and glibc gives each
+//! allocating thread an arena of its own up to eight per core, so a run at `--jobs N` may
+//! hold up to about `N × 32` MiB more than it uses at a moment (at `--jobs 2` the peaks
+//! stayed within their spread without it). A node short of memory sets its own.
+//!
 //! A user's own `GLIBC_TUNABLES` naming a `glibc.malloc.` setting wins: nothing is set
 //! then. Elsewhere than glibc (musl, other systems) nothing is set.
 
