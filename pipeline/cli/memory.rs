@@ -20,7 +20,7 @@
 //! The price: each arena may hold up to 32 MiB it no longer uses, and glibc gives each
 //! allocating thread an arena of its own up to eight per core, so a run at `--jobs N` may
 //! hold up to about `N × 32` MiB more than it uses at a moment (at `--jobs 2` the peaks
-//! stayed within their spread without it). A node short of memory sets its own.
+//! stayed within the spread of runs without it). A node short of memory sets its own.
 //!
 //! A user's own `GLIBC_TUNABLES` naming a `glibc.malloc.` setting wins: nothing is set
 //! then. Elsewhere than glibc (musl, other systems) nothing is set.
