@@ -6,8 +6,8 @@
 //! Every stage decodes and encodes its session chunk by chunk, columns of 0.5–2 MB
 //! allocated and freed for each chunk. glibc serves blocks above its mmap threshold (128
 //! KiB, growing to at most 32 MiB as it sees them freed) with fresh mappings and returns
-//! them at `free`; a run of the e2e bench's study took 165,000–195,000 minor page faults,
-//! 650–780 MB of fresh pages. With blocks up to 32 MiB served from the arenas
+//! them at `free`; a run of the e2e bench's study took 164,000–193,000 minor page faults,
+//! 670–790 MB of fresh pages. With blocks up to 32 MiB served from the arenas
 //! (`M_MMAP_THRESHOLD`) and up to 32 MiB of free space kept at the top of an arena before
 //! it is trimmed (`M_TRIM_THRESHOLD`), 100,000–123,000 (the rest is what grows: the fit's
 //! kept frames, the summaries' columns); `--jobs 2` about 7 % faster (within the noise at
