@@ -7,18 +7,24 @@
 //! 1. the count, sum, sum of squares and maximum (summed in the order of the values, as
 //!    [`crate::summarize::tables::stats`] sums the pooled sample, so the figures are the same to
 //!    the bit), and the values themselves while there are at most `cap` of them;
-//! 2. beyond `cap`, a histogram of the values' leading 12 bits (ordered as `f64::total_cmp`
-//!    orders them: sign, exponent, mantissa), from which the bucket holding each order
-//!    statistic the quantiles need (NumPy's type 7: ranks ⌊h⌋ and ⌊h⌋ + 1) is known;
+//! 2. beyond `cap`, a histogram of the values' leading 24 bits (ordered as `f64::total_cmp`
+//!    orders them: sign, exponent, the mantissa's first 12 bits), from which the bucket
+//!    holding each order statistic the quantiles need (NumPy's type 7: ranks ⌊h⌋ and
+//!    ⌊h⌋ + 1) is known. It is kept in two levels: the counts by the leading 12 bits (sign
+//!    and exponent: one bucket a binade), and for each binade met, the counts by the next
+//!    12 bits (16 KB a binade);
 //! 3. each further pass, the sum of squared deviations from the now known mean (for the
 //!    SD, as `stats` computes it) and, within each bucket still holding more than `cap`
 //!    values, a histogram of the next 12 bits; a bucket holding at most `cap` values is
 //!    collected and the order statistic selected from it.
 //!
-//! Each pass narrows a bucket 4,096-fold; a bucket whose 64 bits are all known holds copies
-//! of one value. So the quantiles are exact (the same order statistics as a sort), the
-//! memory is a few histograms and at most `cap` values per order statistic, and the passes
-//! needed grow with the logarithm of the sample: for 500 ten-minute sessions, three.
+//! The first pass narrows the sample 16,777,216-fold, each further pass a bucket 4,096-fold;
+//! a bucket whose 64 bits are all known holds copies of one value. So the quantiles are
+//! exact (the same order statistics as a sort), the memory is a few histograms and at most
+//! `cap` values per order statistic, and the passes needed grow with the logarithm of the
+//! sample: for 500 ten-minute sessions, two (the least there can be: the deviations need the
+//! mean). With a first histogram of 12 bits, as until 2026-12-24, they took three, and each
+//! pass reads every validation session again.
 
 use std::collections::BTreeMap;
 
@@ -27,8 +33,12 @@ use crate::summarize::tables::{PairObs, Stats, SummaryRow};
 /// Values a bucket may hold before it is histogrammed rather than collected.
 pub const CAP: usize = 1 << 16;
 
-/// Bits resolved per pass.
+/// Bits resolved per pass (twice that by the first).
 const LEVEL_BITS: u32 = 12;
+
+/// Values a binade's counts by their next bits (`u32`) may reach: beyond it (4 billion
+/// values in one binade), its order statistics are narrowed from its own count alone.
+const SUB_LIMIT: u64 = u32::MAX as u64;
 
 /// The quantiles of the summaries.
 const QUANTILES: [f64; 2] = [0.5, 0.95];
@@ -80,8 +90,9 @@ impl Node {
         Node { prefix, level, work }
     }
 
+    /// Whether `k` is in this bucket (nodes know at least the first pass's 12 bits).
     fn holds(&self, k: u64) -> bool {
-        self.level == 0 || k >> (64 - self.level) == self.prefix
+        k >> (64 - self.level) == self.prefix
     }
 
     fn push(&mut self, k: u64, x: f64) {
@@ -92,11 +103,85 @@ impl Node {
     }
 }
 
+/// The first pass's histogram of the leading 24 bits: the counts by the leading 12 bits
+/// and, for each of those buckets that holds values, the counts by the next 12.
+#[derive(Debug)]
+struct FirstHistogram {
+    top: Vec<u64>,
+    /// By top bucket: its counts by the next bits; none until it holds a value, and none
+    /// again (with `lost` set) if its count outgrows [`SUB_LIMIT`].
+    sub: Vec<Option<Box<[u32]>>>,
+    lost: Vec<bool>,
+    limit: u64,
+}
+
+impl FirstHistogram {
+    fn new(limit: u64) -> FirstHistogram {
+        FirstHistogram {
+            top: vec![0; 1 << LEVEL_BITS],
+            sub: (0..1 << LEVEL_BITS).map(|_| None).collect(),
+            lost: vec![false; 1 << LEVEL_BITS],
+            limit,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, k: u64) {
+        let b = bucket(k, 0, LEVEL_BITS);
+        self.top[b] += 1;
+        if self.lost[b] {
+            return;
+        }
+        if self.top[b] > self.limit {
+            self.sub[b] = None;
+            self.lost[b] = true;
+            return;
+        }
+        let sub = self.sub[b].get_or_insert_with(|| vec![0; 1 << LEVEL_BITS].into_boxed_slice());
+        sub[bucket(k, LEVEL_BITS, LEVEL_BITS)] += 1;
+    }
+
+    /// Where the `rank`-th smallest value is: the bucket (prefix, known bits, its count)
+    /// and its rank within it.
+    fn locate(&self, rank: u64) -> (u64, u32, u64, u64) {
+        let (b, r) = locate(&self.top, rank);
+        match &self.sub[b] {
+            Some(sub) => {
+                let (c, r) = locate(sub, r);
+                (
+                    (b as u64) << LEVEL_BITS | c as u64,
+                    2 * LEVEL_BITS,
+                    u64::from(sub[c]),
+                    r,
+                )
+            }
+            None => (b as u64, LEVEL_BITS, self.top[b], r),
+        }
+    }
+}
+
+/// The bucket of a histogram holding the `rank`-th smallest value, and its rank within it.
+fn locate<T: Copy + Into<u64>>(h: &[T], mut rank: u64) -> (usize, u64) {
+    let mut b = 0;
+    while rank >= h[b].into() {
+        rank -= h[b].into();
+        b += 1;
+    }
+    (b, rank)
+}
+
 /// One order statistic being looked for: the `within`-th smallest value of a node.
 #[derive(Debug)]
 enum Target {
     Open { node: usize, within: u64 },
     Found(f64),
+}
+
+/// The first pass's values, while there are at most `cap`, then their histogram.
+#[derive(Debug)]
+enum Root {
+    Collect(Vec<f64>),
+    Histogram(FirstHistogram),
 }
 
 /// The exact [`Stats`] of a sample fed in passes.
@@ -111,7 +196,9 @@ pub struct StreamStats {
     mean: f64,
     dev2: f64,
     /// Pass 1 only: the values while there are at most `cap`, then a histogram.
-    root: Node,
+    root: Root,
+    /// A binade's count beyond which its next bits are not counted ([`SUB_LIMIT`]).
+    sub_limit: u64,
     nodes: Vec<Node>,
     /// The order statistics the quantiles need, ascending ranks.
     ranks: Vec<u64>,
@@ -120,6 +207,12 @@ pub struct StreamStats {
 
 impl StreamStats {
     pub fn new(cap: usize) -> StreamStats {
+        StreamStats::with_sub_limit(cap, SUB_LIMIT)
+    }
+
+    /// The same, a binade's next bits not counted beyond `sub_limit` of its values (lower
+    /// than [`SUB_LIMIT`] in tests).
+    fn with_sub_limit(cap: usize, sub_limit: u64) -> StreamStats {
         StreamStats {
             cap,
             pass: 0,
@@ -129,11 +222,8 @@ impl StreamStats {
             max: f64::NAN,
             mean: f64::NAN,
             dev2: 0.0,
-            root: Node {
-                prefix: 0,
-                level: 0,
-                work: Work::Collect(Vec::new()),
-            },
+            root: Root::Collect(Vec::new()),
+            sub_limit,
             nodes: Vec::new(),
             ranks: Vec::new(),
             targets: Vec::new(),
@@ -149,15 +239,15 @@ impl StreamStats {
                 self.sum += x;
                 self.sumsq += x * x;
                 self.max = self.max.max(x);
-                match &mut self.root.work {
-                    Work::Histogram(h) => h[bucket(key(x), 0, LEVEL_BITS)] += 1,
-                    Work::Collect(v) if v.len() < self.cap => v.push(x),
-                    Work::Collect(v) => {
-                        let mut h = vec![0u64; 1 << LEVEL_BITS];
+                match &mut self.root {
+                    Root::Histogram(h) => h.push(key(x)),
+                    Root::Collect(v) if v.len() < self.cap => v.push(x),
+                    Root::Collect(v) => {
+                        let mut h = FirstHistogram::new(self.sub_limit);
                         for &y in v.iter().chain([&x]) {
-                            h[bucket(key(y), 0, LEVEL_BITS)] += 1;
+                            h.push(key(y));
                         }
-                        self.root.work = Work::Histogram(h);
+                        self.root = Root::Histogram(h);
                     }
                 }
             }
@@ -198,17 +288,17 @@ impl StreamStats {
             ranks.sort_unstable();
             ranks.dedup();
             self.ranks = ranks;
-            match std::mem::replace(&mut self.root.work, Work::Collect(Vec::new())) {
-                Work::Collect(mut v) => {
+            match std::mem::replace(&mut self.root, Root::Collect(Vec::new())) {
+                Root::Collect(mut v) => {
                     // the whole sample is here: the deviations in the order fed, as `stats`
                     self.dev2 = v.iter().map(|x| (x - self.mean).powi(2)).sum();
                     self.targets = self.ranks.iter().map(|&r| Target::Found(select(&mut v, r))).collect();
                     self.pass = 2;
                     return true;
                 }
-                Work::Histogram(h) => {
-                    let items = self.ranks.iter().map(|&r| (0, 0, &h[..], r)).collect();
-                    (self.nodes, self.targets) = descend(items, self.cap);
+                Root::Histogram(h) => {
+                    let found = self.ranks.iter().map(|&r| h.locate(r)).collect();
+                    (self.nodes, self.targets) = place(found, self.cap);
                 }
             }
         } else {
@@ -228,14 +318,19 @@ impl StreamStats {
                     found => targets.push(found),
                 }
             }
-            let items = narrow
+            let found = narrow
                 .iter()
                 .map(|&(_, node, within)| match &nodes[node].work {
-                    Work::Histogram(h) => (nodes[node].prefix, nodes[node].level, &h[..], within),
+                    Work::Histogram(h) => {
+                        let (prefix, level) = (nodes[node].prefix, nodes[node].level);
+                        let bits = next_bits(level);
+                        let (b, r) = locate(h, within);
+                        (prefix << bits | b as u64, level + bits, h[b], r)
+                    }
                     Work::Collect(_) => unreachable!("collected nodes are resolved above"),
                 })
                 .collect();
-            let (children, narrowed) = descend(items, self.cap);
+            let (children, narrowed) = place(found, self.cap);
             for (&(slot, _, _), t) in narrow.iter().zip(narrowed) {
                 targets[slot] = t;
             }
@@ -284,20 +379,13 @@ impl StreamStats {
     }
 }
 
-/// For each `(prefix, level, histogram, rank)`: the child bucket holding the `rank`-th value
-/// of the histogrammed node, as a new node (shared by the targets in the same bucket), and
-/// the target in it (found outright once all 64 bits are known).
-fn descend(items: Vec<(u64, u32, &[u64], u64)>, cap: usize) -> (Vec<Node>, Vec<Target>) {
+/// For each order statistic's bucket `(prefix, known bits, count, rank within it)`: the
+/// bucket as a new node (shared by the targets in the same bucket) and the target in it
+/// (found outright once all 64 bits are known).
+fn place(found: Vec<(u64, u32, u64, u64)>, cap: usize) -> (Vec<Node>, Vec<Target>) {
     let mut nodes: Vec<Node> = Vec::new();
     let mut targets = Vec::new();
-    for (prefix, level, h, mut r) in items {
-        let bits = next_bits(level);
-        let mut b = 0;
-        while r >= h[b] {
-            r -= h[b];
-            b += 1;
-        }
-        let (prefix, level) = (prefix << bits | b as u64, level + bits);
+    for (prefix, level, count, r) in found {
         if level == 64 {
             targets.push(Target::Found(value(prefix)));
             continue;
@@ -305,7 +393,7 @@ fn descend(items: Vec<(u64, u32, &[u64], u64)>, cap: usize) -> (Vec<Node>, Vec<T
         let at = match nodes.iter().position(|n| n.prefix == prefix && n.level == level) {
             Some(at) => at,
             None => {
-                nodes.push(Node::new(prefix, level, h[b], cap));
+                nodes.push(Node::new(prefix, level, count, cap));
                 nodes.len() - 1
             }
         };
@@ -415,7 +503,11 @@ mod tests {
     use crate::summarize::tables::stats;
 
     fn streamed(v: &[f64], cap: usize) -> (Stats, usize) {
-        let mut s = StreamStats::new(cap);
+        streamed_limited(v, cap, SUB_LIMIT)
+    }
+
+    fn streamed_limited(v: &[f64], cap: usize, sub_limit: u64) -> (Stats, usize) {
+        let mut s = StreamStats::with_sub_limit(cap, sub_limit);
         let mut passes = 0;
         loop {
             s.push_all(v.iter().copied());
@@ -480,11 +572,35 @@ mod tests {
                 }
             }
         }
-        // a large sample histogrammed: narrowed 12 bits a pass, collected when small
+        // a large sample histogrammed: narrowed 24 bits by the first pass (the busiest
+        // bucket of the order statistics holds about 30 values), collected by the second
         let v: Vec<f64> = (0..400_000).map(|_| rng.range(0.0, 1.0).powi(2) * 5.0).collect();
         let (s, passes) = streamed(&v, 256);
         assert!(same(s, stats(&v)));
-        assert!((3..=4).contains(&passes), "{passes} passes");
+        assert_eq!(passes, 2);
+        // narrowed 12 bits a pass after the first: collected by the third
+        let (s, passes) = streamed(&v, 16);
+        assert!(same(s, stats(&v)));
+        assert_eq!(passes, 3);
+    }
+
+    #[test]
+    fn a_binade_too_full_for_its_next_bits_is_narrowed_by_its_count_alone() {
+        // binades holding more than `sub_limit` values lose their counts by the next bits:
+        // the order statistics there take a pass more (12 bits known after the first), and
+        // are the same
+        let mut rng = crate::common::random::Rng::new(5);
+        let v: Vec<f64> = (0..50_000).map(|_| rng.range(1.0, 2.0)).collect();
+        let (full, passes) = streamed(&v, 100);
+        assert!(same(full, stats(&v)));
+        assert_eq!(passes, 2);
+        for limit in [0, 1, 1000] {
+            let (s, passes) = streamed_limited(&v, 100, limit);
+            assert!(same(s, stats(&v)), "limit {limit}");
+            assert_eq!(passes, 3, "limit {limit}");
+        }
+        let (s, _) = streamed_limited(&v, 100, 50_000);
+        assert!(same(s, full));
     }
 
     #[test]
