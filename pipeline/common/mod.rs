@@ -1,9 +1,10 @@
 //! Types every stage shares and that import nothing from the stages: geometry and
 //! rotation conventions, the calibration object and its pair relations, the pair metrics,
 //! seeded random streams, column contracts, dates, LaTeX tables, quantiles, a stable sort by
-//! buckets, and a session's frames as the numerical stages use them.
+//! buckets, values by distance bin, and a session's frames as the numerical stages use them.
 
 pub mod base64;
+pub mod bins;
 pub mod columns;
 pub mod frameset;
 pub mod geometry;

@@ -9,6 +9,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+use crate::common::bins::BinMap;
 use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
 use crate::summarize::tables::{POOLED, PairObs};
 
@@ -27,6 +28,22 @@ struct Counts {
 
 /// `None`: the session's overall row; `Some(b)`: distance bin `b` (`⌊r / bin⌋`).
 type Group = Option<i64>;
+
+/// One session's counters a chunk touched: overall and by bin, by metric.
+struct Touched {
+    s: usize,
+    overall: [Option<Counts>; 2],
+    bins: BinMap<[Option<Counts>; 2]>,
+}
+
+/// Adds a pair to a counter, which starts from the run's (`run`) the first time.
+#[inline]
+fn add<'a>(c: &mut Option<Counts>, run: impl FnOnce() -> Option<&'a Counts>, error: f64, bound: f64) {
+    let c = c.get_or_insert_with(|| run().copied().unwrap_or_default());
+    c.pairs += 1;
+    c.within += u64::from(error <= bound);
+    c.bound_sum += bound;
+}
 
 /// The coverage counts of a variant's sessions.
 #[derive(Clone, Debug)]
@@ -61,13 +78,6 @@ impl Coverage {
         }
     }
 
-    fn add(&mut self, s: usize, g: Group, m: usize, error: f64, bound: f64) {
-        let c = self.counts.entry((s, g, m)).or_default();
-        c.pairs += 1;
-        c.within += u64::from(error <= bound);
-        c.bound_sum += bound;
-    }
-
     /// Counts a session's pairs (`bounds[i]` of `obs[i]`), the kept ones with a bound;
     /// validation sessions also into the pooled rows.
     pub fn feed(&mut self, session: &str, role: &str, obs: &[PairObs], bounds: &[[f64; 2]]) {
@@ -80,6 +90,18 @@ impl Coverage {
         };
         let own = index(session, role);
         let pooled = (role == "validation").then(|| index(POOLED, role));
+        // the chunk's counters by session, group and metric, each continued from the run's
+        // (the same additions in the same order), written back after the chunk
+        let counts = &self.counts;
+        let mut local: Vec<Touched> = [Some(own), pooled]
+            .into_iter()
+            .flatten()
+            .map(|s| Touched {
+                s,
+                overall: [None; 2],
+                bins: BinMap::new(),
+            })
+            .collect();
         for (o, b) in obs.iter().zip(bounds) {
             if !o.kept {
                 continue;
@@ -90,9 +112,25 @@ impl Coverage {
                 if !(error.is_finite() && bound.is_finite()) {
                     continue;
                 }
-                for s in [Some(own), pooled].into_iter().flatten() {
-                    self.add(s, None, m, error, bound);
-                    self.add(s, Some(bin), m, error, bound);
+                for t in local.iter_mut() {
+                    let s = t.s;
+                    add(&mut t.overall[m], || counts.get(&(s, None, m)), error, bound);
+                    let by_bin = t.bins.get_or_insert_with(bin, || [None; 2]);
+                    add(&mut by_bin[m], || counts.get(&(s, Some(bin), m)), error, bound);
+                }
+            }
+        }
+        for t in local {
+            for (m, c) in t.overall.into_iter().enumerate() {
+                if let Some(c) = c {
+                    self.counts.insert((t.s, None, m), c);
+                }
+            }
+            for (b, by_bin) in t.bins.into_sorted() {
+                for (m, c) in by_bin.into_iter().enumerate() {
+                    if let Some(c) = c {
+                        self.counts.insert((t.s, Some(b), m), c);
+                    }
                 }
             }
         }

@@ -7,18 +7,19 @@
 //! 1. the count, sum, sum of squares and maximum (summed in the order of the values, as
 //!    [`crate::summarize::tables::stats`] sums the pooled sample, so the figures are the same to
 //!    the bit), and the values themselves while there are at most `cap` of them;
-//! 2. beyond `cap`, a histogram of the values' leading 24 bits (ordered as `f64::total_cmp`
-//!    orders them: sign, exponent, the mantissa's first 12 bits), from which the bucket
+//! 2. beyond `cap`, a histogram of the values' leading 22 bits (ordered as `f64::total_cmp`
+//!    orders them: sign, exponent, the mantissa's first 10 bits), from which the bucket
 //!    holding each order statistic the quantiles need (NumPy's type 7: ranks ⌊h⌋ and
 //!    ⌊h⌋ + 1) is known. It is kept in two levels: the counts by the leading 12 bits (sign
 //!    and exponent: one bucket a binade), and for each binade met, the counts by the next
-//!    12 bits (16 KB a binade);
+//!    10 bits (4 KB a binade: with 12 bits, 16 KB a binade, the counts missed the cache
+//!    and the 500-session summaries took 66.5 s rather than 47.9 s, a run each);
 //! 3. each further pass, the sum of squared deviations from the now known mean (for the
 //!    SD, as `stats` computes it) and, within each bucket still holding more than `cap`
 //!    values, a histogram of the next 12 bits; a bucket holding at most `cap` values is
 //!    collected and the order statistic selected from it.
 //!
-//! The first pass narrows the sample 16,777,216-fold, each further pass a bucket 4,096-fold;
+//! The first pass narrows the sample 4,194,304-fold, each further pass a bucket 4,096-fold;
 //! a bucket whose 64 bits are all known holds copies of one value. So the quantiles are
 //! exact (the same order statistics as a sort), the memory is a few histograms and at most
 //! `cap` values per order statistic, and the passes needed grow with the logarithm of the
@@ -33,8 +34,13 @@ use crate::summarize::tables::{PairObs, Stats, SummaryRow};
 /// Values a bucket may hold before it is histogrammed rather than collected.
 pub const CAP: usize = 1 << 16;
 
-/// Bits resolved per pass (twice that by the first).
+/// Bits resolved per pass after the first, and by the first's counts by binade.
 const LEVEL_BITS: u32 = 12;
+
+/// Bits of the mantissa a binade's first-pass counts resolve: for 500 ten-minute
+/// sessions (54 M pairs), even if a third of them fell in one binade, the bucket of an order
+/// statistic would hold about 18,000 values, within [`CAP`].
+const SUB_BITS: u32 = 10;
 
 /// Values a binade's counts by their next bits (`u32`) may reach: beyond it (4 billion
 /// values in one binade), its order statistics are narrowed from its own count alone.
@@ -103,8 +109,8 @@ impl Node {
     }
 }
 
-/// The first pass's histogram of the leading 24 bits: the counts by the leading 12 bits
-/// and, for each of those buckets that holds values, the counts by the next 12.
+/// The first pass's histogram of the leading 22 bits: the counts by the leading 12 bits
+/// and, for each of those buckets that holds values, the counts by the next 10.
 #[derive(Debug)]
 struct FirstHistogram {
     top: Vec<u64>,
@@ -137,8 +143,8 @@ impl FirstHistogram {
             self.lost[b] = true;
             return;
         }
-        let sub = self.sub[b].get_or_insert_with(|| vec![0; 1 << LEVEL_BITS].into_boxed_slice());
-        sub[bucket(k, LEVEL_BITS, LEVEL_BITS)] += 1;
+        let sub = self.sub[b].get_or_insert_with(|| vec![0; 1 << SUB_BITS].into_boxed_slice());
+        sub[bucket(k, LEVEL_BITS, SUB_BITS)] += 1;
     }
 
     /// Where the `rank`-th smallest value is: the bucket (prefix, known bits, its count)
@@ -149,8 +155,8 @@ impl FirstHistogram {
             Some(sub) => {
                 let (c, r) = locate(sub, r);
                 (
-                    (b as u64) << LEVEL_BITS | c as u64,
-                    2 * LEVEL_BITS,
+                    (b as u64) << SUB_BITS | c as u64,
+                    LEVEL_BITS + SUB_BITS,
                     u64::from(sub[c]),
                     r,
                 )
@@ -232,37 +238,42 @@ impl StreamStats {
 
     /// Feeds values of the current pass, in order (NaN values are ignored, as by `stats`).
     pub fn push_all(&mut self, values: impl Iterator<Item = f64>) {
-        let values = values.filter(|x| !x.is_nan());
+        for x in values {
+            self.push(x);
+        }
+    }
+
+    /// Feeds the current pass's next value (a NaN is ignored, as by `stats`).
+    #[inline]
+    pub fn push(&mut self, x: f64) {
+        if x.is_nan() {
+            return;
+        }
         if self.pass == 0 {
-            for x in values {
-                self.n += 1;
-                self.sum += x;
-                self.sumsq += x * x;
-                self.max = self.max.max(x);
-                match &mut self.root {
-                    Root::Histogram(h) => h.push(key(x)),
-                    Root::Collect(v) if v.len() < self.cap => v.push(x),
-                    Root::Collect(v) => {
-                        let mut h = FirstHistogram::new(self.sub_limit);
-                        for &y in v.iter().chain([&x]) {
-                            h.push(key(y));
-                        }
-                        self.root = Root::Histogram(h);
+            self.n += 1;
+            self.sum += x;
+            self.sumsq += x * x;
+            self.max = self.max.max(x);
+            match &mut self.root {
+                Root::Histogram(h) => h.push(key(x)),
+                Root::Collect(v) if v.len() < self.cap => v.push(x),
+                Root::Collect(v) => {
+                    let mut h = FirstHistogram::new(self.sub_limit);
+                    for &y in v.iter().chain([&x]) {
+                        h.push(key(y));
                     }
+                    self.root = Root::Histogram(h);
                 }
             }
             return;
         }
-        let deviations = self.pass == 1;
-        for x in values {
-            if deviations {
-                self.dev2 += (x - self.mean).powi(2);
-            }
-            let k = key(x);
-            for node in &mut self.nodes {
-                if node.holds(k) {
-                    node.push(k, x);
-                }
+        if self.pass == 1 {
+            self.dev2 += (x - self.mean).powi(2);
+        }
+        let k = key(x);
+        for node in &mut self.nodes {
+            if node.holds(k) {
+                node.push(k, x);
             }
         }
     }
@@ -450,24 +461,25 @@ impl Pooled {
                     .or_insert_with(|| (0..2 * m).map(|_| StreamStats::new(cap)).collect());
             }
         }
-        let mut work: Vec<(&mut StreamStats, &[u32], usize)> = Vec::new();
+        // a group's statistics fed together, one read of each observation for all of them
+        // (each statistic still sees its values in order)
+        let mut work: Vec<(&mut [StreamStats], Vec<usize>, &[u32])> = Vec::new();
         for (k, stats) in self.groups.iter_mut() {
             if let Some(idx) = lists.get(k) {
-                work.extend(
-                    stats
-                        .iter_mut()
-                        .enumerate()
-                        .filter(|(_, s)| !s.done())
-                        .map(|(i, s)| (s, &idx[..], i)),
-                );
+                let open: Vec<usize> = (0..stats.len()).filter(|&i| !stats[i].done()).collect();
+                if !open.is_empty() {
+                    work.push((&mut stats[..], open, &idx[..]));
+                }
             }
         }
-        work.into_par_iter().for_each(|(s, idx, i)| {
-            let (m, after) = (i / 2, i % 2 == 1);
-            s.push_all(idx.iter().map(|&o| {
+        work.into_par_iter().for_each(|(stats, open, idx)| {
+            for &o in idx {
                 let o = &obs[o as usize];
-                if after { o.after[m] } else { o.before[m] }
-            }));
+                for &i in &open {
+                    let (m, after) = (i / 2, i % 2 == 1);
+                    stats[i].push(if after { o.after[m] } else { o.before[m] });
+                }
+            }
         });
     }
 
@@ -572,8 +584,8 @@ mod tests {
                 }
             }
         }
-        // a large sample histogrammed: narrowed 24 bits by the first pass (the busiest
-        // bucket of the order statistics holds about 30 values), collected by the second
+        // a large sample histogrammed: narrowed 22 bits by the first pass (the busiest
+        // bucket of the order statistics holds about 100 values), collected by the second
         let v: Vec<f64> = (0..400_000).map(|_| rng.range(0.0, 1.0).powi(2) * 5.0).collect();
         let (s, passes) = streamed(&v, 256);
         assert!(same(s, stats(&v)));
@@ -587,8 +599,8 @@ mod tests {
     #[test]
     fn a_binade_too_full_for_its_next_bits_is_narrowed_by_its_count_alone() {
         // binades holding more than `sub_limit` values lose their counts by the next bits:
-        // the order statistics there take a pass more (12 bits known after the first), and
-        // are the same
+        // the order statistics there take a pass more (12 bits known after the first, not
+        // 22), and are the same
         let mut rng = crate::common::random::Rng::new(5);
         let v: Vec<f64> = (0..50_000).map(|_| rng.range(1.0, 2.0)).collect();
         let (full, passes) = streamed(&v, 100);

@@ -12,9 +12,9 @@
 //! Written as Parquet and CSV (one row per session, scope, group and metric), Markdown and
 //! LaTeX (booktabs, ready for `\input`), and a headline table printed after a run.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+use crate::common::bins::BinMap;
 use crate::common::columns::{ColumnData, ColumnType as T, Table, TableSpec, col};
 use crate::common::quantile::{Histogram, quantiles};
 
@@ -187,11 +187,12 @@ pub fn groups(obs: &[PairObs], bin_mm: f64, zones: usize) -> Vec<(usize, Group, 
         if sel.is_empty() {
             continue;
         }
-        let mut bins: BTreeMap<i64, Vec<u32>> = BTreeMap::new();
+        let mut bins: BinMap<Vec<u32>> = BinMap::new();
         let mut by_zone: Vec<Vec<u32>> = vec![Vec::new(); if zones > 1 { zones + 1 } else { 0 }];
         for &i in &sel {
             let o = &obs[i as usize];
-            bins.entry((o.mid_r_mm / bin_mm).floor() as i64).or_default().push(i);
+            bins.get_or_insert_with((o.mid_r_mm / bin_mm).floor() as i64, Vec::new)
+                .push(i);
             if zones > 1 {
                 match o.zone {
                     Some(z) if z < zones => by_zone[z].push(i),
@@ -201,7 +202,7 @@ pub fn groups(obs: &[PairObs], bin_mm: f64, zones: usize) -> Vec<(usize, Group, 
             }
         }
         out.push((scope, Group::Overall, sel));
-        out.extend(bins.into_iter().map(|(b, v)| (scope, Group::Bin(b), v)));
+        out.extend(bins.into_sorted().into_iter().map(|(b, v)| (scope, Group::Bin(b), v)));
         for (z, v) in by_zone.into_iter().enumerate() {
             if !v.is_empty() {
                 out.push((scope, if z < zones { Group::Zone(z) } else { Group::Straddling }, v));
