@@ -236,14 +236,7 @@ impl StreamStats {
         }
     }
 
-    /// Feeds values of the current pass, in order (NaN values are ignored, as by `stats`).
-    pub fn push_all(&mut self, values: impl Iterator<Item = f64>) {
-        for x in values {
-            self.push(x);
-        }
-    }
-
-    /// Feeds the current pass's next value (a NaN is ignored, as by `stats`).
+    /// Feeds the current pass's next value, in order (a NaN is ignored, as by `stats`).
     #[inline]
     pub fn push(&mut self, x: f64) {
         if x.is_nan() {
@@ -522,7 +515,9 @@ mod tests {
         let mut s = StreamStats::with_sub_limit(cap, sub_limit);
         let mut passes = 0;
         loop {
-            s.push_all(v.iter().copied());
+            for &x in v {
+                s.push(x);
+            }
             passes += 1;
             if s.end_pass() {
                 return (s.stats(), passes);
