@@ -6,6 +6,10 @@
 //!
 //! `cargo bench --bench scale` (N = 50; `PIPELINE_SCALE_SESSIONS=500` for more). The
 //! sessions are simulated once into target/bench-data/scale (zstd logs, about 0.7 MB each).
+//! The study and its outputs go to a temporary folder, or with `PIPELINE_SCALE_DIR=DIR` to
+//! `DIR` (emptied first), kept for timing a stage on them afterwards: `pipeline run
+//! DIR/scale.yaml --stage summarize --force-stage summarize` (run in `DIR`) times the
+//! summaries of the N + 1 sessions of the last study written.
 
 #[path = "support.rs"]
 mod support;
@@ -108,16 +112,27 @@ fn main() {
         "scale: {n} validation sessions of 10 min (+1 to add), simulated or found in {:.1} s",
         t.elapsed().as_secs_f64()
     );
-    let dir = tempfile::tempdir().unwrap();
-    let s = study(dir.path(), n, false);
-    let (t1, m1, l1) = run(dir.path(), &s);
+    let kept = std::env::var_os("PIPELINE_SCALE_DIR").map(PathBuf::from);
+    let temporary = tempfile::tempdir().unwrap();
+    let dir: &Path = match &kept {
+        Some(d) => {
+            if d.exists() {
+                std::fs::remove_dir_all(d).unwrap();
+            }
+            std::fs::create_dir_all(d).unwrap();
+            d
+        }
+        None => temporary.path(),
+    };
+    let s = study(dir, n, false);
+    let (t1, m1, l1) = run(dir, &s);
     println!("  first run: {t1:.1} s, peak memory {m1:.0} MiB  ({l1})");
-    let (t2, m2, l2) = run(dir.path(), &s);
+    let (t2, m2, l2) = run(dir, &s);
     println!("  no-change rerun: {t2:.2} s, peak memory {m2:.0} MiB  ({l2})");
-    let s = study(dir.path(), n + 1, false);
-    let (t3, m3, l3) = run(dir.path(), &s);
+    let s = study(dir, n + 1, false);
+    let (t3, m3, l3) = run(dir, &s);
     println!("  one validation session added: {t3:.2} s, peak memory {m3:.0} MiB  ({l3})");
-    let s = study(dir.path(), n + 1, true);
-    let (t4, m4, l4) = run(dir.path(), &s);
+    let s = study(dir, n + 1, true);
+    let (t4, m4, l4) = run(dir, &s);
     println!("  one calibration session added: {t4:.2} s, peak memory {m4:.0} MiB  ({l4})");
 }

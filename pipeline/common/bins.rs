@@ -2,7 +2,8 @@
 //! slot array over a window of keys around the first one met, and an ordered map for keys
 //! beyond it (a NaN distance gives bin 0, an infinite one `i64::MAX`). Each row of a long
 //! session finds its bin here in a few instructions, where a `BTreeMap` walked its nodes
-//! for every row (9 % of the 500-session summaries' samples, by `perf record`).
+//! for every row (its search and entries 11 % of the 500-session summaries' samples, by
+//! `perf record`).
 
 use std::collections::BTreeMap;
 

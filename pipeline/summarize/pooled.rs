@@ -115,9 +115,8 @@ impl Node {
 struct FirstHistogram {
     top: Vec<u64>,
     /// By top bucket: its counts by the next bits; none until it holds a value, and none
-    /// again (with `lost` set) if its count outgrows [`SUB_LIMIT`].
+    /// again once its count outgrows `limit` ([`SUB_LIMIT`]).
     sub: Vec<Option<Box<[u32]>>>,
-    lost: Vec<bool>,
     limit: u64,
 }
 
@@ -126,7 +125,6 @@ impl FirstHistogram {
         FirstHistogram {
             top: vec![0; 1 << LEVEL_BITS],
             sub: (0..1 << LEVEL_BITS).map(|_| None).collect(),
-            lost: vec![false; 1 << LEVEL_BITS],
             limit,
         }
     }
@@ -135,12 +133,8 @@ impl FirstHistogram {
     fn push(&mut self, k: u64) {
         let b = bucket(k, 0, LEVEL_BITS);
         self.top[b] += 1;
-        if self.lost[b] {
-            return;
-        }
         if self.top[b] > self.limit {
             self.sub[b] = None;
-            self.lost[b] = true;
             return;
         }
         let sub = self.sub[b].get_or_insert_with(|| vec![0; 1 << SUB_BITS].into_boxed_slice());
