@@ -237,7 +237,6 @@ pub fn correct_records(
     csv: bool,
 ) -> CorrectedRecords {
     let n = recs.len();
-    let mut phi = vec![0.0; model.basis.len()];
     let mut out: [Vec<f64>; 7] = Default::default();
     for v in out.iter_mut() {
         v.reserve(n);
@@ -249,10 +248,11 @@ pub fn correct_records(
         ..Default::default()
     };
     let mut per_zone = vec![0u64; model.model.zones.len()];
-    for i in 0..n {
+    let pose = |i: usize| {
         let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
-        let q = record_quat(recs, i);
-        let c = model.correct_station(Some(recs.station[i]), &p, &q, &mut phi);
+        (Some(recs.station[i]), p, record_quat(recs, i))
+    };
+    model.correct_each(n, pose, |_, c| {
         let w = wxyz(&c.q);
         let vals = if c.ok {
             [c.p.x, c.p.y, c.p.z, w[0], w[1], w[2], w[3]]
@@ -271,21 +271,20 @@ pub fn correct_records(
         stats.refused += u64::from(!c.ok);
         stats.outside_box += u64::from(c.outside_box);
         stats.extrapolated += u64::from(c.extrapolated);
-    }
+    });
     stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
     // the bounds in parallel (each record alone, gathered in order: the same bits on any
     // number of threads)
-    let (pos_u, rot_u): (Vec<f64>, Vec<f64>) = (0..n)
-        .into_par_iter()
-        .with_min_len(BOUNDS_PER_TASK)
-        .map_init(
-            || (vec![0.0; model.basis.len()], Sensor::default()),
-            |(phi, white), i| {
-                let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
-                model.record_bounds(usize::from(zone[i]), &p, phi, white)
-            },
-        )
-        .unzip();
+    let positions: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]))
+        .collect();
+    let mut bounds = vec![(0.0, 0.0); n];
+    bounds
+        .par_chunks_mut(BOUNDS_PER_TASK)
+        .zip(positions.par_chunks(BOUNDS_PER_TASK))
+        .zip(zone.par_chunks(BOUNDS_PER_TASK))
+        .for_each(|((out, p), z)| model.record_bounds_many(z, p, out));
+    let (pos_u, rot_u): (Vec<f64>, Vec<f64>) = bounds.into_iter().unzip();
     let head = || {
         vec![
             ColumnData::ConstStr(session.to_string(), n),

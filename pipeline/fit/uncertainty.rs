@@ -164,15 +164,21 @@ pub fn noise_model(object: &Object, data: &FitData, model: &CompiledModel) -> No
         .into_par_iter()
         .map(|c| {
             let frames = c * per..((c + 1) * per).min(data.frames());
-            let mut phi = vec![0.0; model.basis.len()];
             let mut out = Vec::with_capacity(frames.len() * pairs.len());
             let mut cp = vec![Vec3::zeros(); k];
             let mut cq = vec![Quat::identity(); k];
-            for f in frames {
+            // the chunk's sensors corrected at once, then its frames' pairs
+            let sensors = frames.start * k..frames.end * k;
+            let mut corrected = Vec::with_capacity(sensors.len());
+            let pose = |i: usize| {
+                let i = sensors.start + i;
+                (Some(object.stations[i % k].station), data.p[i], data.q[i])
+            };
+            model.correct_each(sensors.len(), pose, |_, c| corrected.push(c));
+            for f in frames.clone() {
                 let mut ok = true;
                 for s in 0..k {
-                    let station = Some(object.stations[s].station);
-                    let c = model.correct_station(station, &data.p[f * k + s], &data.q[f * k + s], &mut phi);
+                    let c = &corrected[(f - frames.start) * k + s];
                     ok &= c.ok;
                     (cp[s], cq[s]) = (c.p, c.q);
                 }

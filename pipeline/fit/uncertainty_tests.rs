@@ -92,11 +92,10 @@ fn the_designs_fold_grams_are_those_of_its_rows_built_again() {
     }
 }
 
-/// The record bound covers the correction's own error 95 % of the time, on an exact
-/// polynomial field measured with independent noise: many calibrations, each fitted,
-/// its bound compared with its true error at points of the volume.
-#[test]
-fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
+/// A degree-2 Legendre fit of an exact polynomial field measured with independent noise
+/// (calibration `rep`), with its uncertainty (covariance, noise, coverage, widening), and
+/// the true model.
+fn fitted_with_uncertainty(rep: u64) -> (crate::model::file::Model, crate::model::file::CompiledModel) {
     use crate::common::random::Rng;
     use crate::fit::config::FitParams;
     use crate::fit::solve::tests::{poses, synthetic, tetra};
@@ -104,39 +103,51 @@ fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
     use crate::model::file::Model;
     use crate::model::uncertainty::Uncertainty;
     let degree = 2;
+    let (truth, mut data) = synthetic(
+        BasisKind::Legendre,
+        degree,
+        vec![],
+        &poses(150, 1000 + rep, 250.0, 700.0),
+        5,
+    );
+    let mut rng = Rng::new(rep);
+    for p in data.p.iter_mut() {
+        *p += Vec3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
+    }
+    let params = FitParams {
+        basis: BasisKind::Legendre,
+        ..FitParams::default_for(degree)
+    };
+    let fitted = crate::fit::solve::fit(&tetra(), &data, &params).unwrap();
+    let cov = fitted.covariance.clone().unwrap();
+    let mut model = Model::bare(&params.shape(), fitted.zones.clone());
+    let mut u = Uncertainty {
+        method: String::new(),
+        confidence: 0.95,
+        folds: FOLDS,
+        orientation: cov.orientation.clone(),
+        position: cov.position.clone(),
+        noise: noise_model(&tetra(), &data, &model.compile()),
+        coverage: coverage(&data),
+        widening: Widening::none(),
+    };
+    model.uncertainty = Some(u.clone());
+    u.widening = widening(&tetra(), &data, &FitData::default(), None, &model.compile(), &cov);
+    model.uncertainty = Some(u);
+    (model, truth)
+}
+
+/// The record bound covers the correction's own error 95 % of the time, on an exact
+/// polynomial field measured with independent noise: many calibrations, each fitted,
+/// its bound compared with its true error at points of the volume.
+#[test]
+fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
+    use crate::fit::solve::tests::poses;
     let at = poses(60, 99, 300.0, 650.0);
     let (mut inside, mut total, mut ratio) = (0usize, 0usize, 0.0);
     for rep in 0..40u64 {
-        let (truth, mut data) = synthetic(
-            BasisKind::Legendre,
-            degree,
-            vec![],
-            &poses(150, 1000 + rep, 250.0, 700.0),
-            5,
-        );
-        let mut rng = Rng::new(rep);
-        for p in data.p.iter_mut() {
-            *p += Vec3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
-        }
-        let params = FitParams {
-            basis: BasisKind::Legendre,
-            ..FitParams::default_for(degree)
-        };
-        let fitted = crate::fit::solve::fit(&tetra(), &data, &params).unwrap();
-        let cov = fitted.covariance.clone().unwrap();
-        let mut model = Model::bare(&params.shape(), fitted.zones.clone());
-        let mut u = Uncertainty {
-            method: String::new(),
-            confidence: 0.95,
-            folds: FOLDS,
-            orientation: cov.orientation.clone(),
-            position: cov.position.clone(),
-            noise: noise_model(&tetra(), &data, &model.compile()),
-            coverage: coverage(&data),
-            widening: Widening::none(),
-        };
-        model.uncertainty = Some(u.clone());
-        u.widening = widening(&tetra(), &data, &FitData::default(), None, &model.compile(), &cov);
+        let (model, truth) = fitted_with_uncertainty(rep);
+        let u = model.uncertainty.as_ref().unwrap();
         let w = &u.widening.within;
         assert!(!w.position.is_empty() && u.widening.beyond.is_none(), "held-out pairs");
         assert!(
@@ -147,7 +158,6 @@ fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
             w.orientation.windows(2).all(|p| p[0] <= p[1]) && w.orientation[0] >= 1.0,
             "{w:?}"
         );
-        model.uncertainty = Some(u);
         let (i, t, r) = bound_coverage(&model.compile(), &truth, &at);
         (inside, total, ratio) = (inside + i, total + t, ratio + r);
     }
@@ -158,6 +168,28 @@ fn the_record_bound_covers_the_fits_own_error_95_percent_of_the_time() {
         "{frac} (mean error/bound {})",
         ratio / total as f64
     );
+}
+
+/// Many records' bounds at once (`model::batch`, the basis of eight positions evaluated
+/// together) are those of one by one, to the bit, in the calibration's volume and beyond.
+#[test]
+fn many_record_bounds_at_once_are_one_by_one_to_the_bit() {
+    use crate::fit::solve::tests::poses;
+    let m = fitted_with_uncertainty(3).0.compile();
+    let at: Vec<Vec3> = poses(203, 5, 150.0, 1200.0).into_iter().map(|(p, _)| p).collect();
+    let zone: Vec<u8> = at.iter().map(|p| m.zone(p) as u8).collect();
+    let mut many = vec![(0.0, 0.0); at.len()];
+    m.record_bounds_many(&zone, &at, &mut many);
+    let (mut phi, mut s) = (vec![0.0; m.basis.len()], crate::model::uncertainty::Sensor::default());
+    for (i, p) in at.iter().enumerate() {
+        let one = m.record_bounds(usize::from(zone[i]), p, &mut phi, &mut s);
+        assert_eq!(
+            (many[i].0.to_bits(), many[i].1.to_bits()),
+            (one.0.to_bits(), one.1.to_bits()),
+            "record {i}"
+        );
+        assert!(one.0 > 0.0 && one.1 > 0.0, "record {i}: {one:?}");
+    }
 }
 
 /// Of a model's record bounds at `at` (station 0), how many cover its position field's

@@ -214,6 +214,31 @@ impl Basis {
         out
     }
 
+    /// `K` sums `Σ_t cols[k][t] φ_t(u)` at [`LANES`] points at once (`u[axis][lane]`),
+    /// returned as `[k][lane]`; `phi` is scratch, left holding the terms' values
+    /// ([`Basis::eval_lanes`]). Lane by lane the arithmetic of [`Basis::eval`] followed by
+    /// sums in term order from `−0.0`, each term's product rounded then added (no fused
+    /// multiply–add), as `model::file::CompiledModel::fields` sums them — the same bits.
+    /// Three sums at a time over the terms: their 24 running values stay in registers.
+    #[inline(always)]
+    pub fn sums_lanes<const K: usize>(
+        &self,
+        u: &[[f64; LANES]; 3],
+        cols: [&[f64]; K],
+        phi: &mut Vec<[f64; LANES]>,
+    ) -> [[f64; LANES]; K] {
+        phi.resize(self.len(), [0.0; LANES]);
+        self.eval_lanes(u, phi);
+        let mut out = [[-0.0; LANES]; K];
+        for first in (0..K).step_by(3) {
+            let col = |g: usize| cols.get(first + g).copied().unwrap_or(&[]);
+            let acc = sums3(phi, [col(0), col(1), col(2)]);
+            let group = (K - first).min(3);
+            out[first..first + group].copy_from_slice(&acc[..group]);
+        }
+        out
+    }
+
     /// The directional derivative of every term at `u` along `d` (`∇φ_t(u) · d`).
     pub fn eval_directional(&self, u: [f64; 3], d: [f64; 3], out: &mut [f64]) {
         let mut ax = [[0.0; MAX_DEGREE + 1]; 3];
@@ -254,6 +279,28 @@ impl Basis {
             .collect();
         parts.join(" ")
     }
+}
+
+/// Three sums `Σ_t cols[g][t] phi[t]` lane by lane, in term order from `−0.0` (an empty
+/// column: its sum is not wanted, and is left at `−0.0`).
+#[inline(always)]
+fn sums3(phi: &[[f64; LANES]], cols: [&[f64]; 3]) -> [[f64; LANES]; 3] {
+    let mut acc = [[-0.0; LANES]; 3];
+    let wanted = cols.map(|c| !c.is_empty());
+    for (t, f) in phi.iter().enumerate() {
+        let c = cols.map(|c| c.get(t).copied().unwrap_or(0.0));
+        for g in 0..3 {
+            for l in 0..LANES {
+                acc[g][l] += c[g] * f[l];
+            }
+        }
+    }
+    for g in 0..3 {
+        if !wanted[g] {
+            acc[g] = [-0.0; LANES];
+        }
+    }
+    acc
 }
 
 #[cfg(test)]

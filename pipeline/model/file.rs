@@ -639,7 +639,14 @@ impl CompiledModel {
     /// Corrects a measured pose of `station` (its sensor terms, if any, with the fields).
     #[inline]
     pub fn correct_station(&self, station: Option<u8>, p: &Vec3, q: &Quat, phi: &mut [f64]) -> Corrected {
-        let (mut fp, mut v, zone) = self.fields_at(p, phi);
+        self.correct_with(station, p, q, self.fields_at(p, phi))
+    }
+
+    /// [`Self::correct_station`] given the fields at `p` as [`Self::fields_at`] gives them
+    /// (`crate::model::batch` computes them for many poses at once).
+    #[inline]
+    pub fn correct_with(&self, station: Option<u8>, p: &Vec3, q: &Quat, fields: (Vec3, Vec3, usize)) -> Corrected {
+        let (mut fp, mut v, zone) = fields;
         if let Some((dp, dv)) = station.and_then(|s| self.sensors.as_ref()?.at(s, p, q)) {
             fp += dp;
             v += dv;

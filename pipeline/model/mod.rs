@@ -6,6 +6,8 @@
 //!   constants' frame); unit tests there.
 //! - [`basis`]: monomials and Legendre products of total degree ≤ r, pointwise and 8
 //!   sensors at a time.
+//! - [`batch`]: many poses corrected at once (8 positions of a zone side by side, the same
+//!   bits as one by one).
 //! - [`coverage`]: where the calibration data was (occupied cells, the reach of
 //!   `extrapolated`, the distance to the data that the bounds widen with).
 //! - [`load`]: reading a model file from disk.
@@ -16,6 +18,7 @@
 //!   calibration coverage) and the 95 % bounds at a pose and a pair.
 
 pub mod basis;
+pub mod batch;
 pub mod coverage;
 pub mod file;
 pub mod load;
