@@ -22,6 +22,7 @@ use crate::fit::uncertainty::{coverage, noise_model, widening};
 use crate::io::error::IoError;
 use crate::io::json::write_json;
 use crate::layout;
+use crate::model::coverage::Coverage;
 use crate::model::file::{FitReport, Model, Provenance, RidgeReport, SelectionReport};
 use crate::model::uncertainty::{CONFIDENCE, Plane, Uncertainty, Volume, Widening};
 use crate::workspace::Workspace;
@@ -75,10 +76,15 @@ pub fn run(
         }
         None => (variant.stages.fit.clone(), None),
     };
-    let fitted = if direct {
-        crate::fit::direct::fit(object, &mut cal, &params)?
+    // the calibration's coverage depends on its positions alone: made on the other core
+    // while the fit's one-thread parts (its preparation, the chain of its QR and of its
+    // `Qᵀb`) leave it idle
+    let (fitted, cover) = if direct {
+        let fitted = crate::fit::direct::fit(object, &mut cal, &params)?;
+        (fitted, coverage(&cal.data))
     } else {
-        solve::fit(object, &cal.data, &params)?
+        let (fitted, cover) = rayon::join(|| solve::fit(object, &cal.data, &params), || coverage(&cal.data));
+        (fitted?, cover)
     };
     let mut warnings = fitted.warnings.clone();
     for m in missing {
@@ -98,7 +104,7 @@ pub fn run(
     // the pair errors after correction are measured against the refined object, if any
     let refined = fit.fitted.refined.as_ref().map(|r| r.object.clone());
     let geometry = refined.as_ref().unwrap_or(object);
-    let uncertainty = uncertainty_of(geometry, &bare, &cal, calibration_volume(variant), &fit.fitted);
+    let uncertainty = uncertainty_of(geometry, &bare, &cal, calibration_volume(variant), &fit.fitted, cover);
     let mut model = assemble(study, variant, sessions, cal, &fit);
     model.uncertainty = uncertainty;
     model.sensor_terms = bare.sensor_terms.clone();
@@ -132,6 +138,7 @@ fn uncertainty_of(
     cal: &Calibration,
     volume: Option<Volume>,
     fitted: &Fitted,
+    coverage: Coverage,
 ) -> Option<Uncertainty> {
     let data = &cal.data;
     let (cov, method) = match fitted.covariance.clone() {
@@ -141,9 +148,7 @@ fn uncertainty_of(
             "Direct fit: no covariance (the bounds are null); the noise and the coverage only.",
         ),
     };
-    // the coverage (one thread's work) alongside the noise model (the run's threads)
-    let compiled = model.compile();
-    let (noise, coverage) = rayon::join(|| noise_model(object, data, &compiled), || coverage(data));
+    let noise = noise_model(object, data, &model.compile());
     let mut u = Uncertainty {
         method: method.into(),
         confidence: CONFIDENCE,
