@@ -392,35 +392,66 @@ impl Prepared {
     ) -> Mat<f64> {
         let (r, np) = (self.r, self.npairs());
         let mut b = Mat::<f64>::zeros(d.rows, 3);
+        // the design's parts the tasks read (its jackknife's cell is not shared)
+        let (reductions, sqrt_w) = (&d.reductions, d.sqrt_w.as_deref());
+        let sw = |f: usize, pi: usize| sqrt_w.map_or(1.0, |s| s[f * np + pi]);
+        let reduced = method == Method::Difference;
+        let rows_of = |fi: usize| match reduced {
+            true => reductions[if sqrt_w.is_none() { 0 } else { fi }].len(),
+            false => np,
+        };
+        // the frames' rows in parallel chunks of frames, each row computed alone (the same
+        // bits on any number of threads), into the three columns' disjoint ranges
+        let mut tasks = Vec::new();
         let mut row = 0;
-        let sw = |f: usize, pi: usize| d.sqrt_w.as_ref().map_or(1.0, |s| s[f * np + pi]);
-        for (fi, &f) in block.frames.iter().enumerate() {
-            let y = &targets[f * np..(f + 1) * np];
-            if method == Method::Difference {
-                let qt = &d.reductions[if d.sqrt_w.is_none() { 0 } else { fi }];
-                for qrow in qt {
-                    let mut a = [0.0; 3];
-                    for (pi, v) in y.iter().enumerate() {
-                        let w = qrow[pi] * sw(f, pi);
-                        for c in 0..3 {
-                            a[c] += w * v[c];
-                        }
-                    }
-                    for c in 0..3 {
-                        b[(row, c)] = a[c];
-                    }
-                    row += 1;
+        {
+            let mut cols: Vec<&mut [f64]> = b
+                .col_iter_mut()
+                .map(|c| c.try_as_col_major_mut().expect("contiguous column").as_slice_mut())
+                .collect();
+            for (ci, frames) in block.frames.chunks(RHS_FRAMES).enumerate() {
+                let first = ci * RHS_FRAMES;
+                let n: usize = (first..first + frames.len()).map(rows_of).sum();
+                let mut mine = Vec::with_capacity(3);
+                for c in cols.iter_mut() {
+                    let (head, tail) = std::mem::take(c).split_at_mut(n);
+                    mine.push(head);
+                    *c = tail;
                 }
-            } else {
-                for (pi, v) in y.iter().enumerate() {
-                    let w = sw(f, pi);
-                    for c in 0..3 {
-                        b[(row, c)] = w * v[c];
-                    }
-                    row += 1;
-                }
+                tasks.push((first, frames, mine));
+                row += n;
             }
         }
+        tasks.into_par_iter().for_each(|(first, frames, mut out)| {
+            let mut at = 0;
+            for (k, &f) in frames.iter().enumerate() {
+                let y = &targets[f * np..(f + 1) * np];
+                if reduced {
+                    let qt = &reductions[if sqrt_w.is_none() { 0 } else { first + k }];
+                    for qrow in qt {
+                        let mut a = [0.0; 3];
+                        for (pi, v) in y.iter().enumerate() {
+                            let w = qrow[pi] * sw(f, pi);
+                            for c in 0..3 {
+                                a[c] += w * v[c];
+                            }
+                        }
+                        for c in 0..3 {
+                            out[c][at] = a[c];
+                        }
+                        at += 1;
+                    }
+                } else {
+                    for (pi, v) in y.iter().enumerate() {
+                        let w = sw(f, pi);
+                        for c in 0..3 {
+                            out[c][at] = w * v[c];
+                        }
+                        at += 1;
+                    }
+                }
+            }
+        });
         if let Some((lambda, by_degree)) = ridge {
             for &z in &block.zones {
                 for t in block.skip[z]..r {
@@ -438,6 +469,9 @@ impl Prepared {
         b
     }
 }
+
+/// Frames whose right-hand side rows one task computes ([`Prepared::rhs`]).
+const RHS_FRAMES: usize = 8192;
 
 /// Frames of [`Prepared::cross_products`] at a time.
 const CROSS_FRAMES: usize = 2048;
