@@ -643,7 +643,7 @@ impl CompiledModel {
     }
 
     /// [`Self::correct_station`] given the fields at `p` as [`Self::fields_at`] gives them
-    /// (`crate::model::batch` computes them for many poses at once).
+    /// ([`Self::correct_each`] computes them for many poses at once).
     #[inline]
     pub fn correct_with(&self, station: Option<u8>, p: &Vec3, q: &Quat, fields: (Vec3, Vec3, usize)) -> Corrected {
         let (mut fp, mut v, zone) = fields;
