@@ -1,8 +1,8 @@
 //! The fit's design matrix, built block of rows by block of rows and factored as it comes
 //! (Householder QR, [`crate::fit::qr`]) or whole (SVD): difference rows reduced per frame
 //! to `K − 1` orthogonal combinations of its sensors' basis rows, or the thesis' gradient
-//! rows; ridge rows after them. Also the right-hand sides for a stage's targets, and the
-//! solve.
+//! rows; ridge rows after them. Also the solve (the right-hand sides for a stage's
+//! targets are built beside it, in the fit's `rhs` module).
 
 use faer::Mat;
 use rayon::prelude::*;
@@ -57,9 +57,9 @@ fn combine(qt: &[Vec<f64>], mm: &[Vec<f64>], k: usize) -> Vec<Vec<f64>> {
 pub(crate) struct Design {
     factor: Factor,
     pub(crate) singular_values: Vec<f64>,
-    reductions: Vec<Vec<Vec<f64>>>,
-    sqrt_w: Option<Vec<f64>>,
-    rows: usize,
+    pub(super) reductions: Vec<Vec<Vec<f64>>>,
+    pub(super) sqrt_w: Option<Vec<f64>>,
+    pub(super) rows: usize,
     /// The jackknife folds' Gram matrices of this design, once computed (both stages use
     /// the same when they share the design).
     pub(crate) fold_grams: std::cell::OnceCell<Vec<Vec<f64>>>,
@@ -378,100 +378,7 @@ impl Prepared {
             fold_grams,
         })
     }
-
-    /// The right-hand sides for these targets (with ridge also the current coefficients:
-    /// the penalty is on the total coefficient while the solve is for an increment).
-    pub(crate) fn rhs(
-        &self,
-        d: &Design,
-        block: &Block,
-        method: Method,
-        targets: &[Vec3],
-        ridge: Option<(f64, bool)>,
-        coefs: &Coefs,
-    ) -> Mat<f64> {
-        let (r, np) = (self.r, self.npairs());
-        let mut b = Mat::<f64>::zeros(d.rows, 3);
-        // the design's parts the tasks read (its jackknife's cell is not shared)
-        let (reductions, sqrt_w) = (&d.reductions, d.sqrt_w.as_deref());
-        let sw = |f: usize, pi: usize| sqrt_w.map_or(1.0, |s| s[f * np + pi]);
-        let reduced = method == Method::Difference;
-        let rows_of = |fi: usize| match reduced {
-            true => reductions[if sqrt_w.is_none() { 0 } else { fi }].len(),
-            false => np,
-        };
-        // the frames' rows in parallel chunks of frames, each row computed alone (the same
-        // bits on any number of threads), into the three columns' disjoint ranges
-        let mut tasks = Vec::new();
-        let mut row = 0;
-        {
-            let mut cols: Vec<&mut [f64]> = b
-                .col_iter_mut()
-                .map(|c| c.try_as_col_major_mut().expect("contiguous column").as_slice_mut())
-                .collect();
-            for (ci, frames) in block.frames.chunks(RHS_FRAMES).enumerate() {
-                let first = ci * RHS_FRAMES;
-                let n: usize = (first..first + frames.len()).map(rows_of).sum();
-                let mut mine = Vec::with_capacity(3);
-                for c in cols.iter_mut() {
-                    let (head, tail) = std::mem::take(c).split_at_mut(n);
-                    mine.push(head);
-                    *c = tail;
-                }
-                tasks.push((first, frames, mine));
-                row += n;
-            }
-        }
-        tasks.into_par_iter().for_each(|(first, frames, mut out)| {
-            let mut at = 0;
-            for (k, &f) in frames.iter().enumerate() {
-                let y = &targets[f * np..(f + 1) * np];
-                if reduced {
-                    let qt = &reductions[if sqrt_w.is_none() { 0 } else { first + k }];
-                    for qrow in qt {
-                        let mut a = [0.0; 3];
-                        for (pi, v) in y.iter().enumerate() {
-                            let w = qrow[pi] * sw(f, pi);
-                            for c in 0..3 {
-                                a[c] += w * v[c];
-                            }
-                        }
-                        for c in 0..3 {
-                            out[c][at] = a[c];
-                        }
-                        at += 1;
-                    }
-                } else {
-                    for (pi, v) in y.iter().enumerate() {
-                        let w = sw(f, pi);
-                        for c in 0..3 {
-                            out[c][at] = w * v[c];
-                        }
-                        at += 1;
-                    }
-                }
-            }
-        });
-        if let Some((lambda, by_degree)) = ridge {
-            for &z in &block.zones {
-                for t in block.skip[z]..r {
-                    if t > 0 {
-                        let dg = self.basis.term_degree(t) as f64;
-                        let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
-                        for c in 0..3 {
-                            b[(row, c)] = -w * coefs[z][t][c];
-                        }
-                    }
-                    row += 1;
-                }
-            }
-        }
-        b
-    }
 }
-
-/// Frames whose right-hand side rows one task computes ([`Prepared::rhs`]).
-const RHS_FRAMES: usize = 8192;
 
 /// Frames of [`Prepared::cross_products`] at a time.
 const CROSS_FRAMES: usize = 2048;

@@ -4,7 +4,7 @@
 //!   iterations, `select`, `reference_pose`, `refine_object`).
 //! - **Output**: `OUT/variants/V/model.json` (the model file, `crate::model`).
 //! - **Core**: [`solve`] (orientation then position: [`prepare`] the sensors and the
-//!   blocks, [`design`] and [`qr`] the least-squares problems, [`field`] the fields and
+//!   blocks, [`design`], [`rhs`] and [`qr`] the least-squares problems, [`field`] the fields and
 //!   residual targets, [`stage`] the iterations; and the direct fit), [`select`] (degree
 //!   and ridge by cross-validation), [`data`] (the input and output types, the refusals),
 //!   [`uncertainty`] (the fields' covariance, the noise by distance, the coverage),
@@ -25,6 +25,7 @@ pub mod field;
 pub mod prepare;
 pub mod qr;
 pub mod refine;
+pub mod rhs;
 pub mod select;
 pub mod solve;
 pub mod stage;
