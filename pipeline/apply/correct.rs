@@ -248,10 +248,10 @@ pub fn correct_records(
         ..Default::default()
     };
     let mut per_zone = vec![0u64; model.model.zones.len()];
-    let pose = |i: usize| {
-        let p = Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]);
-        (Some(recs.station[i]), p, record_quat(recs, i))
-    };
+    let positions: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]))
+        .collect();
+    let pose = |i: usize| (Some(recs.station[i]), positions[i], record_quat(recs, i));
     model.correct_each(n, pose, |_, c| {
         let w = wxyz(&c.q);
         let vals = if c.ok {
@@ -275,9 +275,6 @@ pub fn correct_records(
     stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
     // the bounds in parallel (each record alone, gathered in order: the same bits on any
     // number of threads)
-    let positions: Vec<Vec3> = (0..n)
-        .map(|i| Vec3::new(recs.pose.x[i], recs.pose.y[i], recs.pose.z[i]))
-        .collect();
     let mut bounds = vec![(0.0, 0.0); n];
     bounds
         .par_chunks_mut(BOUNDS_PER_TASK)
