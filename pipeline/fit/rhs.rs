@@ -32,10 +32,9 @@ impl Prepared {
         let (reductions, sqrt_w) = (&d.reductions, d.sqrt_w.as_deref());
         let sw = |f: usize, pi: usize| sqrt_w.map_or(1.0, |s| s[f * np + pi]);
         let reduced = method == Method::Difference;
-        let rows_of = |fi: usize| match reduced {
-            true => reductions[if sqrt_w.is_none() { 0 } else { fi }].len(),
-            false => np,
-        };
+        // frame `fi`'s reduction: one for all frames when the weights are uniform
+        let reduction = |fi: usize| &reductions[if sqrt_w.is_none() { 0 } else { fi }];
+        let rows_of = |fi: usize| if reduced { reduction(fi).len() } else { np };
         // the frames' rows in parallel chunks of frames, each row computed alone (the same
         // bits on any number of threads), into the three columns' disjoint ranges
         let mut tasks = Vec::new();
@@ -63,8 +62,7 @@ impl Prepared {
             for (k, &f) in frames.iter().enumerate() {
                 let y = &targets[f * np..(f + 1) * np];
                 if reduced {
-                    let qt = &reductions[if sqrt_w.is_none() { 0 } else { first + k }];
-                    for qrow in qt {
+                    for qrow in reduction(first + k) {
                         let mut a = [0.0; 3];
                         for (pi, v) in y.iter().enumerate() {
                             let w = qrow[pi] * sw(f, pi);
