@@ -7,6 +7,9 @@
 # target/bench-data/e2e/e2e.yaml); ARGS: more arguments of `pipeline run` (e.g.
 # `--stage fit --force-stage fit` after a first run into the same --out: the runs then
 # share one output directory, kept until the script ends).
+# AB_PAUSE=SECONDS sleeps that long before each run, as a run on an idle machine starts
+# (on this project's virtual machine, memory freed seconds before is slower to take again:
+# pipeline/benches/cold_pages.py).
 # Needs GNU time (/usr/bin/time). Each pair runs the old then the new build; prints both
 # ranges, both medians and the median of the pairs' ratios (new / old), of the wall time
 # and of the CPU time (user + system).
@@ -25,6 +28,7 @@ for _ in $(seq "$n"); do
   r=()
   for b in "$old" "$new"; do
     if [ ${#extra[@]} -eq 0 ]; then rm -rf "$out/run"; fi
+    sleep "${AB_PAUSE:-0}"
     r+=("$(/usr/bin/time -f "%e %U %S" -o "$out/time" "$b" "${args[@]}" "${extra[@]}" >/dev/null 2>&1; tail -1 "$out/time")")
   done
   echo "${r[0]} ${r[1]}"

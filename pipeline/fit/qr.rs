@@ -36,6 +36,14 @@ pub const SPILL_VALUES: usize = 4 << 20;
 /// Values written to, and read back from, the temporary file at a time: 4 MiB.
 pub const WINDOW_VALUES: usize = 1 << 19;
 
+/// Bytes handed to the kernel by one `write` of a window: 1 MiB. A larger write lets the
+/// file system cache it in folios of 2 MiB, whose allocation on this project's virtual
+/// machine (a kernel that reports its free memory to the host) faults every page in from
+/// the host again: 178 MB written 4 MiB at a time took 0.65–0.81 s a few seconds after
+/// the memory was last used, against 0.07 s written 1 MiB at a time (ARCHITECTURE.md,
+/// issue 12, "Fresh pages"; `python3 pipeline/benches/cold_pages.py`).
+pub const WRITE_BYTES: usize = 1 << 20;
+
 /// The chunks' Householder vectors, in the order they were made: in memory, or (beyond
 /// `limit` values) in a temporary file followed by the values not yet written.
 struct Vectors {
@@ -65,7 +73,7 @@ impl Vectors {
         if let Some(file) = self.file.as_mut().filter(|_| self.mem.len() >= window) {
             let file = file.get_mut().map_err(|_| poisoned())?;
             file.seek(SeekFrom::Start((self.written * 8) as u64))?;
-            file.write_all(bytemuck::cast_slice(&self.mem))?;
+            write_in_pieces(file, bytemuck::cast_slice(&self.mem))?;
             self.written += self.mem.len();
             self.mem.clear();
             self.mem.shrink_to(WINDOW_VALUES);
@@ -105,6 +113,11 @@ impl Vectors {
     fn spilled(&self) -> bool {
         self.file.is_some()
     }
+}
+
+/// `bytes`, written [`WRITE_BYTES`] at most at a time.
+fn write_in_pieces(to: &mut impl std::io::Write, bytes: &[u8]) -> std::io::Result<()> {
+    bytes.chunks(WRITE_BYTES).try_for_each(|piece| to.write_all(piece))
 }
 
 /// The error of a temporary file whose lock a panicking reader left behind.
@@ -508,6 +521,26 @@ mod tests {
         for i in 0..n {
             assert!((x[(i, 0)] - want[i]).abs() < 1e-12, "x[{i}] = {}", x[(i, 0)]);
         }
+    }
+
+    #[test]
+    fn a_window_reaches_the_kernel_a_mebibyte_at_most_at_a_time() {
+        struct Sizes(Vec<usize>);
+        impl std::io::Write for Sizes {
+            fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+                self.0.push(buf.len());
+                Ok(buf.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let mut sizes = Sizes(Vec::new());
+        let window = vec![7u8; WINDOW_VALUES * 8 + 100];
+        write_in_pieces(&mut sizes, &window).unwrap();
+        assert_eq!(sizes.0.iter().sum::<usize>(), window.len());
+        assert!(sizes.0.iter().all(|&n| n <= WRITE_BYTES), "{:?}", sizes.0);
+        assert_eq!(sizes.0.len(), 5, "four whole mebibytes and the rest");
     }
 
     #[test]
