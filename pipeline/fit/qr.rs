@@ -60,7 +60,7 @@ struct Vectors {
 
 impl Vectors {
     fn push(&mut self, v: &[f64]) -> std::io::Result<()> {
-        use std::io::{Seek, SeekFrom, Write};
+        use std::io::{Seek, SeekFrom};
         self.mem.extend_from_slice(v);
         if self.file.is_none() && self.mem.len() > self.limit {
             let file = match &self.dir {

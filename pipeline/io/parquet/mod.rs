@@ -15,9 +15,12 @@
 //!   parallel.
 //! - `read.rs` — the reader: projected columns, one row group or all, labels without a
 //!   string per row.
+//! - `split.rs` — the reader's own decoding of the byte-stream split float columns (the
+//!   crate's is a byte at a time).
 //! - `error.rs` — errors naming the file.
 
 pub mod arrays;
 pub mod error;
 pub mod read;
+pub mod split;
 pub mod write;

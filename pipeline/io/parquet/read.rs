@@ -17,6 +17,7 @@ use parquet::file::metadata::KeyValue;
 
 use super::arrays::{append_owned, empty, label_type};
 use super::error::ParquetError;
+use super::split;
 use crate::common::columns::{ColumnData, NamedTable, Table};
 
 /// Rows decoded per batch at most: a read of fewer rows (a row group, a small file) is
@@ -111,67 +112,85 @@ impl ParquetFile {
                 groups: self.row_groups(),
             });
         }
-        let file = File::open(path).map_err(|source| ParquetError::Io {
+        let io = |source| ParquetError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        let file = File::open(path).map_err(io)?;
         let schema = self.metadata.schema().clone();
         let wanted = |f: &Field| columns.is_none_or(|names| names.contains(&f.name().as_str()));
         let as_label = |f: &Field| labels.contains(&f.name().as_str()) && f.data_type() == &DataType::Utf8;
-        let metadata = if schema.fields().iter().any(|f| wanted(f) && as_label(f)) {
-            // a schema hint: these strings as dictionaries
-            let hint = Schema::new_with_metadata(
-                schema
-                    .fields()
-                    .iter()
-                    .map(|f| {
-                        if as_label(f) {
-                            f.as_ref().clone().with_data_type(label_type())
-                        } else {
-                            f.as_ref().clone()
-                        }
-                    })
-                    .collect::<Vec<_>>(),
-                schema.metadata().clone(),
-            );
-            let options = ArrowReaderOptions::new().with_schema(Arc::new(hint));
-            ArrowReaderMetadata::try_new(self.metadata.metadata().clone(), options).map_err(perr)?
-        } else {
-            self.metadata.clone()
-        };
-        let mut b = ParquetRecordBatchReaderBuilder::new_with_metadata(file, metadata);
-        if let Some(g) = groups {
-            b = b.with_row_groups(g.to_vec());
-        }
         let indices: Vec<usize> = (0..schema.fields().len())
             .filter(|&i| wanted(&schema.fields()[i]))
             .collect();
-        let mask = ProjectionMask::roots(b.parquet_schema(), indices.iter().copied());
         let fields: Vec<Field> = indices.iter().map(|&i| schema.fields()[i].as_ref().clone()).collect();
         let mut out: Vec<ColumnData> = fields
             .iter()
             .map(|f| empty(f.data_type(), f.is_nullable(), as_label(f)))
             .collect();
-        let rows: usize = match groups {
-            Some(g) => g.iter().map(|&i| self.row_group_rows(i)).sum(),
-            None => self.metadata.metadata().file_metadata().num_rows() as usize,
+        let all: Vec<usize> = (0..self.row_groups()).collect();
+        let groups = groups.unwrap_or(&all);
+        // the byte-stream split floats decoded here (`split`), the rest by the crate
+        let split = self.split_columns(&indices, groups);
+        let shared = if split.contains(&true) {
+            Some(Arc::new(file.try_clone().map_err(io)?))
+        } else {
+            None
         };
-        let reader = b
-            .with_projection(mask)
-            .with_batch_size(rows.clamp(1, BATCH_ROWS))
-            .build()
-            .map_err(perr)?;
-        for batch in reader {
-            let batch = batch.map_err(|source| ParquetError::Arrow {
-                path: path.to_path_buf(),
-                source,
-            })?;
-            let (_, arrays, _) = batch.into_parts();
-            for (col, arr) in out.iter_mut().zip(arrays) {
-                append_owned(col, arr).map_err(|mismatch| ParquetError::Contract {
+        for (slot, &i) in indices.iter().enumerate().filter(|&(slot, _)| split[slot]) {
+            let ColumnData::F64(v) = &mut out[slot] else {
+                unreachable!("a DOUBLE column reads as F64")
+            };
+            let nullable = self.metadata.parquet_schema().column(i).max_def_level() == 1;
+            for &g in groups {
+                let rg = self.metadata.metadata().row_group(g);
+                let file = shared.as_ref().expect("opened for the split columns");
+                split::read_chunk(file, rg.column(i), nullable, rg.num_rows() as usize, v).map_err(perr)?;
+            }
+        }
+        let rest: Vec<usize> = (0..indices.len()).filter(|&slot| !split[slot]).collect();
+        if !rest.is_empty() {
+            let metadata = if rest.iter().any(|&slot| as_label(&fields[slot])) {
+                // a schema hint: these strings as dictionaries
+                let hint = Schema::new_with_metadata(
+                    schema
+                        .fields()
+                        .iter()
+                        .map(|f| {
+                            if wanted(f) && as_label(f) {
+                                f.as_ref().clone().with_data_type(label_type())
+                            } else {
+                                f.as_ref().clone()
+                            }
+                        })
+                        .collect::<Vec<_>>(),
+                    schema.metadata().clone(),
+                );
+                let options = ArrowReaderOptions::new().with_schema(Arc::new(hint));
+                ArrowReaderMetadata::try_new(self.metadata.metadata().clone(), options).map_err(perr)?
+            } else {
+                self.metadata.clone()
+            };
+            let b = ParquetRecordBatchReaderBuilder::new_with_metadata(file, metadata).with_row_groups(groups.to_vec());
+            let mask = ProjectionMask::roots(b.parquet_schema(), rest.iter().map(|&slot| indices[slot]));
+            let rows: usize = groups.iter().map(|&i| self.row_group_rows(i)).sum();
+            let reader = b
+                .with_projection(mask)
+                .with_batch_size(rows.clamp(1, BATCH_ROWS))
+                .build()
+                .map_err(perr)?;
+            for batch in reader {
+                let batch = batch.map_err(|source| ParquetError::Arrow {
                     path: path.to_path_buf(),
-                    mismatch,
+                    source,
                 })?;
+                let (_, arrays, _) = batch.into_parts();
+                for (&slot, arr) in rest.iter().zip(arrays) {
+                    append_owned(&mut out[slot], arr).map_err(|mismatch| ParquetError::Contract {
+                        path: path.to_path_buf(),
+                        mismatch,
+                    })?;
+                }
             }
         }
         Ok(NamedTable {
@@ -180,6 +199,25 @@ impl ParquetFile {
             table: Table { columns: out },
             metadata: self.footer().kv,
         })
+    }
+}
+
+impl ParquetFile {
+    /// Which of these columns (Arrow field indices) [`split`] decodes in these row groups:
+    /// a flat schema's `Float64` columns whose every chunk it can decode.
+    pub(super) fn split_columns(&self, indices: &[usize], groups: &[usize]) -> Vec<bool> {
+        let schema = self.metadata.schema();
+        let leaves = self.metadata.parquet_schema();
+        let flat = leaves.num_columns() == schema.fields().len();
+        indices
+            .iter()
+            .map(|&i| {
+                flat && schema.fields()[i].data_type() == &DataType::Float64
+                    && groups
+                        .iter()
+                        .all(|&g| split::decodable(&leaves.column(i), self.metadata.metadata().row_group(g).column(i)))
+            })
+            .collect()
     }
 }
 
