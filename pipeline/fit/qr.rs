@@ -81,27 +81,24 @@ impl Vectors {
         Ok(())
     }
 
-    /// Values `start..end`: borrowed from memory, or read into `buf`.
-    fn read<'a>(&'a self, start: usize, end: usize, buf: &'a mut Vec<f64>) -> std::io::Result<&'a [f64]> {
+    /// Values `range` copied into `buf` (from the file, then from memory), its length
+    /// made the range's without clearing it first: every value is overwritten.
+    fn fill(&self, range: std::ops::Range<usize>, buf: &mut Vec<f64>) -> std::io::Result<()> {
         use std::io::{Read, Seek, SeekFrom};
-        let Some(file) = &self.file else {
-            return Ok(&self.mem[start..end]);
-        };
-        if start >= self.written {
-            return Ok(&self.mem[start - self.written..end - self.written]);
-        }
-        buf.clear();
+        let (start, end) = (range.start, range.end);
         buf.resize(end - start, 0.0);
-        let from_file = end.min(self.written) - start;
-        {
+        let from_file = end.min(self.written).saturating_sub(start);
+        if from_file > 0 {
+            let file = self.file.as_ref().expect("values in the file");
             let mut file = file.lock().map_err(|_| poisoned())?;
             file.seek(SeekFrom::Start((start * 8) as u64))?;
             file.read_exact(bytemuck::cast_slice_mut(&mut buf[..from_file]))?;
         }
-        if end > self.written {
-            buf[from_file..].copy_from_slice(&self.mem[..end - self.written]);
+        if end > start + from_file {
+            let from = start + from_file - self.written;
+            buf[from_file..].copy_from_slice(&self.mem[from..end - self.written]);
         }
-        Ok(&buf[..])
+        Ok(())
     }
 
     /// Values written or read back at a time (fewer when the limit is lower, as in tests).
@@ -229,42 +226,19 @@ impl TallQr {
         assert_eq!(b.nrows(), self.rows, "one right-hand side value per factored row");
         let (n, k) = (self.n, b.ncols());
         let col = |c: usize| b.col(c).try_as_col_major().expect("contiguous column").as_slice();
-        // Qᵀb, six (then three, then one) right-hand sides per pass over the Householder
-        // vectors: each column's arithmetic is its own, so the bits do not depend on how
-        // many share a pass
+        // Qᵀb: each column's arithmetic is its own, so the bits do not depend on how many
+        // share a pass or on the thread that makes it. With another thread, the columns in
+        // two groups, each window of vectors applied by both at once (the second group's
+        // thread then reads the next window from the temporary file)
+        let cols: Vec<&[f64]> = (0..k).map(col).collect();
         let mut z = vec![vec![0.0; n]; k];
-        let mut c = 0;
-        let mut rest: &mut [Vec<f64>] = &mut z;
-        while !rest.is_empty() {
-            let take = if rest.len() >= 6 {
-                6
-            } else if rest.len() >= 3 {
-                3
-            } else {
-                1
-            };
-            let (now, later) = std::mem::take(&mut rest).split_at_mut(take);
-            match now {
-                [z0, z1, z2, z3, z4, z5] => pulp::Arch::new().dispatch(ApplyQt {
-                    qr: self,
-                    b: std::array::from_fn(|i| col(c + i)),
-                    z: [z0, z1, z2, z3, z4, z5],
-                })?,
-                [z0, z1, z2] => pulp::Arch::new().dispatch(ApplyQt {
-                    qr: self,
-                    b: [col(c), col(c + 1), col(c + 2)],
-                    z: [z0, z1, z2],
-                })?,
-                [z0] => pulp::Arch::new().dispatch(ApplyQt {
-                    qr: self,
-                    b: [col(c)],
-                    z: [z0],
-                })?,
-                _ => unreachable!("chunks of 6, 3 or 1"),
-            }
-            c += take;
-            rest = later;
-        }
+        let split = if rayon::current_num_threads() > 1 {
+            k.div_ceil(2)
+        } else {
+            k
+        };
+        let (za, zb) = z.split_at_mut(split);
+        self.apply_qt([&cols[..split], &cols[split..]], [za, zb])?;
         let mut x = faer::Mat::<f64>::zeros(n, k);
         for (c, zc) in z.iter().enumerate() {
             for j in (0..n).rev() {
@@ -343,57 +317,142 @@ impl pulp::WithSimd for FactorChunk<'_> {
     }
 }
 
+/// A run of whole chunks of Householder vectors applied at once: chunks `chunks`, their
+/// values `values` of the vectors, their first row `row`.
+#[derive(Clone)]
+struct Window {
+    chunks: std::ops::Range<usize>,
+    values: std::ops::Range<usize>,
+    row: usize,
+}
+
+impl TallQr {
+    /// The windows of chunks `Qᵀb` applies in turn: all of them at once when the vectors
+    /// are in memory, about [`WINDOW_VALUES`] at a time when they are read back.
+    fn windows(&self) -> Vec<Window> {
+        let n = self.n;
+        let limit = if self.v.spilled() { self.v.window() } else { usize::MAX };
+        let mut out = Vec::new();
+        let (mut ci, mut at, mut row) = (0, 0, 0);
+        while ci < self.chunk_rows.len() {
+            let (mut cj, mut end, mut rows) = (ci, at, 0);
+            while cj < self.chunk_rows.len() && (cj == ci || end - at + self.chunk_rows[cj] * n <= limit) {
+                end += self.chunk_rows[cj] * n;
+                rows += self.chunk_rows[cj];
+                cj += 1;
+            }
+            out.push(Window {
+                chunks: ci..cj,
+                values: at..end,
+                row,
+            });
+            (ci, at, row) = (cj, end, row + rows);
+        }
+        out
+    }
+
+    /// `z_c ← (Qᵀ b_c)[..n]` for two groups of columns, window by window: the groups in
+    /// parallel (`rayon::join`), the second then reading the next window of spilled vectors
+    /// while the first may still be applying this one.
+    fn apply_qt(&self, b: [&[&[f64]]; 2], z: [&mut [Vec<f64>]; 2]) -> std::io::Result<()> {
+        let windows = self.windows();
+        let spilled = self.v.spilled();
+        let (mut cur, mut next) = (Vec::new(), Vec::new());
+        if let (true, Some(w)) = (spilled, windows.first()) {
+            self.v.fill(w.values.clone(), &mut cur)?;
+        }
+        let [za, zb] = z;
+        for (wi, w) in windows.iter().enumerate() {
+            let vs: &[f64] = if spilled { &cur } else { &self.v.mem[w.values.clone()] };
+            let following = windows.get(wi + 1).filter(|_| spilled);
+            let ((), read) = rayon::join(
+                || self.apply_window(w, vs, b[0], za),
+                || {
+                    self.apply_window(w, vs, b[1], zb);
+                    following.map_or(Ok(()), |f| self.v.fill(f.values.clone(), &mut next))
+                },
+            );
+            read?;
+            std::mem::swap(&mut cur, &mut next);
+        }
+        Ok(())
+    }
+
+    /// One window's reflections applied to these columns, three (then two, then one) per
+    /// pass over its vectors.
+    fn apply_window(&self, w: &Window, vs: &[f64], mut b: &[&[f64]], mut z: &mut [Vec<f64>]) {
+        while !b.is_empty() {
+            let take = b.len().min(3);
+            let (now, later) = std::mem::take(&mut z).split_at_mut(take);
+            let arch = pulp::Arch::new();
+            match now {
+                [z0, z1, z2] => arch.dispatch(ApplyQt {
+                    qr: self,
+                    w,
+                    vs,
+                    b: [b[0], b[1], b[2]],
+                    z: [z0, z1, z2],
+                }),
+                [z0, z1] => arch.dispatch(ApplyQt {
+                    qr: self,
+                    w,
+                    vs,
+                    b: [b[0], b[1]],
+                    z: [z0, z1],
+                }),
+                [z0] => arch.dispatch(ApplyQt {
+                    qr: self,
+                    w,
+                    vs,
+                    b: [b[0]],
+                    z: [z0],
+                }),
+                _ => unreachable!("one to three columns"),
+            }
+            b = &b[take..];
+            z = later;
+        }
+    }
+}
+
 struct ApplyQt<'a, const N: usize> {
     qr: &'a TallQr,
+    w: &'a Window,
+    vs: &'a [f64],
     b: [&'a [f64]; N],
-    z: [&'a mut [f64]; N],
+    z: [&'a mut Vec<f64>; N],
 }
 
 impl<const N: usize> pulp::WithSimd for ApplyQt<'_, N> {
-    type Output = std::io::Result<()>;
+    type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, simd: S) -> std::io::Result<()> {
-        let ApplyQt { qr, b, z } = self;
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let ApplyQt { qr, w, vs, b, z } = self;
         let n = qr.n;
         let mut part = [[0.0; CHUNK]; N];
-        let mut buf = Vec::new();
-        // whole chunks at a time: all of them when the vectors are in memory, about a
-        // window's worth when they are read back from the temporary file
-        let window = if qr.v.spilled() { qr.v.window() } else { usize::MAX };
-        let (mut row, mut at, mut ci) = (0, 0, 0);
-        while ci < qr.chunk_rows.len() {
-            let (mut cj, mut end) = (ci, at);
-            while cj < qr.chunk_rows.len() && (cj == ci || end - at + qr.chunk_rows[cj] * n <= window) {
-                end += qr.chunk_rows[cj] * n;
-                cj += 1;
+        let (mut row, mut local) = (w.row, 0);
+        for ci in w.chunks.clone() {
+            let m = qr.chunk_rows[ci];
+            for (p, col) in part.iter_mut().zip(&b) {
+                p[..m].copy_from_slice(&col[row..row + m]);
             }
-            let vs = qr.v.read(at, end, &mut buf)?;
-            let mut local = 0;
-            for (ci, &m) in qr.chunk_rows.iter().enumerate().take(cj).skip(ci) {
-                for (p, col) in part.iter_mut().zip(&b) {
-                    p[..m].copy_from_slice(&col[row..row + m]);
+            let tau = &qr.tau[ci * n..(ci + 1) * n];
+            for j in 0..n {
+                if tau[j] == 0.0 {
+                    continue;
                 }
-                let tau = &qr.tau[ci * n..(ci + 1) * n];
-                for j in 0..n {
-                    if tau[j] == 0.0 {
-                        continue;
-                    }
-                    let v = &vs[local + j * m..local + (j + 1) * m];
-                    let d = dots(simd, part.each_ref().map(|p| &p[..m]), v);
-                    let w: [f64; N] = std::array::from_fn(|c| tau[j] * (z[c][j] + d[c]));
-                    for c in 0..N {
-                        z[c][j] -= w[c];
-                    }
-                    axpys(simd, w.map(|x| -x), v, part.each_mut().map(|p| &mut p[..m]));
+                let v = &vs[local + j * m..local + (j + 1) * m];
+                let d = dots(simd, part.each_ref().map(|p| &p[..m]), v);
+                let wj: [f64; N] = std::array::from_fn(|c| tau[j] * (z[c][j] + d[c]));
+                for c in 0..N {
+                    z[c][j] -= wj[c];
                 }
-                row += m;
-                local += m * n;
+                axpys(simd, wj.map(|x| -x), v, part.each_mut().map(|p| &mut p[..m]));
             }
-            at = end;
-            ci = cj;
+            row += m;
+            local += m * n;
         }
-        Ok(())
     }
 }
 
@@ -547,10 +606,13 @@ mod tests {
     fn spilled_vectors_give_the_same_bits() {
         // the vectors of a 1000 × 34 design (34,000 values) in memory, or beyond 1,000
         // values in a temporary file read back about 1,000 at a time (one chunk a window;
-        // the last values still in memory), for 1, 3 and 7 right-hand sides
+        // the last values still in memory), for 1, 2, 3 and 7 right-hand sides, solved on
+        // one thread (one group of columns) and on two (two groups, in lockstep)
         let (m, n) = (1000, 34);
         let a = random(m, n, 11);
-        for k in [1, 3, 7] {
+        let pool = |t: usize| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap();
+        let (one, two) = (pool(1), pool(2));
+        for k in [1, 2, 3, 7] {
             let b = faer::Mat::from_fn(m, k, |i, j| ((i * 5 + j * 7) % 13) as f64 - 6.0);
             let mut solutions = Vec::new();
             for limit in [SPILL_VALUES, 1000, 20_000] {
@@ -559,7 +621,9 @@ mod tests {
                     qr.push(part).unwrap();
                 }
                 assert_eq!(qr.spilled(), limit < m * n, "limit {limit}");
-                solutions.push(qr.solve(&b).unwrap());
+                for threads in [&one, &two] {
+                    solutions.push(threads.install(|| qr.solve(&b)).unwrap());
+                }
             }
             for x in &solutions[1..] {
                 for i in 0..n {
