@@ -26,28 +26,8 @@ impl Prepared {
         ridge: Option<(f64, bool)>,
         coefs: &Coefs,
     ) -> Mat<f64> {
-        let mut b = Mat::new();
-        self.rhs_into(d, block, method, targets, ridge, coefs, &mut b);
-        b
-    }
-
-    /// [`Prepared::rhs`] into `b`, whatever it held (a stage's passes reuse one: every row
-    /// is written).
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn rhs_into(
-        &self,
-        d: &Design,
-        block: &Block,
-        method: Method,
-        targets: &[Vec3],
-        ridge: Option<(f64, bool)>,
-        coefs: &Coefs,
-        b: &mut Mat<f64>,
-    ) {
         let (r, np) = (self.r, self.npairs());
-        if (b.nrows(), b.ncols()) != (d.rows, 3) {
-            *b = Mat::<f64>::zeros(d.rows, 3);
-        }
+        let mut b = Mat::<f64>::zeros(d.rows, 3);
         // the design's parts the tasks read (its jackknife's cell is not shared)
         let (reductions, sqrt_w) = (&d.reductions, d.sqrt_w.as_deref());
         let sw = |f: usize, pi: usize| sqrt_w.map_or(1.0, |s| s[f * np + pi]);
@@ -109,16 +89,17 @@ impl Prepared {
         if let Some((lambda, by_degree)) = ridge {
             for &z in &block.zones {
                 for t in block.skip[z]..r {
-                    // the constant term is not penalised: its row is zero
-                    let dg = self.basis.term_degree(t) as f64;
-                    let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
-                    for c in 0..3 {
-                        b[(row, c)] = if t > 0 { -w * coefs[z][t][c] } else { 0.0 };
+                    if t > 0 {
+                        let dg = self.basis.term_degree(t) as f64;
+                        let w = lambda.sqrt() * if by_degree { dg * dg } else { 1.0 };
+                        for c in 0..3 {
+                            b[(row, c)] = -w * coefs[z][t][c];
+                        }
                     }
                     row += 1;
                 }
             }
         }
-        debug_assert_eq!(row, d.rows, "every row written");
+        b
     }
 }

@@ -76,25 +76,15 @@ pub fn fit(object: &Object, data: &FitData, params: &FitParams) -> Result<Fitted
     let mut reports_q = Vec::new();
     let mut designs = Vec::new();
     let mut covariance = FieldCovariance::default();
-    let mut scratch = stage::Scratch::default();
     for b in &blocks {
-        let (report, design, cov) = stage::run(
-            &prep,
-            data,
-            b,
-            Target::Orientation,
-            params,
-            &mut coefs,
-            None,
-            &mut scratch,
-        )?;
+        let (report, design, cov) = stage::run(&prep, data, b, Target::Orientation, params, &mut coefs, None)?;
         reports_q.push(report);
         designs.push(same_design.then_some(design));
         covariance.orientation.push(cov);
     }
     let mut reports_p = Vec::new();
     for (b, d) in blocks.iter().zip(designs) {
-        let (report, _, cov) = stage::run(&prep, data, b, Target::Position, params, &mut coefs, d, &mut scratch)?;
+        let (report, _, cov) = stage::run(&prep, data, b, Target::Position, params, &mut coefs, d)?;
         reports_p.push(report);
         covariance.position.push(cov);
         covariance.blocks.push(b.frames.clone());

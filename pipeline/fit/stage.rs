@@ -91,29 +91,6 @@ pub(crate) struct FieldCoefs {
     pub(crate) p: Coefs,
 }
 
-/// The vectors a stage's passes write, handed from one stage (and block) to the next: the
-/// same sizes, so their pages are touched once a fit rather than once a stage. A fresh
-/// vector's every page is a fault, about 3.5 µs on this project's virtual machine; the
-/// stages' targets, field values and right-hand sides were 40 % of a fit's faults, about
-/// a third of them avoidable so (ARCHITECTURE.md, issue 12, "Fresh pages").
-pub(crate) struct Scratch {
-    y: Vec<Vec3>,
-    y_new: Vec<Vec3>,
-    field: Vec<Vec3>,
-    rhs: faer::Mat<f64>,
-}
-
-impl Default for Scratch {
-    fn default() -> Scratch {
-        Scratch {
-            y: Vec::new(),
-            y_new: Vec::new(),
-            field: Vec::new(),
-            rhs: faer::Mat::new(),
-        }
-    }
-}
-
 /// What a stage holds fixed while it iterates.
 struct Stage<'a> {
     prep: &'a Prepared,
@@ -233,9 +210,7 @@ pub(crate) fn check_rank(design: &Design, block: &Block, which: Target) -> Resul
 }
 
 /// Runs one stage (orientation or position) on one block; `reuse` is a design already
-/// factored for the same matrix; `scratch` the buffers the stages pass on. Also the
-/// stage's estimation covariance at its result.
-#[allow(clippy::too_many_arguments)]
+/// factored for the same matrix. Also the stage's estimation covariance at its result.
 pub(crate) fn run(
     prep: &Prepared,
     data: &FitData,
@@ -244,7 +219,6 @@ pub(crate) fn run(
     params: &FitParams,
     coefs: &mut FieldCoefs,
     reuse: Option<Design>,
-    scratch: &mut Scratch,
 ) -> Result<(StageReport, Design, BlockCovariance), FitError> {
     let np = prep.npairs();
     let ridge = stage_ridge(params, which);
@@ -262,10 +236,9 @@ pub(crate) fn run(
         params,
         ridge,
         fixed_vq,
-        field: std::mem::take(&mut scratch.field),
+        field: Vec::new(),
     };
-    let (mut y, mut y_new) = (std::mem::take(&mut scratch.y), std::mem::take(&mut scratch.y_new));
-    let mut b = std::mem::replace(&mut scratch.rhs, faer::Mat::new());
+    let (mut y, mut y_new) = (Vec::new(), Vec::new());
     st.targets_at(&coefs.q, &coefs.p, &mut y)
         .ok_or(FitError::OrientationOutOfRange)?;
     let rms_before = residual_rms(&y, &block.frames, np, which);
@@ -288,8 +261,7 @@ pub(crate) fn run(
     for it in 1..=params.max_iterations {
         iterations = it;
         let current = st.mine(coefs);
-        prep.rhs_into(&design, block, params.method, &y, ridge, &current, &mut b);
-        let dx = design.solve(&b)?;
+        let dx = design.solve(&prep.rhs(&design, block, params.method, &y, ridge, &current))?;
         let cand = st.step(&current, &dx);
         let (q_new, p_new) = match which {
             Target::Orientation => (cand.clone(), coefs.p.clone()),
@@ -343,12 +315,6 @@ pub(crate) fn run(
         &y,
         (!uniform).then_some(&weights[..]),
     );
-    *scratch = Scratch {
-        y,
-        y_new,
-        field: st.field,
-        rhs: b,
-    };
     Ok((report, design, cov))
 }
 
