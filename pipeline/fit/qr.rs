@@ -319,7 +319,6 @@ impl pulp::WithSimd for FactorChunk<'_> {
 
 /// A run of whole chunks of Householder vectors applied at once: chunks `chunks`, their
 /// values `values` of the vectors, their first row `row`.
-#[derive(Clone)]
 struct Window {
     chunks: std::ops::Range<usize>,
     values: std::ops::Range<usize>,
