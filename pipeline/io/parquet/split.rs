@@ -360,6 +360,69 @@ mod tests {
         }
     }
 
+    /// Another writer's file, in data pages of version 2 (levels uncompressed before the
+    /// values): read here as the crate reads it.
+    #[test]
+    fn data_pages_of_version_2_read_as_the_crate_reads_them() {
+        use crate::io::parquet::read::ParquetFile;
+        use arrow_array::cast::AsArray;
+        use arrow_array::types::Float64Type;
+        use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
+        use parquet::arrow::ArrowWriter;
+        use parquet::basic::Compression;
+        use parquet::file::properties::{WriterProperties, WriterVersion};
+
+        let mut rng = Rng::new(9);
+        let n = 300_000;
+        let x: Float64Array = (0..n)
+            .map(|i| (i % 7 != 3 && rng.below(20) != 0).then(|| rng.normal()))
+            .collect();
+        let batch = RecordBatch::try_from_iter([("x", std::sync::Arc::new(x) as ArrayRef)]).unwrap();
+        let props = WriterProperties::builder()
+            .set_writer_version(WriterVersion::PARQUET_2_0)
+            .set_dictionary_enabled(false)
+            .set_encoding(Encoding::BYTE_STREAM_SPLIT)
+            .set_compression(Compression::LZ4_RAW)
+            .set_max_row_group_row_count(Some(200_000))
+            .build();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v2.parquet");
+        let mut w = ArrowWriter::try_new(std::fs::File::create(&p).unwrap(), batch.schema(), Some(props)).unwrap();
+        w.write(&batch).unwrap();
+        w.close().unwrap();
+
+        use parquet::file::reader::{FileReader, SerializedFileReader};
+        let pages = SerializedFileReader::new(std::fs::File::open(&p).unwrap())
+            .unwrap()
+            .get_row_group(0)
+            .unwrap()
+            .get_column_page_reader(0)
+            .unwrap()
+            .map(|page| matches!(page.unwrap(), Page::DataPageV2 { .. }))
+            .collect::<Vec<_>>();
+        assert!(
+            pages.len() > 1 && pages.iter().all(|&v2| v2),
+            "pages of version 2: {pages:?}"
+        );
+        let f = ParquetFile::open(&p).unwrap();
+        assert_eq!(f.split_columns(&[0], &[0, 1]), vec![true], "decoded here");
+        let mut want = Vec::new();
+        let reader =
+            parquet::arrow::arrow_reader::ParquetRecordBatchReader::try_new(std::fs::File::open(&p).unwrap(), 1 << 20)
+                .unwrap();
+        for b in reader {
+            let a = b.unwrap().column(0).as_primitive::<Float64Type>().clone();
+            want.extend((0..a.len()).map(|i| if a.is_null(i) { f64::NAN } else { a.value(i) }));
+        }
+        let got = f.read(None, None, &[]).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(got.f64s("x").unwrap()), bits(&want));
+        assert!(
+            want.iter().filter(|x| x.is_nan()).count() > n / 10,
+            "nulls among the values"
+        );
+    }
+
     #[test]
     fn levels_in_runs_and_bit_packed_groups() {
         // a run of 3 ones, a run of 2 zeros, then one bit-packed group 0b1010_0110
