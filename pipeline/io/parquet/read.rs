@@ -142,9 +142,9 @@ impl ParquetFile {
                 unreachable!("a DOUBLE column reads as F64")
             };
             let nullable = self.metadata.parquet_schema().column(i).max_def_level() == 1;
+            let file = shared.as_ref().expect("opened for the split columns");
             for &g in groups {
                 let rg = self.metadata.metadata().row_group(g);
-                let file = shared.as_ref().expect("opened for the split columns");
                 split::read_chunk(file, rg.column(i), nullable, rg.num_rows() as usize, v).map_err(perr)?;
             }
         }
@@ -200,9 +200,7 @@ impl ParquetFile {
             metadata: self.footer().kv,
         })
     }
-}
 
-impl ParquetFile {
     /// Which of these columns (Arrow field indices) [`split`] decodes in these row groups:
     /// a flat schema's `Float64` columns whose every chunk it can decode.
     pub(super) fn split_columns(&self, indices: &[usize], groups: &[usize]) -> Vec<bool> {

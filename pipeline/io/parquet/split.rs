@@ -1,13 +1,14 @@
 //! The float columns this project writes byte-stream split (`Storage::Computed` and
 //! `Storage::Smooth`: errors, corrected poses, bounds, times) decoded here rather than by
 //! the `parquet` crate's column reader, which joins the eight byte streams one byte at a
-//! time behind a bounds check and zeroes its output first: 5 ns a value, 2.7 % of an
-//! end-to-end run's samples at `--jobs 1` (ARCHITECTURE.md, issue 12, "Byte-stream
-//! split").
+//! time behind a bounds check and zeroes its output first: 2.7 % of an end-to-end run's
+//! samples at `--jobs 1`, and its `memset` 0.8 % more (ARCHITECTURE.md, issue 12,
+//! "Byte-stream split").
 //!
 //! The crate still reads the pages and decompresses them ([`SerializedPageReader`]); this
-//! decodes a page's definition levels (a flat column: bit width 1 or none) and its values,
-//! eight of them at a time by an 8 × 8 byte transpose. A null is NaN, as everywhere in
+//! decodes a page's definition levels (a flat column: bit width 1 or none) and its values
+//! ([`join_streams`]: a plain loop vectorised with AVX2, else an 8 × 8 byte transpose
+//! eight values at a time). A null is NaN, as everywhere in
 //! the project's `F64` columns. Only a column chunk whose every page can be so decoded
 //! takes this path ([`decodable`]): a flat `DOUBLE` column with no dictionary, its pages
 //! byte-stream split, its levels RLE; any other column, or a file another tool wrote
@@ -178,8 +179,9 @@ fn uleb128(bytes: &[u8]) -> Option<(u64, usize)> {
 
 /// Appends the `n` doubles whose bytes are split in eight streams of `n` bytes (stream `k`:
 /// byte `k` of each value, little-endian). With AVX2 the compiler vectorises the plain
-/// loop (0.5 ns a value on this project's machine); without, eight values at a time by a
-/// transpose of their bytes in eight 64-bit words (1.1–1.5 ns; the plain loop there 3 ns).
+/// loop (0.5 ns a value on this project's machine, warm, in a one-off timing loop not
+/// kept); without, eight values at a time by a transpose of their bytes in eight 64-bit
+/// words (1.1–1.5 ns; the plain loop there 3 ns).
 fn join_streams(src: &[u8], n: usize, out: &mut Vec<f64>) {
     #[cfg(target_arch = "x86_64")]
     if let Some(simd) = pulp::x86::V3::try_new() {
