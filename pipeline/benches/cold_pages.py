@@ -11,8 +11,9 @@ same time back to back and after a sleep.
 On a virtual machine whose kernel reports free memory back to the host (Firecracker's
 `page_reporting.page_reporting_order` on the kernel's command line, `cat /proc/cmdline`),
 pages freed more than a moment ago are faulted in from the host again when they are next
-allocated: ARCHITECTURE.md (issue 12, "On 2026-12-25") has the figures it printed, and
-why they make this host's timings vary from one hour to the next.
+allocated: ARCHITECTURE.md (issue 12, "This machine") has the figures it printed, and
+why they make this host's timings vary from one hour to the next; the journal in
+pipeline/benches/end_to_end.md ("Fresh pages") how they were found.
 
     python3 pipeline/benches/cold_pages.py [SECONDS]
 """

@@ -1,7 +1,7 @@
 #!/bin/bash
 # Whether two builds of `pipeline` write the same files for a study, as the commits of
-# ARCHITECTURE.md's "Where the time goes" check each change ("every file of the e2e run
-# the same but the runs' times"):
+# ARCHITECTURE.md's "In place" (issue 12) and the journal of pipeline/benches/end_to_end.md
+# check each change ("every file of the e2e run the same but the runs' times"):
 #   pipeline/benches/same_outputs.sh OLD_BINARY NEW_BINARY [JOBS=2] [STUDY]
 # STUDY defaults to the one `cargo bench --bench end_to_end` leaves in
 # target/bench-data/e2e/e2e.yaml. Both runs write to fresh temporary folders; every file

@@ -10,8 +10,8 @@
 //! sort's, item for item. Keys that are not all finite take the plain stable sort. A long
 //! session's noise model sorts 1.3 M pairs by distance (`fit::uncertainty::noise_model`):
 //! by a parallel merge sort that took 0.14 s of the e2e bench's fit at `--jobs 1`
-//! (temporary instrumentation, not kept); so, the fit stage is 4 % shorter (ARCHITECTURE,
-//! "Where the time goes").
+//! (temporary instrumentation, not kept); so, the fit stage is 4 % shorter (the journal in
+//! `pipeline/benches/end_to_end.md`, "Where the time goes").
 
 use rayon::prelude::*;
 

@@ -41,7 +41,7 @@ pub const WINDOW_VALUES: usize = 1 << 19;
 /// machine (a kernel that reports its free memory to the host) faults every page in from
 /// the host again: 178 MB written 4 MiB at a time took 0.65–0.81 s a few seconds after
 /// the memory was last used, against 0.07 s written 1 MiB at a time (ARCHITECTURE.md,
-/// issue 12, "Fresh pages"; `python3 pipeline/benches/cold_pages.py`).
+/// issue 12, "This machine"; `python3 pipeline/benches/cold_pages.py`).
 pub const WRITE_BYTES: usize = 1 << 20;
 
 /// The chunks' Householder vectors, in the order they were made: in memory, or (beyond

@@ -2,8 +2,8 @@
 //! `Storage::Smooth`: errors, corrected poses, bounds, times) decoded here rather than by
 //! the `parquet` crate's column reader, which joins the eight byte streams one byte at a
 //! time behind a bounds check and zeroes its output first: 2.7 % of an end-to-end run's
-//! samples at `--jobs 1`, and its `memset` 0.8 % more (ARCHITECTURE.md, issue 12,
-//! "Byte-stream split").
+//! samples at `--jobs 1`, and its `memset` 0.8 % more (the journal in
+//! `pipeline/benches/end_to_end.md`, "Byte-stream split").
 //!
 //! The crate still reads the pages and decompresses them ([`SerializedPageReader`]); this
 //! decodes a page's definition levels (a flat column: bit width 1 or none) and its values
