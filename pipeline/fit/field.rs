@@ -32,6 +32,15 @@ const FIELD_BLOCK: usize = 512 * LANES;
 /// Frames whose targets one task computes.
 const TARGET_FRAMES: usize = 2048;
 
+/// `out` made `n` zeros, written by the pool's threads: what `out.clear(); out.resize(n,
+/// zero)` gives, the memset (and on fresh pages their faults) shared by the cores rather
+/// than made by one while the others wait.
+fn refill(out: &mut Vec<Vec3>, n: usize) {
+    use rayon::prelude::*;
+    out.clear();
+    out.par_extend(rayon::iter::repeat_n(Vec3::zeros(), n));
+}
+
 /// Every sensor's field value, zone by zone, [`LANES`] sensors at a time, compiled for the
 /// widest vector instructions the processor has (chosen at run time by `pulp`; the
 /// arithmetic, and so the result, is the same on every path). Blocks of a zone's sensors
@@ -42,8 +51,7 @@ const TARGET_FRAMES: usize = 2048;
 /// faults every time).
 pub(crate) fn field_values(prep: &Prepared, coefs: &Coefs, out: &mut Vec<Vec3>) {
     use rayon::prelude::*;
-    out.clear();
-    out.resize(prep.sensors(), Vec3::zeros());
+    refill(out, prep.sensors());
     if coefs.iter().flatten().all(|c| *c == [0.0; 3]) {
         return;
     }
@@ -158,8 +166,7 @@ pub(crate) fn targets_and_slopes(
     use rayon::prelude::*;
     let np = prep.npairs();
     let n = data.frames() * np;
-    out.clear();
-    out.resize(n, Vec3::zeros());
+    refill(out, n);
     // the frames in parallel chunks, each pair's target computed alone: the same bits on
     // any number of threads
     let chunk = TARGET_FRAMES * np;
