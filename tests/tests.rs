@@ -3,6 +3,7 @@
 mod check;
 mod configs;
 mod correction;
+mod cpu;
 mod export;
 mod golden;
 mod health;

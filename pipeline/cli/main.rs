@@ -18,6 +18,7 @@ use clap::{Parser, Subcommand};
 
 mod apply;
 mod check;
+mod cpu;
 mod exit;
 mod export_field;
 mod inspect;
@@ -64,6 +65,15 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // before any code compiled for instructions the processor may lack
+    cpu::require_compiled_features();
+    run_command()
+}
+
+/// The command line parsed and run (not inlined into `main`, so that nothing of it runs
+/// before the processor check).
+#[inline(never)]
+fn run_command() -> ExitCode {
     memory::tune();
     match Cli::parse().command {
         Command::Run(args) => run::exec(&args),
