@@ -20,20 +20,13 @@
 //! start-up, compiled for the baseline. Elsewhere than Linux x86-64 nothing is checked (the
 //! build is the target's default there).
 
-/// The message of a processor lacking what the build assumes.
-const MESSAGE: &[u8] = b"error: this build of pipeline uses processor instructions this processor lacks.\n\
-The project builds for x86-64-v3 (AVX2, FMA, BMI1/2, LZCNT, MOVBE, F16C: .cargo/config.toml;\n\
-a build with its own RUSTFLAGS assumes what they say). Rebuild it for any x86-64 processor:\n    \
-RUSTFLAGS=\"-C target-cpu=x86-64\" cargo build --release\n\
-(the same outputs, about 8 % slower; README, \"Speed\").\n";
-
-/// Stops the process (exit code 1, [`MESSAGE`] on stderr) when the build assumes
+/// Stops the process (exit code 1, `imp::MESSAGE` on stderr) when the build assumes
 /// instructions the processor lacks. Called first thing in `main`, before any code
 /// compiled for those instructions runs.
 pub fn require_compiled_features() {
     #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
     if imp::lacking(imp::registers()) {
-        imp::fail(MESSAGE);
+        imp::fail(imp::MESSAGE);
     }
 }
 
@@ -41,8 +34,16 @@ pub fn require_compiled_features() {
 mod imp {
     use std::arch::asm;
 
+    /// The message of a processor lacking what the build assumes.
+    pub const MESSAGE: &[u8] = b"error: this build of pipeline uses processor instructions this processor lacks.\n\
+    The project builds for x86-64-v3 (AVX2, FMA, BMI1/2, LZCNT, MOVBE, F16C: .cargo/config.toml;\n\
+    a build with its own RUSTFLAGS assumes what they say). Rebuild it for any x86-64 processor:\n    \
+    RUSTFLAGS=\"-C target-cpu=x86-64\" cargo build --release\n\
+    (the same outputs, about 8 % slower; README, \"Speed\").\n";
+
     /// Where `cpuid` reports a feature: leaf 1's ECX, leaf 7's EBX, leaf 0x8000_0001's ECX.
     #[derive(Clone, Copy, Debug, PartialEq)]
+    #[repr(u8)]
     pub enum Reg {
         Leaf1Ecx,
         Leaf7Ebx,
@@ -50,107 +51,89 @@ mod imp {
     }
 
     /// A feature: its `target_feature` name, whether the build assumes it, where `cpuid`
-    /// reports it (Intel SDM vol. 2A, "CPUID"; AMD APM vol. 3 for leaf 0x8000_0001), and
-    /// its name in Linux's `/proc/cpuinfo` flags.
+    /// reports it (Intel SDM vol. 2A, "CPUID"; AMD APM vol. 3 for leaf 0x8000_0001), the
+    /// bits of XCR0 the OS sets when it saves the registers it uses, and its name in
+    /// Linux's `/proc/cpuinfo` flags.
     pub struct Feature {
+        #[cfg_attr(not(test), allow(dead_code, reason = "read by the tests"))]
         pub name: &'static str,
         pub assumed: bool,
         pub reg: Reg,
         pub bit: u32,
+        pub xcr0: u32,
         #[cfg_attr(not(test), allow(dead_code, reason = "read by the tests"))]
         pub linux: &'static str,
     }
 
     macro_rules! feature {
-        ($name:tt, $reg:ident, $bit:expr, $linux:expr) => {
+        ($name:tt, $reg:ident, $bit:expr, $xcr0:expr, $linux:expr) => {
             Feature {
                 name: $name,
                 assumed: cfg!(target_feature = $name),
                 reg: Reg::$reg,
                 bit: $bit,
+                xcr0: $xcr0,
                 linux: $linux,
             }
         };
     }
 
+    /// XCR0's bits for the SSE and AVX registers (1–2), and the AVX-512 ones as well (5–7).
+    const AVX: u32 = 0b110;
+    const AVX512: u32 = 0b1110_0110;
+
     pub const FEATURES: [Feature; 20] = [
-        feature!("sse3", Leaf1Ecx, 0, "pni"),
-        feature!("ssse3", Leaf1Ecx, 9, "ssse3"),
-        feature!("fma", Leaf1Ecx, 12, "fma"),
-        feature!("cmpxchg16b", Leaf1Ecx, 13, "cx16"),
-        feature!("sse4.1", Leaf1Ecx, 19, "sse4_1"),
-        feature!("sse4.2", Leaf1Ecx, 20, "sse4_2"),
-        feature!("movbe", Leaf1Ecx, 22, "movbe"),
-        feature!("popcnt", Leaf1Ecx, 23, "popcnt"),
-        feature!("xsave", Leaf1Ecx, 26, "xsave"),
-        feature!("avx", Leaf1Ecx, 28, "avx"),
-        feature!("f16c", Leaf1Ecx, 29, "f16c"),
-        feature!("bmi1", Leaf7Ebx, 3, "bmi1"),
-        feature!("avx2", Leaf7Ebx, 5, "avx2"),
-        feature!("bmi2", Leaf7Ebx, 8, "bmi2"),
-        feature!("avx512f", Leaf7Ebx, 16, "avx512f"),
-        feature!("avx512dq", Leaf7Ebx, 17, "avx512dq"),
-        feature!("avx512cd", Leaf7Ebx, 28, "avx512cd"),
-        feature!("avx512bw", Leaf7Ebx, 30, "avx512bw"),
-        feature!("avx512vl", Leaf7Ebx, 31, "avx512vl"),
-        feature!("lzcnt", Ext1Ecx, 5, "abm"),
+        feature!("sse3", Leaf1Ecx, 0, 0, "pni"),
+        feature!("ssse3", Leaf1Ecx, 9, 0, "ssse3"),
+        feature!("fma", Leaf1Ecx, 12, AVX, "fma"),
+        feature!("cmpxchg16b", Leaf1Ecx, 13, 0, "cx16"),
+        feature!("sse4.1", Leaf1Ecx, 19, 0, "sse4_1"),
+        feature!("sse4.2", Leaf1Ecx, 20, 0, "sse4_2"),
+        feature!("movbe", Leaf1Ecx, 22, 0, "movbe"),
+        feature!("popcnt", Leaf1Ecx, 23, 0, "popcnt"),
+        feature!("xsave", Leaf1Ecx, 26, 0, "xsave"),
+        feature!("avx", Leaf1Ecx, 28, AVX, "avx"),
+        feature!("f16c", Leaf1Ecx, 29, AVX, "f16c"),
+        feature!("bmi1", Leaf7Ebx, 3, 0, "bmi1"),
+        feature!("avx2", Leaf7Ebx, 5, AVX, "avx2"),
+        feature!("bmi2", Leaf7Ebx, 8, 0, "bmi2"),
+        feature!("avx512f", Leaf7Ebx, 16, AVX512, "avx512f"),
+        feature!("avx512dq", Leaf7Ebx, 17, AVX512, "avx512dq"),
+        feature!("avx512cd", Leaf7Ebx, 28, AVX512, "avx512cd"),
+        feature!("avx512bw", Leaf7Ebx, 30, AVX512, "avx512bw"),
+        feature!("avx512vl", Leaf7Ebx, 31, AVX512, "avx512vl"),
+        feature!("lzcnt", Ext1Ecx, 5, 0, "abm"),
     ];
 
-    /// XCR0's bits the OS sets when it saves the SSE and AVX registers (1–2), and the
-    /// AVX-512 ones as well (5–7).
-    pub const XCR0_AVX: u32 = 0b110;
-    pub const XCR0_AVX512: u32 = 0b1110_0110;
-
-    /// The XCR0 bits a feature needs.
-    pub const fn xcr0_needed(name: &str) -> u32 {
-        let b = name.as_bytes();
-        if b.len() >= 6 && b[0] == b'a' && b[1] == b'v' && b[2] == b'x' && b[3] == b'5' {
-            XCR0_AVX512
-        } else if (b.len() >= 3 && b[0] == b'a' && b[1] == b'v' && b[2] == b'x') || is(b, b"fma") || is(b, b"f16c") {
-            XCR0_AVX
-        } else {
-            0
-        }
-    }
-
-    const fn is(a: &[u8], b: &[u8]) -> bool {
-        if a.len() != b.len() {
-            return false;
-        }
-        let mut i = 0;
-        while i < a.len() {
-            if a[i] != b[i] {
-                return false;
-            }
-            i += 1;
-        }
-        true
-    }
-
-    /// The bits the build assumes: in each register, and of XCR0.
-    const fn assumed(reg: Option<Reg>) -> u32 {
-        let mut m = 0;
-        let mut i = 0;
+    /// The bits of `reg` the build assumes set.
+    const fn assumed_bits(reg: Reg) -> u32 {
+        let (mut m, mut i) = (0, 0);
         while i < FEATURES.len() {
             let f = &FEATURES[i];
-            if f.assumed {
-                m |= match (reg, f.reg) {
-                    (Some(Reg::Leaf1Ecx), Reg::Leaf1Ecx)
-                    | (Some(Reg::Leaf7Ebx), Reg::Leaf7Ebx)
-                    | (Some(Reg::Ext1Ecx), Reg::Ext1Ecx) => 1 << f.bit,
-                    (None, _) => xcr0_needed(f.name),
-                    _ => 0,
-                };
+            if f.assumed && f.reg as u8 == reg as u8 {
+                m |= 1 << f.bit;
             }
             i += 1;
         }
         m
     }
 
-    const LEAF1_ECX: u32 = assumed(Some(Reg::Leaf1Ecx));
-    const LEAF7_EBX: u32 = assumed(Some(Reg::Leaf7Ebx));
-    const EXT1_ECX: u32 = assumed(Some(Reg::Ext1Ecx));
-    const XCR0: u32 = assumed(None);
+    /// The bits of XCR0 the build assumes set.
+    const fn assumed_xcr0() -> u32 {
+        let (mut m, mut i) = (0, 0);
+        while i < FEATURES.len() {
+            if FEATURES[i].assumed {
+                m |= FEATURES[i].xcr0;
+            }
+            i += 1;
+        }
+        m
+    }
+
+    const LEAF1_ECX: u32 = assumed_bits(Reg::Leaf1Ecx);
+    const LEAF7_EBX: u32 = assumed_bits(Reg::Leaf7Ebx);
+    const EXT1_ECX: u32 = assumed_bits(Reg::Ext1Ecx);
+    const XCR0: u32 = assumed_xcr0();
 
     /// What the processor and the OS report: 0 for a leaf above the highest one reported,
     /// and XCR0 0 without OSXSAVE.
@@ -299,7 +282,7 @@ mod imp {
                 .expect("a flags line");
             let r = registers();
             for f in &FEATURES {
-                let usable = bit(&r, f) && r.xcr0 & xcr0_needed(f.name) == xcr0_needed(f.name);
+                let usable = bit(&r, f) && r.xcr0 & f.xcr0 == f.xcr0;
                 assert_eq!(usable, flags.contains(&f.linux), "{}", f.name);
             }
             assert!(!lacking(r), "the tests run where the build runs");
@@ -325,14 +308,10 @@ mod imp {
             }
             // the OS not saving the YMM registers
             let r = Registers { xcr0: 0b1, ..all };
-            assert_eq!(
-                lacking(r),
-                FEATURES.iter().any(|f| f.assumed && xcr0_needed(f.name) != 0)
-            );
-            assert_eq!(xcr0_needed("avx512bw"), XCR0_AVX512);
-            assert_eq!(xcr0_needed("avx2"), XCR0_AVX);
-            assert_eq!(xcr0_needed("f16c"), XCR0_AVX);
-            assert_eq!(xcr0_needed("bmi2"), 0);
+            assert_eq!(lacking(r), FEATURES.iter().any(|f| f.assumed && f.xcr0 != 0));
+            // nor the AVX-512 ones
+            let r = Registers { xcr0: AVX, ..all };
+            assert_eq!(lacking(r), FEATURES.iter().any(|f| f.assumed && f.xcr0 == AVX512));
         }
     }
 }
