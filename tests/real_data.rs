@@ -10,24 +10,31 @@ fn count(meta: &std::collections::BTreeMap<String, String>) -> serde_json::Value
     serde_json::from_str(&meta["pipeline.parse_counts"]).unwrap()
 }
 
-#[test]
-fn boardlab_captures_give_the_expected_counts() {
-    if real_data().is_none() {
-        return;
-    }
+/// Runs a study shipped in `configs/` into a fresh folder, which it returns; fails the test
+/// unless the run succeeds.
+fn run_shipped(study: &str) -> tempfile::TempDir {
     let out = tempfile::tempdir().unwrap();
     let r = pipeline(
         &repo(),
         &[
             "run",
-            "configs/real-boardlab.yaml",
+            study,
             "--out",
             out.path().to_str().unwrap(),
             "--progress",
             "none",
         ],
     );
-    assert_eq!(r.code, 0, "{}", r.all());
+    assert_eq!(r.code, 0, "{study}: {}", r.all());
+    out
+}
+
+#[test]
+fn boardlab_captures_give_the_expected_counts() {
+    if real_data().is_none() {
+        return;
+    }
+    let out = run_shipped("configs/real-boardlab.yaml");
     let s = out.path().join("sessions");
     let recs = read_table(&s.join("boardlab-11afdca/records.parquet")).unwrap();
     assert_eq!(recs.table.rows(), 18_467);
@@ -79,19 +86,7 @@ fn ros_exports_ingest_with_the_shipped_mapping() {
     if real_data().is_none() {
         return;
     }
-    let out = tempfile::tempdir().unwrap();
-    let r = pipeline(
-        &repo(),
-        &[
-            "run",
-            "configs/real-ros-fastrak.yaml",
-            "--out",
-            out.path().to_str().unwrap(),
-            "--progress",
-            "none",
-        ],
-    );
-    assert_eq!(r.code, 0, "{}", r.all());
+    let out = run_shipped("configs/real-ros-fastrak.yaml");
     for (id, rows) in [("ros-first", 3_904), ("ros-fourth", 5_468)] {
         let t = read_table(&out.path().join("sessions").join(id).join("records.parquet")).unwrap();
         assert_eq!(t.table.rows(), rows, "{id}");
