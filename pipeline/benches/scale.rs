@@ -6,8 +6,10 @@
 //!
 //! `cargo bench --bench scale` (N = 50; `PIPELINE_SCALE_SESSIONS=500` for more). The
 //! sessions are simulated once into target/bench-data/scale (zstd logs, about 0.7 MB each).
-//! The study and its outputs go to a temporary folder, or with `PIPELINE_SCALE_DIR=DIR` to
-//! `DIR` (emptied first), kept for timing a stage on them afterwards: `pipeline run
+//! The study and its outputs go to a temporary folder (`TMPDIR`: about 0.8 GB for N = 50,
+//! 7.3 GB for 500; short of room, the tasks fail with "No space left on device" and the
+//! bench stops), or with `PIPELINE_SCALE_DIR=DIR` to `DIR` (emptied first), kept for
+//! timing a stage on them afterwards: `pipeline run
 //! DIR/scale.yaml --stage summarize --force-stage summarize` (run in `DIR`) times the
 //! summaries of the N + 1 sessions of the last study written.
 
