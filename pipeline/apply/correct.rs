@@ -207,28 +207,101 @@ pub struct CorrectedRecords {
 }
 
 /// Where the corrected pose's seven columns start in [`spec`]'s table, and where its
-/// `corrected` flag is.
+/// zone, its `corrected` flag and its two bounds are.
 const POSE_AT: usize = 2;
-const OK_AT: usize = POSE_AT + 7 + 2;
+const ZONE_AT: usize = POSE_AT + 7;
+const OK_AT: usize = ZONE_AT + 2;
+const BOUNDS_AT: usize = OK_AT + 1;
 
-impl CorrectedRecords {
-    /// The corrected poses (`x y z w x y z`, NaN when refused) and whether each record
-    /// was corrected, from the table.
-    fn results(&self) -> ([&[f64]; 7], &[bool]) {
-        let c = &self.table.columns;
-        let f = |i: usize| match &c[i] {
-            ColumnData::F64(v) => v.as_slice(),
-            _ => unreachable!("column {i} of the corrected records is a pose component"),
-        };
-        let ok = match &c[OK_AT] {
-            ColumnData::Bool(v) => v.as_slice(),
-            _ => unreachable!("column {OK_AT} of the corrected records is `corrected`"),
-        };
-        ([0, 1, 2, 3, 4, 5, 6].map(|k| f(POSE_AT + k)), ok)
+/// The corrected poses (`x y z w x y z`, NaN when refused), whether each record was
+/// corrected, and its zone, from a table of [`spec`].
+fn results(table: &Table) -> ([&[f64]; 7], &[bool], &[u8]) {
+    let c = &table.columns;
+    let f = |i: usize| match &c[i] {
+        ColumnData::F64(v) => v.as_slice(),
+        _ => unreachable!("column {i} of the corrected records is a pose component"),
+    };
+    let ok = match &c[OK_AT] {
+        ColumnData::Bool(v) => v.as_slice(),
+        _ => unreachable!("column {OK_AT} of the corrected records is `corrected`"),
+    };
+    let zone = match &c[ZONE_AT] {
+        ColumnData::U8(v) => v.as_slice(),
+        _ => unreachable!("column {ZONE_AT} of the corrected records is `zone`"),
+    };
+    ([0, 1, 2, 3, 4, 5, 6].map(|k| f(POSE_AT + k)), ok, zone)
+}
+
+/// Bounds of records computed elsewhere than with them: each record's index in its chunk,
+/// and its position and rotation bounds ([`pair_bounds`], for [`Unbounded::bound`]).
+pub type RecordBounds = Vec<(usize, (f64, f64))>;
+
+/// Corrected records whose bounds are still to come ([`correct_records_unbounded`]): the
+/// table of [`spec`], its two bound columns empty until [`Self::bound`] fills them.
+pub struct Unbounded {
+    pub table: Table,
+    stats: ApplyStats,
+    positions: Vec<Vec3>,
+}
+
+impl Unbounded {
+    /// The records' bounds: those of `known` (a record's index in the chunk and its
+    /// bounds, computed where its frame's pair bounds were: [`pair_bounds`]) and every
+    /// other computed here, in parallel (each record alone: the same bits on any number
+    /// of threads); with the CSV table too when `csv`.
+    pub fn bound(
+        self,
+        model: &CompiledModel,
+        recs: &RecordBuf,
+        known: &[(usize, (f64, f64))],
+        csv: bool,
+    ) -> CorrectedRecords {
+        let Unbounded {
+            mut table,
+            stats,
+            positions,
+        } = self;
+        let n = positions.len();
+        let mut bounds = vec![(f64::NAN, f64::NAN); n];
+        let mut have = vec![false; n];
+        for &(i, b) in known {
+            bounds[i] = b;
+            have[i] = true;
+        }
+        let rest: Vec<usize> = (0..n).filter(|&i| !have[i]).collect();
+        if !rest.is_empty() {
+            let (_, _, zone) = results(&table);
+            let z: Vec<u8> = rest.iter().map(|&i| zone[i]).collect();
+            let p: Vec<Vec3> = rest.iter().map(|&i| positions[i]).collect();
+            let mut got = vec![(0.0, 0.0); rest.len()];
+            got.par_chunks_mut(BOUNDS_PER_TASK)
+                .zip(p.par_chunks(BOUNDS_PER_TASK))
+                .zip(z.par_chunks(BOUNDS_PER_TASK))
+                .for_each(|((out, p), z)| model.record_bounds_many(z, p, out));
+            for (&i, b) in rest.iter().zip(got) {
+                bounds[i] = b;
+            }
+        }
+        let (pos_u, rot_u): (Vec<f64>, Vec<f64>) = bounds.into_iter().unzip();
+        table.columns[BOUNDS_AT] = ColumnData::F64(pos_u);
+        table.columns[BOUNDS_AT + 1] = ColumnData::F64(rot_u);
+        let csv = csv.then(|| {
+            let c = &table.columns;
+            let mut columns = c[..POSE_AT].to_vec();
+            columns.extend([
+                ColumnData::U8(recs.station.clone()),
+                ColumnData::F64(recs.time_s.clone()),
+            ]);
+            columns.extend(recs.pose.clone().into_data());
+            columns.extend(c[POSE_AT..].iter().cloned());
+            Table { columns }
+        });
+        CorrectedRecords { table, csv, stats }
     }
 }
 
-/// Corrects every record of a chunk whose first record is `first` of the session.
+/// Corrects every record of a chunk whose first record is `first` of the session, with
+/// its bounds.
 pub fn correct_records(
     model: &CompiledModel,
     session: &str,
@@ -236,6 +309,12 @@ pub fn correct_records(
     recs: &RecordBuf,
     csv: bool,
 ) -> CorrectedRecords {
+    correct_records_unbounded(model, session, first, recs).bound(model, recs, &[], csv)
+}
+
+/// [`correct_records`] but for the bounds, which [`Unbounded::bound`] adds (taking those
+/// the frames' pair bounds computed on the way).
+pub fn correct_records_unbounded(model: &CompiledModel, session: &str, first: u64, recs: &RecordBuf) -> Unbounded {
     let n = recs.len();
     let mut out: [Vec<f64>; 7] = Default::default();
     for v in out.iter_mut() {
@@ -273,48 +352,23 @@ pub fn correct_records(
         stats.extrapolated += u64::from(c.extrapolated);
     });
     stats.per_zone = per_zone.iter().enumerate().map(|(z, n)| (z.to_string(), *n)).collect();
-    // the bounds in parallel (each record alone, gathered in order: the same bits on any
-    // number of threads)
-    let mut bounds = vec![(0.0, 0.0); n];
-    bounds
-        .par_chunks_mut(BOUNDS_PER_TASK)
-        .zip(positions.par_chunks(BOUNDS_PER_TASK))
-        .zip(zone.par_chunks(BOUNDS_PER_TASK))
-        .for_each(|((out, p), z)| model.record_bounds_many(z, p, out));
-    let (pos_u, rot_u): (Vec<f64>, Vec<f64>) = bounds.into_iter().unzip();
-    let head = || {
-        vec![
-            ColumnData::ConstStr(session.to_string(), n),
-            ColumnData::U64((first..first + n as u64).collect()),
-        ]
-    };
-    let flags = [
+    let mut columns = vec![
+        ColumnData::ConstStr(session.to_string(), n),
+        ColumnData::U64((first..first + n as u64).collect()),
+    ];
+    columns.extend(out.map(ColumnData::F64));
+    columns.extend([
         ColumnData::U8(zone),
         ColumnData::Bool(outside),
         ColumnData::Bool(ok),
-        ColumnData::F64(pos_u),
-        ColumnData::F64(rot_u),
+        ColumnData::F64(Vec::new()),
+        ColumnData::F64(Vec::new()),
         ColumnData::Bool(extrapolated),
-    ];
-    let corrected = out.map(ColumnData::F64);
-    let csv = csv.then(|| {
-        let mut columns = head();
-        columns.extend([
-            ColumnData::U8(recs.station.clone()),
-            ColumnData::F64(recs.time_s.clone()),
-        ]);
-        columns.extend(recs.pose.clone().into_data());
-        columns.extend(corrected.iter().cloned());
-        columns.extend(flags.iter().cloned());
-        Table { columns }
-    });
-    let mut columns = head();
-    columns.extend(corrected);
-    columns.extend(flags);
-    CorrectedRecords {
+    ]);
+    Unbounded {
         table: Table { columns },
-        csv,
         stats,
+        positions,
     }
 }
 
@@ -333,14 +387,42 @@ pub struct KnownRecords<'a> {
     /// ([`CorrectedRecords::results`]).
     pose: [&'a [f64]; 7],
     ok: &'a [bool],
+    zone: &'a [u8],
 }
 
 impl<'a> KnownRecords<'a> {
     /// The records of a chunk whose first is record `first` of the session, and their
     /// corrections.
-    pub fn new(first: u64, recs: &'a RecordBuf, corrected: &'a CorrectedRecords) -> KnownRecords<'a> {
-        let (pose, ok) = corrected.results();
-        KnownRecords { first, recs, pose, ok }
+    pub fn new(first: u64, recs: &'a RecordBuf, corrected: &'a Table) -> KnownRecords<'a> {
+        let (pose, ok, zone) = results(corrected);
+        KnownRecords {
+            first,
+            recs,
+            pose,
+            ok,
+            zone,
+        }
+    }
+
+    /// The chunk's index of the record `r` of the session, if it is in the chunk and its
+    /// station, zone and measured position are `station`, `zone` and `p` to the bit: its
+    /// bounds ([`CompiledModel::record_bounds`]) are then the same computation as a
+    /// sensor's at `p` in its frame's pair bounds.
+    fn same_position(&self, r: u64, station: u8, zone: usize, p: &Vec3) -> Option<usize> {
+        self.at(r, station, p).filter(|&i| usize::from(self.zone[i]) == zone)
+    }
+
+    /// The chunk's index of the record `r` of the session, if it is in the chunk and its
+    /// station and measured position are `station` and `p` to the bit.
+    fn at(&self, r: u64, station: u8, p: &Vec3) -> Option<usize> {
+        let i = usize::try_from(r.checked_sub(self.first)?).ok()?;
+        let rp = &self.recs.pose;
+        (i < self.recs.len()
+            && self.recs.station[i] == station
+            && same_bits(rp.x[i], p.x)
+            && same_bits(rp.y[i], p.y)
+            && same_bits(rp.z[i], p.z))
+        .then_some(i)
     }
 
     /// The correction of the record `r` of the session, if it is in the chunk and its
@@ -348,17 +430,9 @@ impl<'a> KnownRecords<'a> {
     /// bit for bit `station`, `p` and `q`: a correction depends on nothing else, so it is
     /// the one [`CompiledModel::correct_station`] would give again.
     fn get(&self, r: u64, station: u8, p: &Vec3, q: &Quat) -> Option<(Vec3, Quat, bool)> {
-        let i = usize::try_from(r.checked_sub(self.first)?).ok()?;
-        let rp = &self.recs.pose;
-        if i >= self.recs.len() || self.recs.station[i] != station {
-            return None;
-        }
-        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
-        if !(same(rp.x[i], p.x) && same(rp.y[i], p.y) && same(rp.z[i], p.z)) {
-            return None;
-        }
+        let i = self.at(r, station, p)?;
         let rq = record_quat(self.recs, i);
-        if !wxyz(&rq).iter().zip(wxyz(q)).all(|(&a, b)| same(a, b)) {
+        if !wxyz(&rq).iter().zip(wxyz(q)).all(|(&a, b)| same_bits(a, b)) {
             return None;
         }
         let c = &self.pose;
@@ -371,6 +445,11 @@ impl<'a> KnownRecords<'a> {
             false => (*p, *q, false),
         })
     }
+}
+
+/// Whether two values are the same to the bit.
+fn same_bits(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits()
 }
 
 /// Record `i`'s orientation as it is corrected.
@@ -414,15 +493,25 @@ pub fn correct_frames_knowing(
 /// (their measured poses; pairs as in `e`, the table of their errors): `[distance mm,
 /// rotation deg]`, NaN when the model has no covariance
 /// ([`crate::model::uncertainty::Evaluator::pair`]).
-pub fn pair_bounds(model: &CompiledModel, frames: &FrameSet, e: &PairErrorTable) -> Vec<[f64; 2]> {
+///
+/// With `known`, also the bounds of each record a sensor is to the bit (its station, zone
+/// and position: [`KnownRecords`]), from the same projections and widening, as (the
+/// record's index in the chunk, its bounds) for [`Unbounded::bound`]: an unaligned
+/// frame's sensors are its records, whose bounds are then not computed twice.
+pub fn pair_bounds(
+    model: &CompiledModel,
+    frames: &FrameSet,
+    e: &PairErrorTable,
+    known: Option<&KnownRecords>,
+) -> (Vec<[f64; 2]>, RecordBounds) {
     let mut out = Vec::with_capacity(e.errors.len());
     let Some(ev) = model.uncertainty.as_ref().filter(|u| u.has_covariance()) else {
         out.resize(e.errors.len(), [f64::NAN; 2]);
-        return out;
+        return (out, Vec::new());
     };
     let k = frames.stations.len();
     // frames in parallel (each alone, gathered in order)
-    let per_frame: Vec<Vec<[f64; 2]>> = (0..frames.len())
+    let per_frame: Vec<(Vec<[f64; 2]>, RecordBounds)> = (0..frames.len())
         .into_par_iter()
         .with_min_len(BOUNDS_PER_TASK / 4)
         .map_init(
@@ -434,12 +523,19 @@ pub fn pair_bounds(model: &CompiledModel, frames: &FrameSet, e: &PairErrorTable)
                 )
             },
             |(phi, white, widen), f| {
+                let mut records = Vec::new();
                 for (s, w) in white.iter_mut().enumerate() {
                     let p = frames.p[s][f];
-                    model.sensor(model.zone(&p), &p, phi, w);
+                    let zone = model.zone(&p);
+                    model.sensor(zone, &p, phi, w);
                     widen[s] = ev.widening_at(&p);
+                    let same = known.and_then(|kn| kn.same_position(frames.record[s][f], frames.stations[s], zone, &p));
+                    if let Some(i) = same {
+                        records.push((i, ev.record(w, widen[s])));
+                    }
                 }
-                e.pairs
+                let pairs = e
+                    .pairs
                     .iter()
                     .enumerate()
                     .map(|(pi, pr)| {
@@ -451,12 +547,17 @@ pub fn pair_bounds(model: &CompiledModel, frames: &FrameSet, e: &PairErrorTable)
                             ev.pair(&white[i], &white[j], &dir, e.midpoint[f * e.pairs.len() + pi].norm(), w);
                         [bd, br]
                     })
-                    .collect()
+                    .collect();
+                (pairs, records)
             },
         )
         .collect();
-    out.extend(per_frame.into_iter().flatten());
-    out
+    let mut records = Vec::new();
+    for (pairs, r) in per_frame {
+        out.extend(pairs);
+        records.extend(r);
+    }
+    (out, records)
 }
 
 /// Records (or frames, four sensors each) per parallel task of the bounds.
@@ -522,7 +623,7 @@ mod tests {
             let m = crate::model::file::tests::linear(&[fields], vec![]).compile();
             let (recs, mut frame) = records_and_their_frame();
             let corrected = correct_records(&m, "s", 10, &recs, false);
-            let known = KnownRecords::new(10, &recs, &corrected);
+            let known = KnownRecords::new(10, &recs, &corrected.table);
             // the record's orientation normalised once more, one bit off: computed again
             let q = frame.q[1][0];
             frame.q[1][0] = Quat::new_unchecked(nalgebra::Quaternion::new(
@@ -550,7 +651,7 @@ mod tests {
         }
         frame.p[1][0].y += 1e-9;
         let with_first = |first: u64| {
-            let known = KnownRecords::new(first, &recs, &corrected);
+            let known = KnownRecords::new(first, &recs, &corrected.table);
             correct_frames_knowing(&m, &frame, Some(&known)).0
         };
         let reused = with_first(10);

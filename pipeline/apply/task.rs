@@ -156,6 +156,9 @@ struct FramesOut {
     means: [Vec<f64>; 2],
     /// With a truth: the aligned frames, corrected frames, per frame ok.
     whole: Option<(FrameSet, FrameSet, Vec<bool>)>,
+    /// The bounds of the chunk's records that are the frames' sensors (their index in
+    /// the chunk), computed with the pair bounds ([`correct::pair_bounds`]).
+    record_bounds: correct::RecordBounds,
 }
 
 /// The model the variant applies to `session`, if there is one and it fits the session's
@@ -244,10 +247,10 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
             let r = t.records(j)?;
             let first = t.first_record(j);
             let csv = variant.stages.apply.csv && record_enc.is_some();
-            let corrected = correct::correct_records(&compiled, &session.id, first, &r, csv);
-            let fr = match (object, &pairs_enc) {
+            let unbounded = correct::correct_records_unbounded(&compiled, &session.id, first, &r);
+            let mut fr = match (object, &pairs_enc) {
                 (Some(object), Some(enc)) => {
-                    let known = correct::KnownRecords::new(first, &r, &corrected);
+                    let known = correct::KnownRecords::new(first, &r, &unbounded.table);
                     Some(correct_frames(
                         variant,
                         (&t, j),
@@ -259,7 +262,11 @@ pub fn run(study: &Study, variant: &Variant, session: &Session, ws: &Workspace) 
                 }
                 _ => None,
             };
-            let CorrectedRecords { table, csv, stats } = corrected;
+            let known = fr
+                .as_mut()
+                .map(|f| std::mem::take(&mut f.record_bounds))
+                .unwrap_or_default();
+            let CorrectedRecords { table, csv, stats } = unbounded.bound(&compiled, &r, &known, csv);
             let recs = match &record_enc {
                 Some(enc) => (Some(enc.encode(table)?), csv, stats),
                 None => (None, None, stats),
@@ -370,9 +377,9 @@ fn correct_frames(
         }
     }
     let labels = partition::labels(frames, &variant.stages.fit.zones);
-    let bounds = match bounds {
-        true => correct::pair_bounds(compiled, frames, &after),
-        false => vec![[f64::NAN; 2]; after.errors.len()],
+    let (bounds, record_bounds) = match bounds {
+        true => correct::pair_bounds(compiled, frames, &after, Some(known)),
+        false => (vec![[f64::NAN; 2]; after.errors.len()], Vec::new()),
     };
     let pairs = encoder.encode(tables::to_table(&t.session.id, frames, &after, &labels, &bounds))?;
     let col = |e: &PairErrorTable, g: fn(&PairErrors) -> f64| e.errors.iter().map(g).collect::<Vec<f64>>();
@@ -381,5 +388,6 @@ fn correct_frames(
         pairs,
         means,
         whole: whole.then(|| (frames.clone(), corrected, ok)),
+        record_bounds,
     })
 }

@@ -211,3 +211,55 @@ pub(crate) fn bound_coverage(
     }
     (inside, at.len(), ratio)
 }
+
+/// A frame's pair bounds give the bounds of the records its sensors are
+/// (`apply::correct::pair_bounds` with the chunk's records known), the records' own to the
+/// bit: every sensor with its record's station, zone and position is given, one whose
+/// position differs by a bit is left to the records' own computation, and the tables (the
+/// CSV one too) are those of the records alone.
+#[test]
+fn a_frames_pair_bounds_give_its_records_bounds_to_the_bit() {
+    use crate::apply::correct::{KnownRecords, correct_records, correct_records_unbounded, pair_bounds};
+    use crate::common::frameset::FrameSet;
+    use crate::common::geometry::wxyz;
+    use crate::fit::solve::tests::{poses, tetra};
+    use crate::formats::records::RecordBuf;
+    let m = fitted_with_uncertainty(3).0.compile();
+    let object = tetra();
+    let stations: Vec<u8> = object.stations.iter().map(|s| s.station).collect();
+    let k = stations.len();
+    let (n, first) = (30, 10u64);
+    let at = poses(n * k, 7, 300.0, 650.0);
+    let mut recs = RecordBuf::default();
+    let mut frames = FrameSet::empty(&stations);
+    frames.frame = (0..n as u64).collect();
+    for f in 0..n {
+        for (s, &station) in stations.iter().enumerate() {
+            let (p, q) = at[f * k + s];
+            recs.station.push(station);
+            recs.time_s.push(f as f64);
+            recs.pose.push(&[p.x, p.y, p.z], &wxyz(&q));
+            frames.p[s].push(p);
+            frames.q[s].push(q);
+            frames.record[s].push(first + (f * k + s) as u64);
+        }
+    }
+    // one sensor a bit away from its record
+    frames.p[1][3].x = frames.p[1][3].x.next_up();
+    let e = crate::pairs::errors::pair_table(&object, &frames).unwrap();
+    let alone = correct_records(&m, "s", first, &recs, true);
+    let unbounded = correct_records_unbounded(&m, "s", first, &recs);
+    let known = KnownRecords::new(first, &recs, &unbounded.table);
+    let (pairs, given) = pair_bounds(&m, &frames, &e, Some(&known));
+    assert_eq!(
+        pairs,
+        pair_bounds(&m, &frames, &e, None).0,
+        "the pair bounds themselves"
+    );
+    assert_eq!(given.len(), n * k - 1, "every sensor that is its record");
+    assert!(given.iter().all(|&(i, _)| i != 3 * k + 1), "not the one a bit away");
+    let shared = unbounded.bound(&m, &recs, &given, true);
+    assert_eq!(shared.table, alone.table);
+    assert_eq!(shared.csv, alone.csv);
+    assert!(!alone.table.columns.is_empty() && shared.stats.corrected == (n * k) as u64);
+}
