@@ -268,16 +268,22 @@ impl Unbounded {
             bounds[i] = b;
             have[i] = true;
         }
-        let rest: Vec<usize> = (0..n).filter(|&i| !have[i]).collect();
-        if !rest.is_empty() {
-            let (_, _, zone) = results(&table);
-            let z: Vec<u8> = rest.iter().map(|&i| zone[i]).collect();
-            let p: Vec<Vec3> = rest.iter().map(|&i| positions[i]).collect();
-            let mut got = vec![(0.0, 0.0); rest.len()];
-            got.par_chunks_mut(BOUNDS_PER_TASK)
+        let many = |z: &[u8], p: &[Vec3], out: &mut [(f64, f64)]| {
+            out.par_chunks_mut(BOUNDS_PER_TASK)
                 .zip(p.par_chunks(BOUNDS_PER_TASK))
                 .zip(z.par_chunks(BOUNDS_PER_TASK))
                 .for_each(|((out, p), z)| model.record_bounds_many(z, p, out));
+        };
+        let (_, _, zone) = results(&table);
+        if known.is_empty() {
+            // every record (a calibration session's, or frames not made of its records)
+            many(zone, &positions, &mut bounds);
+        } else {
+            let rest: Vec<usize> = (0..n).filter(|&i| !have[i]).collect();
+            let z: Vec<u8> = rest.iter().map(|&i| zone[i]).collect();
+            let p: Vec<Vec3> = rest.iter().map(|&i| positions[i]).collect();
+            let mut got = vec![(0.0, 0.0); rest.len()];
+            many(&z, &p, &mut got);
             for (&i, b) in rest.iter().zip(got) {
                 bounds[i] = b;
             }
