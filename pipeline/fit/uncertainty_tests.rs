@@ -1,6 +1,7 @@
 //! Known answers and properties of the fit's uncertainty: the growth of the noise with
 //! distance, the bounds beyond the volume, the Cholesky solve, the folds' Gram matrices
-//! summed with the design, and the record bound's coverage.
+//! summed with the design, the record bound's coverage, and records' bounds many at once
+//! or from their frames' pair bounds (apply's) as one by one, to the bit.
 
 use super::*;
 use crate::fit::prepare::FOLDS;
