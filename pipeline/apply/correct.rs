@@ -263,11 +263,6 @@ impl Unbounded {
         } = self;
         let n = positions.len();
         let mut bounds = vec![(f64::NAN, f64::NAN); n];
-        let mut have = vec![false; n];
-        for &(i, b) in known {
-            bounds[i] = b;
-            have[i] = true;
-        }
         let many = |z: &[u8], p: &[Vec3], out: &mut [(f64, f64)]| {
             out.par_chunks_mut(BOUNDS_PER_TASK)
                 .zip(p.par_chunks(BOUNDS_PER_TASK))
@@ -279,6 +274,11 @@ impl Unbounded {
             // every record (a calibration session's, or frames not made of its records)
             many(zone, &positions, &mut bounds);
         } else {
+            let mut have = vec![false; n];
+            for &(i, b) in known {
+                bounds[i] = b;
+                have[i] = true;
+            }
             let rest: Vec<usize> = (0..n).filter(|&i| !have[i]).collect();
             let z: Vec<u8> = rest.iter().map(|&i| zone[i]).collect();
             let p: Vec<Vec3> = rest.iter().map(|&i| positions[i]).collect();
